@@ -1,0 +1,64 @@
+"""mk3s_control: trajectory planning and delay compensation for the Performer MK-3s.
+
+Implements the method of Munasinghe and Nakamura (Performer MK-3s
+chapter): the arm's kinematics (eq. 1, 2), the saturating joint servo
+(eq. 3, 4) and the Goto feedforward delay compensator (eq. 16), as
+python-control systems.  All quantities are SI: m, rad, s.
+
+Importing the package does no symbolic work; :mod:`mk3s_control.symbolic`
+derives on first use and caches.
+"""
+
+from .compensator import (
+    GotoCoefficients,
+    compensate,
+    goto_coefficients,
+    goto_compensator,
+    residual_lag,
+    tracking_tf,
+)
+from .exceptions import (
+    Mk3sError,
+    ParameterError,
+    SingularityError,
+    SingularityWarning,
+    UnreachableError,
+)
+from .kinematics import (
+    end_effector_velocity,
+    forward_kinematics,
+    inverse_kinematics,
+    jacobian,
+    singularity_measure,
+)
+from .params import DEFAULT_LINK_LENGTHS, CompensatorPoles, RobotParams
+from .servo import arm_servo_nlsys, arm_servo_ss, servo_acceleration, servo_nlsys, servo_tf
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CompensatorPoles",
+    "DEFAULT_LINK_LENGTHS",
+    "GotoCoefficients",
+    "Mk3sError",
+    "ParameterError",
+    "RobotParams",
+    "SingularityError",
+    "SingularityWarning",
+    "UnreachableError",
+    "arm_servo_nlsys",
+    "arm_servo_ss",
+    "compensate",
+    "end_effector_velocity",
+    "forward_kinematics",
+    "goto_coefficients",
+    "goto_compensator",
+    "inverse_kinematics",
+    "jacobian",
+    "residual_lag",
+    "servo_acceleration",
+    "servo_nlsys",
+    "servo_tf",
+    "singularity_measure",
+    "tracking_tf",
+]

@@ -1,0 +1,94 @@
+"""Private input checks shared by the public functions.
+
+Each helper returns the cleaned value or raises
+:class:`~mk3s_control.exceptions.ParameterError` with a one-line message
+that names the parameter and the offending value.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .exceptions import ParameterError
+
+__all__: list[str] = []
+
+
+def _fmt(value) -> str:
+    text = np.array2string(np.asarray(value), precision=6, threshold=8) if np.ndim(value) else repr(value)
+    return text.replace("\n", " ")
+
+
+def positive_scalar(name: str, value, *, allow_inf: bool = False) -> float:
+    """Return ``value`` as a float, checking it is real, finite (or inf if allowed) and > 0."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a real number, got {value!r}") from None
+    if np.isnan(x) or (np.isinf(x) and not allow_inf):
+        raise ParameterError(f"{name} must be finite, got {x!r}")
+    if x <= 0:
+        raise ParameterError(f"{name} must be positive, got {x!r}")
+    return x
+
+
+def real_scalar(name: str, value) -> float:
+    """Return ``value`` as a finite float."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a real number, got {value!r}") from None
+    if not np.isfinite(x):
+        raise ParameterError(f"{name} must be finite, got {x!r}")
+    return x
+
+
+def positive_vector(name: str, value, n: int = 3, *, allow_inf: bool = False) -> np.ndarray:
+    """Return ``value`` as a float array of shape (n,), broadcasting a scalar.
+
+    Every entry must be finite (or inf if allowed) and strictly positive.
+    """
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be {n} real numbers, got {value!r}") from None
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ParameterError(f"{name} must have {n} entries, got shape {arr.shape}")
+    bad = np.isnan(arr) | (np.isinf(arr) & (not allow_inf))
+    if bad.any():
+        raise ParameterError(f"{name} must be finite, got {_fmt(arr)}")
+    if (arr <= 0).any():
+        raise ParameterError(f"{name} must be positive, got {_fmt(arr)}")
+    return arr
+
+
+def finite_array(name: str, value, last_dim: int | None = None) -> np.ndarray:
+    """Return ``value`` as a finite float array, optionally checking its last dimension."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be an array of real numbers, got {value!r}") from None
+    if last_dim is not None and (arr.ndim not in (1, 2) or arr.shape[-1] != last_dim):
+        raise ParameterError(
+            f"{name} must have shape ({last_dim},) or (n, {last_dim}), got shape {arr.shape}"
+        )
+    if not np.isfinite(arr).all():
+        idx = np.argwhere(~np.isfinite(arr))[0]
+        where = f" at index {tuple(int(i) for i in idx)}" if arr.ndim else ""
+        raise ParameterError(f"{name} must be finite, got a non-finite value{where}")
+    return arr
+
+
+def stable_pole(name: str, value) -> float:
+    """Return a real pole ``value`` as a float, checking it lies in the open left half plane."""
+    x = real_scalar(name, value)
+    if x >= 0:
+        raise ParameterError(f"{name} must be a stable pole (< 0 rad/s), got {x!r}")
+    return x
+
+
+def sample_time(name: str, value) -> float:
+    """Return a sample time in seconds, checking it is finite and positive."""
+    return positive_scalar(name, value)

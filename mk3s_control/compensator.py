@@ -1,0 +1,301 @@
+"""The Goto feedforward delay compensator, eq. (16), and its tracking system.
+
+Convention: ``F(s) = +(a3 s^3 + a2 s^2 + a1 s + a0) / ((s - mu1)(s - mu2)(s - gamma))``
+with the chapter's ``a0..a3`` and **no** leading minus, so ``F(0) = +1``
+(the printed minus would invert the taught data; the derivation in
+:func:`mk3s_control.symbolic.goto_derivation` settles it).  ``F`` is the
+map from the realizable trajectory (joint reference) to the taught data
+sent to the servo; ``T = G F`` is the compensated tracking system.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+import scipy.signal
+
+from . import _validate as v
+from .exceptions import ParameterError
+from .params import CompensatorPoles
+from .servo import servo_tf
+
+__all__ = [
+    "GotoCoefficients",
+    "goto_coefficients",
+    "goto_compensator",
+    "tracking_tf",
+    "compensate",
+    "residual_lag",
+]
+
+_METHODS = ("tustin", "zoh")
+
+
+@dataclass(frozen=True)
+class GotoCoefficients:
+    """Numeric coefficients of eq. (16) and of ``T = G F``.
+
+    Attributes
+    ----------
+    a0, a1, a2, a3 : float
+        Numerator of ``F`` (``a3 s^3 + a2 s^2 + a1 s + a0``), units
+        rad/s^3, rad/s^2, rad/s, 1 respectively.
+    P, Q : float
+        ``T(s) = (P s + Q) / D(s)``; ``Q = -mu1 mu2 gamma`` [rad^3/s^3],
+        ``P`` [rad^2/s^2].
+    den : tuple of 4 float
+        ``D(s) = (s - mu1)(s - mu2)(s - gamma)``, highest power first.
+    """
+
+    a0: float
+    a1: float
+    a2: float
+    a3: float
+    P: float
+    Q: float
+    den: tuple
+
+    @property
+    def num(self) -> tuple:
+        """Numerator of ``F``, highest power first: ``(a3, a2, a1, a0)``."""
+        return (self.a3, self.a2, self.a1, self.a0)
+
+
+def _check(kp, kv, mu1, mu2, gamma):
+    kp = v.positive_scalar("kp", kp)
+    kv = v.positive_scalar("kv", kv)
+    poles = CompensatorPoles(mu1, mu2, gamma)
+    plant = np.roots([1.0, kv, kp * kv])
+    for name, p in (("mu1", poles.mu1), ("mu2", poles.mu2), ("gamma", poles.gamma)):
+        if np.any(np.abs(plant - p) <= 1e-9 * np.abs(plant)):
+            raise ParameterError(
+                f"{name} = {p!r} coincides with a servo pole {plant.tolist()}: "
+                "the compensator would cancel itself"
+            )
+    return kp, kv, poles
+
+
+def goto_coefficients(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> GotoCoefficients:
+    """Evaluate the coefficients of eq. (16) for one joint.
+
+    Parameters
+    ----------
+    kp, kv : float
+        Servo gains ``Kp``, ``Kv`` [1/s], > 0.
+    mu1, mu2 : float or complex, default -60
+        Regulator poles [rad/s]: negative reals or a stable conjugate pair.
+    gamma : float, default -200
+        Observer pole [rad/s], negative.
+
+    Returns
+    -------
+    GotoCoefficients
+
+    Raises
+    ------
+    ParameterError
+        For non-positive gains, unstable poles, or a pole on a servo pole.
+
+    Notes
+    -----
+    Eq. (16): with ``B = (Kv + gamma)(mu1 + mu2) + Kv^2 + mu1 mu2 + Kv gamma``,
+    ``a0 = -mu1 mu2 gamma``, ``a1 = B - mu1 mu2 gamma / Kp``,
+    ``a2 = B / Kp - mu1 mu2 gamma / (Kp Kv)``, ``a3 = B / (Kp Kv)``.
+    Then ``P = B`` and ``Q = a0``, and the numerator of ``F`` is
+    ``(s^2 + Kv s + Kp Kv)(P s + Q) / (Kp Kv)``.
+    """
+    kp, kv, poles = _check(kp, kv, mu1, mu2, gamma)
+    msum, mprod, g = poles.regulator_sum, poles.regulator_product, poles.gamma
+    b = (kv + g) * msum + kv**2 + mprod + kv * g
+    a0 = -mprod * g
+    den = (1.0, -(msum + g), mprod + g * msum, -mprod * g)
+    return GotoCoefficients(
+        a0=a0,
+        a1=b - mprod * g / kp,
+        a2=b / kp - mprod * g / (kp * kv),
+        a3=b / (kp * kv),
+        P=b,
+        Q=a0,
+        den=den,
+    )
+
+
+def goto_compensator(
+    kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0, dt=None, *, method="tustin", name=None
+) -> control.TransferFunction:
+    """The Goto feedforward delay compensator ``F(s)`` of eq. (16).
+
+    Parameters
+    ----------
+    kp, kv : float
+        Servo gains ``Kp``, ``Kv`` [1/s], > 0.
+    mu1, mu2 : float or complex, default -60
+        Regulator poles [rad/s].
+    gamma : float, default -200
+        Observer pole [rad/s].
+    dt : float, optional
+        Sample time [s].  ``None`` returns ``F(s)``; a positive value
+        returns the discretisation by ``method``.
+    method : {"tustin", "zoh"}, keyword-only, default "tustin"
+        Discretisation (``control.sample_system``).  Tustin keeps the
+        frequency response of ``F`` for a smooth, sampled trajectory
+        (phase error ``O((w dt)^3)``); ZOH treats the samples as a
+        staircase and adds about half a sample of delay.
+    name : str, optional
+        System name.
+
+    Returns
+    -------
+    control.TransferFunction
+        Biproper, DC gain 1; input ``"r"`` (realizable joint trajectory
+        [rad]), output ``"u"`` (taught data [rad]).
+
+    Raises
+    ------
+    ParameterError
+        For bad gains, poles, ``dt`` or ``method``.
+
+    Notes
+    -----
+    Eq. (16) without its leading minus (see
+    :mod:`mk3s_control.symbolic` for the derivation and the sign).
+
+    Examples
+    --------
+    >>> f = goto_compensator(15.0, 15.0, -60.0, -60.0, -200.0)
+    >>> round(float(f.dcgain()), 12)
+    1.0
+    """
+    c = goto_coefficients(kp, kv, mu1, mu2, gamma)
+    sys = control.tf(list(c.num), list(c.den), inputs="r", outputs="u", name=name)
+    if dt is None:
+        return sys
+    dt = v.sample_time("dt", dt)
+    if method not in _METHODS:
+        raise ParameterError(f"method must be one of {_METHODS}, got {method!r}")
+    return control.sample_system(sys, dt, method=method, name=name)
+
+
+def tracking_tf(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> control.TransferFunction:
+    """Compensated tracking system ``T(s) = G(s) F(s)`` after cancellation.
+
+    Parameters
+    ----------
+    kp, kv : float
+        Servo gains [1/s].
+    mu1, mu2, gamma : float
+        Compensator poles [rad/s] (as :func:`goto_compensator`).
+
+    Returns
+    -------
+    control.TransferFunction
+        ``(P s + Q) / ((s - mu1)(s - mu2)(s - gamma))``, input ``"r"``,
+        output ``"theta"``; DC gain 1.
+
+    Raises
+    ------
+    ParameterError
+        For bad gains or poles.
+
+    Notes
+    -----
+    Follows from eq. (4) and eq. (16): the numerator of ``F`` contains the
+    servo's denominator ``s^2 + Kv s + Kp Kv`` exactly.
+    """
+    c = goto_coefficients(kp, kv, mu1, mu2, gamma)
+    return control.tf([c.P, c.Q], list(c.den), inputs="r", outputs="theta")
+
+
+def residual_lag(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> float:
+    """Low-frequency delay of ``T = G F`` [s].
+
+    Parameters
+    ----------
+    kp, kv : float
+        Servo gains [1/s].
+    mu1, mu2, gamma : float
+        Compensator poles [rad/s].
+
+    Returns
+    -------
+    float
+        ``tau_T = (c1 - P) / Q = -Kv (mu1 + mu2 + gamma + Kv) / Q`` with
+        ``c1 = mu1 mu2 + gamma (mu1 + mu2)``; negative means a lead.
+
+    Raises
+    ------
+    ParameterError
+        For bad gains or poles.
+
+    Notes
+    -----
+    ``T(s) = 1 - tau_T s + O(s^2)``, so a ramp is followed ``tau_T`` late.
+    The servo alone lags ``1/Kp`` (``G = 1 - s/Kp + O(s^2)``).
+    """
+    c = goto_coefficients(kp, kv, mu1, mu2, gamma)
+    return (c.den[2] - c.P) / c.Q
+
+
+def compensate(
+    q,
+    dt,
+    kp,
+    kv,
+    mu1=-60.0,
+    mu2=-60.0,
+    gamma=-200.0,
+    *,
+    method="tustin",
+) -> np.ndarray:
+    """Apply the compensator to a sampled joint trajectory: taught data out.
+
+    Parameters
+    ----------
+    q : array_like, shape (n,) or (n, 3)
+        Realizable trajectory [rad], sampled every ``dt``; one column per
+        joint.
+    dt : float
+        Sample time [s], > 0.
+    kp, kv : float or array_like, shape (3,)
+        Servo gains [1/s], per joint for a 2-D ``q``.
+    mu1, mu2, gamma : float
+        Compensator poles [rad/s], the same for every joint.
+    method : {"tustin", "zoh"}, keyword-only
+        Discretisation of ``F`` (see :func:`goto_compensator`).
+
+    Returns
+    -------
+    ndarray, shape like ``q``
+        Taught data ``u`` [rad].
+
+    Raises
+    ------
+    ParameterError
+        For a non-finite ``q``, a bad shape, gains, poles, ``dt`` or
+        ``method``.
+
+    Notes
+    -----
+    The discrete ``F`` starts in the steady state of a constant input
+    ``q[0]`` (``scipy.signal.lfilter_zi``), so a trajectory that starts at
+    rest produces no start-up transient: ``u = q`` while ``q`` is constant.
+    Eq. (16).
+    """
+    q = v.finite_array("q", q)
+    if q.ndim not in (1, 2) or (q.ndim == 2 and q.shape[1] != 3) or q.shape[0] < 1:
+        raise ParameterError(f"q must have shape (n,) or (n, 3) with n >= 1, got {q.shape}")
+    dt = v.sample_time("dt", dt)
+    cols = q.reshape(q.shape[0], -1)
+    m = cols.shape[1]
+    kp_v = v.positive_vector("kp", kp, m) if m > 1 else [v.positive_scalar("kp", kp)]
+    kv_v = v.positive_vector("kv", kv, m) if m > 1 else [v.positive_scalar("kv", kv)]
+    out = np.empty_like(cols)
+    for j in range(m):
+        fd = goto_compensator(kp_v[j], kv_v[j], mu1, mu2, gamma, dt, method=method)
+        b = np.asarray(fd.num[0][0], dtype=float)
+        a = np.asarray(fd.den[0][0], dtype=float)
+        zi = scipy.signal.lfilter_zi(b, a) * cols[0, j]
+        out[:, j], _ = scipy.signal.lfilter(b, a, cols[:, j], zi=zi)
+    return out.reshape(q.shape)

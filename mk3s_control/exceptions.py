@@ -1,0 +1,34 @@
+"""Typed errors and warnings of mk3s_control.
+
+Every error the toolbox raises on bad input is a :class:`ValueError`
+subclass defined here, so callers can catch ``ValueError`` or the specific
+class.  Messages name the offending parameter and its value in one line.
+"""
+
+__all__ = [
+    "Mk3sError",
+    "ParameterError",
+    "UnreachableError",
+    "SingularityError",
+    "SingularityWarning",
+]
+
+
+class Mk3sError(ValueError):
+    """Base class of all errors raised by mk3s_control on bad input."""
+
+
+class ParameterError(Mk3sError):
+    """A parameter has the wrong type, shape or value."""
+
+
+class UnreachableError(Mk3sError):
+    """A Cartesian point lies outside the arm's reachable workspace."""
+
+
+class SingularityError(Mk3sError):
+    """A configuration is (numerically) singular where a regular one is needed."""
+
+
+class SingularityWarning(UserWarning):
+    """A configuration is close to a kinematic singularity (small ``|det J|``)."""

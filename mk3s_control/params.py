@@ -1,0 +1,181 @@
+"""Parameters of the Performer MK-3s arm and its joint servos.
+
+All parameters are in SI units: lengths in m, angles in rad, gains in 1/s,
+accelerations in rad/s^2, speeds in m/s (Cartesian) or rad/s (joint).
+The defaults are the chapter's experiment (section 4.1), except where the
+chapter is silent; those values are assumptions and are marked as such.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from . import _validate as v
+from .exceptions import ParameterError
+
+__all__ = ["RobotParams", "CompensatorPoles", "DEFAULT_LINK_LENGTHS"]
+
+#: Link lengths (L1, L2, L3) [m] used by default.  **Assumption**: the chapter
+#: does not give the Performer MK-3s link lengths.
+DEFAULT_LINK_LENGTHS = (0.10, 0.25, 0.25)
+
+# Rated motor speed and gear ratio are not in the chapter either.  The
+# defaults are chosen so that rated_speed (omega_r * (L2 + L3)) equals the
+# chapter's v_r = 0.15 m/s: 3000 rev/min through 1000*pi/3 ~ 1047.2:1.
+_DEFAULT_RATED_RPM = 3000.0
+_DEFAULT_GEAR_RATIO = 1000.0 * math.pi / 3.0
+
+
+def _vec_field(default):
+    return field(default_factory=lambda: tuple(default))
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Geometry, servo gains and limits of the three-joint arm.
+
+    Parameters
+    ----------
+    link_lengths : sequence of 3 float, default (0.10, 0.25, 0.25)
+        ``(L1, L2, L3)`` of eq. (1) [m].  **Assumption**: the chapter gives
+        no link lengths; these defaults are the project's.
+    position_gain : float or sequence of 3 float, default 15.0
+        Position-loop gains ``Kp_j`` [1/s] (section 4.1).
+    velocity_gain : float or sequence of 3 float, default 15.0
+        Velocity-loop gains ``Kv_j`` [1/s] (section 4.1).
+    max_joint_accel : float or sequence of 3 float, default 0.72
+        Acceleration limits ``thetadd_j^max`` [rad/s^2] of eq. (4) and
+        constraint (5) (section 4.1).
+    rated_rpm : float or sequence of 3 float, default 3000.0
+        Rated motor speeds ``RPM_r`` [rev/min].  **Assumption**, not in the
+        chapter.
+    gear_ratio : float or sequence of 3 float, default 1000*pi/3
+        Gear reductions ``N_G`` [-].  **Assumption**, not in the chapter;
+        chosen with ``rated_rpm`` so that :attr:`rated_speed` is the
+        chapter's 0.15 m/s.
+
+    Raises
+    ------
+    ParameterError
+        If a value is not finite and positive or has the wrong length; the
+        message names the field.
+
+    Notes
+    -----
+    Section 2.3 of the chapter: ``omega_r = 2*pi*RPM_r / (60*N_G)`` and
+    ``v_r = omega_r * L``.  Scalars are broadcast to the three joints and
+    every vector field is stored as a tuple of floats, so instances are
+    hashable and can key caches.
+
+    Examples
+    --------
+    >>> p = RobotParams()
+    >>> round(p.rated_speed, 6)
+    0.15
+    >>> RobotParams(position_gain=[15, 12, 15]).position_gain
+    (15.0, 12.0, 15.0)
+    """
+
+    link_lengths: tuple = _vec_field(DEFAULT_LINK_LENGTHS)
+    position_gain: tuple = _vec_field((15.0, 15.0, 15.0))
+    velocity_gain: tuple = _vec_field((15.0, 15.0, 15.0))
+    max_joint_accel: tuple = _vec_field((0.72, 0.72, 0.72))
+    rated_rpm: tuple = _vec_field((_DEFAULT_RATED_RPM,) * 3)
+    gear_ratio: tuple = _vec_field((_DEFAULT_GEAR_RATIO,) * 3)
+
+    def __post_init__(self):
+        for f in fields(self):
+            vec = v.positive_vector(f.name, getattr(self, f.name), 3)
+            object.__setattr__(self, f.name, tuple(float(x) for x in vec))
+
+    @property
+    def rated_joint_speed(self) -> np.ndarray:
+        """Rated joint speeds ``omega_r = 2*pi*RPM_r/(60*N_G)`` [rad/s], shape (3,)."""
+        return 2.0 * np.pi * np.asarray(self.rated_rpm) / (60.0 * np.asarray(self.gear_ratio))
+
+    @property
+    def rated_speed(self) -> float:
+        """Rated end-effector speed ``v_r = omega_r * L`` [m/s].
+
+        ``L = L2 + L3`` is the lever arm from the shoulder to the tool and the
+        slowest joint sets the bound.
+        """
+        lever = self.link_lengths[1] + self.link_lengths[2]
+        return float(np.min(self.rated_joint_speed) * lever)
+
+    def replace(self, **changes) -> RobotParams:
+        """Return a copy with some fields changed (validated again)."""
+        unknown = set(changes) - {f.name for f in fields(self)}
+        if unknown:
+            raise ParameterError(f"RobotParams has no field {sorted(unknown)[0]!r}")
+        data = {f.name: getattr(self, f.name) for f in fields(self)}
+        data.update(changes)
+        return RobotParams(**data)
+
+
+@dataclass(frozen=True)
+class CompensatorPoles:
+    """Poles of the Goto feedforward compensator, eq. (16).
+
+    Parameters
+    ----------
+    mu1, mu2 : float or complex, default -60.0
+        Regulator poles [rad/s]: real and negative, or a complex-conjugate
+        pair with negative real part.
+    gamma : float, default -200.0
+        Observer pole [rad/s], real and negative.
+
+    Raises
+    ------
+    ParameterError
+        If a pole is not in the open left half plane or ``mu1, mu2`` are
+        complex but not conjugate.
+
+    Notes
+    -----
+    Section 4.1 of the chapter: ``mu1 = mu2 = -60``, ``gamma = -200``.
+    """
+
+    mu1: complex = -60.0
+    mu2: complex = -60.0
+    gamma: float = -200.0
+
+    def __post_init__(self):
+        mu1, mu2 = _regulator_pair(self.mu1, self.mu2)
+        object.__setattr__(self, "mu1", mu1)
+        object.__setattr__(self, "mu2", mu2)
+        object.__setattr__(self, "gamma", v.stable_pole("gamma", self.gamma))
+
+    @property
+    def regulator_sum(self) -> float:
+        """``mu1 + mu2`` [rad/s], real."""
+        return float(np.real(self.mu1 + self.mu2))
+
+    @property
+    def regulator_product(self) -> float:
+        """``mu1 * mu2`` [rad^2/s^2], real and positive."""
+        return float(np.real(self.mu1 * self.mu2))
+
+
+def _regulator_pair(mu1, mu2):
+    """Validate the regulator poles; return them as floats or a conjugate complex pair."""
+    vals = []
+    for name, val in (("mu1", mu1), ("mu2", mu2)):
+        try:
+            c = complex(val)
+        except (TypeError, ValueError):
+            raise ParameterError(f"{name} must be a number, got {val!r}") from None
+        if not (np.isfinite(c.real) and np.isfinite(c.imag)):
+            raise ParameterError(f"{name} must be finite, got {val!r}")
+        if c.real >= 0:
+            raise ParameterError(f"{name} must be a stable pole (real part < 0 rad/s), got {val!r}")
+        vals.append(c)
+    a, b = vals
+    if a.imag == 0 and b.imag == 0:
+        return a.real, b.real
+    if not np.isclose(a, np.conj(b), rtol=1e-12, atol=0):
+        raise ParameterError(f"mu1 and mu2 must be real or a conjugate pair, got {a!r} and {b!r}")
+    return a, np.conj(a)

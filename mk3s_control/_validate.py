@@ -15,7 +15,11 @@ __all__: list[str] = []
 
 
 def _fmt(value) -> str:
-    text = np.array2string(np.asarray(value), precision=6, threshold=8) if np.ndim(value) else repr(value)
+    text = (
+        np.array2string(np.asarray(value), precision=6, threshold=8)
+        if np.ndim(value)
+        else repr(value)
+    )
     return text.replace("\n", " ")
 
 

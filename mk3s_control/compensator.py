@@ -19,7 +19,6 @@ import scipy.signal
 from . import _validate as v
 from .exceptions import ParameterError
 from .params import CompensatorPoles
-from .servo import servo_tf
 
 __all__ = [
     "GotoCoefficients",
@@ -125,7 +124,7 @@ def goto_coefficients(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> GotoCoeffic
 def goto_compensator(
     kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0, dt=None, *, method="tustin", name=None
 ) -> control.TransferFunction:
-    """The Goto feedforward delay compensator ``F(s)`` of eq. (16).
+    """Build the Goto feedforward delay compensator ``F(s)`` of eq. (16).
 
     Parameters
     ----------
@@ -202,7 +201,10 @@ def tracking_tf(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> control.TransferF
     Notes
     -----
     Follows from eq. (4) and eq. (16): the numerator of ``F`` contains the
-    servo's denominator ``s^2 + Kv s + Kp Kv`` exactly.
+    servo's denominator ``s^2 + Kv s + Kp Kv`` exactly.  If the zero
+    ``-Q/P`` happens to equal one of the poles (e.g. ``Kp = 5, Kv = 30,
+    mu = (-25, -30), gamma = -100``), ``T`` is of second order after
+    cancelling it; this function returns the uncancelled form.
     """
     c = goto_coefficients(kp, kv, mu1, mu2, gamma)
     return control.tf([c.P, c.Q], list(c.den), inputs="r", outputs="theta")

@@ -10,7 +10,7 @@ use.
 from __future__ import annotations
 
 import warnings
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -75,7 +75,7 @@ def forward_kinematics(q, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarray:
     return np.stack([reach * np.cos(t1), reach * np.sin(t1), z], axis=-1)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _jacobian_function():
     """Lambdify the symbolic Jacobian once; each entry broadcast separately."""
     import sympy as sp

@@ -171,7 +171,9 @@ def _regulator_pair(mu1, mu2):
         if not (np.isfinite(c.real) and np.isfinite(c.imag)):
             raise ParameterError(f"{name} must be finite, got {val!r}")
         if c.real >= 0:
-            raise ParameterError(f"{name} must be a stable pole (real part < 0 rad/s), got {val!r}")
+            raise ParameterError(
+                f"{name} must be a stable pole (real part < 0 rad/s), got {val!r}"
+            )
         vals.append(c)
     a, b = vals
     if a.imag == 0 and b.imag == 0:

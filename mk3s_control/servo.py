@@ -134,9 +134,11 @@ def servo_nlsys(kp, kv, accel_max, *, name=None) -> control.NonlinearIOSystem:
 
     Notes
     -----
-    Eq. (4): ``thetadd = sat[Kv {Kp (u - theta) - thetad}]``.  The
-    parameters can be overridden per simulation through python-control's
-    ``params`` (keys ``"kp"``, ``"kv"``, ``"accel_max"``).
+    Eq. (4): ``thetadd = sat[Kv {Kp (u - theta) - thetad}]``.  The gains
+    and the limit are bound into the system when it is built, not passed as
+    python-control ``params``: ``control.interconnect`` merges the
+    ``params`` of its subsystems by name, which would give every joint the
+    last joint's values.
 
     Examples
     --------
@@ -147,14 +149,14 @@ def servo_nlsys(kp, kv, accel_max, *, name=None) -> control.NonlinearIOSystem:
     kp, kv = _gains(kp, kv)
     accel_max = v.positive_scalar("accel_max", accel_max, allow_inf=True)
 
-    def _accel(x, u, p):
-        return servo_acceleration(u[0], x[0], x[1], p["kp"], p["kv"], p["accel_max"])
+    def _accel(x, u):
+        return servo_acceleration(u[0], x[0], x[1], kp, kv, accel_max)
 
     def updfcn(t, x, u, params):
-        return np.array([x[1], _accel(x, u, params)])
+        return np.array([x[1], _accel(x, u)])
 
     def outfcn(t, x, u, params):
-        return np.array([x[0], x[1], _accel(x, u, params)])
+        return np.array([x[0], x[1], _accel(x, u)])
 
     return control.nlsys(
         updfcn,
@@ -162,7 +164,6 @@ def servo_nlsys(kp, kv, accel_max, *, name=None) -> control.NonlinearIOSystem:
         inputs=["u"],
         outputs=["theta", "omega", "alpha"],
         states=["theta", "omega"],
-        params={"kp": kp, "kv": kv, "accel_max": accel_max},
         name=name,
     )
 
@@ -176,7 +177,7 @@ def _joint_vectors(kp, kv, accel_max=None):
 
 
 def arm_servo_ss(kp, kv, dt=None) -> control.StateSpace:
-    """The three decoupled linear joint servos as one 3x3 state-space system.
+    """Build the three decoupled linear joint servos as one 3x3 state-space system.
 
     Parameters
     ----------
@@ -226,7 +227,7 @@ def arm_servo_ss(kp, kv, dt=None) -> control.StateSpace:
 
 
 def arm_servo_nlsys(kp, kv, accel_max) -> control.InterconnectedSystem:
-    """The three saturating joint servos of eq. (4) as one MIMO system.
+    """Build the three saturating joint servos of eq. (4) as one MIMO system.
 
     Parameters
     ----------

@@ -20,7 +20,7 @@ subtracted).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from typing import Any
 
 __all__ = [
@@ -37,7 +37,7 @@ __all__ = [
 ]
 
 
-@lru_cache(maxsize=None)
+@cache
 def joint_symbols():
     """Return the sympy symbols of the arm.
 
@@ -55,7 +55,7 @@ def joint_symbols():
     return theta, lengths
 
 
-@lru_cache(maxsize=None)
+@cache
 def forward_kinematics_expr():
     """Return eq. (1), the end-effector position, as a 3x1 sympy Matrix.
 
@@ -78,7 +78,7 @@ def forward_kinematics_expr():
     )
 
 
-@lru_cache(maxsize=None)
+@cache
 def jacobian_expr():
     """Return the Jacobian ``J = d(x, y, z)/d(theta)`` derived from eq. (1).
 
@@ -97,7 +97,7 @@ def jacobian_expr():
     return forward_kinematics_expr().jacobian(list(theta))
 
 
-@lru_cache(maxsize=None)
+@cache
 def chapter_jacobian_expr():
     """Return the Jacobian exactly as printed in the chapter (section 2.1).
 
@@ -121,7 +121,7 @@ def chapter_jacobian_expr():
     )
 
 
-@lru_cache(maxsize=None)
+@cache
 def jacobian_det_expr():
     """Return ``det J`` simplified [m^3/rad^3].
 
@@ -136,7 +136,7 @@ def jacobian_det_expr():
     return sp.factor(sp.trigsimp(sp.expand_trig(jacobian_expr().det())))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _servo_symbols():
     import sympy as sp
 
@@ -145,7 +145,7 @@ def _servo_symbols():
     return s, kp, kv
 
 
-@lru_cache(maxsize=None)
+@cache
 def servo_tf_expr():
     """Return ``Theta(s)/U(s)`` derived from eq. (4) without saturation.
 
@@ -168,7 +168,7 @@ def servo_tf_expr():
     return sp.factor(sp.solve(ode, theta)[0] / u)
 
 
-@lru_cache(maxsize=None)
+@cache
 def chapter_eq3_tf_expr():
     """Return eq. (3) as printed: ``Kp*Kv / (s^2 + 2*Kv*s + Kp*Kv)``."""
     s, kp, kv = _servo_symbols()
@@ -211,7 +211,7 @@ class GotoDerivation:
     Q: Any
 
 
-@lru_cache(maxsize=None)
+@cache
 def goto_derivation() -> GotoDerivation:
     """Derive the Goto feedforward compensator, eq. (16), from first principles.
 
@@ -297,7 +297,7 @@ def goto_derivation() -> GotoDerivation:
     )
 
 
-@lru_cache(maxsize=None)
+@cache
 def chapter_goto_coefficients():
     """Return ``a0..a3`` of eq. (16) and its leading sign, exactly as printed.
 

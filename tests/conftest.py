@@ -1,0 +1,31 @@
+"""Shared fixtures and parameter tables for the model tests."""
+
+import pytest
+
+from mk3s_control import DEFAULT_LINK_LENGTHS
+
+#: Gain sets (Kp, Kv) [1/s]: the chapter's, an underdamped and an overdamped
+#: servo (damping ratio sqrt(Kv/Kp)/2 = 0.5, 0.29, 1.22).
+GAINS = [(15.0, 15.0), (30.0, 10.0), (5.0, 30.0)]
+
+#: Compensator pole sets (mu1, mu2, gamma) [rad/s]: the chapter's, distinct
+#: real poles, slow poles, and a complex regulator pair.  (Avoid sets where T's zero
+#: -Q/P lands on a pole: (-25, -30, -100) with Kp=5, Kv=30 has its zero at -30 exactly.)
+POLES = [
+    (-60.0, -60.0, -200.0),
+    (-40.0, -80.0, -150.0),
+    (-20.0, -35.0, -120.0),
+    (complex(-50, 30), complex(-50, -30), -250.0),
+]
+
+LINKS = [DEFAULT_LINK_LENGTHS, (0.05, 0.30, 0.20)]
+
+
+@pytest.fixture(params=GAINS, ids=lambda g: f"Kp{g[0]:g}-Kv{g[1]:g}")
+def gains(request):
+    return request.param
+
+
+@pytest.fixture(params=POLES, ids=lambda p: f"mu{p[0]}-{p[1]}-g{p[2]:g}")
+def poles(request):
+    return request.param

@@ -32,7 +32,14 @@ from .kinematics import (
     singularity_measure,
 )
 from .params import DEFAULT_LINK_LENGTHS, CompensatorPoles, RobotParams
-from .servo import arm_servo_nlsys, arm_servo_ss, servo_acceleration, servo_nlsys, servo_tf
+from .servo import (
+    arm_servo_nlsys,
+    arm_servo_ss,
+    sample_nlsys,
+    servo_acceleration,
+    servo_nlsys,
+    servo_tf,
+)
 
 __version__ = "0.1.0"
 
@@ -56,6 +63,7 @@ __all__ = [
     "inverse_kinematics",
     "jacobian",
     "residual_lag",
+    "sample_nlsys",
     "servo_acceleration",
     "servo_nlsys",
     "servo_tf",

@@ -15,6 +15,7 @@ import control
 import numpy as np
 
 from . import _validate as v
+from .exceptions import ParameterError
 
 __all__ = [
     "servo_tf",
@@ -22,6 +23,7 @@ __all__ = [
     "arm_servo_ss",
     "arm_servo_nlsys",
     "servo_acceleration",
+    "sample_nlsys",
 ]
 
 
@@ -224,6 +226,62 @@ def arm_servo_ss(kp, kv, dt=None) -> control.StateSpace:
     if dt is None:
         return sys
     return control.sample_system(sys, v.sample_time("dt", dt), method="zoh")
+
+
+def sample_nlsys(sys, dt, *, rtol=1e-10, atol=1e-12, name=None) -> control.NonlinearIOSystem:
+    """Zero-order-hold discretisation of a continuous nonlinear IO system.
+
+    Parameters
+    ----------
+    sys : control.NonlinearIOSystem
+        Continuous-time system (e.g. :func:`servo_nlsys`).
+    dt : float
+        Sample time [s], > 0.
+    rtol, atol : float, keyword-only
+        Tolerances of the one-sample ``scipy.integrate.solve_ivp`` solve.
+    name : str, optional
+        Name of the discrete system.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Discrete time (``dt``) with the same states, inputs and outputs:
+        the state update integrates ``sys.dynamics`` over one sample with
+        the input held, the output is ``sys.output``.
+
+    Raises
+    ------
+    ParameterError
+        If ``sys`` is not a continuous nonlinear system or ``dt`` is invalid.
+
+    Notes
+    -----
+    The nonlinear counterpart of ``control.sample_system(..., method="zoh")``:
+    exact up to the ODE solver's tolerance for inputs that are constant
+    over each sample, as a DAC holding taught data produces.
+    """
+    from scipy.integrate import solve_ivp
+
+    if not isinstance(sys, control.NonlinearIOSystem) or not sys.isctime(strict=True):
+        raise ParameterError("sys must be a continuous-time control.NonlinearIOSystem")
+    dt = v.sample_time("dt", dt)
+
+    def updfcn(t, x, u, params):
+        sol = solve_ivp(lambda tt, xx: sys.dynamics(tt, xx, u), (0.0, dt), x, rtol=rtol, atol=atol)
+        return sol.y[:, -1]
+
+    def outfcn(t, x, u, params):
+        return sys.output(t, x, u)
+
+    return control.nlsys(
+        updfcn,
+        outfcn,
+        dt=dt,
+        inputs=sys.input_labels,
+        outputs=sys.output_labels,
+        states=sys.state_labels,
+        name=name,
+    )
 
 
 def arm_servo_nlsys(kp, kv, accel_max) -> control.InterconnectedSystem:

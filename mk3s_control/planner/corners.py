@@ -1,0 +1,398 @@
+"""Rounded corners of section 3.2: geometry (eq. 8) and time sampling (eq. 9).
+
+Two constructions share one result type, :class:`CornerGeometry`:
+
+* :func:`chapter_corner` is the chapter's: the arc is tangent to the
+  tolerance tube's *outer* lines ``A'B'``, ``B'C'`` (offset by ``rho`` away
+  from the corner) and passes through the inner point ``R`` at distance
+  ``rho`` from both objective lines, radius ``r = 2 rho / (1 - sin(beta/2))``
+  (eq. 8), ends ``D, E`` with ``DB' = EB' = r / tan(beta/2)``.
+* :func:`tangent_corner` is the one the proposed planner uses: the arc is
+  tangent to the objective lines ``AB``, ``BC`` themselves and passes
+  through the same ``R``, so ``r = rho / (1 - sin(beta/2))``.  It is
+  eq. (8)'s construction applied to the inner half of the tube.
+
+Why the planner departs from eq. (8): the chapter's arc ends on lines that
+are offset by ``rho`` in the plane of *its* corner.  The straight piece
+between two corners must be tangent to both arcs, but in 3-D (or with
+turns in opposite directions) the two corners' offset lines are different
+lines, so a straight piece from one ``E`` to the next ``D`` would meet the
+arcs at a kink (a joint velocity jump) and would run along the edge of the
+tolerance, leaving no room for the deviation of the joint-space pieces of
+section 3.3.  The tangent arc keeps every straight piece on the objective
+line; the planned path touches the tolerance only at ``R``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import _validate as v
+from ..exceptions import ParameterError
+
+__all__ = [
+    "CornerGeometry",
+    "CornerSampling",
+    "corner_angle",
+    "chapter_corner",
+    "tangent_corner",
+    "corner_sampling",
+    "arc_points",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class CornerGeometry:
+    """The construction of one rounded corner (Fig. 4).
+
+    Attributes
+    ----------
+    A, B, C : ndarray, shape (3,)
+        Previous point, corner point and next point of the objective path [m].
+    A_prime, B_prime, C_prime : ndarray, shape (3,)
+        Corners of the lines the arc is tangent to [m]: the tube's outer
+        lines for :func:`chapter_corner`, ``A, B, C`` themselves for
+        :func:`tangent_corner`.
+    F : ndarray, shape (3,)
+        Foot of the bisector of angle ``ABC`` on ``AC`` [m].
+    R : ndarray, shape (3,)
+        Midpoint of the arc, on the bisector [m].
+    D, E : ndarray, shape (3,)
+        Start and end of the arc, on ``A'B'`` and ``B'C'`` [m].
+    centre : ndarray, shape (3,)
+        Centre of the arc [m].
+    radius : float
+        Arc radius ``r`` [m].
+    beta : float
+        Corner angle ``ABC`` [rad], in (0, pi).
+    variant : {"chapter", "tangent"}
+        Which construction produced it.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    A_prime: np.ndarray
+    B_prime: np.ndarray
+    C_prime: np.ndarray
+    F: np.ndarray
+    R: np.ndarray
+    D: np.ndarray
+    E: np.ndarray
+    centre: np.ndarray
+    radius: float
+    beta: float
+    variant: str
+
+    @property
+    def angle(self) -> float:
+        """Angle the arc subtends, ``pi - beta`` [rad]."""
+        return math.pi - self.beta
+
+    @property
+    def arc_length(self) -> float:
+        """Length of the arc ``r (pi - beta)`` [m]."""
+        return self.radius * self.angle
+
+    @property
+    def tangent_length(self) -> float:
+        """``DB' = EB' = r / tan(beta / 2)`` [m]."""
+        return self.radius / math.tan(self.beta / 2.0)
+
+    @property
+    def max_deviation(self) -> float:
+        """Largest distance of the arc from the objective lines ``AB, BC`` [m].
+
+        ``rho`` for both constructions at full size (reached at ``R``, and at
+        ``D, E`` for the chapter's); ``r (1 - sin(beta/2))`` for a reduced
+        tangent arc.
+        """
+        u1, u2 = _unit(self.A - self.B), _unit(self.C - self.B)
+        pts = np.array([self.D, self.R, self.E])
+        d1, d2 = _line_distance(pts, self.B, u1), _line_distance(pts, self.B, u2)
+        return float(np.minimum(d1, d2).max())
+
+
+@dataclass(frozen=True)
+class CornerSampling:
+    """Time sampling of an arc by eq. (9).
+
+    Attributes
+    ----------
+    delta : float
+        Sampling angle ``delta = v t_s / r`` of eq. (9) [rad].
+    n_half : int
+        ``N``: ``(pi - beta) / (2 delta)`` rounded up, the number of samples
+        on one half of the arc (``D`` to ``R``).
+    delta_prime : float
+        Re-adjusted angle ``delta' = (pi - beta) / (2 N)`` [rad], ``<= delta``.
+    speed : float
+        Resulting tangential speed ``r delta' / t_s`` [m/s], ``<= v``.
+    duration : float
+        ``2 N t_s`` [s], the time from ``D`` to ``E``.
+    """
+
+    delta: float
+    n_half: int
+    delta_prime: float
+    speed: float
+    duration: float
+
+
+def _unit(a):
+    return a / np.linalg.norm(a)
+
+
+def _line_distance(x, p, u):
+    w = np.atleast_2d(x) - p
+    return np.linalg.norm(w - (w @ u)[:, None] * u, axis=1)
+
+
+def _points(a, b, c):
+    pts = [v.finite_array(n, val, last_dim=3) for n, val in (("A", a), ("B", b), ("C", c))]
+    for n, p in zip("ABC", pts, strict=True):
+        if p.shape != (3,):
+            raise ParameterError(f"{n} must have shape (3,), got shape {p.shape}")
+    return pts
+
+
+def corner_angle(a, b, c) -> float:
+    """Corner angle ``beta`` of the triangle ``ABC`` at ``B`` [rad].
+
+    Parameters
+    ----------
+    a, b, c : array_like, shape (3,)
+        Points ``A, B, C`` [m]; ``A != B != C``.
+
+    Returns
+    -------
+    float
+        ``beta`` in [0, pi].
+
+    Raises
+    ------
+    ParameterError
+        If a point is invalid or ``B`` coincides with ``A`` or ``C``.
+
+    Notes
+    -----
+    Section 3.2 gives ``beta = acos((AB^2 + BC^2 - AC^2) / (2 AB BC))``;
+    this evaluates the same angle as ``atan2(|u1 x u2|, u1 . u2)``, which
+    keeps full precision near 0 and pi.
+    """
+    a, b, c = _points(a, b, c)
+    d1, d2 = a - b, c - b
+    n1, n2 = np.linalg.norm(d1), np.linalg.norm(d2)
+    if n1 == 0 or n2 == 0:
+        raise ParameterError(f"B = {b.tolist()} must differ from A and C")
+    u1, u2 = d1 / n1, d2 / n2
+    return float(math.atan2(np.linalg.norm(np.cross(u1, u2)), float(u1 @ u2)))
+
+
+def _frame(a, b, c, rho):
+    rho = v.positive_scalar("rho", rho)
+    beta = corner_angle(a, b, c)
+    if not 0.0 < beta < math.pi:
+        raise ParameterError(
+            f"corner at B = {b.tolist()} has beta = {beta!r} rad: a rounded corner needs "
+            "0 < beta < pi (collinear points need no arc, a reversal admits none)"
+        )
+    u1, u2 = _unit(a - b), _unit(c - b)
+    bis = _unit(u1 + u2)
+    ac = np.linalg.norm(a - c)
+    c_hat = corner_angle(b, c, a)
+    # foot of the bisector on AC by the law of sines: CF = BC sin(beta/2) / sin(C + beta/2)
+    cf = np.linalg.norm(c - b) * math.sin(beta / 2) / math.sin(c_hat + beta / 2)
+    f = c + (a - c) / ac * cf
+    return rho, beta, u1, u2, bis, f
+
+
+def chapter_corner(a, b, c, rho) -> CornerGeometry:
+    """Construct a corner as the chapter does, eq. (8) (Fig. 4).
+
+    Parameters
+    ----------
+    a, b, c : array_like, shape (3,)
+        Previous point ``A``, corner ``B`` and next point ``C`` [m].
+    rho : float
+        Error tolerance ``rho`` [m], > 0.
+
+    Returns
+    -------
+    CornerGeometry
+        ``variant="chapter"``.
+
+    Raises
+    ------
+    ParameterError
+        For invalid points, ``rho <= 0`` or ``beta`` not in (0, pi).
+
+    Notes
+    -----
+    Section 3.2: ``A' = A + (A - C) eps_A' / AC`` with
+    ``eps_A' = rho / sin(A)``; ``B' = B + (B - F) eps_B' / BF`` with
+    ``eps_B' = rho / sin(beta/2)``; ``C' = C + (C - A) eps_C' / AC`` with
+    ``eps_C' = rho / sin(C)``.  ``F`` is the foot of the bisector on
+    ``AC``, at ``CF = BC sin(beta/2) / sin(C + beta/2)`` from ``C``.  (The
+    printed ``eps_F = BC tan C tan(beta/2) / (tan C + tan(beta/2))``
+    equals ``CF sin C``, the distance of ``F`` from ``BC``, not ``CF``; the
+    tests show it.)  Radius eq. (8): ``r = 2 rho / (1 - sin(beta/2))``;
+    ``R = B + rho / sin(beta/2)`` along the bisector; ``D, E`` at
+    ``r / tan(beta/2) = (r + 2 rho / sin(beta/2)) cos(beta/2)`` from
+    ``B'`` on ``B'A'`` and ``B'C'``.
+    """
+    a, b, c = _points(a, b, c)
+    rho, beta, u1, u2, bis, f = _frame(a, b, c, rho)
+    ac = np.linalg.norm(a - c)
+    a_hat, c_hat = corner_angle(c, a, b), corner_angle(b, c, a)
+    s = math.sin(beta / 2)
+    a_p = a + (a - c) / ac * (rho / math.sin(a_hat))
+    c_p = c + (c - a) / ac * (rho / math.sin(c_hat))
+    b_p = b + _unit(b - f) * (rho / s)
+    r = 2.0 * rho / (1.0 - s)
+    big_r = b + bis * (rho / s)
+    centre = big_r + bis * r
+    tl = r / math.tan(beta / 2)
+    d = b_p + _unit(a_p - b_p) * tl
+    e = b_p + _unit(c_p - b_p) * tl
+    return CornerGeometry(a, b, c, a_p, b_p, c_p, f, big_r, d, e, centre, r, beta, "chapter")
+
+
+def tangent_corner(a, b, c, rho, max_tangent_length=math.inf) -> CornerGeometry:
+    """Arc tangent to the objective lines through the inner tolerance point ``R``.
+
+    Parameters
+    ----------
+    a, b, c : array_like, shape (3,)
+        Previous point ``A``, corner ``B`` and next point ``C`` [m].
+    rho : float
+        Error tolerance [m], > 0.
+    max_tangent_length : float, default inf
+        Upper bound on ``DB = EB`` [m]; the radius is reduced to
+        ``max_tangent_length * tan(beta/2)`` when the full arc would not
+        fit on the neighbouring segments.
+
+    Returns
+    -------
+    CornerGeometry
+        ``variant="tangent"``, with ``A' = A``, ``B' = B``, ``C' = C``.
+
+    Raises
+    ------
+    ParameterError
+        For invalid points, tolerance or bound, or ``beta`` not in (0, pi).
+
+    Notes
+    -----
+    Eq. (8) applied to the inner half of the tolerance tube: the arc is
+    tangent to ``AB`` and ``BC`` and, at full size, passes through
+    ``R = B + bis rho / sin(beta/2)``, so ``r = rho / (1 - sin(beta/2))``.
+    A reduced arc (``r`` smaller) stays inside the tolerance with maximum
+    deviation ``r (1 - sin(beta/2)) < rho``; ``R`` is then its midpoint.
+    ``D = B + r / tan(beta/2) (A - B)/AB``, likewise ``E``; the centre is
+    ``B + bis r / sin(beta/2)``.  Departure from the chapter: see the
+    module docstring.
+    """
+    a, b, c = _points(a, b, c)
+    rho, beta, u1, u2, bis, f = _frame(a, b, c, rho)
+    max_tl = v.positive_scalar("max_tangent_length", max_tangent_length, allow_inf=True)
+    s = math.sin(beta / 2)
+    t = math.tan(beta / 2)
+    r = min(rho / (1.0 - s), max_tl * t)
+    centre = b + bis * (r / s)
+    big_r = centre - bis * r
+    tl = r / t
+    d = b + u1 * tl
+    e = b + u2 * tl
+    return CornerGeometry(a, b, c, a, b, c, f, big_r, d, e, centre, r, beta, "tangent")
+
+
+def corner_sampling(radius, beta, speed, sample_time) -> CornerSampling:
+    """Compute the sampling angle, sample count and actual speed of an arc, eq. (9).
+
+    Parameters
+    ----------
+    radius : float
+        Arc radius ``r`` [m], > 0.
+    beta : float
+        Corner angle [rad], in (0, pi).
+    speed : float
+        Requested tangential speed ``v_t`` [m/s], > 0.
+    sample_time : float
+        ``t_s`` [s], > 0.
+
+    Returns
+    -------
+    CornerSampling
+
+    Raises
+    ------
+    ParameterError
+        For a non-positive value or ``beta`` outside (0, pi).
+
+    Notes
+    -----
+    Eq. (9): ``delta = v_t t_s / r``; ``N = ceil((pi - beta) / (2 delta))``
+    (one half of the arc, see NOTES.md); ``delta' = (pi - beta) / (2 N)``.
+    Moving ``delta'`` per sample gives the speed ``r delta' / t_s <= v_t``
+    and the arc takes exactly ``2 N`` samples.
+    """
+    r = v.positive_scalar("radius", radius)
+    beta = v.real_scalar("beta", beta)
+    if not 0.0 < beta < math.pi:
+        raise ParameterError(f"beta must be in (0, pi) rad, got {beta!r}")
+    vt = v.positive_scalar("speed", speed)
+    ts = v.sample_time("sample_time", sample_time)
+    delta = vt * ts / r
+    half = (math.pi - beta) / 2.0
+    n = max(1, math.ceil(half / delta))
+    dp = half / n
+    return CornerSampling(delta, int(n), dp, r * dp / ts, 2 * n * ts)
+
+
+def arc_points(corner: CornerGeometry, phi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points, unit tangents and unit inward normals on the arc.
+
+    Parameters
+    ----------
+    corner : CornerGeometry
+        The corner.
+    phi : array_like, shape (n,)
+        Angles travelled from ``D`` [rad], in ``[0, pi - beta]``.
+
+    Returns
+    -------
+    x : ndarray, shape (n, 3)
+        Points ``M`` on the arc [m].
+    tangent : ndarray, shape (n, 3)
+        Unit tangents in the direction of travel (``D`` to ``E``).
+    normal : ndarray, shape (n, 3)
+        Unit vectors from the point towards the centre.
+
+    Raises
+    ------
+    ParameterError
+        If ``corner`` is not a :class:`CornerGeometry` or ``phi`` is not finite.
+
+    Notes
+    -----
+    ``M = G + r (cos(phi) e1 + sin(phi) e2)`` with ``G`` the centre,
+    ``e1 = (D - G)/r`` and ``e2`` the direction of travel at ``D``.  This is
+    the chapter's ``M`` (``DM' = r tan(n delta')`` on the tangent at ``D``,
+    ``M`` on ``GM'`` at distance ``r``) written without the tangent, which
+    fails at ``n delta' = pi/2``.
+    """
+    if not isinstance(corner, CornerGeometry):
+        raise ParameterError(f"corner must be a CornerGeometry, got {type(corner).__name__}")
+    phi = np.atleast_1d(v.finite_array("phi", phi))
+    g, r = corner.centre, corner.radius
+    e1 = (corner.D - g) / r
+    e2 = _unit(corner.B_prime - corner.D)
+    c, s = np.cos(phi)[:, None], np.sin(phi)[:, None]
+    x = g + r * (c * e1 + s * e2)
+    tangent = -s * e1 + c * e2
+    normal = -(c * e1 + s * e2)
+    return x, tangent, normal

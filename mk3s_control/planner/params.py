@@ -1,0 +1,85 @@
+"""Parameters of the trajectory planners (section 2.3 constraints and section 4.1 values).
+
+All values are SI: speeds in m/s, lengths in m, times in s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+from .. import _validate as v
+from ..exceptions import ParameterError
+
+__all__ = ["PlannerParams"]
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """Constraints and settings of the proposed and conventional planners.
+
+    Parameters
+    ----------
+    rated_speed : float, default 0.15
+        ``v_r`` of constraint (6) [m/s]: the end-effector speed limit on
+        straight lines and the speed of the middle pieces (eq. 15).
+    corner_speed : float, default 0.02
+        ``v_t^max`` of constraint (6) [m/s]: the tangential speed on the
+        rounded corners (eq. 9); must not exceed ``rated_speed``.
+    tolerance : float, default 0.001
+        ``rho`` of constraint (7) [m]: the allowed distance from the
+        objective path.
+    sample_time : float, default 0.001
+        ``t_s`` of eq. (9) [s].  **Assumption**: the chapter does not give
+        it.
+    conventional_speed : float, default 0.05
+        Uniform end-effector speed of the conventional planner [m/s]
+        (section 4.1).
+    via_spacing : float, default 0.001
+        Distance between the via points of the forward and reverse pieces
+        (section 3.3.1) [m].  **Assumption**: not in the chapter.  The
+        planner halves it on a segment whose joint-space pieces would
+        deviate from the straight line by more than 1 % of ``tolerance``.
+
+    Raises
+    ------
+    ParameterError
+        If a value is not a finite positive number, or ``corner_speed``
+        exceeds ``rated_speed``; the message names the field.
+
+    Notes
+    -----
+    Defaults are the chapter's experiment (section 4.1), with the units
+    corrected to m/s (the chapter prints m/s^2 for both speeds).
+
+    Examples
+    --------
+    >>> PlannerParams().rated_speed
+    0.15
+    >>> PlannerParams(tolerance=5e-4).tolerance
+    0.0005
+    """
+
+    rated_speed: float = 0.15
+    corner_speed: float = 0.02
+    tolerance: float = 0.001
+    sample_time: float = 0.001
+    conventional_speed: float = 0.05
+    via_spacing: float = 0.001
+
+    def __post_init__(self):
+        for f in fields(self):
+            object.__setattr__(self, f.name, v.positive_scalar(f.name, getattr(self, f.name)))
+        if self.corner_speed > self.rated_speed:
+            raise ParameterError(
+                f"corner_speed must not exceed rated_speed = {self.rated_speed!r} m/s, "
+                f"got {self.corner_speed!r}"
+            )
+
+    def replace(self, **changes) -> PlannerParams:
+        """Return a copy with some fields changed (validated again)."""
+        unknown = set(changes) - {f.name for f in fields(self)}
+        if unknown:
+            raise ParameterError(f"PlannerParams has no field {sorted(unknown)[0]!r}")
+        data = {f.name: getattr(self, f.name) for f in fields(self)}
+        data.update(changes)
+        return PlannerParams(**data)

@@ -1,0 +1,201 @@
+"""Check a trajectory against the constraints (5), (6), (7) of section 2.3."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..exceptions import ParameterError
+from ..params import RobotParams
+from ..trajectory import Trajectory
+from .params import PlannerParams
+from .path import ObjectivePath
+
+__all__ = ["AtLimitInterval", "ConstraintReport", "check_constraints"]
+
+#: Relative slack of the hard constraints (5) and (7): rounding only.
+ACCEL_RTOL = 1e-9
+DEVIATION_RTOL = 1e-9
+#: Relative slack of (6).  The junction blends of the middle pieces change the
+#: speed to second order in the velocity mismatch they remove
+#: (``(2/9) |w|^2 / v_r``, about 1e-9 relative with 1 mm via spacing).
+SPEED_RTOL = 1e-6
+#: A joint counts as "at its limit" when ``|qdd| >= (1 - AT_LIMIT_RTOL) qdd_max``.
+AT_LIMIT_RTOL = 1e-6
+
+
+@dataclass(frozen=True)
+class AtLimitInterval:
+    """A time interval in which one joint runs at its acceleration limit.
+
+    Attributes
+    ----------
+    label : str
+        Piece label (``"line1/forward"``, ...).
+    t_start, t_end : float
+        First and last sample time of the run [s].
+    joint : int
+        Joint number, 1..3 (the one with the largest ``|qdd| / limit``).
+    sign : int
+        +1 for acceleration, -1 for deceleration (sign of ``qdd``).
+    """
+
+    label: str
+    t_start: float
+    t_end: float
+    joint: int
+    sign: int
+
+
+@dataclass(frozen=True, eq=False)
+class ConstraintReport:
+    """How a trajectory meets constraints (5), (6) and (7).
+
+    Attributes
+    ----------
+    accel_ratio : ndarray, shape (3,)
+        ``max |qdd_j| / qdd_max_j`` per joint (constraint 5: ``<= 1``).
+    max_line_speed : float
+        Largest end-effector speed on samples not labelled ``corner*`` [m/s].
+    max_corner_speed : float
+        Largest speed on samples labelled ``corner*`` [m/s]; nan if none.
+    rated_speed, corner_speed : float
+        ``v_r`` and ``v_t^max`` of constraint (6) [m/s].
+    max_deviation : float
+        Largest distance of ``x`` from the objective polyline [m].
+    tolerance : float
+        ``rho`` of constraint (7) [m].
+    velocity_step_ratio : ndarray, shape (3,)
+        ``max_k |qd_j[k+1] - qd_j[k]| / (qdd_max_j t_s)``.  At most 1 when
+        ``qd`` is continuous and (5) holds between samples; a velocity jump
+        shows as a larger value.
+    at_limit : tuple of AtLimitInterval
+        Runs of samples where some joint is at its limit, per piece.
+    """
+
+    accel_ratio: np.ndarray
+    max_line_speed: float
+    max_corner_speed: float
+    rated_speed: float
+    corner_speed: float
+    max_deviation: float
+    tolerance: float
+    velocity_step_ratio: np.ndarray
+    at_limit: tuple
+
+    @property
+    def accel_ok(self) -> bool:
+        """Constraint (5) holds to relative 1e-9."""
+        return bool(np.all(self.accel_ratio <= 1.0 + ACCEL_RTOL))
+
+    @property
+    def speed_ok(self) -> bool:
+        """Constraint (6) holds to relative 1e-6 (see ``SPEED_RTOL``)."""
+        corner = math.isnan(self.max_corner_speed) or (
+            self.max_corner_speed <= self.corner_speed * (1.0 + SPEED_RTOL)
+        )
+        return bool(self.max_line_speed <= self.rated_speed * (1.0 + SPEED_RTOL) and corner)
+
+    @property
+    def deviation_ok(self) -> bool:
+        """Constraint (7) holds to relative 1e-9."""
+        return bool(self.max_deviation <= self.tolerance * (1.0 + DEVIATION_RTOL))
+
+    @property
+    def ok(self) -> bool:
+        """All of (5), (6), (7) hold."""
+        return self.accel_ok and self.speed_ok and self.deviation_ok
+
+    def at_limit_coverage(self, traj: Trajectory, label: str) -> float:
+        """Share of the samples labelled ``label`` at which some joint is at its limit."""
+        n = int(np.sum(traj.labels == label))
+        if n == 0:
+            raise ParameterError(f"label {label!r} does not occur in the trajectory")
+        ts = traj.sample_time
+        covered = sum(
+            round((iv.t_end - iv.t_start) / ts) + 1 for iv in self.at_limit if iv.label == label
+        )
+        return covered / n
+
+
+def check_constraints(
+    traj: Trajectory, path: ObjectivePath, robot: RobotParams, planner: PlannerParams
+) -> ConstraintReport:
+    """Measure a trajectory against constraints (5), (6), (7).
+
+    Parameters
+    ----------
+    traj : Trajectory
+        Planned (or simulated) trajectory.
+    path : ObjectivePath
+        Objective path ``O(s)`` the deviation is measured from.
+    robot : RobotParams
+        ``max_joint_accel`` of constraint (5).
+    planner : PlannerParams
+        ``rated_speed``, ``corner_speed``, ``tolerance`` of (6), (7).
+
+    Returns
+    -------
+    ConstraintReport
+
+    Raises
+    ------
+    ParameterError
+        For arguments of the wrong type.
+
+    Notes
+    -----
+    (5) ``|thetadd_j| <= thetadd_j^max``; (6) ``v <= v_r`` on lines and
+    ``v <= v_t^max`` on rounded corners (samples labelled ``corner*``);
+    (7) ``e <= rho`` with ``e`` the distance from the polyline.  The
+    at-limit runs show the chapter's claim (arrows N1-N6 of Fig. 6) that
+    some joint runs at its limit throughout every forward and reverse piece.
+    """
+    for name, val, cls in (
+        ("traj", traj, Trajectory),
+        ("path", path, ObjectivePath),
+        ("robot", robot, RobotParams),
+        ("planner", planner, PlannerParams),
+    ):
+        if not isinstance(val, cls):
+            raise ParameterError(f"{name} must be a {cls.__name__}, got {type(val).__name__}")
+    amax = np.asarray(robot.max_joint_accel)
+    ratio = np.abs(traj.qdd) / amax
+    corner = np.char.startswith(traj.labels.astype(str), "corner")
+    line_speed = float(traj.speed[~corner].max()) if (~corner).any() else math.nan
+    corner_speed = float(traj.speed[corner].max()) if corner.any() else math.nan
+    step = np.max(np.abs(np.diff(traj.qd, axis=0)), axis=0) / (amax * traj.sample_time)
+
+    at_limit = []
+    worst = ratio.max(axis=1)
+    joint = ratio.argmax(axis=1)
+    hit = worst >= 1.0 - AT_LIMIT_RTOL
+    sign = np.sign(traj.qdd[np.arange(len(traj)), joint]).astype(int)
+    for label, a, b in traj.segments():
+        k = a
+        while k < b:
+            if not hit[k]:
+                k += 1
+                continue
+            j = k
+            while j + 1 < b and hit[j + 1] and joint[j + 1] == joint[k] and sign[j + 1] == sign[k]:
+                j += 1
+            at_limit.append(
+                AtLimitInterval(
+                    label, float(traj.t[k]), float(traj.t[j]), int(joint[k]) + 1, int(sign[k])
+                )
+            )
+            k = j + 1
+    return ConstraintReport(
+        accel_ratio=ratio.max(axis=0),
+        max_line_speed=line_speed,
+        max_corner_speed=corner_speed,
+        rated_speed=planner.rated_speed,
+        corner_speed=planner.corner_speed,
+        max_deviation=float(path.distance(traj.x).max()),
+        tolerance=planner.tolerance,
+        velocity_step_ratio=step,
+        at_limit=tuple(at_limit),
+    )

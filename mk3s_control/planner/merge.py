@@ -1,0 +1,230 @@
+"""Pieces of a trajectory as functions of continuous time, and their merge on one t_s grid.
+
+The pieces of section 3 have durations that are not multiples of ``t_s``
+(eqs. 10-14 give arbitrary step times), so each piece is kept as a
+function of continuous time, the pieces are laid end to end, and the
+merged function is sampled at ``k t_s`` (section 3.1, "merged in the
+correct sequence").
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import _validate as v
+from ..exceptions import ParameterError
+from ..kinematics import end_effector_velocity, forward_kinematics
+from ..trajectory import Trajectory
+from ._errors import PlanningError
+from ._joint import cartesian_to_joint
+
+__all__ = [
+    "Piece",
+    "JointCorrection",
+    "CartesianPiece",
+    "merge_pieces",
+]
+
+#: Label of the samples after the end of the motion, held at rest.
+REST_LABEL = "rest"
+#: A merged trajectory must end with ``|qd| <=`` this [rad/s] to be held at rest.
+_REST_TOL = 1e-9
+
+
+class Piece(ABC):
+    """A labelled piece of joint motion defined for ``0 <= t <= duration``."""
+
+    label: str
+    duration: float
+
+    @abstractmethod
+    def evaluate(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint position, velocity and acceleration at local times ``t``.
+
+        Parameters
+        ----------
+        t : ndarray, shape (n,)
+            Local times [s], within ``[0, duration]``.
+
+        Returns
+        -------
+        q, qd, qdd : ndarray, shape (n, 3)
+            [rad], [rad/s], [rad/s^2].
+        """
+
+    def start(self):
+        """Return ``(q, qd)`` at ``t = 0``, each shape (3,)."""
+        q, qd, _ = self.evaluate(np.array([0.0]))
+        return q[0], qd[0]
+
+    def end(self):
+        """Return ``(q, qd)`` at ``t = duration``, each shape (3,)."""
+        q, qd, _ = self.evaluate(np.array([self.duration]))
+        return q[0], qd[0]
+
+
+@dataclass(frozen=True)
+class JointCorrection:
+    """A joint-space blend that removes a velocity mismatch at one end of a piece.
+
+    ``c(s) = e s (1 - s/tau)^2`` for ``0 <= s <= tau`` (zero after), with
+    ``s = t`` at the start of the piece or ``s = T - t`` (and the sign of
+    ``c`` flipped) at its end.  ``c = 0`` and ``c' = e`` (start) or
+    ``-(-e) = e`` (end) at the anchor, ``c = c' = 0`` at ``s = tau``;
+    ``|c''| <= 4 |e| / tau`` and ``|c| <= 4 |e| tau / 27``.
+
+    Attributes
+    ----------
+    e : ndarray, shape (3,)
+        Velocity mismatch removed [rad/s].
+    tau : float
+        Length of the blend [s].
+    at_end : bool
+        Anchor at the end of the piece instead of its start.
+    """
+
+    e: np.ndarray
+    tau: float
+    at_end: bool = False
+
+    def evaluate(self, t, duration):
+        """Return ``(c, c', c'')`` at local times ``t`` of a piece of length ``duration``."""
+        s = (duration - t) if self.at_end else t
+        inside = (s >= 0) & (s <= self.tau)
+        w = np.where(inside, s / self.tau, 1.0)
+        phi = np.where(inside, s * (1 - w) ** 2, 0.0)
+        dphi = np.where(inside, (1 - w) * (1 - 3 * w), 0.0)
+        ddphi = np.where(inside, (-4 + 6 * w) / self.tau, 0.0)
+        sign = -1.0 if self.at_end else 1.0
+        # d/dt of phi(T - t) is -phi'(T - t): c = -e phi(s), c' = e phi'(s), c'' = -e phi''(s)
+        return (
+            sign * phi[:, None] * self.e,
+            dphi[:, None] * self.e,
+            sign * ddphi[:, None] * self.e,
+        )
+
+
+class CartesianPiece(Piece):
+    """A piece planned in Cartesian space and mapped to joint space by IK.
+
+    Parameters
+    ----------
+    label : str
+        Piece label.
+    duration : float
+        Length [s], > 0.
+    motion : callable
+        ``motion(t) -> (x, xd, xdd)``, each shape (n, 3), for local times
+        ``t`` of shape (n,) [m, m/s, m/s^2].
+    link_lengths : sequence of 3 float
+        ``(L1, L2, L3)`` [m].
+    elbow : {"up", "down"}
+        IK branch.
+    theta1_ref : float
+        ``theta1`` is kept within pi of this value [rad] (continuity across
+        the +-pi cut of ``atan2``).
+    corrections : sequence of JointCorrection, optional
+        Joint-space blends added to the IK solution.
+
+    Notes
+    -----
+    ``q = IK(x) + sum c``, ``qd = J^-1 xd + sum c'``,
+    ``qdd = J^-1 (xdd - Jdot qd_ik) + sum c''`` (eq. 1, 2 differentiated).
+    """
+
+    def __init__(
+        self,
+        label: str,
+        duration: float,
+        motion: Callable,
+        link_lengths,
+        elbow: str,
+        theta1_ref: float,
+        corrections: Sequence[JointCorrection] = (),
+    ):
+        self.label = label
+        self.duration = v.positive_scalar("duration", duration)
+        self.motion = motion
+        self.link_lengths = tuple(link_lengths)
+        self.elbow = elbow
+        self.theta1_ref = float(theta1_ref)
+        self.corrections = tuple(corrections)
+
+    def evaluate(self, t):  # noqa: D102 (documented in Piece)
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        x, xd, xdd = self.motion(t)
+        q, qd, qdd = cartesian_to_joint(x, xd, xdd, self.link_lengths, self.elbow, self.theta1_ref)
+        for corr in self.corrections:
+            c, cd, cdd = corr.evaluate(t, self.duration)
+            q, qd, qdd = q + c, qd + cd, qdd + cdd
+        return q, qd, qdd
+
+
+def merge_pieces(pieces: Sequence[Piece], sample_time, link_lengths) -> Trajectory:
+    """Lay pieces end to end and sample them every ``t_s``.
+
+    Parameters
+    ----------
+    pieces : sequence of Piece
+        In time order; zero-length pieces are skipped.  The first must
+        start and the last must end at rest.
+    sample_time : float
+        ``t_s`` [s], > 0.
+    link_lengths : sequence of 3 float
+        ``(L1, L2, L3)`` [m], for the Cartesian columns.
+
+    Returns
+    -------
+    Trajectory
+        Samples at ``t_k = k t_s``, ``k = 0 .. ceil(T / t_s)`` with ``T``
+        the total duration; a final sample after ``T`` holds the end
+        position at rest (``qd = qdd = 0``) with the label ``"rest"``.
+
+    Raises
+    ------
+    ParameterError
+        For an invalid sample time or an empty list.
+    PlanningError
+        If the last piece does not end at rest.
+
+    Notes
+    -----
+    Piece ``i`` owns the half-open interval ``[T_i, T_{i+1})`` of global
+    time, so a sample at a junction belongs to the later piece.
+    """
+    ts = v.sample_time("sample_time", sample_time)
+    pieces = [p for p in pieces if p.duration > 0]
+    if not pieces:
+        raise ParameterError("pieces must contain at least one piece of positive duration")
+    dur = np.array([p.duration for p in pieces])
+    starts = np.concatenate(([0.0], np.cumsum(dur)))
+    total = float(starts[-1])
+    k_end = max(1, math.ceil(total / ts - 1e-9))
+    t = np.arange(k_end + 1) * ts
+    idx = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(pieces) - 1)
+    q = np.empty((t.size, 3))
+    qd = np.empty((t.size, 3))
+    qdd = np.empty((t.size, 3))
+    labels = np.empty(t.size, dtype=object)
+    for i, p in enumerate(pieces):
+        sel = np.flatnonzero(idx == i)
+        if sel.size == 0:
+            continue
+        local = np.clip(t[sel] - starts[i], 0.0, p.duration)
+        q[sel], qd[sel], qdd[sel] = p.evaluate(local)
+        labels[sel] = p.label
+    after = t > total
+    if after.any():
+        q_end, qd_end = pieces[-1].end()
+        if np.max(np.abs(qd_end)) > _REST_TOL:
+            raise PlanningError(f"the last piece {pieces[-1].label!r} does not end at rest")
+        q[after], qd[after], qdd[after] = q_end, 0.0, 0.0
+        labels[after] = REST_LABEL
+    x = forward_kinematics(q, link_lengths)
+    speed = np.linalg.norm(end_effector_velocity(q, qd, link_lengths), axis=1)
+    return Trajectory(t=t, q=q, qd=qd, qdd=qdd, x=x, speed=speed, labels=labels.astype(str))

@@ -1,0 +1,264 @@
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from mk3s_control import (
+    ParameterError,
+    RobotParams,
+    SingularityError,
+    UnreachableError,
+    end_effector_velocity,
+    forward_kinematics,
+)
+from mk3s_control.planner import (
+    ObjectivePath,
+    PlannerParams,
+    PlanningError,
+    build_proposed_plan,
+    check_constraints,
+    plan_conventional,
+    plan_proposed,
+    plan_trajectory,
+)
+
+CHAPTER = [(0.35, 0, 0.1), (0.41, 0.1, 0.15), (0.28, -0.1, 0.3), (0.35, 0, 0.35)]
+PIECES = [
+    "line1/forward",
+    "line1/middle",
+    "line1/reverse",
+    "corner1",
+    "line2/forward",
+    "line2/middle",
+    "line2/reverse",
+    "corner2",
+    "line3/forward",
+    "line3/middle",
+    "line3/reverse",
+]
+
+
+def assert_continuous(traj, amax):
+    """Joint velocity continuous with |qdd| <= amax between samples, position continuous.
+
+    If qd is continuous with |qd'| <= a, then |qd[k+1] - qd[k]| <= a t_s, and the
+    trapezoid rule integrates qd to within a t_s^2 / 4; a jump in qd or q breaks either.
+    """
+    ts = traj.sample_time
+    dqd = np.abs(np.diff(traj.qd, axis=0))
+    assert np.all(dqd <= amax * ts * (1 + 1e-9) + 1e-15)
+    trap = np.abs(np.diff(traj.q, axis=0) - 0.5 * (traj.qd[1:] + traj.qd[:-1]) * ts)
+    assert np.all(trap <= amax * ts**2 / 4 * (1 + 1e-6) + 1e-15)
+
+
+@pytest.fixture(scope="module")
+def chapter():
+    path = ObjectivePath(CHAPTER)
+    robot, planner = RobotParams(), PlannerParams()
+    plan = build_proposed_plan(path, robot, planner)
+    traj = plan_proposed(path, robot, planner)
+    return path, robot, planner, plan, traj, check_constraints(traj, path, robot, planner)
+
+
+def test_chapter_experiment_satisfies_constraints_5_to_7(chapter):
+    path, robot, planner, plan, traj, rep = chapter
+    assert rep.ok
+    assert np.all(rep.accel_ratio <= 1 + 1e-9)  # (5), hard
+    assert rep.max_deviation <= planner.tolerance * (1 + 1e-9)  # (7), hard
+    assert rep.max_line_speed <= planner.rated_speed * (1 + 1e-6)
+    assert rep.max_corner_speed <= planner.corner_speed
+    assert_continuous(traj, np.asarray(robot.max_joint_accel))
+
+
+def test_chapter_experiment_pieces_rest_and_timing(chapter):
+    path, robot, planner, plan, traj, rep = chapter
+    assert [s[0] for s in traj.segments()] == PIECES + ["rest"]
+    np.testing.assert_array_equal(traj.qd[0], 0.0)
+    np.testing.assert_array_equal(traj.qd[-1], 0.0)
+    np.testing.assert_allclose(traj.x[0], CHAPTER[0], atol=1e-12)
+    np.testing.assert_allclose(traj.x[-1], CHAPTER[-1], atol=1e-12)
+    assert traj.sample_time == pytest.approx(1e-3, rel=1e-12)
+    # the motion cannot beat the path length at v_r, and the grid ends within one sample
+    assert plan.duration > path.length / planner.rated_speed
+    assert plan.duration <= traj.duration < plan.duration + traj.sample_time
+    # Trajectory columns are consistent with eq. (1), (2)
+    np.testing.assert_allclose(traj.x, forward_kinematics(traj.q), atol=1e-15)
+    v = np.linalg.norm(end_effector_velocity(traj.q, traj.qd), axis=1)
+    np.testing.assert_allclose(traj.speed, v, atol=1e-15)
+
+
+def test_chapter_experiment_some_joint_at_its_limit_in_every_forward_and_reverse_piece(chapter):
+    # arrows N1-N6 of Fig. 6
+    path, robot, planner, plan, traj, rep = chapter
+    for k in (1, 2, 3):
+        for part in ("forward", "reverse"):
+            label = f"line{k}/{part}"
+            assert rep.at_limit_coverage(traj, label) == 1.0, label
+    for label in ("corner1", "corner2", "line1/middle", "line2/middle", "line3/middle"):
+        assert not any(iv.label == label for iv in rep.at_limit)
+    # intervals lie within their piece
+    for iv in rep.at_limit:
+        sel = traj.t[traj.labels == iv.label]
+        assert sel[0] <= iv.t_start <= iv.t_end <= sel[-1]
+        assert iv.joint in (1, 2, 3) and iv.sign in (-1, 1)
+
+
+def test_chapter_experiment_speeds(chapter):
+    path, robot, planner, plan, traj, rep = chapter
+    # middle pieces run at v_r (eq. 15) apart from the junction blends (second order)
+    for k in (1, 2, 3):
+        sp = traj.speed[traj.labels == f"line{k}/middle"]
+        np.testing.assert_allclose(np.median(sp), planner.rated_speed, rtol=1e-9)
+    # arcs at constant speed r delta' / t_s <= v_t (eq. 9), lowered to keep (5)
+    for k, samp in enumerate(plan.samplings, start=1):
+        sp = traj.speed[traj.labels == f"corner{k}"]
+        np.testing.assert_allclose(sp, samp.speed, rtol=1e-9)
+        assert samp.speed <= min(planner.corner_speed, plan.corner_speed_caps[k - 1])
+
+
+def test_conventional_on_the_chapter_path():
+    path, planner = ObjectivePath(CHAPTER), PlannerParams()
+    traj = plan_conventional(path)
+    v = planner.conventional_speed
+    n = len(traj)
+    assert n - 1 == math.ceil(path.length / v / planner.sample_time - 1e-9)
+    # sharp corners: the samples are on the polyline, at arc length v t exactly
+    assert path.distance(traj.x).max() < 1e-12
+    np.testing.assert_allclose(
+        traj.x, path.point_at(np.minimum(v * traj.t, path.length))[0], atol=1e-12
+    )
+    # exactly uniform speed between the first and the last sample, at rest at both
+    np.testing.assert_allclose(traj.speed[1:-1], v, rtol=1e-12)
+    assert traj.speed[0] == 0 and traj.speed[-1] == 0
+    # qdd is the forward difference of qd, so the corners show as huge accelerations
+    np.testing.assert_allclose(traj.qdd[:-1], np.diff(traj.qd, axis=0) / planner.sample_time)
+    rep = check_constraints(traj, path, RobotParams(), planner)
+    assert not rep.accel_ok and np.all(rep.accel_ratio > 10)
+    assert rep.max_deviation < 1e-12 and rep.max_line_speed == pytest.approx(v, rel=1e-12)
+    # corner samples: the velocity turns within one sample
+    t_corner = np.cumsum(path.segment_lengths)[:-1] / v
+    for tc in t_corner:
+        k = int(np.searchsorted(traj.t, tc))
+        assert np.max(np.abs(traj.qdd[k - 1]) / 0.72) > 10
+
+
+def test_plan_trajectory_dispatch_and_errors():
+    path = ObjectivePath(CHAPTER[:2])
+    a = plan_trajectory(path, method="conventional")
+    b = plan_conventional(path)
+    np.testing.assert_array_equal(a.q, b.q)
+    c = plan_trajectory(path)
+    assert c.labels[0] == "line1/forward"
+    with pytest.raises(ParameterError, match="method"):
+        plan_trajectory(path, method="fast")
+    with pytest.raises(ParameterError, match="path"):
+        plan_proposed(CHAPTER)
+    with pytest.raises(ParameterError, match="link_lengths"):
+        plan_proposed(path, RobotParams(link_lengths=(0.1, 0.3, 0.25)))
+    with pytest.raises(ParameterError, match="robot"):
+        plan_conventional(path, robot="MK-3s")
+
+
+def test_collinear_points_are_one_line():
+    path = ObjectivePath([(0.3, 0, 0.1), (0.35, 0, 0.15), (0.4, 0, 0.2)])
+    traj = plan_proposed(path)
+    assert [s[0] for s in traj.segments()] == [
+        "line1/forward",
+        "line1/middle",
+        "line1/reverse",
+        "rest",
+    ]
+    assert path.distance(traj.x).max() <= 0.011e-3
+
+
+def test_reversal_is_a_planning_error():
+    path = ObjectivePath([(0.3, 0, 0.1), (0.4, 0, 0.1), (0.35, 0, 0.1)])
+    with pytest.raises(PlanningError, match="corner1"):
+        plan_proposed(path)
+
+
+def test_overlapping_arcs_are_reduced():
+    # 60 deg zig-zag with 4 mm interior segments: full arcs (DB = 3 mm at rho = 2 mm) would
+    # overlap; each arc is limited to 40 % of the shared segment
+    pts = [
+        (0.30, 0, 0.15),
+        (0.34, 0, 0.15),
+        (0.342, 0.003464, 0.15),
+        (0.346, 0.003464, 0.15),
+        (0.36, -0.02, 0.15),
+    ]
+    path = ObjectivePath(pts)
+    planner = PlannerParams(tolerance=2e-3)
+    plan = build_proposed_plan(path, RobotParams(), planner)
+    seg = path.segment_lengths
+    for k, c in enumerate(plan.corners):
+        assert c.tangent_length <= 0.4 * seg[k + 1] * (1 + 1e-12) or c.tangent_length <= 0.4 * seg[
+            k
+        ] * (1 + 1e-12)
+        assert c.max_deviation <= planner.tolerance
+    traj = plan_proposed(path, RobotParams(), planner)
+    assert check_constraints(traj, path, RobotParams(), planner).ok
+
+
+# ---------------------------------------------------------------- property test
+def _polyline(draw):
+    n = draw(st.integers(3, 8))
+    start = np.array(
+        [draw(st.floats(0.28, 0.36)), draw(st.floats(-0.08, 0.08)), draw(st.floats(0.12, 0.28))]
+    )
+    pts = [start]
+    direction = np.array([draw(st.floats(-1, 1)) for _ in range(3)])
+    assume(np.linalg.norm(direction) > 0.2)
+    direction /= np.linalg.norm(direction)
+    for _ in range(n - 1):
+        length = draw(st.floats(0.02, 0.08))
+        pts.append(pts[-1] + length * direction)
+        # next direction: corner angle beta in [15, 175] deg, random roll about the segment
+        beta = math.radians(draw(st.floats(15, 175)))
+        roll = draw(st.floats(0, 2 * math.pi))
+        perp = np.cross(direction, [0.3, -0.5, 0.8])
+        perp /= np.linalg.norm(perp)
+        perp2 = np.cross(direction, perp)
+        side = math.cos(roll) * perp + math.sin(roll) * perp2
+        direction = -math.cos(beta) * direction + math.sin(beta) * side
+        direction /= np.linalg.norm(direction)
+    return np.array(pts)
+
+
+@st.composite
+def cases(draw):
+    pts = _polyline(draw)
+    # keep the polyline in a comfortable part of the workspace (filters, not errors)
+    reach = np.hypot(np.hypot(pts[:, 0], pts[:, 1]) - 0.1, pts[:, 2])
+    assume(np.all(reach < 0.46) and np.all(reach > 0.12) and np.all(pts[:, 0] > 0.12))
+    v_r = draw(st.floats(0.05, 0.3))
+    planner = PlannerParams(
+        rated_speed=v_r,
+        corner_speed=draw(st.floats(0.005, 0.04)) * min(1.0, v_r / 0.05),
+        tolerance=draw(st.floats(2e-4, 2e-3)),
+        sample_time=draw(st.sampled_from([5e-4, 1e-3, 2e-3])),
+    )
+    robot = RobotParams(max_joint_accel=[draw(st.floats(0.3, 1.5)) for _ in range(3)])
+    return pts, robot, planner
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(case=cases())
+def test_random_polylines_plan_within_the_constraints_or_raise_a_documented_error(case):
+    pts, robot, planner = case
+    try:
+        path = ObjectivePath(pts)
+        traj = plan_proposed(path, robot, planner)
+    except (UnreachableError, SingularityError, PlanningError):
+        return
+    rep = check_constraints(traj, path, robot, planner)
+    assert rep.ok, rep
+    assert_continuous(traj, np.asarray(robot.max_joint_accel))
+    np.testing.assert_array_equal(traj.qd[0], 0.0)
+    np.testing.assert_array_equal(traj.qd[-1], 0.0)
+    np.testing.assert_allclose(traj.x[-1], pts[-1], atol=1e-12)
+    for label, _, _ in traj.segments():
+        if label.endswith(("/forward", "/reverse")):
+            assert rep.at_limit_coverage(traj, label) == 1.0, label

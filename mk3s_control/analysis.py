@@ -14,7 +14,7 @@ import numpy as np
 from . import _validate as v
 from .exceptions import ParameterError
 
-__all__ = ["group_delay", "flat_bandwidth"]
+__all__ = ["group_delay", "flat_bandwidth", "impulse_l1_norm"]
 
 
 def _siso_polys(sys):
@@ -115,3 +115,49 @@ def flat_bandwidth(sys, tol=0.01) -> float:
         if pos.size:
             best = min(best, float(pos.min()))
     return best
+
+
+def impulse_l1_norm(sys, *, points=400_001) -> float:
+    """L1 norm ``int_0^inf |h(t)| dt`` of a strictly proper system's impulse response.
+
+    Parameters
+    ----------
+    sys : control.TransferFunction or control.StateSpace
+        Continuous, stable, strictly proper SISO system.
+    points : int, keyword-only, default 400001
+        Grid points of the trapezoidal integration over ``[0, 40 / a]``,
+        ``a`` the smallest ``|Re p|`` of the poles.
+
+    Returns
+    -------
+    float
+        The L1 norm, ``>= |H(0)|``; for a system with a monotone step
+        response it equals ``|H(0)|``.
+
+    Raises
+    ------
+    ParameterError
+        If ``sys`` is not continuous SISO, stable and strictly proper.
+
+    Notes
+    -----
+    For any input ``r``, ``max |y| <= ||h||_1 max |r|`` (Young's inequality),
+    and the bound is attained by a bang-bang input.  Applied to
+    ``y = T(s) qdd`` it bounds the servo's acceleration by the planned
+    acceleration: planning at ``qdd_max / ||h_T||_1`` keeps eq. (4) out of
+    saturation.  The tail beyond ``40 / a`` is below ``e^-40`` relative and the
+    grid resolves the fastest pole (step ``<= 0.01 / |p|_max`` for the
+    default ``points`` when the poles are within a factor of 100).
+    """
+    num, den = _siso_polys(sys)
+    if len(np.trim_zeros(num.coeffs, "f")) >= len(np.trim_zeros(den.coeffs, "f")):
+        raise ParameterError("sys must be strictly proper (its impulse response has a delta)")
+    poles = den.roots
+    if (poles.real >= 0).any():
+        raise ParameterError(f"sys must be stable, got poles {poles.tolist()}")
+    points = int(points)
+    if points < 1000:
+        raise ParameterError(f"points must be >= 1000, got {points}")
+    t = np.linspace(0.0, 40.0 / np.min(np.abs(poles.real)), points)
+    h = control.impulse_response(control.tf(num.coeffs, den.coeffs), t).outputs
+    return float(np.trapezoid(np.abs(h), t))

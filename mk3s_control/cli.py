@@ -50,6 +50,156 @@ class _OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
+def _load(args):
+    from .config import default_config, load_config
+
+    return default_config() if args.config is None else load_config(args.config)
+
+
+def _trajectory_csv(res, taught) -> str:
+    from ._io import csv_text
+
+    tr = res.trajectory
+    header = ["t"] + [f"{p}{j}" for p in ("q", "qd", "qdd", "u") for j in (1, 2, 3)]
+    header += ["x", "y", "z", "speed", "segment"]
+    cols = [tr.t]
+    for arr in (tr.q, tr.qd, tr.qdd, taught):
+        cols += [arr[:, j] for j in range(3)]
+    cols += [tr.x[:, 0], tr.x[:, 1], tr.x[:, 2], tr.speed]
+    return csv_text(header, cols, text_columns=[tr.labels])
+
+
+def _response_csv(res) -> str:
+    from ._io import csv_text
+
+    loop = res.closed_loop
+    r = loop.response
+    header = ["t"] + [f"{p}{j}" for p in ("theta", "thetad", "thetadd", "sat") for j in (1, 2, 3)]
+    header += ["x", "y", "z", "speed", "contour_error"]
+    cols = [loop.t]
+    for arr in (r.theta, r.thetad, r.thetadd, r.saturated.astype(float)):
+        cols += [arr[:, j] for j in range(3)]
+    cols += [loop.x[:, 0], loop.x[:, 1], loop.x[:, 2], loop.speed, loop.contour_error]
+    return csv_text(header, cols)
+
+
+def _metrics_json(res) -> str:
+    import json
+
+    import numpy as np
+
+    rep = res.constraints
+    limits = np.asarray(res.config.robot.max_joint_accel)
+    plan_limits = np.asarray(res.planning_robot.max_joint_accel)
+    at_limit = [
+        {
+            "name": f"N{k + 1}",
+            "joint": iv.joint,
+            "sign": iv.sign,
+            "segment": iv.label,
+            "start_s": iv.t_start,
+            "end_s": iv.t_end,
+        }
+        for k, iv in enumerate(rep.at_limit)
+    ]
+    data = {
+        "method": res.method,
+        "compensator": res.config.compensator,
+        **res.metrics.to_dict(),
+        "plan": {
+            "planning_accel_limit_rad_per_s2": plan_limits.tolist(),
+            "max_accel_over_limit": (rep.accel_ratio * plan_limits / limits).tolist(),
+            "max_line_speed_m_per_s": rep.max_line_speed,
+            "max_corner_speed_m_per_s": None
+            if np.isnan(rep.max_corner_speed)
+            else rep.max_corner_speed,
+            "max_path_deviation_m": rep.max_deviation,
+            "constraints_ok": rep.ok,
+            "at_limit_intervals": at_limit,
+        },
+    }
+    return json.dumps(data, indent=2) + "\n"
+
+
+def _method(args, config):
+    return args.method if args.method is not None else config.method
+
+
+def _cmd_config(args) -> int:
+    from .config import config_to_toml
+
+    sys.stdout.write(config_to_toml())
+    return 0
+
+
+def _cmd_plan(args) -> int:
+    from ._io import output_directory
+    from .experiment import plan_experiment
+
+    config = _load(args)
+    method = _method(args, config)
+    res = plan_experiment(config, method=method)
+    with output_directory(args.output, overwrite=args.overwrite) as tmp:
+        (tmp / "trajectory.csv").write_text(_trajectory_csv(res, res.taught), encoding="utf-8")
+    print(
+        f"{method}: {len(res.trajectory)} samples, motion time {res.trajectory.duration:.3f} s, "
+        f"max path deviation {1e3 * res.constraints.max_deviation:.4f} mm "
+        f"-> {args.output}/trajectory.csv"
+    )
+    return 0
+
+
+def _summary_table(results) -> str:
+    rows = [
+        ("motion time [s]", lambda m: f"{m.motion_time_s:.3f}"),
+        ("max contour error [mm]", lambda m: f"{1e3 * m.max_contour_error_m:.3f}"),
+        ("RMS contour error [mm]", lambda m: f"{1e3 * m.rms_contour_error_m:.3f}"),
+        (
+            "saturated fraction j1/j2/j3 [%]",
+            lambda m: "/".join(f"{100 * x:.1f}" for x in m.saturated_fraction),
+        ),
+        (
+            "max |accel demand|/limit",
+            lambda m: "/".join(f"{x:.2f}" for x in m.max_demand_over_limit),
+        ),
+        ("max speed [m/s]", lambda m: f"{m.max_speed_m_per_s:.4f}"),
+        ("final error [mm]", lambda m: f"{1e3 * m.final_error_m:.4f}"),
+    ]
+    names = [r.method for r in results]
+    w0 = max(len(r[0]) for r in rows)
+    cells = [[fn(r.metrics) for r in results] for _, fn in rows]
+    w = [max(len(names[i]), *(len(c[i]) for c in cells)) for i in range(len(results))]
+    out = [f"{'':<{w0}}  " + "  ".join(f"{n:>{w[i]}}" for i, n in enumerate(names))]
+    for (label, _), row in zip(rows, cells, strict=True):
+        out.append(f"{label:<{w0}}  " + "  ".join(f"{c:>{w[i]}}" for i, c in enumerate(row)))
+    return "\n".join(out)
+
+
+def _cmd_simulate(args) -> int:
+    from ._io import output_directory
+    from .experiment import run_experiment
+
+    config = _load(args)
+    method = _method(args, config)
+    res = run_experiment(config, method=method)
+    with output_directory(args.output, overwrite=args.overwrite) as tmp:
+        taught = res.closed_loop.u[: len(res.trajectory)]
+        (tmp / "trajectory.csv").write_text(_trajectory_csv(res, taught), encoding="utf-8")
+        (tmp / "response.csv").write_text(_response_csv(res), encoding="utf-8")
+        (tmp / "metrics.json").write_text(_metrics_json(res), encoding="utf-8")
+    results = [res]
+    if not args.no_compare:
+        other = "conventional" if method == "proposed" else "proposed"
+        results.append(run_experiment(config, method=other))
+        results.sort(key=lambda r: r.method != "proposed")
+    print(
+        f"compensator: {config.compensator}, tolerance {1e3 * config.planner.tolerance:g} mm; "
+        f"files for {method} in {args.output}/"
+    )
+    print(_summary_table(results))
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _OneLineParser(
         prog="mk3s-control",
@@ -63,6 +213,34 @@ def _parser() -> argparse.ArgumentParser:
     models.add_argument("--mu2", type=float, default=-60.0, help="regulator pole [rad/s] (-60)")
     models.add_argument("--gamma", type=float, default=-200.0, help="observer pole [rad/s] (-200)")
     models.set_defaults(func=_cmd_models)
+
+    cfg = sub.add_parser("config", help="print the default configuration (TOML)")
+    cfg.set_defaults(func=_cmd_config)
+
+    for name, func, help_ in (
+        ("plan", _cmd_plan, "plan a trajectory; writes DIR/trajectory.csv"),
+        (
+            "simulate",
+            _cmd_simulate,
+            "plan, compensate and simulate; writes trajectory.csv, response.csv, metrics.json",
+        ),
+    ):
+        p = sub.add_parser(name, help=help_)
+        p.add_argument("config", nargs="?", help="TOML configuration (default: the chapter's)")
+        p.add_argument("-o", "--output", default="results", help="output directory (results)")
+        p.add_argument(
+            "--method", choices=("proposed", "conventional"), help="override [planner] method"
+        )
+        p.add_argument(
+            "--overwrite",
+            action="store_true",
+            help="replace an output directory not written by mk3s-control",
+        )
+        if name == "simulate":
+            p.add_argument(
+                "--no-compare", action="store_true", help="do not run the other method too"
+            )
+        p.set_defaults(func=func)
     return parser
 
 
@@ -86,6 +264,12 @@ def main(argv=None) -> int:
     except Mk3sError as exc:
         print(f"mk3s-control: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        print(f"mk3s-control: error: {exc.strerror or exc}: {exc.filename or ''}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("mk3s-control: interrupted; no output was changed", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

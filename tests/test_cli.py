@@ -1,9 +1,13 @@
+import csv
+import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from mk3s_control.cli import main
+from mk3s_control.config import config_from_dict, config_to_toml, default_config, tomllib
 
 
 def test_models_prints_the_chapter_compensator(capsys):
@@ -33,3 +37,154 @@ def test_bad_input_is_one_line_on_stderr_and_exit_2(argv, match):
     assert match in proc.stderr
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
     assert proc.stdout == ""
+
+
+# ----------------------------------------------------------------- plan / simulate / config
+
+TRAJ_COLS = ["t"] + [f"{p}{j}" for p in ("q", "qd", "qdd", "u") for j in (1, 2, 3)]
+TRAJ_COLS += ["x", "y", "z", "speed", "segment"]
+RESP_COLS = ["t"] + [f"{p}{j}" for p in ("theta", "thetad", "thetadd", "sat") for j in (1, 2, 3)]
+RESP_COLS += ["x", "y", "z", "speed", "contour_error"]
+
+
+def _read(path):
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], rows[1:]
+
+
+def test_config_prints_the_default_and_reads_back(capsys):
+    assert main(["config"]) == 0
+    text = capsys.readouterr().out
+    assert config_from_dict(tomllib.loads(text)) == default_config()
+    for key in ("link_lengths", "position_gain", "regulator_poles", "points", "sample_time"):
+        assert key in text
+
+
+def test_round_trip_config_edit_simulate(tmp_path, capsys):
+    text = config_to_toml().replace("tolerance = 0.001", "tolerance = 0.002")
+    cfg = tmp_path / "my.toml"
+    cfg.write_text(text)
+    out = tmp_path / "out"
+    assert main(["simulate", str(cfg), "-o", str(out)]) == 0
+    table = capsys.readouterr().out
+    assert "proposed" in table and "conventional" in table and "max contour error [mm]" in table
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [
+        "metrics.json",
+        "response.csv",
+        "trajectory.csv",
+    ]
+    head, rows = _read(out / "trajectory.csv")
+    assert head == TRAJ_COLS
+    data = np.array([[float(c) for c in r[:-1]] for r in rows])
+    t = data[:, 0]
+    np.testing.assert_allclose(np.diff(t), 1e-3, rtol=1e-9)  # sample_time in s
+    # speed in m/s: matches finite differences of x, y, z (m) over t (s)
+    fd = np.linalg.norm(np.gradient(data[:, 13:16], t, axis=0), axis=1)
+    assert np.abs(fd - data[:, 16])[1:-1].max() < 1e-3
+    # angles in radians: joint 3 of the chapter's start point is ~2.0 rad (elbow up)
+    assert 1.5 < data[0, 3] < 2.5
+    rhead, rrows = _read(out / "response.csv")
+    assert rhead == RESP_COLS
+    resp = np.array([[float(c) for c in r] for r in rrows])
+    assert set(np.unique(resp[:, 10:13])) <= {0.0, 1.0}
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["method"] == "proposed"
+    assert metrics["max_contour_error_m"] == pytest.approx(resp[:, 17].max(), rel=1e-12)
+    assert metrics["motion_time_s"] == pytest.approx(t[-1], rel=1e-12)
+    # the edited tolerance took effect: the plan deviates up to 2 mm, more than 1 mm
+    assert 1e-3 < metrics["plan"]["max_path_deviation_m"] <= 2e-3 * (1 + 1e-9)
+
+
+def test_plan_conventional_writes_only_the_trajectory(tmp_path, capsys):
+    out = tmp_path / "plan"
+    assert main(["plan", "--method", "conventional", "-o", str(out)]) == 0
+    assert "conventional" in capsys.readouterr().out
+    head, rows = _read(out / "trajectory.csv")
+    assert head == TRAJ_COLS
+    speed = np.array([float(r[16]) for r in rows])
+    # conventional: uniform 0.05 m/s except at the start and end samples
+    np.testing.assert_allclose(speed[1:-1], 0.05, rtol=1e-9)
+
+
+def test_rerun_replaces_own_output_whole(tmp_path):
+    out = tmp_path / "o"
+    assert main(["simulate", "--no-compare", "-o", str(out)]) == 0
+    assert main(["plan", "-o", str(out)]) == 0
+    # the old response and metrics do not linger next to the new trajectory
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [
+        "trajectory.csv"
+    ]
+
+
+BAD_CASES = [
+    ("[servo]\nkp = 3\n", "unknown key servo.kp"),
+    ("[foo]\nx = 1\n", "unknown table [foo]"),
+    ('[planner]\ncorner_speed = "fast"\n', "planner.corner_speed must be a number"),
+    ("[servo]\nposition_gain = [15, 15]\n", "servo.position_gain must be a number or a list"),
+    ("[path]\npoints = [[0.35, 0, 0.1], [2.0, 0, 0]]\n", "points[1] = [2.0, 0.0, 0.0] is outside"),
+    ("[compensator]\nobserver_pole = 5.0\n", "compensator.observer_pole"),
+    ("x = = 3\n", "is not valid TOML"),
+    ("[planner]\ntolerance = -1\n", "planner.tolerance must be positive"),
+]
+
+
+@pytest.mark.parametrize("text, match", BAD_CASES)
+@pytest.mark.parametrize("command", ["plan", "simulate"])
+def test_bad_config_is_one_line_and_writes_nothing(tmp_path, capsys, text, match, command):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text)
+    out = tmp_path / "out"
+    assert main([command, str(cfg), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert match in err and err.count("\n") == 1, err
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["bad.toml"]  # no temp files left
+
+
+def test_bad_config_from_the_shell_has_no_traceback(tmp_path):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(BAD_CASES[4][0])
+    proc = subprocess.run(
+        [sys.executable, "-m", "mk3s_control", "simulate", str(cfg), "-o", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+
+
+def test_missing_config_file(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "mk3s_control", "plan", str(tmp_path / "nope.toml")],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 2 and "configuration file not found" in proc.stderr
+    assert proc.stderr.count("\n") == 1
+
+
+def test_foreign_output_directory_is_refused_unless_overwrite(tmp_path, capsys):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me")
+    assert main(["plan", "-o", str(out)]) == 2
+    assert "not empty and was not written by mk3s-control" in capsys.readouterr().err
+    assert (out / "notes.txt").read_text() == "keep me"
+    assert main(["plan", "-o", str(out), "--overwrite"]) == 0
+    assert not (out / "notes.txt").exists() and (out / "trajectory.csv").exists()
+
+
+def test_failed_run_leaves_previous_output_untouched(tmp_path):
+    from mk3s_control._io import output_directory
+
+    out = tmp_path / "o"
+    assert main(["plan", "-o", str(out)]) == 0
+    before = (out / "trajectory.csv").read_bytes()
+    with pytest.raises(KeyboardInterrupt):
+        with output_directory(out) as tmp:
+            (tmp / "trajectory.csv").write_text("half")
+            raise KeyboardInterrupt
+    assert (out / "trajectory.csv").read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]

@@ -1,0 +1,216 @@
+"""Closed loop: planned trajectory -> compensator -> saturating servos -> end effector.
+
+This is the ``compensate -> simulate`` part of the pipeline
+``path -> plan -> compensate -> simulate -> metrics -> report``:
+:func:`taught_data` turns a planned joint trajectory into the data sent to
+the servo controller, :func:`evaluate` runs it through the servos of
+eq. (4) and measures the end-effector's distance from the objective path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _validate as v
+from .compensator import compensate
+from .exceptions import ParameterError
+from .kinematics import end_effector_velocity, forward_kinematics
+from .params import CompensatorPoles, RobotParams
+from .simulate import ServoResponse, simulate_servos
+
+__all__ = ["COMPENSATORS", "ClosedLoopResult", "taught_data", "evaluate"]
+
+#: Compensator kinds understood by :func:`taught_data`.
+COMPENSATORS = ("goto", "none")
+
+#: Label of the samples appended after the plan, while the servos settle.
+SETTLE_LABEL = "settle"
+
+
+def taught_data(q, dt, robot=None, *, kind="goto", poles=None) -> np.ndarray:
+    """Taught data for the servo controller from a planned joint trajectory.
+
+    Parameters
+    ----------
+    q : array_like, shape (n, 3)
+        Planned (realizable) joint trajectory [rad], sampled every ``dt``.
+    dt : float
+        Sample time [s].
+    robot : RobotParams, optional
+        The servo model the compensator inverts (gains ``Kp, Kv`` per
+        joint); default :class:`~mk3s_control.params.RobotParams`.
+    kind : {"goto", "none"}, keyword-only
+        ``"goto"``: the compensator of eq. (16) (Tustin, starting at rest);
+        ``"none"``: the trajectory itself is sent.
+    poles : CompensatorPoles, optional
+        Poles of the Goto compensator; default the chapter's
+        ``(-60, -60, -200)`` rad/s.
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        Taught data ``u`` [rad].
+
+    Raises
+    ------
+    ParameterError
+        For an unknown ``kind`` or invalid arguments.
+
+    Notes
+    -----
+    Section 3.4 and eq. (16).
+    """
+    robot = RobotParams() if robot is None else robot
+    poles = CompensatorPoles() if poles is None else poles
+    if kind not in COMPENSATORS:
+        raise ParameterError(f"kind must be one of {COMPENSATORS}, got {kind!r}")
+    if not isinstance(robot, RobotParams):
+        raise ParameterError(f"robot must be a RobotParams, got {type(robot).__name__}")
+    if not isinstance(poles, CompensatorPoles):
+        raise ParameterError(f"poles must be a CompensatorPoles, got {type(poles).__name__}")
+    q = v.finite_array("q", q)
+    if kind == "none":
+        return np.array(q, copy=True)
+    return compensate(
+        q, dt, robot.position_gain, robot.velocity_gain, poles.mu1, poles.mu2, poles.gamma
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class ClosedLoopResult:
+    """What the robot does when a planned trajectory is sent through the compensator.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Sample times [s]: the plan's, then ``settle_time`` more.
+    planned_samples : int
+        Number of samples belonging to the plan (the rest is settling).
+    labels : ndarray of str, shape (n,)
+        The plan's segment labels, then ``"settle"``.
+    q : ndarray, shape (n, 3)
+        Planned joint trajectory [rad], held at its end while settling.
+    u : ndarray, shape (n, 3)
+        Taught data [rad].
+    response : ServoResponse
+        Joint response of the (real) servos.
+    x : ndarray, shape (n, 3)
+        End-effector position [m].
+    speed : ndarray, shape (n,)
+        End-effector speed [m/s].
+    contour_error : ndarray, shape (n,)
+        Shortest distance from the objective path [m].
+    accel_max : ndarray, shape (3,)
+        The real servos' acceleration limits [rad/s^2].
+    """
+
+    t: np.ndarray
+    planned_samples: int
+    labels: np.ndarray
+    q: np.ndarray
+    u: np.ndarray
+    response: ServoResponse
+    x: np.ndarray
+    speed: np.ndarray
+    contour_error: np.ndarray
+    accel_max: np.ndarray
+
+    @property
+    def sample_time(self) -> float:
+        """Sampling interval [s]."""
+        return float(self.t[1] - self.t[0])
+
+
+def evaluate(
+    trajectory,
+    path,
+    robot=None,
+    *,
+    compensator="goto",
+    poles=None,
+    real_robot=None,
+    settle_time=0.5,
+    engine="fast",
+) -> ClosedLoopResult:
+    """Run a planned trajectory through compensator and saturating servos.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        Planned joint trajectory (proposed or conventional planner).
+    path : ObjectivePath
+        The objective path; the contour error is the distance from it.
+    robot : RobotParams, optional
+        The nominal model: link lengths, and the gains the compensator
+        inverts.  Default :class:`~mk3s_control.params.RobotParams`.
+    compensator : {"goto", "none"}, keyword-only
+        See :func:`taught_data`.
+    poles : CompensatorPoles, optional
+        Compensator poles; default the chapter's.
+    real_robot : RobotParams, optional
+        The servos that actually run (gains and limits), for model-error
+        studies; default ``robot``.  Its link lengths must equal
+        ``robot``'s.
+    settle_time : float, keyword-only, default 0.5
+        Time [s] simulated after the plan ends, the taught data held at its
+        last value, so the final settling error can be measured.  May be 0.
+    engine : {"fast", "control"}, keyword-only
+        Simulation engine (:func:`~mk3s_control.simulate.simulate_servos`).
+
+    Returns
+    -------
+    ClosedLoopResult
+
+    Raises
+    ------
+    ParameterError
+        For invalid arguments.
+
+    Notes
+    -----
+    The servos start at rest at the trajectory's first sample.  Eq. (1),
+    (2), (4), (16); the contour error is ``e`` of constraint (7).
+    """
+    from .trajectory import Trajectory
+
+    robot = RobotParams() if robot is None else robot
+    real = robot if real_robot is None else real_robot
+    if not isinstance(trajectory, Trajectory):
+        raise ParameterError(f"trajectory must be a Trajectory, got {type(trajectory).__name__}")
+    if not hasattr(path, "distance"):
+        raise ParameterError(f"path must be an ObjectivePath, got {type(path).__name__}")
+    if not isinstance(real, RobotParams):
+        raise ParameterError(f"real_robot must be a RobotParams, got {type(real).__name__}")
+    if real.link_lengths != robot.link_lengths:
+        raise ParameterError("real_robot.link_lengths must equal robot.link_lengths")
+    settle_time = float(settle_time)
+    if not np.isfinite(settle_time) or settle_time < 0:
+        raise ParameterError(f"settle_time must be finite and >= 0 s, got {settle_time!r}")
+
+    dt = trajectory.sample_time
+    n_plan = len(trajectory)
+    n_extra = int(round(settle_time / dt))
+    q = np.vstack([trajectory.q, np.repeat(trajectory.q[-1:], n_extra, axis=0)])
+    labels = np.concatenate([trajectory.labels, np.full(n_extra, SETTLE_LABEL)])
+    u = taught_data(q, dt, robot, kind=compensator, poles=poles)
+    resp = simulate_servos(
+        u, dt, real.position_gain, real.velocity_gain, real.max_joint_accel, engine=engine
+    )
+    x = forward_kinematics(resp.theta, robot.link_lengths)
+    speed = np.linalg.norm(
+        end_effector_velocity(resp.theta, resp.thetad, robot.link_lengths), axis=1
+    )
+    return ClosedLoopResult(
+        t=trajectory.t[0] + np.arange(n_plan + n_extra) * dt,
+        planned_samples=n_plan,
+        labels=labels,
+        q=q,
+        u=u,
+        response=resp,
+        x=x,
+        speed=speed,
+        contour_error=path.distance(x),
+        accel_max=np.asarray(real.max_joint_accel, float),
+    )

@@ -1,0 +1,178 @@
+"""Metrics of a closed-loop run: motion time, contour error, saturation, speed.
+
+Keys of :meth:`Metrics.to_dict` carry their units (``max_contour_error_m``,
+``motion_time_s``); ratios and fractions are dimensionless.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .exceptions import ParameterError
+
+__all__ = ["Interval", "Metrics", "compute_metrics", "true_runs"]
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A time interval where a condition holds for one joint.
+
+    Attributes
+    ----------
+    name : str
+        Mark in time order, e.g. ``"S1"`` (saturation) or ``"N1"`` (plan at limit).
+    joint : int
+        Joint number, 1..3.
+    start_s, end_s : float
+        First and last sample time of the run [s].
+    """
+
+    name: str
+    joint: int
+    start_s: float
+    end_s: float
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Figures of merit of one closed-loop run (all SI, units in the names).
+
+    Attributes
+    ----------
+    motion_time_s : float
+        Duration of the planned trajectory [s].
+    max_contour_error_m, rms_contour_error_m : float
+        Largest and RMS distance of the end effector from the objective
+        path over the whole run, settling included [m].
+    max_accel_over_limit : tuple of 3 float
+        ``max |thetadd_j| / thetadd_j^max`` of the response per joint (at
+        most 1: the servo saturates).
+    max_demand_over_limit : tuple of 3 float
+        ``max |Kv (Kp (u - theta) - thetad)| / thetadd_j^max``: above 1
+        means the joint saturated.
+    saturated_fraction : tuple of 3 float
+        Fraction of the motion time each joint is saturated.
+    max_line_speed_m_per_s, max_corner_speed_m_per_s : float
+        Largest end-effector speed on samples labelled as lines and as
+        corners [m/s] (``nan`` if there are none).
+    max_speed_m_per_s : float
+        Largest end-effector speed [m/s].
+    final_error_m : float
+        Distance of the end effector from the path's last point at the end
+        of the run [m].
+    saturation_intervals : tuple of Interval
+        Runs of saturation, marked S1, S2, ... in time order.
+    """
+
+    motion_time_s: float
+    max_contour_error_m: float
+    rms_contour_error_m: float
+    max_accel_over_limit: tuple
+    max_demand_over_limit: tuple
+    saturated_fraction: tuple
+    max_line_speed_m_per_s: float
+    max_corner_speed_m_per_s: float
+    max_speed_m_per_s: float
+    final_error_m: float
+    saturation_intervals: tuple
+
+    def to_dict(self) -> dict:
+        """Return the metrics as plain JSON-serialisable Python types."""
+        d = asdict(self)
+        d["saturation_intervals"] = [asdict(i) for i in self.saturation_intervals]
+        for key, val in d.items():
+            if isinstance(val, tuple):
+                d[key] = list(val)
+            elif isinstance(val, float) and not np.isfinite(val):
+                d[key] = None
+        return d
+
+
+def true_runs(mask) -> list[tuple[int, int]]:
+    """Return the runs of True in a boolean vector.
+
+    Parameters
+    ----------
+    mask : array_like of bool, shape (n,)
+        The condition per sample.
+
+    Returns
+    -------
+    list of (int, int)
+        ``(start, stop)`` index pairs, ``stop`` exclusive, in order.
+    """
+    m = np.asarray(mask, dtype=bool)
+    if m.ndim != 1:
+        raise ParameterError(f"mask must be one-dimensional, got shape {m.shape}")
+    edges = np.diff(np.concatenate(([0], m.astype(np.int8), [0])))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return list(zip(starts.tolist(), stops.tolist(), strict=True))
+
+
+def _intervals(t, masks, prefix) -> tuple:
+    runs = []
+    for j in range(masks.shape[1]):
+        for a, b in true_runs(masks[:, j]):
+            runs.append((float(t[a]), float(t[b - 1]), j + 1))
+    runs.sort()
+    return tuple(
+        Interval(name=f"{prefix}{k + 1}", joint=j, start_s=s, end_s=e)
+        for k, (s, e, j) in enumerate(runs)
+    )
+
+
+def _max_or_nan(values) -> float:
+    return float(values.max()) if values.size else float("nan")
+
+
+def compute_metrics(result, path) -> Metrics:
+    """Compute the metrics of a closed-loop run.
+
+    Parameters
+    ----------
+    result : ClosedLoopResult
+        Output of :func:`~mk3s_control.closed_loop.evaluate`.
+    path : ObjectivePath
+        The objective path (for the final error).
+
+    Returns
+    -------
+    Metrics
+
+    Raises
+    ------
+    ParameterError
+        If ``result`` is not a closed-loop result.
+
+    Notes
+    -----
+    Constraints (5)-(7) of section 2.3 measured on the robot's response:
+    (5) through the saturation figures, (6) through the speeds, (7)
+    through the contour error.
+    """
+    from .closed_loop import ClosedLoopResult
+
+    if not isinstance(result, ClosedLoopResult):
+        raise ParameterError(f"result must be a ClosedLoopResult, got {type(result).__name__}")
+    resp = result.response
+    n_plan = result.planned_samples
+    amax = result.accel_max
+    err = result.contour_error
+    labels = result.labels.astype(str)
+    is_corner = np.char.startswith(labels, "corner")
+    is_line = np.char.startswith(labels, "line")
+    return Metrics(
+        motion_time_s=float((n_plan - 1) * result.sample_time),
+        max_contour_error_m=float(err.max()),
+        rms_contour_error_m=float(np.sqrt(np.mean(err**2))),
+        max_accel_over_limit=tuple(float(x) for x in np.abs(resp.thetadd).max(axis=0) / amax),
+        max_demand_over_limit=tuple(float(x) for x in np.abs(resp.demand).max(axis=0) / amax),
+        saturated_fraction=tuple(float(x) for x in resp.saturated[:n_plan].mean(axis=0)),
+        max_line_speed_m_per_s=_max_or_nan(result.speed[is_line]),
+        max_corner_speed_m_per_s=_max_or_nan(result.speed[is_corner]),
+        max_speed_m_per_s=float(result.speed.max()),
+        final_error_m=float(np.linalg.norm(result.x[-1] - path.points[-1])),
+        saturation_intervals=_intervals(result.t, resp.saturated, "S"),
+    )

@@ -1,0 +1,139 @@
+"""The chapter's experiment in closed loop (section 4), and the pipeline's pieces."""
+
+import control
+import numpy as np
+import pytest
+
+from mk3s_control import ParameterError, servo_tf, tracking_tf
+from mk3s_control.analysis import impulse_l1_norm
+from mk3s_control.closed_loop import evaluate, taught_data
+from mk3s_control.config import default_config
+from mk3s_control.experiment import accel_headroom, run_experiment
+from mk3s_control.metrics import true_runs
+
+RHO = default_config().planner.tolerance
+
+
+@pytest.fixture(scope="module")
+def chapter():
+    return {m: run_experiment(method=m) for m in ("proposed", "conventional")}
+
+
+def test_proposed_reproduces_the_chapters_claim(chapter):
+    p, c = chapter["proposed"].metrics, chapter["conventional"].metrics
+    figures = (
+        f"proposed: max error {1e3 * p.max_contour_error_m:.3f} mm, saturated "
+        f"{p.saturated_fraction}; conventional: max error {1e3 * c.max_contour_error_m:.3f} mm, "
+        f"saturated {c.saturated_fraction}"
+    )
+    assert max(p.saturated_fraction) == 0.0, figures
+    assert p.max_contour_error_m <= 1.5 * RHO, figures
+    assert c.max_contour_error_m >= 4 * p.max_contour_error_m, figures
+    assert min(c.saturated_fraction) > 0.02, figures
+    assert c.max_contour_error_m > 3 * RHO, figures
+    # the plan itself meets (5)-(7)
+    assert chapter["proposed"].constraints.ok
+
+
+def test_conventional_error_is_largest_near_the_corners(chapter):
+    res = chapter["conventional"]
+    loop = res.closed_loop
+    corners = res.path.points[1:-1]
+    k = int(np.argmax(loop.contour_error[: loop.planned_samples]))
+    # the worst point is within a few cm of a sharp corner (the servo cuts it)
+    assert np.min(np.linalg.norm(corners - loop.x[k], axis=1)) < 0.03
+
+
+def test_headroom_keeps_the_linear_servo_inside_the_limit(chapter):
+    # Young's inequality: |T * qdd| <= ||h_T||_1 max|qdd|, so planning at limit/||h_T||_1
+    # keeps the demand below the limit; 1 % slack for the sampled (held, Tustin) loop.
+    m = chapter["proposed"].metrics
+    assert max(m.max_demand_over_limit) <= 1.0 + 0.01, m.max_demand_over_limit
+
+
+def test_planning_at_the_limit_saturates_at_the_switches():
+    # NOTES.md: T overshoots ~10.6 %, so planning at the limit itself ("none", the chapter's
+    # literal reading) makes the compensated servo demand more than the limit.
+    res = run_experiment(default_config().replace(accel_headroom="none"))
+    assert max(res.metrics.max_demand_over_limit) > 1.05
+    assert max(res.metrics.saturated_fraction) > 0
+
+
+@pytest.mark.parametrize("kind", ["goto", "none"])
+def test_headroom_is_the_l1_norm_and_the_total_variation_of_the_step(kind):
+    cfg = default_config().replace(compensator=kind)
+    sys = tracking_tf(15, 15) if kind == "goto" else servo_tf(15, 15)
+    # independent: ||h||_1 = total variation of the step response
+    t = np.linspace(0, 3, 300001)
+    step = control.step_response(sys, t).outputs
+    tv = np.abs(np.diff(step)).sum()
+    np.testing.assert_allclose(accel_headroom(cfg), tv, rtol=1e-5)
+    np.testing.assert_allclose(impulse_l1_norm(sys), tv, rtol=1e-5)
+    if kind == "goto":
+        # T's step response overshoots once and then settles monotonically: 1 + 2 * overshoot
+        np.testing.assert_allclose(tv, 1 + 2 * (step.max() - 1), rtol=1e-3)
+    else:
+        # second-order servo: extrema shrink by os = exp(-pi zeta / sqrt(1 - zeta^2)) each,
+        # so the total variation is 1 + 2 (os + os^2 + ...) = (1 + os) / (1 - os)
+        zeta = 0.5
+        os_ = np.exp(-np.pi * zeta / np.sqrt(1 - zeta**2))
+        np.testing.assert_allclose(tv, (1 + os_) / (1 - os_), rtol=1e-5)
+
+
+def test_headroom_options():
+    np.testing.assert_array_equal(
+        accel_headroom(default_config().replace(accel_headroom="none")), 1
+    )
+    np.testing.assert_array_equal(
+        accel_headroom(default_config().replace(accel_headroom=1.5)), 1.5
+    )
+
+
+def test_taught_data_none_is_the_trajectory_and_goto_leads_it(chapter):
+    tr = chapter["proposed"].trajectory
+    np.testing.assert_array_equal(taught_data(tr.q, tr.sample_time, kind="none"), tr.q)
+    u = chapter["proposed"].closed_loop.u
+    # the taught data starts and ends at the trajectory's rest positions
+    np.testing.assert_allclose(u[0], tr.q[0], atol=1e-10)
+    np.testing.assert_allclose(u[-1], tr.q[-1], atol=1e-8)
+
+
+def test_settled_at_the_end(chapter):
+    m = chapter["proposed"].metrics
+    assert m.final_error_m < 1e-6  # 0.5 s of settling at ~60 rad/s poles
+
+
+def test_response_is_consistent(chapter):
+    loop = chapter["proposed"].closed_loop
+    path = chapter["proposed"].path
+    np.testing.assert_allclose(loop.contour_error, path.distance(loop.x), rtol=0, atol=0)
+    # speed from the Jacobian agrees with finite differences of the position
+    fd = np.linalg.norm(np.gradient(loop.x, loop.sample_time, axis=0), axis=1)
+    assert np.abs(fd - loop.speed)[1:-1].max() < 1e-3 * loop.speed.max()
+
+
+def test_true_runs():
+    assert true_runs([0, 1, 1, 0, 1]) == [(1, 3), (4, 5)]
+    assert true_runs([]) == []
+    assert true_runs([1, 1]) == [(0, 2)]
+
+
+def test_evaluate_rejects_bad_arguments(chapter):
+    res = chapter["proposed"]
+    with pytest.raises(ParameterError, match="trajectory must be a Trajectory"):
+        evaluate(np.zeros((3, 3)), res.path)
+    with pytest.raises(ParameterError, match="settle_time"):
+        evaluate(res.trajectory, res.path, settle_time=-1)
+    with pytest.raises(ParameterError, match="kind must be one of"):
+        evaluate(res.trajectory, res.path, compensator="pid")
+    with pytest.raises(ParameterError, match="link_lengths must equal"):
+        evaluate(
+            res.trajectory, res.path, real_robot=res.config.robot.replace(link_lengths=(1, 1, 1))
+        )
+
+
+def test_model_error_changes_the_response(chapter):
+    res = chapter["proposed"]
+    real = res.config.robot.replace(position_gain=(12.0, 15.0, 18.0))
+    off = evaluate(res.trajectory, res.path, res.config.robot, real_robot=real)
+    assert off.contour_error.max() > res.closed_loop.contour_error.max()

@@ -137,3 +137,19 @@ def test_model_error_changes_the_response(chapter):
     real = res.config.robot.replace(position_gain=(12.0, 15.0, 18.0))
     off = evaluate(res.trajectory, res.path, res.config.robot, real_robot=real)
     assert off.contour_error.max() > res.closed_loop.contour_error.max()
+
+
+def test_engines_agree_on_the_chapters_conventional_run(chapter):
+    # the saturating case: 2000 samples of the conventional run through both engines
+    from mk3s_control.simulate import simulate_servos
+
+    loop = chapter["conventional"].closed_loop
+    r = chapter["conventional"].config.robot
+    u = loop.u[3000:5000]
+    x0 = np.column_stack([loop.response.theta[3000], loop.response.thetad[3000]])
+    args = (u, loop.sample_time, r.position_gain, r.velocity_gain, r.max_joint_accel)
+    ref = simulate_servos(*args, engine="control", initial_state=x0)
+    fast = simulate_servos(*args, engine="fast", initial_state=x0)
+    assert ref.saturated.any()
+    np.testing.assert_allclose(fast.theta, ref.theta, atol=1e-6, rtol=0)
+    np.testing.assert_allclose(fast.theta, loop.response.theta[3000:5000], atol=1e-12, rtol=0)

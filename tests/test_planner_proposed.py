@@ -22,6 +22,7 @@ from mk3s_control.planner import (
     plan_conventional,
     plan_proposed,
     plan_trajectory,
+    tangent_corner,
 )
 
 CHAPTER = [(0.35, 0, 0.1), (0.41, 0.1, 0.15), (0.28, -0.1, 0.3), (0.35, 0, 0.35)]
@@ -173,6 +174,24 @@ def test_collinear_points_are_one_line():
     assert path.distance(traj.x).max() <= 0.011e-3
 
 
+@pytest.mark.parametrize("deg", [15.0, 1.0, 0.01])
+def test_sharp_corners_get_small_slow_arcs(deg):
+    # the arc is reduced to 80 % of the 0.1 m segment: r = 0.08 tan(beta/2); the corner speed
+    # follows from (5) (centripetal joint accelerations), so it falls with the radius
+    b = math.radians(deg)
+    a, c = np.array([0.25, 0, 0.2]), np.array([0.40, 0, 0.2])
+    path = ObjectivePath([a, c, c + 0.1 * np.array([-math.cos(b), math.sin(b), 0])])
+    robot, planner = RobotParams(), PlannerParams()
+    plan = build_proposed_plan(path, robot, planner)
+    corner = plan.corners[0]
+    s = math.sin(b / 2)
+    assert corner.radius == pytest.approx(min(1e-3 / (1 - s), 0.08 * math.tan(b / 2)), rel=1e-12)
+    assert plan.samplings[0].speed <= plan.corner_speed_caps[0]
+    traj = plan_proposed(path, robot, planner)
+    assert check_constraints(traj, path, robot, planner).ok
+    assert_continuous(traj, np.asarray(robot.max_joint_accel))
+
+
 def test_reversal_is_a_planning_error():
     path = ObjectivePath([(0.3, 0, 0.1), (0.4, 0, 0.1), (0.35, 0, 0.1)])
     with pytest.raises(PlanningError, match="corner1"):
@@ -193,11 +212,15 @@ def test_overlapping_arcs_are_reduced():
     planner = PlannerParams(tolerance=2e-3)
     plan = build_proposed_plan(path, RobotParams(), planner)
     seg = path.segment_lengths
+    share = [0.8] + [0.4] * (len(seg) - 2) + [0.8]  # an end segment has one arc only
+    full = [
+        tangent_corner(*np.array(pts[k : k + 3]), planner.tolerance) for k in range(len(seg) - 1)
+    ]
     for k, c in enumerate(plan.corners):
-        assert c.tangent_length <= 0.4 * seg[k + 1] * (1 + 1e-12) or c.tangent_length <= 0.4 * seg[
-            k
-        ] * (1 + 1e-12)
-        assert c.max_deviation <= planner.tolerance
+        bound = min(share[k] * seg[k], share[k + 1] * seg[k + 1])
+        assert full[k].tangent_length > bound  # the full arc would not fit
+        assert c.tangent_length == pytest.approx(bound, rel=1e-12)
+        assert c.max_deviation < planner.tolerance
     traj = plan_proposed(path, RobotParams(), planner)
     assert check_constraints(traj, path, RobotParams(), planner).ok
 

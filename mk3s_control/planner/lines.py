@@ -127,9 +127,9 @@ def via_step_time(dq, qd, accel_max) -> float:
     """
     dq = v.finite_array("dq", dq)
     qd = v.finite_array("qd", qd)
-    amax = v.positive_vector("accel_max", accel_max, dq.shape[0] if dq.ndim == 1 else 3)
     if dq.shape != (3,) or qd.shape != (3,):
         raise ParameterError(f"dq and qd must have shape (3,), got {dq.shape} and {qd.shape}")
+    amax = v.positive_vector("accel_max", accel_max)
     if not np.any(dq):
         raise ParameterError("dq must not be all zero")
     return _step_time(dq.tolist(), qd.tolist(), amax.tolist())
@@ -206,7 +206,7 @@ class ViaPointRun:
             self.qdd[:m],
             duration,
             self.step_durations[:m],
-            True,
+            self.reached,
         )
 
 
@@ -369,7 +369,6 @@ def _cut(run, prof, speed, link_lengths):
         return float(np.linalg.norm(jacobian(q, link_lengths)[0] @ qd[0])) - speed
 
     tc = brentq(f, t[i - 1], t[i], xtol=1e-14, rtol=1e-14) if f(t[i]) > 0 else t[i]
-    # never end above the speed: step back to the bracket's low side if rounding overshot
     return run.truncated(tc)
 
 
@@ -486,7 +485,7 @@ def plan_line(
         q1 = np.linalg.solve(jac, np.broadcast_to(u, q_via.shape)[..., None])[..., 0]
         q2 = np.linalg.solve(jac, -velocity_product(q_via, q1, lengths)[..., None])[..., 0]
         curv = np.max(np.abs(q2), axis=0)  # max |d2q/ds2| per joint [rad/m^2]
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", over="ignore"):
             v_curv = float(np.min(np.sqrt((1 - _MIDDLE_MARGIN) * amax / curv)))
         v_cap = min(v_r, v_curv)
         if max(v1, v2) > v_cap:

@@ -144,7 +144,7 @@ def _corner_speed_cap(corner, robot, elbow, theta1_ref):
         x, tangent, normal / corner.radius, robot.link_lengths, elbow, theta1_ref
     )
     curv = np.max(np.abs(q2), axis=0)
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", over="ignore"):
         return float(
             np.min(np.sqrt(np.asarray(robot.max_joint_accel) / curv)) * (1 - _ARC_SPEED_MARGIN)
         )
@@ -299,7 +299,7 @@ def plan_proposed(
     --------
     >>> path = ObjectivePath([[0.35, 0, 0.1], [0.41, 0.1, 0.15], [0.28, -0.1, 0.3]])
     >>> traj = plan_proposed(path)
-    >>> traj.labels[0], traj.labels[-1]
+    >>> str(traj.labels[0]), str(traj.labels[-2])
     ('line1/forward', 'line2/reverse')
     """
     plan = build_proposed_plan(path, robot, planner)

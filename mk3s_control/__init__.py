@@ -20,10 +20,12 @@ from .compensator import (
 from .exceptions import (
     Mk3sError,
     ParameterError,
+    PlanningError,
     SingularityError,
     SingularityWarning,
     UnreachableError,
 )
+from .experiment import plan_experiment, run_experiment
 from .kinematics import (
     end_effector_velocity,
     forward_kinematics,
@@ -32,6 +34,15 @@ from .kinematics import (
     singularity_measure,
 )
 from .params import DEFAULT_LINK_LENGTHS, CompensatorPoles, RobotParams
+from .planner import (
+    ConstraintReport,
+    ObjectivePath,
+    PlannerParams,
+    check_constraints,
+    plan_conventional,
+    plan_proposed,
+    plan_trajectory,
+)
 from .servo import (
     arm_servo_nlsys,
     arm_servo_ss,
@@ -40,11 +51,23 @@ from .servo import (
     servo_nlsys,
     servo_tf,
 )
+from .trajectory import Trajectory
 
 __version__ = "0.1.0"
 
 __all__ = [
     "CompensatorPoles",
+    "ConstraintReport",
+    "ObjectivePath",
+    "PlannerParams",
+    "PlanningError",
+    "Trajectory",
+    "check_constraints",
+    "plan_conventional",
+    "plan_experiment",
+    "plan_proposed",
+    "plan_trajectory",
+    "run_experiment",
     "DEFAULT_LINK_LENGTHS",
     "GotoCoefficients",
     "Mk3sError",

@@ -11,6 +11,7 @@ __all__ = [
     "UnreachableError",
     "SingularityError",
     "SingularityWarning",
+    "PlanningError",
 ]
 
 
@@ -32,3 +33,12 @@ class SingularityError(Mk3sError):
 
 class SingularityWarning(UserWarning):
     """A configuration is close to a kinematic singularity (small ``|det J|``)."""
+
+
+class PlanningError(Mk3sError):
+    """A valid path and valid constraints admit no plan of the requested kind.
+
+    Raised, with the corner or segment named, when for example a straight
+    segment is too short to change speed between its two corner speeds
+    under the joint acceleration limits.
+    """

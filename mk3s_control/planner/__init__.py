@@ -11,10 +11,9 @@ sampled every ``t_s``) -> ``check_constraints`` (constraints 5-7)::
 
 from __future__ import annotations
 
-from ..exceptions import ParameterError
+from ..exceptions import ParameterError, PlanningError
 from ..params import RobotParams
 from ..trajectory import Trajectory
-from ._errors import PlanningError
 from .constraints import AtLimitInterval, ConstraintReport, check_constraints
 from .conventional import plan_conventional
 from .corners import CornerGeometry, CornerSampling, chapter_corner, tangent_corner

@@ -55,9 +55,8 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .. import _validate as v
-from ..exceptions import ParameterError
+from ..exceptions import ParameterError, PlanningError
 from ..kinematics import forward_kinematics, inverse_kinematics, jacobian
-from ._errors import PlanningError
 from ._joint import unwrap_to, velocity_product
 from .merge import CartesianPiece, JointCorrection, Piece
 

@@ -17,10 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as v
-from ..exceptions import ParameterError
+from ..exceptions import ParameterError, PlanningError
 from ..kinematics import end_effector_velocity, forward_kinematics
 from ..trajectory import Trajectory
-from ._errors import PlanningError
 from ._joint import cartesian_to_joint
 
 __all__ = [

@@ -33,11 +33,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..exceptions import ParameterError
+from ..exceptions import ParameterError, PlanningError
 from ..kinematics import inverse_kinematics
 from ..params import RobotParams
 from ..trajectory import Trajectory
-from ._errors import PlanningError
 from ._joint import cartesian_to_joint
 from .corners import CornerGeometry, CornerSampling, arc_points, corner_sampling, tangent_corner
 from .lines import LinePlan, plan_line

@@ -91,17 +91,11 @@ def _metrics_json(res) -> str:
     rep = res.constraints
     limits = np.asarray(res.config.robot.max_joint_accel)
     plan_limits = np.asarray(res.planning_robot.max_joint_accel)
-    at_limit = [
-        {
-            "name": f"N{k + 1}",
-            "joint": iv.joint,
-            "sign": iv.sign,
-            "segment": iv.label,
-            "start_s": iv.t_start,
-            "end_s": iv.t_end,
-        }
-        for k, iv in enumerate(rep.at_limit)
-    ]
+    from dataclasses import asdict
+
+    from .metrics import plan_marks
+
+    at_limit = [asdict(m) for m in plan_marks(rep)]
     data = {
         "method": res.method,
         "compensator": res.config.compensator,
@@ -146,6 +140,14 @@ def _cmd_plan(args) -> int:
         f"max path deviation {1e3 * res.constraints.max_deviation:.4f} mm "
         f"-> {args.output}/trajectory.csv"
     )
+    return 0
+
+
+def _cmd_report(args) -> int:
+    from .report import build_report
+
+    out = build_report(_load(args), args.output, progress=not args.quiet)
+    print(out)
     return 0
 
 
@@ -241,6 +243,17 @@ def _parser() -> argparse.ArgumentParser:
                 "--no-compare", action="store_true", help="do not run the other method too"
             )
         p.set_defaults(func=func)
+
+    rep = sub.add_parser("report", help="write the PDF report (both methods, all figures)")
+    rep.add_argument("config", nargs="?", help="TOML configuration (default: the chapter's)")
+    rep.add_argument(
+        "-o",
+        "--output",
+        default="reports/seed-experiment.pdf",
+        help="PDF file (reports/seed-experiment.pdf)",
+    )
+    rep.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
+    rep.set_defaults(func=_cmd_report)
     return parser
 
 

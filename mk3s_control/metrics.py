@@ -12,7 +12,7 @@ import numpy as np
 
 from .exceptions import ParameterError
 
-__all__ = ["Interval", "Metrics", "compute_metrics", "true_runs"]
+__all__ = ["Interval", "Metrics", "PlanMark", "compute_metrics", "plan_marks", "true_runs"]
 
 
 @dataclass(frozen=True)
@@ -175,4 +175,62 @@ def compute_metrics(result, path) -> Metrics:
         max_speed_m_per_s=float(result.speed.max()),
         final_error_m=float(np.linalg.norm(result.x[-1] - path.points[-1])),
         saturation_intervals=_intervals(result.t, resp.saturated, "S"),
+    )
+
+
+@dataclass(frozen=True)
+class PlanMark:
+    """One piece of the plan in which a joint runs at its acceleration limit (Fig. 6's N marks).
+
+    Attributes
+    ----------
+    name : str
+        ``"N1"``, ``"N2"``, ... in time order.
+    segment : str
+        The piece, e.g. ``"line1/forward"``.
+    joint : int
+        The joint at its limit for the longest time in the piece, 1..3.
+    sign : int
+        +1 accelerating, -1 decelerating (that joint's sign).
+    start_s, end_s : float
+        First and last at-limit sample of the piece [s].
+    """
+
+    name: str
+    segment: str
+    joint: int
+    sign: int
+    start_s: float
+    end_s: float
+
+
+def plan_marks(report) -> tuple:
+    """Group a plan's at-limit intervals by piece, one mark per piece.
+
+    Parameters
+    ----------
+    report : ConstraintReport
+        From :func:`~mk3s_control.planner.check_constraints`.
+
+    Returns
+    -------
+    tuple of PlanMark
+        In time order.  The chapter's claim (arrows N1-N6 of Fig. 6) is that
+        every forward and reverse piece has one.
+    """
+    pieces: dict[str, list] = {}
+    for iv in report.at_limit:
+        pieces.setdefault(iv.label, []).append(iv)
+    marks = []
+    for label, ivs in pieces.items():
+        share: dict[tuple, float] = {}
+        for iv in ivs:
+            key = (iv.joint, iv.sign)
+            share[key] = share.get(key, 0.0) + (iv.t_end - iv.t_start)
+        joint, sign = max(share, key=share.get)
+        marks.append((min(i.t_start for i in ivs), max(i.t_end for i in ivs), label, joint, sign))
+    marks.sort()
+    return tuple(
+        PlanMark(name=f"N{k + 1}", segment=lab, joint=j, sign=sg, start_s=a, end_s=b)
+        for k, (a, b, lab, j, sg) in enumerate(marks)
     )

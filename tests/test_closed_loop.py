@@ -153,3 +153,22 @@ def test_engines_agree_on_the_chapters_conventional_run(chapter):
     assert ref.saturated.any()
     np.testing.assert_allclose(fast.theta, ref.theta, atol=1e-6, rtol=0)
     np.testing.assert_allclose(fast.theta, loop.response.theta[3000:5000], atol=1e-12, rtol=0)
+
+
+def test_one_plan_mark_per_forward_and_reverse_piece(chapter):
+    # Fig. 6's arrows N1-N6: every forward and reverse piece has a joint at its limit
+    from mk3s_control.metrics import plan_marks
+
+    res = chapter["proposed"]
+    marks = plan_marks(res.constraints)
+    pieces = [
+        lab for lab, _, _ in res.trajectory.segments() if lab.endswith(("forward", "reverse"))
+    ]
+    assert [m.segment for m in marks] == pieces
+    assert [m.name for m in marks] == [f"N{k + 1}" for k in range(len(pieces))]
+    assert len(marks) == 6
+    # forward pieces start from the corner speed and speed up, so the limiting joint's
+    # acceleration sign is whatever moves it faster; the mark's sign is the plan's sign
+    for m in marks:
+        sel = (res.trajectory.t >= m.start_s) & (res.trajectory.t <= m.end_s)
+        assert m.sign * res.trajectory.qdd[sel, m.joint - 1].mean() > 0

@@ -1,0 +1,366 @@
+"""The PDF report of an experiment: the chapter's figures, the compensator, the symbolic results.
+
+``mk3s-control report [CONFIG] [-o PATH]`` calls :func:`build_report`.  The
+PDF is made with matplotlib alone (mathtext, no LaTeX), carries fixed
+metadata and no timestamps, so the same configuration gives the same
+bytes, and it is written atomically.
+"""
+
+from __future__ import annotations
+
+import io
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ._io import atomic_write_bytes
+from .config import Config, default_config
+from .exceptions import ParameterError
+
+__all__ = ["build_report", "DEFAULT_REPORT"]
+
+#: Where ``mk3s-control report`` writes by default.
+DEFAULT_REPORT = Path("reports") / "seed-experiment.pdf"
+_PAGE = (11.69, 8.27)
+_METADATA = {
+    "Title": "mk3s_control report",
+    "Author": "mk3s_control",
+    "Creator": "mk3s_control",
+    "Producer": "matplotlib",
+    "CreationDate": None,
+    "ModDate": None,
+}
+
+
+def _text_page(title, blocks):
+    """Make a page of monospaced text blocks: [(heading, lines), ...]."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=_PAGE)
+    fig.text(0.05, 0.95, title, fontsize=15, weight="bold", va="top")
+    y = 0.90
+    for heading, lines in blocks:
+        fig.text(0.05, y, heading, fontsize=11, weight="bold", va="top")
+        y -= 0.032
+        for line in lines:
+            fig.text(0.06, y, line, fontsize=8.5, family="monospace", va="top")
+            y -= 0.0225
+        y -= 0.012
+    return fig
+
+
+def _config_lines(c: Config):
+    r, p = c.robot, c.planner
+
+    def vec(x, fmt="{:g}"):
+        return "(" + ", ".join(fmt.format(v) for v in x) + ")"
+
+    return [
+        f"link lengths L1, L2, L3      {vec(r.link_lengths)} m   (assumption: not in the chapter)",
+        f"position gains Kp            {vec(r.position_gain)} 1/s",
+        f"velocity gains Kv            {vec(r.velocity_gain)} 1/s",
+        f"acceleration limits          {vec(r.max_joint_accel)} rad/s^2",
+        f"compensator                  {c.compensator}: mu1 = {c.poles.mu1:g}, mu2 = "
+        f"{c.poles.mu2:g}, gamma = {c.poles.gamma:g} rad/s",
+        "path points                  " + ", ".join(vec(pt, "{:.3g}") for pt in c.points) + " m",
+        f"rated speed v_r              {p.rated_speed:g} m/s;  corner speed v_t {p.corner_speed:g}"
+        f" m/s;  conventional speed {p.conventional_speed:g} m/s",
+        f"tolerance rho                {1e3 * p.tolerance:g} mm;  sample time t_s "
+        f"{1e3 * p.sample_time:g} ms (assumption);  via spacing {1e3 * p.via_spacing:g} mm",
+        f"acceleration headroom        {c.accel_headroom} (the proposed planner plans at "
+        "limit / headroom)",
+        f"elbow branch {c.elbow};  settle time simulated after the plan {c.settle_time:g} s;  "
+        f"engine {c.engine}",
+    ]
+
+
+def _metrics_lines(results):
+    names = [m for m in ("proposed", "conventional") if m in results]
+    rows = [
+        ("motion time [s]", lambda m: f"{m.motion_time_s:.3f}"),
+        ("max contour error [mm]", lambda m: f"{1e3 * m.max_contour_error_m:.3f}"),
+        ("RMS contour error [mm]", lambda m: f"{1e3 * m.rms_contour_error_m:.3f}"),
+        (
+            "saturated time j1/j2/j3 [%]",
+            lambda m: "/".join(f"{100 * x:.1f}" for x in m.saturated_fraction),
+        ),
+        (
+            "max accel demand / limit",
+            lambda m: "/".join(f"{x:.2f}" for x in m.max_demand_over_limit),
+        ),
+        ("max speed on lines [m/s]", lambda m: f"{m.max_line_speed_m_per_s:.4f}"),
+        (
+            "max speed at corners [m/s]",
+            lambda m: (
+                "-"
+                if np.isnan(m.max_corner_speed_m_per_s)
+                else f"{m.max_corner_speed_m_per_s:.4f}"
+            ),
+        ),
+        ("final error [mm]", lambda m: f"{1e3 * m.final_error_m:.4f}"),
+    ]
+    lines = [f"{'':<30}" + "".join(f"{n:>20}" for n in names)]
+    for label, fn in rows:
+        lines.append(f"{label:<30}" + "".join(f"{fn(results[n].metrics):>20}" for n in names))
+    return lines
+
+
+def _chunks(items, n):
+    return ["   " + ",  ".join(items[i : i + n]) for i in range(0, len(items), n)]
+
+
+def _title_page(config, results):
+    from .metrics import plan_marks
+
+    blocks = [
+        ("Configuration (SI units)", _config_lines(config)),
+        (
+            "Closed-loop metrics (simulated robot, saturating servos of eq. 4)",
+            _metrics_lines(results),
+        ),
+    ]
+    if "proposed" in results:
+        res = results["proposed"]
+        rep = res.constraints
+        marks = plan_marks(rep)
+        lims = tuple(round(x, 4) for x in res.planning_robot.max_joint_accel)
+        ratio = np.round(rep.accel_ratio, 6).tolist()
+        blocks.append(
+            (
+                "Proposed plan against constraints (5)-(7)",
+                [
+                    f"planning limits {lims} rad/s^2; max |qdd| / planning limit {ratio}",
+                    f"max speed on lines {rep.max_line_speed:.6f} m/s (v_r {rep.rated_speed:g}), "
+                    f"at corners {rep.max_corner_speed:.5f} m/s (v_t {rep.corner_speed:g})",
+                    f"max distance from the objective path {1e3 * rep.max_deviation:.4f} mm "
+                    f"(rho {1e3 * rep.tolerance:g} mm); all constraints met: {rep.ok}",
+                    "pieces with a joint at its planning limit (Fig. 6 arrows; j = joint, "
+                    "+ accelerating, - decelerating):",
+                    *_chunks(
+                        [
+                            f"{m.name} {m.segment} j{m.joint}{'+' if m.sign > 0 else '-'}"
+                            for m in marks
+                        ],
+                        4,
+                    ),
+                ],
+            )
+        )
+    blocks.append(
+        (
+            "Notes",
+            [
+                "The compensated servo T = G F overshoots a step by ~10.6 %: planned at the "
+                "limit itself, the servo would",
+                "saturate at every switch of the planned acceleration. With accel_headroom = "
+                "'auto' the proposed planner plans",
+                "at limit / ||h_T||_1 (L1 norm of T's impulse response), which keeps eq. (4) "
+                "linear; 'none' is the chapter's literal reading.",
+                "The corner arcs are tangent to the objective lines (radius "
+                "rho / (1 - sin(beta/2)), half of eq. (8)); see mk3s_control.planner.",
+            ],
+        )
+    )
+    return _text_page(
+        "mk3s_control: the chapter's experiment (Munasinghe & Nakamura, sec. 4)", blocks
+    )
+
+
+def _symbolic_page():
+    import sympy as sp
+    from matplotlib.figure import Figure
+
+    from .symbolic import (
+        chapter_goto_coefficients,
+        goto_derivation,
+        jacobian_det_expr,
+        jacobian_expr,
+    )
+
+    d = goto_derivation()
+    fig = Figure(figsize=_PAGE)
+    fig.text(
+        0.05,
+        0.95,
+        "Symbolic results (sympy) and the settled misprints",
+        fontsize=15,
+        weight="bold",
+        va="top",
+    )
+    y = 0.89
+    fig.text(
+        0.05,
+        y,
+        "Goto compensator, derived by pole placement with a reduced-order "
+        "observer (mk3s_control.symbolic.goto_derivation):",
+        fontsize=10,
+        va="top",
+    )
+    y -= 0.05
+    fig.text(
+        0.07,
+        y,
+        r"$F(s) = \dfrac{a_3 s^3 + a_2 s^2 + a_1 s + a_0}"
+        r"{(s-\mu_1)(s-\mu_2)(s-\gamma)}, \quad F(0) = +1$",
+        fontsize=12,
+        va="top",
+    )
+    y -= 0.075
+    sym = d.symbols
+    kp, kv, big_b = sym["Kp"], sym["Kv"], sp.Symbol("B")
+    compact = [d.Q, big_b + d.Q / kp, big_b / kp + d.Q / (kp * kv), big_b / (kp * kv)]
+    exact = all(sp.simplify(d.a[k] - compact[k].subs(big_b, d.P)) == 0 for k in range(4))
+    fig.text(
+        0.07,
+        y,
+        f"$B = P = {sp.latex(sp.collect(sp.factor_terms(d.P), kv))}$",
+        fontsize=11,
+        va="top",
+    )
+    y -= 0.05
+    for k in range(4):
+        tex = sp.latex(compact[k]).replace(r"\frac", r"\dfrac")
+        fig.text(0.07, y, f"$a_{k} = {tex}$", fontsize=11, va="top")
+        y -= 0.055
+    fig.text(
+        0.07,
+        y,
+        rf"$T(s) = G(s)F(s) = \dfrac{{P s + Q}}{{(s-\mu_1)(s-\mu_2)(s-\gamma)}},"
+        rf"\quad Q = {sp.latex(d.Q)}$",
+        fontsize=11,
+        va="top",
+    )
+    y -= 0.065
+    fig.text(
+        0.07, y, f"(the derived a0..a3 equal these forms exactly: {exact})", fontsize=9, va="top"
+    )
+    y -= 0.03
+    printed, sign = chapter_goto_coefficients()
+    same = all(sp.simplify(a - b) == 0 for a, b in zip(d.a, printed, strict=True))
+    fig.text(
+        0.07,
+        y,
+        f"equal to the printed a0..a3 term by term: {same}; the printed leading "
+        f"sign ({sign:+d}) would give F(0) = -1 and is a misprint.",
+        fontsize=9,
+        va="top",
+    )
+    y -= 0.045
+    fig.text(
+        0.05,
+        y,
+        r"Jacobian of eq. (1), $J = \partial(x, y, z)/\partial\theta$ "
+        "(equals the chapter's printed matrix; the tests prove it):",
+        fontsize=10,
+        va="top",
+    )
+    y -= 0.045
+    jac = jacobian_expr()
+    for i in range(3):
+        for j in range(3):
+            fig.text(
+                0.06 + 0.31 * j,
+                y,
+                f"$J_{{{i + 1}{j + 1}}} = {sp.latex(jac[i, j])}$",
+                fontsize=8,
+                va="top",
+            )
+        y -= 0.035
+    fig.text(0.07, y, rf"$\det J = {sp.latex(jacobian_det_expr())}$", fontsize=10, va="top")
+    y -= 0.05
+    notes = [
+        "Eq. (3) prints s^2 + 2 Kv s + Kp Kv; eq. (4) gives s^2 + Kv s + Kp Kv, the servo used "
+        "here (F's numerator contains it, not eq. (3)'s).",
+        "Eq. (10) for a negative step: t = (sqrt(qd^2 - 2 a dq) + qd) / a (the printed + under "
+        "the root is wrong).",
+        "Units of section 4.1: v_r = 0.15 m/s and v_t = 0.02 m/s (printed m/s^2). Eq. (15) lost "
+        "its t: x(t) = v_r t + x(P_F).",
+        "Link lengths and sample time are not in the chapter: (0.10, 0.25, 0.25) m and 1 ms are "
+        "assumptions.",
+    ]
+    fig.text(0.05, y, "Settled misprints and assumptions:", fontsize=10, weight="bold", va="top")
+    y -= 0.035
+    for line in notes:
+        fig.text(0.06, y, "- " + line, fontsize=8.5, va="top")
+        y -= 0.025
+    return fig
+
+
+def build_report(config: Config | None = None, path=DEFAULT_REPORT, *, progress=True) -> Path:
+    """Run both methods on a configuration and write the PDF report.
+
+    Parameters
+    ----------
+    config : Config, optional
+        Default: the chapter's experiment.
+    path : str or os.PathLike, default "reports/seed-experiment.pdf"
+        Output file; its folder is created if missing.  Written atomically.
+    progress : bool, keyword-only, default True
+        Print one line per step to stderr.
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+
+    Raises
+    ------
+    ParameterError
+        For an invalid configuration or path (and the planner's errors).
+
+    Notes
+    -----
+    Pages: title (configuration, metrics of both methods, the plan's
+    constraints), Fig. 6, Fig. 7, the corners with the tolerance band, the
+    contour error, the compensator (Bode, pole-zero map, step and ramp
+    tracking of eq. 4 and eq. 16), and the symbolic results.
+    """
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    from . import plots
+    from .experiment import run_experiment
+
+    config = default_config() if config is None else config
+    path = Path(path)
+    if path.suffix.lower() != ".pdf":
+        raise ParameterError(f"report path must end in .pdf, got {str(path)!r}")
+    steps = 9
+
+    def say(k, what):
+        if progress:
+            print(f"[{k}/{steps}] {what}", file=sys.stderr, flush=True)
+
+    results = {}
+    for k, method in enumerate(("proposed", "conventional"), start=1):
+        say(k, f"planning and simulating the {method} method")
+        results[method] = run_experiment(config, method=method)
+    path_obj = results["proposed"].path
+    pages = [
+        ("title page and metrics", lambda: _title_page(config, results)),
+        ("Fig. 6: speed and joint accelerations", lambda: plots.plot_fig6(results)),
+        ("Fig. 7: end-effector path", lambda: plots.plot_fig7(results, path_obj)),
+        ("corners and tolerance band", lambda: plots.plot_corner_zooms(results, path_obj)),
+        ("contour error", lambda: plots.plot_contour_error(results)),
+        (
+            "compensator",
+            lambda: plots.plot_compensator(
+                config.robot.position_gain[0],
+                config.robot.velocity_gain[0],
+                config.poles.mu1,
+                config.poles.mu2,
+                config.poles.gamma,
+            ),
+        ),
+        ("symbolic results", _symbolic_page),
+    ]
+    buf = io.BytesIO()
+    with PdfPages(buf, metadata=_METADATA) as pdf:
+        for k, (what, make) in enumerate(pages, start=3):
+            say(k, what)
+            pdf.savefig(make())
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(path, buf.getvalue())
+    if progress:
+        print(f"wrote {path} ({len(pages)} pages)", file=sys.stderr, flush=True)
+    return path

@@ -16,9 +16,15 @@ not address this.  With ``accel_headroom = "auto"`` (the default) the
 proposed planner plans at ``qdd_max / ||h||_1``, with ``||h||_1`` the L1 norm
 of the impulse response of the servo chain (``T`` with the Goto compensator,
 ``G`` without); by Young's inequality the servo's linear acceleration then
-never exceeds ``qdd_max``, so no joint saturates.  ``"none"`` plans at the
-limit itself, as the chapter's text reads; a number ``k >= 1`` plans at
-``qdd_max / k``.
+never exceeds ``qdd_max`` in continuous time.  The servo is driven by held
+(zero-order-hold) taught data, whose steps add a ripple of about
+``Kp Kv |du|`` to the demanded acceleration in every sample interval (8-13 %
+of the limit with the chapter's values), so "auto" then plans, simulates the
+linear servo and lowers the planning limits by the measured excess until
+the sampled demand stays within the limit at both ends of every interval
+(at most 6 refinements; ``PlanningError`` otherwise).  ``"none"`` plans at
+the limit itself, as the chapter's text reads; a number ``k >= 1`` plans at
+``qdd_max / k`` without refinement.
 """
 
 from __future__ import annotations
@@ -30,7 +36,7 @@ import numpy as np
 
 from .closed_loop import ClosedLoopResult, evaluate
 from .config import Config, ConfigError, default_config
-from .exceptions import ParameterError
+from .exceptions import ParameterError, PlanningError
 from .metrics import Metrics, compute_metrics
 from .params import RobotParams
 
@@ -208,7 +214,23 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
         raise ConfigError(f"method must be 'proposed' or 'conventional', got {method!r}")
     path = ObjectivePath(config.points, config.robot.link_lengths, elbow=config.elbow)
     robot_plan = planning_robot(config, method)
-    traj = plan_trajectory(path, robot_plan, config.planner, method=method)
+    for _ in range(_MAX_REFINE + 1):
+        traj = plan_trajectory(path, robot_plan, config.planner, method=method)
+        taught = taught_data(
+            traj.q, traj.sample_time, config.robot, kind=config.compensator, poles=config.poles
+        )
+        if method == "conventional" or config.accel_headroom != "auto":
+            break
+        excess = _sampled_demand_excess(taught, traj.sample_time, config.robot)
+        if np.all(excess <= 1.0):
+            break
+        limits = np.asarray(robot_plan.max_joint_accel) / np.maximum(excess * _REFINE_MARGIN, 1.0)
+        robot_plan = robot_plan.replace(max_joint_accel=tuple(limits))
+    else:
+        raise PlanningError(
+            f"accel_headroom='auto' did not converge in {_MAX_REFINE} refinements: the sampled "
+            f"servo still demands {excess.max():.3f} times the acceleration limit"
+        )
     return PlanResult(
         config=config,
         method=method,
@@ -216,10 +238,26 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
         planning_robot=robot_plan,
         trajectory=traj,
         constraints=check_constraints(traj, path, robot_plan, config.planner),
-        taught=taught_data(
-            traj.q, traj.sample_time, config.robot, kind=config.compensator, poles=config.poles
-        ),
+        taught=taught,
     )
+
+
+_MAX_REFINE = 6
+_REFINE_MARGIN = 1.002
+
+
+def _sampled_demand_excess(taught, dt, robot) -> np.ndarray:
+    """Max |demand| / limit per joint of the linear (unsaturated) servo driven by ``taught``.
+
+    The demand is taken at both ends of every sample interval, so the ripple
+    of the held input (``Kp Kv |du|`` per sample) is included.
+    """
+    from .simulate import simulate_servos
+
+    u = np.vstack([taught, np.repeat(taught[-1:], 5, axis=0)])
+    resp = simulate_servos(u, dt, robot.position_gain, robot.velocity_gain, np.inf)
+    peak = np.maximum(np.abs(resp.demand), np.abs(resp.demand_end)).max(axis=0)
+    return peak / np.asarray(robot.max_joint_accel)
 
 
 def run_experiment(config: Config | None = None, method: str | None = None) -> ExperimentResult:

@@ -51,8 +51,14 @@ class ServoResponse:
     demand : ndarray, shape (n, 3)
         Unsaturated acceleration demand ``Kv (Kp (u - theta) - thetad)``
         [rad/s^2] at each sample.
+    demand_end : ndarray, shape (n, 3)
+        The demand at the end of the interval that starts at each sample,
+        with that sample's (held) input and the next sample's state; the
+        last row repeats ``demand``.
     saturated : ndarray of bool, shape (n, 3)
-        True where ``|demand|`` exceeds the joint's limit.
+        True where ``|demand|`` or ``|demand_end|`` exceeds the joint's
+        limit: the joint saturates at the start or at the end of the
+        sample interval.
     """
 
     t: np.ndarray
@@ -60,6 +66,7 @@ class ServoResponse:
     thetad: np.ndarray
     thetadd: np.ndarray
     demand: np.ndarray
+    demand_end: np.ndarray
     saturated: np.ndarray
 
 
@@ -140,13 +147,16 @@ def simulate_servos(
     else:
         theta, thetad = _simulate_fast(u, dt, kp, kv, amax, x0, int(substeps))
     demand = kv * (kp * (u - theta) - thetad)
+    demand_end = demand.copy()
+    demand_end[:-1] = kv * (kp * (u[:-1] - theta[1:]) - thetad[1:])
     return ServoResponse(
         t=np.arange(u.shape[0]) * dt,
         theta=theta,
         thetad=thetad,
         thetadd=np.clip(demand, -amax, amax),
         demand=demand,
-        saturated=np.abs(demand) > amax,
+        demand_end=demand_end,
+        saturated=(np.abs(demand) > amax) | (np.abs(demand_end) > amax),
     )
 
 

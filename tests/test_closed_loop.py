@@ -44,11 +44,21 @@ def test_conventional_error_is_largest_near_the_corners(chapter):
     assert np.min(np.linalg.norm(corners - loop.x[k], axis=1)) < 0.03
 
 
-def test_headroom_keeps_the_linear_servo_inside_the_limit(chapter):
-    # Young's inequality: |T * qdd| <= ||h_T||_1 max|qdd|, so planning at limit/||h_T||_1
-    # keeps the demand below the limit; 1 % slack for the sampled (held, Tustin) loop.
+def test_headroom_keeps_the_sampled_servo_inside_the_limit(chapter):
+    # "auto" refines the plan until the held-input servo's demand, at both ends of every
+    # sample interval, is within the limit; the plan then never saturates eq. (4)
     m = chapter["proposed"].metrics
-    assert max(m.max_demand_over_limit) <= 1.0 + 0.01, m.max_demand_over_limit
+    assert max(m.max_demand_over_limit) <= 1.0 + 1e-9, m.max_demand_over_limit
+
+
+def test_the_continuous_bound_alone_misses_the_sampling_ripple():
+    # Young's inequality bounds the continuous-time demand by the L1 norm; the held (ZOH)
+    # taught data adds a ripple of about Kp Kv |du| per sample, so the bound alone
+    # (a fixed headroom, no refinement) still lets the sampled demand exceed the limit
+    # slightly, while staying far below the "none" case.
+    h = float(accel_headroom(default_config())[0])
+    fixed = run_experiment(default_config().replace(accel_headroom=h)).metrics
+    assert 1.0 < max(fixed.max_demand_over_limit) < 1.15, fixed.max_demand_over_limit
 
 
 def test_planning_at_the_limit_saturates_at_the_switches():

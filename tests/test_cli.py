@@ -126,6 +126,11 @@ BAD_CASES = [
     ("[compensator]\nobserver_pole = 5.0\n", "compensator.observer_pole"),
     ("x = = 3\n", "is not valid TOML"),
     ("[planner]\ntolerance = -1\n", "planner.tolerance must be positive"),
+    # an infeasible plan: the path turns back on itself, no arc fits the corner
+    (
+        "[path]\npoints = [[0.35, 0, 0.1], [0.41, 0.1, 0.15], [0.35, 0, 0.1]]\n",
+        "reverses the path",
+    ),
 ]
 
 

@@ -113,6 +113,9 @@ def _drop_collinear(points, rho):
     for k in range(1, len(points) - 1):
         a, b, c = kept[-1], points[k], points[k + 1]
         ac = c - a
+        if ac @ ac == 0.0:  # the path returns to where it was: a reversal, kept to be reported
+            kept.append(b)
+            continue
         lam = np.clip((b - a) @ ac / (ac @ ac), 0.0, 1.0)
         if np.linalg.norm(b - a - lam * ac) > _COLLINEAR_SHARE * rho:
             kept.append(b)

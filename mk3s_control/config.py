@@ -72,6 +72,10 @@ class Config:
     accel_headroom : "auto", "none" or float
         ``[planner] accel_headroom``: the proposed planner plans at
         ``max_joint_accel / headroom`` (see :mod:`mk3s_control.experiment`).
+    real_robot : RobotParams or None
+        ``[real_servo]``: gains and limits of the servos that actually run,
+        for model-error studies (the compensator keeps ``robot``'s model);
+        ``None`` means the real servos are the model.
     settle_time : float
         ``[simulation] settle_time`` [s], simulated after the plan ends.
     engine : {"fast", "control"}
@@ -86,6 +90,7 @@ class Config:
     method: str = "proposed"
     planner: object = None
     accel_headroom: object = "auto"
+    real_robot: RobotParams | None = None
     settle_time: float = 0.5
     engine: str = "fast"
 
@@ -134,6 +139,7 @@ _SCHEMA = {
         "accel_headroom": "headroom",
         **{k: "num" for k in _PLANNER_KEYS},
     },
+    "real_servo": {k: "vec3" for k in _SERVO_KEYS},
     "simulation": {"settle_time": "num", "engine": "str"},
 }
 
@@ -249,6 +255,16 @@ def config_from_dict(data: dict, base: Config | None = None) -> Config:
     planner_kw = {k: get("planner", k, getattr(base.planner, k)) for k in _PLANNER_KEYS}
     planner = _build(_planner_params_cls(), planner_kw, dict.fromkeys(_PLANNER_KEYS, "planner"))
     headroom = get("planner", "accel_headroom", base.accel_headroom)
+    real = base.real_robot
+    if clean.get("real_servo"):
+        start = robot if real is None else real.replace(link_lengths=robot.link_lengths)
+        real = _build(
+            lambda **kw: start.replace(**kw),
+            dict(clean["real_servo"]),
+            dict.fromkeys(_SERVO_KEYS, "real_servo"),
+        )
+    if real is not None and real == robot:
+        real = None  # the real servos are the model
     settle = get("simulation", "settle_time", base.settle_time)
     if not (math.isfinite(settle) and settle >= 0):
         raise ConfigError(f"simulation.settle_time must be finite and >= 0 s, got {settle!r}")
@@ -262,6 +278,7 @@ def config_from_dict(data: dict, base: Config | None = None) -> Config:
         method=method,
         planner=planner,
         accel_headroom=headroom,
+        real_robot=real,
         settle_time=settle,
         engine=engine,
     )
@@ -340,6 +357,7 @@ def config_to_toml(config: Config | None = None) -> str:
     if isinstance(c.poles.mu1, complex):
         raise ConfigError("compensator.regulator_poles: complex poles cannot be written to TOML")
     r, p = c.robot, c.planner
+    rr = c.robot if c.real_robot is None else c.real_robot
     pts = ",\n    ".join(_fmt(pt) for pt in c.points)
     lines = [
         "# mk3s_control configuration: SI units throughout.",
@@ -377,6 +395,12 @@ def config_to_toml(config: Config | None = None) -> str:
         f"sample_time = {_fmt(p.sample_time)}   # t_s [s] (assumption)",
         f"conventional_speed = {_fmt(p.conventional_speed)}   # [m/s]",
         f"via_spacing = {_fmt(p.via_spacing)}   # via points on lines [m] (assumption)",
+        "",
+        "[real_servo]",
+        "# the servos that actually run (model error); the compensator keeps [servo]",
+        f"position_gain = {_fmt(rr.position_gain)}   # Kp per joint [1/s]",
+        f"velocity_gain = {_fmt(rr.velocity_gain)}   # Kv per joint [1/s]",
+        f"max_joint_accel = {_fmt(rr.max_joint_accel)}   # [rad/s^2]",
         "",
         "[simulation]",
         f"settle_time = {_fmt(c.settle_time)}   # simulated after the plan ends [s]",

@@ -292,6 +292,7 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
         config.robot,
         compensator=config.compensator,
         poles=config.poles,
+        real_robot=config.real_robot,
         settle_time=config.settle_time,
         engine=config.engine,
     )

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate as v
-from .compensator import compensate
+from .compensator import compensate, inverse_compensate, zpetc_compensate
 from .exceptions import ParameterError
 from .kinematics import end_effector_velocity, forward_kinematics
 from .params import CompensatorPoles, RobotParams
@@ -23,13 +23,13 @@ from .simulate import ServoResponse, simulate_servos
 __all__ = ["COMPENSATORS", "ClosedLoopResult", "taught_data", "evaluate"]
 
 #: Compensator kinds understood by :func:`taught_data`.
-COMPENSATORS = ("goto", "none")
+COMPENSATORS = ("goto", "none", "inverse", "zpetc")
 
 #: Label of the samples appended after the plan, while the servos settle.
 SETTLE_LABEL = "settle"
 
 
-def taught_data(q, dt, robot=None, *, kind="goto", poles=None) -> np.ndarray:
+def taught_data(q, dt, robot=None, *, kind="goto", poles=None, qd=None, qdd=None) -> np.ndarray:
     """Taught data for the servo controller from a planned joint trajectory.
 
     Parameters
@@ -41,12 +41,20 @@ def taught_data(q, dt, robot=None, *, kind="goto", poles=None) -> np.ndarray:
     robot : RobotParams, optional
         The servo model the compensator inverts (gains ``Kp, Kv`` per
         joint); default :class:`~mk3s_control.params.RobotParams`.
-    kind : {"goto", "none"}, keyword-only
+    kind : {"goto", "none", "inverse", "zpetc"}, keyword-only
         ``"goto"``: the compensator of eq. (16) (Tustin, starting at rest);
-        ``"none"``: the trajectory itself is sent.
+        ``"none"``: the trajectory itself is sent;
+        ``"inverse"``: the exact inverse of the eq. (4) servo applied to the
+        plan's own derivatives, ``u = q + qd/Kp + qdd/(Kp Kv)``
+        (:func:`~mk3s_control.compensator.inverse_compensate`);
+        ``"zpetc"``: Tomizuka's zero phase error tracking controller for the
+        ZOH servo (:func:`~mk3s_control.compensator.zpetc_compensate`).
     poles : CompensatorPoles, optional
         Poles of the Goto compensator; default the chapter's
         ``(-60, -60, -200)`` rad/s.
+    qd, qdd : array_like, shape (n, 3), keyword-only
+        The plan's velocities [rad/s] and accelerations [rad/s^2]; required
+        for ``"inverse"``.
 
     Returns
     -------
@@ -71,8 +79,15 @@ def taught_data(q, dt, robot=None, *, kind="goto", poles=None) -> np.ndarray:
     if not isinstance(poles, CompensatorPoles):
         raise ParameterError(f"poles must be a CompensatorPoles, got {type(poles).__name__}")
     q = v.finite_array("q", q)
+    kp, kv = robot.position_gain, robot.velocity_gain
     if kind == "none":
         return np.array(q, copy=True)
+    if kind == "inverse":
+        if qd is None or qdd is None:
+            raise ParameterError('kind="inverse" needs the plan\'s qd and qdd')
+        return inverse_compensate(q, qd, qdd, kp, kv)
+    if kind == "zpetc":
+        return zpetc_compensate(q, dt, kp, kv)
     return compensate(
         q, dt, robot.position_gain, robot.velocity_gain, poles.mu1, poles.mu2, poles.gamma
     )
@@ -145,7 +160,7 @@ def evaluate(
     robot : RobotParams, optional
         The nominal model: link lengths, and the gains the compensator
         inverts.  Default :class:`~mk3s_control.params.RobotParams`.
-    compensator : {"goto", "none"}, keyword-only
+    compensator : {"goto", "none", "inverse", "zpetc"}, keyword-only
         See :func:`taught_data`.
     poles : CompensatorPoles, optional
         Compensator poles; default the chapter's.
@@ -193,8 +208,17 @@ def evaluate(
     n_plan = len(trajectory)
     n_extra = int(round(settle_time / dt))
     q = np.vstack([trajectory.q, np.repeat(trajectory.q[-1:], n_extra, axis=0)])
+    rest = np.zeros((n_extra, 3))
     labels = np.concatenate([trajectory.labels, np.full(n_extra, SETTLE_LABEL)])
-    u = taught_data(q, dt, robot, kind=compensator, poles=poles)
+    u = taught_data(
+        q,
+        dt,
+        robot,
+        kind=compensator,
+        poles=poles,
+        qd=np.vstack([trajectory.qd, rest]),
+        qdd=np.vstack([trajectory.qdd, rest]),
+    )
     resp = simulate_servos(
         u, dt, real.position_gain, real.velocity_gain, real.max_joint_accel, engine=engine
     )

@@ -27,6 +27,9 @@ __all__ = [
     "tracking_tf",
     "compensate",
     "residual_lag",
+    "inverse_compensate",
+    "zpetc_coefficients",
+    "zpetc_compensate",
 ]
 
 _METHODS = ("tustin", "zoh")
@@ -300,4 +303,146 @@ def compensate(
         a = np.asarray(fd.den[0][0], dtype=float)
         zi = scipy.signal.lfilter_zi(b, a) * cols[0, j]
         out[:, j], _ = scipy.signal.lfilter(b, a, cols[:, j], zi=zi)
+    return out.reshape(q.shape)
+
+
+def _joint_columns(name, arr):
+    arr = v.finite_array(name, arr)
+    if arr.ndim not in (1, 2) or (arr.ndim == 2 and arr.shape[1] != 3) or arr.shape[0] < 1:
+        raise ParameterError(f"{name} must have shape (n,) or (n, 3) with n >= 1, got {arr.shape}")
+    return arr
+
+
+def _per_joint(name, value, m):
+    return (
+        v.positive_vector(name, value, m) if m > 1 else np.array([v.positive_scalar(name, value)])
+    )
+
+
+def inverse_compensate(q, qd, qdd, kp, kv) -> np.ndarray:
+    """Taught data from the exact inverse of the eq. (4) servo: ``u = q + qd/Kp + qdd/(Kp Kv)``.
+
+    Parameters
+    ----------
+    q, qd, qdd : array_like, shape (n,) or (n, 3)
+        Planned joint positions [rad], velocities [rad/s] and accelerations
+        [rad/s^2] (the planner's own derivatives, not differences).
+    kp, kv : float or array_like, shape (3,)
+        Servo gains of the model [1/s].
+
+    Returns
+    -------
+    ndarray, shape like ``q``
+        Taught data ``u`` [rad].
+
+    Raises
+    ------
+    ParameterError
+        For mismatched shapes, non-finite data or non-positive gains.
+
+    Notes
+    -----
+    From eq. (4) in its linear region, ``thetadd = Kv (Kp (u - theta) - thetad)``:
+    with ``theta = q`` this is solved by the ``u`` above, so the nominal
+    servo follows the plan exactly (in continuous time) and its demanded
+    acceleration is the planned one, with no overshoot.
+    """
+    q = _joint_columns("q", q)
+    qd = _joint_columns("qd", qd)
+    qdd = _joint_columns("qdd", qdd)
+    if not (q.shape == qd.shape == qdd.shape):
+        raise ParameterError(
+            f"q, qd, qdd must have one shape, got {q.shape}, {qd.shape}, {qdd.shape}"
+        )
+    m = 1 if q.ndim == 1 else 3
+    kp_v, kv_v = _per_joint("kp", kp, m), _per_joint("kv", kv, m)
+    if q.ndim == 1:
+        kp_v, kv_v = kp_v[0], kv_v[0]
+    return q + qd / kp_v + qdd / (kp_v * kv_v)
+
+
+def zpetc_coefficients(kp, kv, dt) -> np.ndarray:
+    """Taps of Tomizuka's zero phase error tracking controller for the ZOH servo.
+
+    Parameters
+    ----------
+    kp, kv : float
+        Servo gains [1/s].
+    dt : float
+        Sample time [s].
+
+    Returns
+    -------
+    ndarray, shape (4,)
+        ``c`` with ``u(k) = c0 r(k+2) + c1 r(k+1) + c2 r(k) + c3 r(k-1)``.
+
+    Raises
+    ------
+    ParameterError
+        For non-positive gains or sample time.
+
+    Notes
+    -----
+    The ZOH servo (:func:`~mk3s_control.servo.servo_tf` with ``dt``) is
+    ``G(z) = z^-1 b1 (1 + beta z^-1) / A(z^-1)`` with ``beta = b2/b1``; its
+    sampling zero ``-beta`` lies near -1 and cannot be cancelled.  ZPETC
+    (Tomizuka 1987) inverts ``A`` and ``b1``, replaces the uncancellable
+    factor by its reverse ``beta + z^-1`` and normalises the DC gain:
+    ``u(k) = A(z^-1) (beta + z^-1) r(k + 2) / (b1 (1 + beta)^2)``.  Then
+    ``G F = (1 + beta^2 + 2 beta cos wT) / (1 + beta)^2``: real (zero phase)
+    at every frequency, 1 at DC.
+    """
+    from .servo import servo_tf
+
+    gd = servo_tf(kp, kv, v.sample_time("dt", dt))
+    num = np.trim_zeros(np.asarray(gd.num[0][0], float), "f")
+    den = np.asarray(gd.den[0][0], float)
+    b1, b2 = num
+    a1, a2 = den[1] / den[0], den[2] / den[0]
+    b1, b2 = b1 / den[0], b2 / den[0]
+    beta = b2 / b1
+    scale = b1 * (1.0 + beta) ** 2
+    return np.array([beta, 1.0 + a1 * beta, a1 + a2 * beta, a2]) / scale
+
+
+def zpetc_compensate(q, dt, kp, kv) -> np.ndarray:
+    """Taught data from the ZPETC of :func:`zpetc_coefficients` (two samples of preview).
+
+    Parameters
+    ----------
+    q : array_like, shape (n,) or (n, 3)
+        Planned joint trajectory [rad], sampled every ``dt``.
+    dt : float
+        Sample time [s].
+    kp, kv : float or array_like, shape (3,)
+        Servo gains of the model [1/s].
+
+    Returns
+    -------
+    ndarray, shape like ``q``
+        Taught data ``u`` [rad].
+
+    Raises
+    ------
+    ParameterError
+        For bad shapes, data, gains or sample time.
+
+    Notes
+    -----
+    The filter is non-causal (it reads ``r(k+1)`` and ``r(k+2)``), which an
+    offline planner can afford.  Before the first sample the trajectory is
+    taken at rest at ``q[0]``, after the last at rest at ``q[-1]``, so a
+    trajectory at rest gives ``u = q``.
+    """
+    q = _joint_columns("q", q)
+    dt = v.sample_time("dt", dt)
+    cols = q.reshape(q.shape[0], -1)
+    m = cols.shape[1]
+    kp_v, kv_v = _per_joint("kp", kp, m), _per_joint("kv", kv, m)
+    out = np.empty_like(cols)
+    for j in range(m):
+        c = zpetc_coefficients(kp_v[j], kv_v[j], dt)
+        r = np.concatenate([[cols[0, j]], cols[:, j], [cols[-1, j]] * 2])  # r(-1) .. r(n+1)
+        # u(k) = c0 r(k+2) + c1 r(k+1) + c2 r(k) + c3 r(k-1); r(k) sits at index k + 1
+        out[:, j] = c[0] * r[3:] + c[1] * r[2:-1] + c[2] * r[1:-2] + c[3] * r[:-3]
     return out.reshape(q.shape)

@@ -59,7 +59,7 @@ class Config:
         Arm geometry, servo gains and limits (``[robot]`` and ``[servo]``).
     elbow : {"up", "down"}
         Inverse-kinematics branch (``[robot] elbow``).
-    compensator : {"goto", "none"}
+    compensator : {"goto", "none", "inverse", "zpetc"}
         ``[compensator] kind``.
     poles : CompensatorPoles
         ``[compensator] regulator_poles`` and ``observer_pole`` [rad/s].
@@ -72,6 +72,10 @@ class Config:
     accel_headroom : "auto", "none" or float
         ``[planner] accel_headroom``: the proposed planner plans at
         ``max_joint_accel / headroom`` (see :mod:`mk3s_control.experiment`).
+    error_budget : "none", "auto" or float
+        ``[planner] error_budget``: share of ``rho`` reserved for the servo's
+        tracking error; the proposed planner plans at ``rho (1 - share)``
+        (see :func:`mk3s_control.experiment.plan_experiment`).
     real_robot : RobotParams or None
         ``[real_servo]``: gains and limits of the servos that actually run,
         for model-error studies (the compensator keeps ``robot``'s model);
@@ -90,6 +94,7 @@ class Config:
     method: str = "proposed"
     planner: object = None
     accel_headroom: object = "auto"
+    error_budget: object = "none"
     real_robot: RobotParams | None = None
     settle_time: float = 0.5
     engine: str = "fast"
@@ -137,7 +142,9 @@ _SCHEMA = {
     "planner": {
         "method": "str",
         "accel_headroom": "headroom",
+        "error_budget": "budget",
         **{k: "num" for k in _PLANNER_KEYS},
+        "corner_speed": "num_or_auto",
     },
     "real_servo": {k: "vec3" for k in _SERVO_KEYS},
     "simulation": {"settle_time": "num", "engine": "str"},
@@ -167,6 +174,21 @@ def _check_type(key: str, value, kind: str):
         if not (isinstance(value, list) and len(value) == 2 and all(map(_is_num, value))):
             raise ConfigError(f"{key} must be a list of 2 numbers, got {value!r}")
         return tuple(float(x) for x in value)
+    if kind == "num_or_auto":
+        if value == "auto":
+            return value
+        if not _is_num(value):
+            raise ConfigError(f'{key} must be a number or "auto", got {value!r}')
+        return float(value)
+    if kind == "budget":
+        if value in ("auto", "none"):
+            return value
+        if not _is_num(value) or not (0.0 < value < 1.0):
+            raise ConfigError(
+                f'{key} must be "none", "auto" or a share of the tolerance in (0, 1) that '
+                f"leaves room for the path, got {value!r}"
+            )
+        return float(value)
     if kind == "headroom":
         if value in ("auto", "none"):
             return value
@@ -241,7 +263,9 @@ def config_from_dict(data: dict, base: Config | None = None) -> Config:
     )
     elbow = _choice("robot.elbow", get("robot", "elbow", base.elbow), ("up", "down"))
     kind = _choice(
-        "compensator.kind", get("compensator", "kind", base.compensator), ("goto", "none")
+        "compensator.kind",
+        get("compensator", "kind", base.compensator),
+        ("goto", "none", "inverse", "zpetc"),
     )
     mus = get("compensator", "regulator_poles", (base.poles.mu1, base.poles.mu2))
     gamma = get("compensator", "observer_pole", base.poles.gamma)
@@ -255,6 +279,7 @@ def config_from_dict(data: dict, base: Config | None = None) -> Config:
     planner_kw = {k: get("planner", k, getattr(base.planner, k)) for k in _PLANNER_KEYS}
     planner = _build(_planner_params_cls(), planner_kw, dict.fromkeys(_PLANNER_KEYS, "planner"))
     headroom = get("planner", "accel_headroom", base.accel_headroom)
+    budget = get("planner", "error_budget", base.error_budget)
     real = base.real_robot
     if clean.get("real_servo"):
         start = robot if real is None else real.replace(link_lengths=robot.link_lengths)
@@ -278,6 +303,7 @@ def config_from_dict(data: dict, base: Config | None = None) -> Config:
         method=method,
         planner=planner,
         accel_headroom=headroom,
+        error_budget=budget,
         real_robot=real,
         settle_time=settle,
         engine=engine,
@@ -376,7 +402,7 @@ def config_to_toml(config: Config | None = None) -> str:
         f"max_joint_accel = {_fmt(r.max_joint_accel)}   # acceleration limit [rad/s^2]",
         "",
         "[compensator]",
-        f'kind = "{c.compensator}"   # "goto" (eq. 16) or "none"',
+        f'kind = "{c.compensator}"   # "goto" (eq. 16), "none", "inverse" or "zpetc"',
         f"regulator_poles = {_fmt((c.poles.mu1, c.poles.mu2))}   # mu1, mu2 [rad/s]",
         f"observer_pole = {_fmt(c.poles.gamma)}   # gamma [rad/s]",
         "",
@@ -389,8 +415,11 @@ def config_to_toml(config: Config | None = None) -> str:
         "# plan at max_joint_accel / headroom so the compensated servo's overshoot",
         '# does not saturate eq. (4): "auto" (L1 norm of the servo chain), "none", or k >= 1',
         f"accel_headroom = {_fmt(c.accel_headroom)}",
+        '# share of rho reserved for the servo\'s error: "none" (the chapter), a number in',
+        '# (0, 1), or "auto" (estimated from T(s) and the arcs, checked by simulation)',
+        f"error_budget = {_fmt(c.error_budget)}",
         f"rated_speed = {_fmt(p.rated_speed)}   # v_r [m/s]",
-        f"corner_speed = {_fmt(p.corner_speed)}   # v_t^max [m/s]",
+        f'corner_speed = {_fmt(p.corner_speed)}   # v_t^max [m/s], or "auto" (largest within (5))',
         f"tolerance = {_fmt(p.tolerance)}   # rho [m]",
         f"sample_time = {_fmt(p.sample_time)}   # t_s [s] (assumption)",
         f"conventional_speed = {_fmt(p.conventional_speed)}   # [m/s]",

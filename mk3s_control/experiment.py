@@ -41,6 +41,7 @@ from .metrics import Metrics, compute_metrics
 from .params import RobotParams
 
 __all__ = [
+    "servo_error_estimate",
     "ExperimentResult",
     "PlanResult",
     "accel_headroom",
@@ -56,6 +57,8 @@ def _chain_l1(kp, kv, kind, mu1, mu2, gamma) -> float:
     from .compensator import tracking_tf
     from .servo import servo_tf
 
+    if kind in ("inverse", "zpetc"):
+        return 1.0  # the nominal servo follows the plan itself: T = 1 in continuous time
     sys = tracking_tf(kp, kv, mu1, mu2, gamma) if kind == "goto" else servo_tf(kp, kv)
     return impulse_l1_norm(sys)
 
@@ -168,6 +171,10 @@ class PlanResult:
         The plan checked against (5)-(7) with the planning limits.
     taught : ndarray, shape (n, 3)
         Taught data for the trajectory [rad] (the configured compensator).
+    planning_tolerance : float
+        The tolerance the planner used [m]: ``rho`` less the servo's share.
+    servo_share : float
+        Share of ``rho`` reserved for the servo's error (``error_budget``).
     """
 
     config: Config
@@ -177,6 +184,8 @@ class PlanResult:
     trajectory: object
     constraints: object
     taught: np.ndarray
+    planning_tolerance: float = float("nan")
+    servo_share: float = 0.0
 
 
 def plan_experiment(config: Config | None = None, method: str | None = None) -> PlanResult:
@@ -203,8 +212,7 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     -----
     Section 3 (planning) and 3.4 (compensation) of the chapter.
     """
-    from .closed_loop import taught_data
-    from .planner import ObjectivePath, check_constraints, plan_trajectory
+    from .planner import ObjectivePath, check_constraints
 
     config = default_config() if config is None else config
     if not isinstance(config, Config):
@@ -213,33 +221,156 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     if method not in ("proposed", "conventional"):
         raise ConfigError(f"method must be 'proposed' or 'conventional', got {method!r}")
     path = ObjectivePath(config.points, config.robot.link_lengths, elbow=config.elbow)
-    robot_plan = planning_robot(config, method)
-    for _ in range(_MAX_REFINE + 1):
-        traj = plan_trajectory(path, robot_plan, config.planner, method=method)
-        taught = taught_data(
-            traj.q, traj.sample_time, config.robot, kind=config.compensator, poles=config.poles
-        )
-        if method == "conventional" or config.accel_headroom != "auto":
-            break
-        excess = _sampled_demand_excess(taught, traj.sample_time, config.robot)
-        if np.all(excess <= 1.0):
-            break
-        limits = np.asarray(robot_plan.max_joint_accel) / np.maximum(excess * _REFINE_MARGIN, 1.0)
-        robot_plan = robot_plan.replace(max_joint_accel=tuple(limits))
+    budget = config.error_budget
+    rho = config.planner.tolerance
+    if method == "conventional" or budget == "none":
+        share = 0.0
+    elif budget == "auto":
+        share = None
     else:
-        raise PlanningError(
-            f"accel_headroom='auto' did not converge in {_MAX_REFINE} refinements: the sampled "
-            f"servo still demands {excess.max():.3f} times the acceleration limit"
-        )
+        share = float(budget)
+    if share is not None:
+        planner = config.planner.replace(tolerance=rho * (1.0 - share))
+        robot_plan, traj, taught = _plan_with_headroom(config, path, method, planner)
+    else:
+        planner, robot_plan, traj, taught, share = _plan_with_auto_budget(config, path)
     return PlanResult(
         config=config,
         method=method,
         path=path,
         planning_robot=robot_plan,
         trajectory=traj,
-        constraints=check_constraints(traj, path, robot_plan, config.planner),
+        constraints=check_constraints(traj, path, robot_plan, planner),
         taught=taught,
+        planning_tolerance=planner.tolerance,
+        servo_share=share,
     )
+
+
+def _plan_with_headroom(config, path, method, planner):
+    """Plan and compensate; with accel_headroom "auto", refine until the sampled demand fits."""
+    from .closed_loop import taught_data
+    from .planner import plan_trajectory
+
+    robot_plan = planning_robot(config, method)
+    for _ in range(_MAX_REFINE + 1):
+        traj = plan_trajectory(path, robot_plan, planner, method=method)
+        taught = taught_data(
+            traj.q,
+            traj.sample_time,
+            config.robot,
+            kind=config.compensator,
+            poles=config.poles,
+            qd=traj.qd,
+            qdd=traj.qdd,
+        )
+        if method == "conventional" or config.accel_headroom != "auto":
+            return robot_plan, traj, taught
+        excess = _sampled_demand_excess(taught, traj.sample_time, config.robot)
+        if np.all(excess <= 1.0):
+            return robot_plan, traj, taught
+        limits = np.asarray(robot_plan.max_joint_accel) / np.maximum(excess * _REFINE_MARGIN, 1.0)
+        robot_plan = robot_plan.replace(max_joint_accel=tuple(limits))
+    raise PlanningError(
+        f"accel_headroom='auto' did not converge in {_MAX_REFINE} refinements: the sampled "
+        f"servo still demands {excess.max():.3f} times the acceleration limit"
+    )
+
+
+#: With error_budget = "auto" the simulated max contour error must stay below
+#: (1 - _BUDGET_MARGIN) rho.
+_BUDGET_MARGIN = 0.05
+#: Largest share of rho the servo may take before the path has no room left.
+_MAX_SERVO_SHARE = 0.9
+
+
+def servo_error_estimate(config: Config, trajectory) -> float:
+    """Estimate the servo's contour error on the arcs of a plan [m].
+
+    Parameters
+    ----------
+    config : Config
+        Gains, compensator and poles of the (real) servos.
+    trajectory : Trajectory
+        The planned trajectory (arcs labelled ``corner*``).
+
+    Returns
+    -------
+    float
+        ``max_arcs r |1 - H(j v / r)|``: the radial error of a servo chain
+        ``H`` (``T`` with the Goto compensator, ``G`` without, 1 for the
+        model inverses) tracking a circle of radius ``r`` at speed ``v``,
+        with ``r`` and ``v`` measured on each arc of the plan.
+
+    Notes
+    -----
+    The first-order estimate behind ``error_budget = "auto"``; the plan is
+    then checked by simulation.  Uses eq. (4), (16) and the arc geometry of
+    section 3.2.
+    """
+    from .compensator import tracking_tf
+    from .servo import servo_tf
+
+    real = config.robot if config.real_robot is None else config.real_robot
+    kp, kv = real.position_gain[0], real.velocity_gain[0]
+    if config.compensator == "goto":
+        p = config.poles
+        chain = tracking_tf(kp, kv, p.mu1, p.mu2, p.gamma)
+    elif config.compensator == "none":
+        chain = servo_tf(kp, kv)
+    else:
+        return 0.0
+    worst = 0.0
+    for label, a, b in trajectory.segments():
+        if not label.startswith("corner") or b - a < 3:
+            continue
+        x = trajectory.x[a:b]
+        speed = float(np.mean(trajectory.speed[a:b]))
+        # radius from three points of the arc: circumradius of (start, middle, end)
+        p0, p1, p2 = x[0], x[(b - a) // 2], x[-1]
+        s01, s12, s02 = (np.linalg.norm(p1 - p0), np.linalg.norm(p2 - p1), np.linalg.norm(p2 - p0))
+        area2 = np.linalg.norm(np.cross(p1 - p0, p2 - p0))
+        if area2 <= 0:
+            continue
+        radius = s01 * s12 * s02 / (2 * area2)
+        worst = max(worst, radius * abs(1 - chain(1j * speed / radius)))
+    return worst
+
+
+def _plan_with_auto_budget(config, path):
+    from .closed_loop import evaluate
+
+    rho = config.planner.tolerance
+    share = None
+    for _ in range(_MAX_REFINE + 1):
+        if share is None:
+            planner = config.planner.replace(tolerance=rho)
+            _, traj, _ = _plan_with_headroom(config, path, "proposed", planner)
+            share = min(
+                servo_error_estimate(config, traj) / rho + _BUDGET_MARGIN, _MAX_SERVO_SHARE
+            )
+        planner = config.planner.replace(tolerance=rho * (1.0 - share))
+        robot_plan, traj, taught = _plan_with_headroom(config, path, "proposed", planner)
+        loop = evaluate(
+            traj,
+            path,
+            config.robot,
+            compensator=config.compensator,
+            poles=config.poles,
+            real_robot=config.real_robot,
+            settle_time=config.settle_time,
+        )
+        error = float(loop.contour_error.max())
+        target = (1.0 - _BUDGET_MARGIN) * rho
+        if error <= target:
+            return planner, robot_plan, traj, taught, share
+        share += 1.1 * (error - target) / rho
+        if share >= _MAX_SERVO_SHARE:
+            raise PlanningError(
+                f"error_budget='auto' leaves no room for the path: the servo alone needs "
+                f"{share:.0%} of the tolerance rho = {rho:g} m (simulated error {error:.3g} m)"
+            )
+    raise PlanningError(f"error_budget='auto' did not converge in {_MAX_REFINE} refinements")
 
 
 _MAX_REFINE = 6

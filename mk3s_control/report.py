@@ -64,7 +64,7 @@ def _config_lines(c: Config):
         f"compensator                  {c.compensator}: mu1 = {c.poles.mu1:g}, mu2 = "
         f"{c.poles.mu2:g}, gamma = {c.poles.gamma:g} rad/s",
         "path points                  " + ", ".join(vec(pt, "{:.3g}") for pt in c.points) + " m",
-        f"rated speed v_r              {p.rated_speed:g} m/s;  corner speed v_t {p.corner_speed:g}"
+        f"rated speed v_r              {p.rated_speed:g} m/s;  corner speed v_t {p.corner_speed}"
         f" m/s;  conventional speed {p.conventional_speed:g} m/s",
         f"tolerance rho                {1e3 * p.tolerance:g} mm;  sample time t_s "
         f"{1e3 * p.sample_time:g} ms (assumption);  via spacing {1e3 * p.via_spacing:g} mm",
@@ -132,7 +132,7 @@ def _title_page(config, results):
                 [
                     f"planning limits {lims} rad/s^2; max |qdd| / planning limit {ratio}",
                     f"max speed on lines {rep.max_line_speed:.6f} m/s (v_r {rep.rated_speed:g}), "
-                    f"at corners {rep.max_corner_speed:.5f} m/s (v_t {rep.corner_speed:g})",
+                    f"at corners {rep.max_corner_speed:.5f} m/s (bound {rep.corner_speed:g})",
                     f"max distance from the objective path {1e3 * rep.max_deviation:.4f} mm "
                     f"(rho {1e3 * rep.tolerance:g} mm); all constraints met: {rep.ok}",
                     "pieces with a joint at its planning limit (Fig. 6 arrows; j = joint, "

@@ -193,7 +193,7 @@ def check_constraints(
         max_line_speed=line_speed,
         max_corner_speed=corner_speed,
         rated_speed=planner.rated_speed,
-        corner_speed=planner.corner_speed,
+        corner_speed=planner.corner_speed_limit,
         max_deviation=float(path.distance(traj.x).max()),
         tolerance=planner.tolerance,
         velocity_step_ratio=step,

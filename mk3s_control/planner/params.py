@@ -22,7 +22,7 @@ class PlannerParams:
     rated_speed : float, default 0.15
         ``v_r`` of constraint (6) [m/s]: the end-effector speed limit on
         straight lines and the speed of the middle pieces (eq. 15).
-    corner_speed : float, default 0.02
+    corner_speed : float or "auto", default 0.02
         ``v_t^max`` of constraint (6) [m/s]: the tangential speed on the
         rounded corners (eq. 9); must not exceed ``rated_speed``.
     tolerance : float, default 0.001
@@ -68,12 +68,31 @@ class PlannerParams:
 
     def __post_init__(self):
         for f in fields(self):
-            object.__setattr__(self, f.name, v.positive_scalar(f.name, getattr(self, f.name)))
-        if self.corner_speed > self.rated_speed:
+            value = getattr(self, f.name)
+            if f.name == "corner_speed" and isinstance(value, str):
+                if value != "auto":
+                    raise ParameterError(
+                        f'corner_speed must be a positive number or "auto", got {value!r}'
+                    )
+                continue
+            object.__setattr__(self, f.name, v.positive_scalar(f.name, value))
+        if self.corner_speed != "auto" and self.corner_speed > self.rated_speed:
             raise ParameterError(
                 f"corner_speed must not exceed rated_speed = {self.rated_speed!r} m/s, "
                 f"got {self.corner_speed!r}"
             )
+
+    @property
+    def corner_speed_limit(self) -> float:
+        """The bound ``v_t^max`` of constraint (6) on the arcs [m/s].
+
+        ``corner_speed`` itself, or ``rated_speed`` when it is ``"auto"``:
+        each arc then runs at the largest speed for which its joint
+        accelerations stay within (5) (see
+        :func:`~mk3s_control.planner.proposed.build_proposed_plan`), never
+        above the rated speed.
+        """
+        return self.rated_speed if self.corner_speed == "auto" else self.corner_speed
 
     def replace(self, **changes) -> PlannerParams:
         """Return a copy with some fields changed (validated again)."""

@@ -21,7 +21,11 @@ Handling of the cases the chapter does not discuss
   centripetal joint accelerations within (5); here the speed on each arc is
   ``min(v_t, 0.999 sqrt(min_j qdd_max_j / max |d2 q_j / ds2|))`` with the
   joint path curvature evaluated at 513 points of the arc, then rounded
-  down by eq. (9).
+  down by eq. (9).  The arc is run at constant speed, so its joint
+  accelerations are ``d2q/ds2 v^2`` (centripetal and the tangential part of
+  the joint motion alike, through eq. 1's second derivative) and this is
+  the largest speed that meets (5).  With ``corner_speed = "auto"`` ``v_t``
+  is replaced by ``v_r``: every arc runs at that largest speed.
 * *First and last segments* start and end at rest: their forward (first)
   and reverse (last) pieces start from zero velocity.
 """
@@ -212,7 +216,9 @@ def build_proposed_plan(
             )
         corner = tangent_corner(a, b, c, rho, max_tl)
         cap = _corner_speed_cap(corner, robot, elbow, theta1)
-        samp = corner_sampling(corner.radius, corner.beta, min(planner.corner_speed, cap), ts)
+        samp = corner_sampling(
+            corner.radius, corner.beta, min(planner.corner_speed_limit, cap), ts
+        )
         corners.append(corner)
         samplings.append(samp)
         caps.append(cap)

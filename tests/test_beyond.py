@@ -1,0 +1,229 @@
+"""Beyond the chapter: compensator alternatives, model error, auto corner speed, error budget."""
+
+import control
+import numpy as np
+import pytest
+
+from mk3s_control import (
+    ParameterError,
+    PlannerParams,
+    PlanningError,
+    plan_experiment,
+    run_experiment,
+    servo_tf,
+)
+from mk3s_control.compensator import inverse_compensate, zpetc_coefficients, zpetc_compensate
+from mk3s_control.config import ConfigError, config_from_dict, default_config
+from mk3s_control.experiment import servo_error_estimate
+from mk3s_control.robustness import compare_compensators, gain_errors
+from mk3s_control.simulate import simulate_servos
+
+DT = 1e-3
+RHO = default_config().planner.tolerance
+
+
+def min_jerk(t, t0=0.1, T=1.5, amp=0.4):
+    s = np.clip((t - t0) / T, 0, 1)
+    q = amp * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    qd = amp * (30 * s**2 - 60 * s**3 + 30 * s**4) / T
+    qdd = amp * (60 * s - 180 * s**2 + 120 * s**3) / T**2
+    return q, qd, qdd
+
+
+# ------------------------------------------------------------------ compensator alternatives
+
+
+@pytest.mark.parametrize("kp, kv", [(15.0, 15.0), (30.0, 10.0)])
+def test_inverse_is_the_exact_model_inverse(kp, kv):
+    t = np.arange(2500) * DT
+    q, qd, qdd = min_jerk(t)
+    u = inverse_compensate(q, qd, qdd, kp, kv)
+    np.testing.assert_allclose(u, q + qd / kp + qdd / (kp * kv), rtol=0, atol=0)
+    # the continuous servo driven by this u (interpolated finely) follows q to the
+    # interpolation error; here: ZOH servo on u, error of the hold ~ dt/2 * max|qd|
+    theta = control.forced_response(servo_tf(kp, kv, DT), t, u).outputs
+    assert np.abs(theta - q).max() <= 0.6 * DT * np.abs(qd).max()
+
+
+@pytest.mark.parametrize("kp, kv, dt", [(15.0, 15.0, 1e-3), (30.0, 10.0, 2e-3)])
+def test_zpetc_has_zero_phase_and_unit_dc_gain(kp, kv, dt):
+    c = zpetc_coefficients(kp, kv, dt)
+    assert c.sum() == pytest.approx(1.0, rel=1e-9)
+    g = servo_tf(kp, kv, dt)
+    w = np.linspace(0.01, np.pi / dt * 0.999, 400)
+    z = np.exp(1j * w * dt)
+    f = c[0] * z**2 + c[1] * z + c[2] + c[3] / z
+    num = np.trim_zeros(np.asarray(g.num[0][0], float), "f")
+    beta = num[1] / num[0]
+    expected = (1 + beta**2 + 2 * beta * np.cos(w * dt)) / (1 + beta) ** 2  # Tomizuka 1987
+    np.testing.assert_allclose(g(z) * f, expected, atol=1e-9)
+    assert 0.9 < beta < 1.0  # the ZOH sampling zero -beta sits just inside -1
+
+
+def test_zpetc_tracks_a_smooth_move_with_the_zoh_servo():
+    t = np.arange(2500) * DT
+    q, qd, _ = min_jerk(t)
+    u = zpetc_compensate(q, DT, 15.0, 15.0)
+    np.testing.assert_allclose(u[:50], q[:50], atol=1e-12)  # at rest: u = q
+    theta = control.forced_response(servo_tf(15.0, 15.0, DT), t, u).outputs
+    # zero phase: only the small magnitude droop of (1 + b^2 + 2b cos wT)/(1+b)^2 remains
+    assert np.abs(theta - q).max() < 1e-6
+
+
+@pytest.mark.parametrize("kind", ["none", "goto", "inverse", "zpetc"])
+def test_each_compensator_keeps_the_chapter_path_inside_the_tolerance(kind):
+    res = run_experiment(default_config().replace(compensator=kind))
+    m = res.metrics
+    assert max(m.saturated_fraction) == 0.0, (kind, m.saturated_fraction)
+    assert m.max_contour_error_m <= 1.05 * RHO, (kind, m.max_contour_error_m)
+
+
+def test_unknown_compensator_kind_is_refused():
+    with pytest.raises(ConfigError, match="compensator.kind must be one of"):
+        config_from_dict({"compensator": {"kind": "pid"}})
+    with pytest.raises(ParameterError, match="needs the plan's qd and qdd"):
+        from mk3s_control.closed_loop import taught_data
+
+        taught_data(np.zeros((5, 3)), DT, kind="inverse")
+
+
+def test_compare_compensators_is_paired_and_perturbs_each_joint():
+    rows = compare_compensators(kinds=("goto", "zpetc"), samples=3, spread=0.2, seed=1)
+    assert len(rows) == 8
+    goto = [r for r in rows if r.kind == "goto"]
+    zp = [r for r in rows if r.kind == "zpetc"]
+    assert [r.kp_factor for r in goto] == [r.kp_factor for r in zp]  # same draws
+    assert goto[0].kp_factor == (1.0, 1.0, 1.0) and goto[0].sample == 0
+    f = np.array([r.kp_factor + r.kv_factor for r in goto[1:]])
+    assert ((f >= 0.8) & (f <= 1.2)).all() and np.ptp(f, axis=1).min() > 0
+    # model error can only be judged against the nominal run of the same plan
+    assert all(r.motion_time_s == goto[0].motion_time_s for r in goto)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"samples": -1}, "samples must be a non-negative integer"),
+        ({"spread": 1.0}, r"spread must be in \[0, 1\)"),
+        ({"kinds": ("pid",)}, "kinds must be among"),
+    ],
+)
+def test_bad_robustness_arguments(kwargs, match):
+    with pytest.raises(ParameterError, match=match):
+        if "kinds" in kwargs:
+            compare_compensators(**kwargs, samples=0)
+        else:
+            gain_errors(kwargs.get("samples", 2), kwargs.get("spread", 0.1), 0)
+
+
+def test_unequal_gains_make_the_error_leave_the_path():
+    # NOTES.md: equal gains lag alike and stay on the path, unequal ones do not
+    cfg = default_config()
+    real = cfg.robot.replace(position_gain=(12.0, 15.0, 18.0))
+    off = run_experiment(cfg.replace(real_robot=real)).metrics
+    assert off.max_contour_error_m > 1.5 * run_experiment(cfg).metrics.max_contour_error_m
+
+
+# ------------------------------------------------------------------ automatic corner speed
+
+
+def test_auto_corner_speed_validation():
+    assert PlannerParams(corner_speed="auto").corner_speed_limit == PlannerParams().rated_speed
+    with pytest.raises(ParameterError, match='corner_speed must be a positive number or "auto"'):
+        PlannerParams(corner_speed="fast")
+    with pytest.raises(ParameterError, match="corner_speed must be positive"):
+        PlannerParams(corner_speed=0.0)
+    with pytest.raises(ParameterError, match="rated_speed must be positive"):
+        PlannerParams(rated_speed=-0.1)
+    assert config_from_dict({"planner": {"corner_speed": "auto"}}).planner.corner_speed == "auto"
+    with pytest.raises(ConfigError, match='planner.corner_speed must be a number or "auto"'):
+        config_from_dict({"planner": {"corner_speed": "fast"}})
+
+
+@pytest.mark.parametrize("rho", [0.002, 0.005])
+def test_auto_corner_speed_saves_time_and_keeps_the_limits(rho):
+    cfg = default_config()
+    fixed = plan_experiment(cfg.replace(planner=cfg.planner.replace(tolerance=rho)))
+    auto = plan_experiment(
+        cfg.replace(planner=cfg.planner.replace(tolerance=rho, corner_speed="auto"))
+    )
+    assert auto.trajectory.duration < fixed.trajectory.duration
+    rep = auto.constraints
+    assert rep.ok, (rep.accel_ratio, rep.max_corner_speed)
+    # the largest speed: on every arc some joint is at (0.999 of) its planning limit
+    limits = np.asarray(auto.planning_robot.max_joint_accel)
+    for label, a, b in auto.trajectory.segments():
+        if label.startswith("corner"):
+            ratio = np.abs(auto.trajectory.qdd[a:b]).max(axis=0) / limits
+            assert ratio.max() > 0.99 * 0.999 * (1 - 1e-3), (label, ratio)
+
+
+# ------------------------------------------------------------------ closed-loop error budget
+
+
+@pytest.mark.parametrize(
+    "value, ok",
+    [
+        ("none", True),
+        ("auto", True),
+        (0.2, True),
+        (0.0, False),
+        (1.0, False),
+        (1.5, False),
+        (-0.1, False),
+        ("half", False),
+    ],
+)
+def test_error_budget_values(value, ok):
+    if ok:
+        assert config_from_dict({"planner": {"error_budget": value}}).error_budget == value
+    else:
+        with pytest.raises(ConfigError, match="leaves room for the path"):
+            config_from_dict({"planner": {"error_budget": value}})
+
+
+def test_fixed_budget_shrinks_the_planned_tolerance():
+    plan = plan_experiment(default_config().replace(error_budget=0.3))
+    assert plan.planning_tolerance == pytest.approx(0.7 * RHO)
+    assert plan.constraints.max_deviation <= 0.7 * RHO * (1 + 1e-9)
+
+
+def test_auto_budget_keeps_the_closed_loop_error_inside_rho_with_margin():
+    cfg = default_config().replace(error_budget="auto")
+    res = run_experiment(cfg)
+    assert res.metrics.max_contour_error_m <= 0.95 * RHO
+    assert max(res.metrics.saturated_fraction) == 0.0
+    assert 0 < servo_error_estimate(cfg, res.trajectory) < RHO
+
+
+def test_auto_budget_refuses_when_the_servo_alone_exceeds_rho():
+    cfg = default_config()
+    real = cfg.robot.replace(position_gain=(12.0, 15.0, 18.0))  # unequal lags: ~2 mm error
+    with pytest.raises(PlanningError, match="leaves no room for the path"):
+        plan_experiment(cfg.replace(error_budget="auto", real_robot=real))
+
+
+def test_auto_budget_on_random_polylines():
+    rng = np.random.default_rng(7)
+    done = 0
+    for _ in range(6):
+        pts = np.array([0.34, 0.0, 0.2]) + rng.uniform(-0.06, 0.06, size=(4, 3))
+        cfg = default_config().replace(points=tuple(map(tuple, pts)), error_budget="auto")
+        try:
+            res = run_experiment(cfg)
+        except PlanningError:
+            continue  # documented: e.g. a segment too short for its speed changes
+        assert res.metrics.max_contour_error_m <= 0.95 * RHO, pts
+        done += 1
+    assert done >= 3
+
+
+def test_simulated_saturation_matches_between_engines_for_each_kind():
+    # the new compensators run through the same servos: spot-check the engines agree
+    res = run_experiment(default_config().replace(compensator="zpetc"))
+    r = res.config.robot
+    u = res.closed_loop.u[:1500]
+    args = (u, DT, r.position_gain, r.velocity_gain, r.max_joint_accel)
+    np.testing.assert_allclose(
+        simulate_servos(*args).theta, simulate_servos(*args, engine="control").theta, atol=1e-6
+    )

@@ -1,6 +1,9 @@
 """Shared fixtures and parameter tables for the model tests."""
 
+import os
+
 import pytest
+from hypothesis import settings
 
 from mk3s_control import DEFAULT_LINK_LENGTHS
 
@@ -29,3 +32,10 @@ def gains(request):
 @pytest.fixture(params=POLES, ids=lambda p: f"mu{p[0]}-{p[1]}-g{p[2]:g}")
 def poles(request):
     return request.param
+
+
+# CI must not fail on a new random example that no one has seen: under CI the property
+# tests run a fixed, reproducible set of examples (developers keep random exploration).
+settings.register_profile("ci", derandomize=True, database=None)
+if os.environ.get("CI"):
+    settings.load_profile("ci")

@@ -1,0 +1,248 @@
+"""The proposed plan against toppra's time optimum on the same path and limits.
+
+toppra is optional (extra ``bench``): the tests that need it skip when it is
+missing.  Facts the tolerances rest on (measured, see mk3s_control.optimal):
+
+* toppra's discretised time converges at first order in the grid spacing
+  (it halves its excess when the grid is doubled), so ``T* = 2 T(2N) - T(N)``
+  (Richardson) estimates the continuous optimum to within ``|T(N) - T(2N)|``.
+* Where the planner keeps ``v_r`` on every middle piece, its only systematic
+  loss is eq. (9): ``N = ceil((pi - beta) / (2 delta))`` rounds each arc's
+  speed down, which lengthens the arc by less than ``2 t_s``.
+"""
+
+import math
+import sys
+
+import numpy as np
+import pytest
+
+from mk3s_control import RobotParams
+from mk3s_control.exceptions import Mk3sError, ParameterError, PlanningError
+from mk3s_control.kinematics import jacobian
+from mk3s_control.planner import ObjectivePath, PlannerParams, check_constraints
+from mk3s_control.planner.constraints import DEVIATION_RTOL, SPEED_RTOL
+
+CHAPTER = [(0.35, 0, 0.1), (0.41, 0.1, 0.15), (0.28, -0.1, 0.3), (0.35, 0, 0.35)]
+ROBOT = RobotParams()
+PLANNER = PlannerParams()
+#: toppra enforces (5) at the grid points only; between them the exact motion exceeds
+#: the limit by O(h^2) (measured 4e-7 on the chapter with 2000 intervals, 2.4e-3 with
+#: v <= v_t alone on the arcs, where the arc speed is not constant).
+TOPPRA_ACCEL_SLACK = 1e-4
+
+
+@pytest.fixture(scope="module")
+def toppra():
+    return pytest.importorskip("toppra")
+
+
+@pytest.fixture(scope="module")
+def chapter(toppra):
+    from mk3s_control.optimal import compare_with_optimal, time_optimal
+
+    path = ObjectivePath(CHAPTER)
+    coarse = compare_with_optimal(path, ROBOT, PLANNER, gridpoints=2000)
+    fine = time_optimal(path, ROBOT, PLANNER, gridpoints=4000, plan=coarse.plan)
+    return path, coarse, fine
+
+
+def _extrapolated(coarse_time, fine_time):
+    return 2.0 * fine_time - coarse_time, abs(coarse_time - fine_time)
+
+
+# --------------------------------------------------------------------------- geometry
+def test_path_is_arc_length_parameterised_and_continuous(chapter):
+    path, cmp, _ = chapter
+    geo = cmp.optimal.geometry
+    plan = cmp.plan
+    lines = sum(np.linalg.norm(b - a) for a, b in _line_ends(plan))
+    arcs = sum(c.arc_length for c in plan.corners)
+    assert geo.length == pytest.approx(lines + arcs, rel=1e-12)
+    s = np.linspace(0.0, geo.length, 997)
+    _, q, q1, _ = geo.evaluate(s)
+    # |dx/ds| = |J q'| = 1: the end-effector speed is sdot
+    np.testing.assert_allclose(np.linalg.norm(np.einsum("nij,nj->ni", jacobian(q), q1), axis=1), 1)
+    # q and q' are continuous at the joins (arcs are tangent to the lines); q'' is not
+    inner = geo.boundaries[1:-1]
+    xl, ql, q1l, q2l = geo.evaluate(inner, side="left")
+    xr, qr, q1r, q2r = geo.evaluate(inner, side="right")
+    np.testing.assert_allclose(xl, xr, atol=1e-12)
+    np.testing.assert_allclose(ql, qr, atol=1e-10)
+    np.testing.assert_allclose(q1l, q1r, atol=1e-8)
+    assert np.all(np.max(np.abs(q2l - q2r), axis=1) > 1.0)  # the arc's curvature, rad/m^2
+    np.testing.assert_allclose(xr[0::2], [c.D for c in plan.corners], atol=1e-12)
+    np.testing.assert_allclose(xl[1::2], [c.E for c in plan.corners], atol=1e-12)
+
+
+def _line_ends(plan):
+    pts = plan.points
+    for k in range(len(plan.lines)):
+        p1 = pts[0] if k == 0 else plan.corners[k - 1].E
+        p2 = pts[-1] if k == len(plan.lines) - 1 else plan.corners[k].D
+        yield p1, p2
+
+
+@pytest.mark.parametrize("piece", [0, 1, 2])
+def test_joint_path_derivatives_match_finite_differences(chapter, piece):
+    geo = chapter[1].optimal.geometry
+    p = geo.pieces[piece]
+    h = 1e-5 * p.length
+    s = p.s0 + np.linspace(0.1, 0.9, 7) * p.length
+    _, q, q1, q2 = geo.evaluate(s)
+    _, qp, q1p, _ = geo.evaluate(s + h)
+    _, qm, q1m, _ = geo.evaluate(s - h)
+    # central differences: error O(h^2 q''') relative to the scales involved
+    np.testing.assert_allclose((qp - qm) / (2 * h), q1, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose((q1p - q1m) / (2 * h), q2, rtol=1e-5, atol=1e-4)
+
+
+# --------------------------------------------------------------------------- chapter
+def test_chapter_toppra_is_no_slower_than_the_planner(chapter):
+    _, cmp, fine = chapter
+    t_star, err = _extrapolated(cmp.optimal_time, fine.duration)
+    # refining the grid only lowers toppra's (conservative) time, at first order
+    assert fine.duration < cmp.optimal_time
+    assert t_star <= cmp.planner_time + err
+    # the planner is within the eq. (9) rounding of its arcs of the optimum
+    n_arcs = len(cmp.plan.corners)
+    assert cmp.planner_time - t_star <= 2 * PLANNER.sample_time * n_arcs + err
+    assert cmp.ratio == pytest.approx(cmp.planner_time / cmp.optimal_time)
+
+
+def test_chapter_time_per_piece(chapter):
+    _, cmp, _ = chapter
+    times = {label: (tp, to) for label, tp, to in cmp.pieces}
+    assert sum(tp for tp, _ in times.values()) == pytest.approx(cmp.planner_time, rel=1e-12)
+    # the pieces' arc-length spans tile [0, L] up to FK/IK rounding (~1e-10 m, ~1e-8 s)
+    assert sum(to for _, to in times.values()) == pytest.approx(cmp.optimal_time, abs=1e-7)
+    for label, (tp, to) in times.items():
+        if label.endswith("/middle"):  # both at v_r the whole way
+            assert tp == pytest.approx(to, abs=1e-4), label
+        elif label.startswith("corner"):  # eq. (9) rounds the planner's arc speed down
+            assert 0 <= tp - to <= 2 * PLANNER.sample_time, label
+
+
+def test_chapter_violations(chapter):
+    _, cmp, _ = chapter
+    pv, ov = cmp.planner_violations, cmp.optimal.violations
+    assert np.all(pv.accel_ratio <= 1 + 1e-9)
+    assert np.max(pv.accel_ratio) >= 1 - 1e-9  # the planner runs at the limit
+    assert pv.speed_ratio <= 1 + SPEED_RTOL
+    assert np.all(ov.accel_ratio <= 1 + TOPPRA_ACCEL_SLACK)
+    assert np.max(ov.accel_ratio) >= 1 - 1e-3
+    assert ov.speed_ratio <= 1 + 1e-12  # sdot^2 is linear between grid points
+    # toppra's own output (a C2 cubic spline in time) is measured too: it cannot follow the
+    # jumps of the bang-bang joint accelerations, and overshoots the limit (about 15 %)
+    sv = cmp.optimal.spline_violations
+    assert np.all(np.isfinite(sv.accel_ratio)) and sv.n_points > len(cmp.optimal.gridpoints)
+
+
+def test_chapter_sampled_trajectory(chapter):
+    path, cmp, _ = chapter
+    opt = cmp.optimal
+    traj = opt.trajectory
+    ts = PLANNER.sample_time
+    assert len(traj) == math.ceil(opt.duration / ts - 1e-9) + 1
+    np.testing.assert_allclose(traj.qd[[0, -1]], 0, atol=1e-12)
+    rep = check_constraints(traj, path, ROBOT, PLANNER)
+    assert np.all(rep.accel_ratio <= 1 + TOPPRA_ACCEL_SLACK)
+    assert rep.max_line_speed <= PLANNER.rated_speed * (1 + SPEED_RTOL)
+    for piece in opt.geometry.pieces:  # each arc at most its own bound min(v_t, cap)
+        on = traj.labels == piece.label
+        assert traj.speed[on].max() <= piece.speed_bound * (1 + SPEED_RTOL), piece.label
+    assert rep.max_deviation <= PLANNER.tolerance * (1 + DEVIATION_RTOL)
+    assert set(np.unique(traj.labels)) == {g.label for g in opt.geometry.pieces} | {"rest"}
+
+
+def test_time_at_grid_points(chapter):
+    opt = chapter[1].optimal
+    np.testing.assert_allclose(opt.time_at(opt.gridpoints), opt.times, rtol=1e-12, atol=1e-12)
+    s = np.linspace(0, opt.geometry.length, 5001)
+    assert np.all(np.diff(opt.time_at(s)) > 0)
+
+
+def test_uncapped_arcs_are_faster(chapter):
+    """With only ``v <= v_t`` on the arcs, the optimum may speed up where the arc is gentler."""
+    from mk3s_control.optimal import time_optimal
+
+    path, cmp, _ = chapter
+    free = time_optimal(
+        path, ROBOT, PLANNER, gridpoints=2000, corner_speeds=[PLANNER.corner_speed] * 2
+    )
+    assert free.duration < cmp.optimal_time
+    assert np.all(free.violations.accel_ratio <= 1 + 1e-2)  # O(h^2): 2.4e-3 measured
+
+
+# --------------------------------------------------------------------------- random paths
+def _random_paths(count, seed=7):
+    rng = np.random.default_rng(seed)
+    lo, hi = np.array([0.25, -0.15, 0.05]), np.array([0.45, 0.15, 0.35])
+    out = []
+    while len(out) < count:
+        pts = lo + (hi - lo) * rng.random((int(rng.integers(3, 6)), 3))
+        try:
+            out.append(ObjectivePath(pts))
+        except Mk3sError:  # unreachable or near-singular: not a path
+            continue
+    return out
+
+
+@pytest.mark.parametrize("index", range(6))
+def test_random_polylines(toppra, index):
+    from mk3s_control.optimal import compare_with_optimal, time_optimal
+
+    path = _random_paths(6)[index]
+    try:
+        cmp = compare_with_optimal(path, ROBOT, PLANNER, gridpoints=1000)
+    except PlanningError as exc:  # documented: a segment too short for its speed changes
+        assert "line" in str(exc) or "corner" in str(exc)
+        return
+    fine = time_optimal(path, ROBOT, PLANNER, gridpoints=2000, plan=cmp.plan)
+    t_star, err = _extrapolated(cmp.optimal_time, fine.duration)
+    assert t_star <= cmp.planner_time + err
+    assert np.all(cmp.planner_violations.accel_ratio <= 1 + 1e-9)
+    assert cmp.planner_violations.speed_ratio <= 1 + SPEED_RTOL
+    assert np.all(cmp.optimal.violations.accel_ratio <= 1 + TOPPRA_ACCEL_SLACK)
+    assert cmp.optimal.violations.speed_ratio <= 1 + 1e-12
+    lowered = [k for k, line in enumerate(cmp.plan.lines) if line.line_speed < 0.999 * 0.15]
+    gap = cmp.planner_time - t_star
+    if not lowered:
+        assert gap <= 2 * PLANNER.sample_time * len(cmp.plan.corners) + err
+    else:
+        # the gap is the middle pieces run below v_r (lines.py departure 2 or 4)
+        mid = sum(
+            tp - to
+            for label, tp, to in cmp.pieces
+            if label.endswith("/middle") and int(label[4:].split("/")[0]) - 1 in lowered
+        )
+        assert mid >= 0.9 * gap - 2 * PLANNER.sample_time * len(cmp.plan.corners) - err
+
+
+# --------------------------------------------------------------------------- errors
+def test_missing_toppra_is_reported(monkeypatch):
+    from mk3s_control import optimal
+
+    optimal._toppra.cache_clear()
+    monkeypatch.setitem(sys.modules, "toppra", None)
+    try:
+        with pytest.raises(ParameterError, match="bench"):
+            optimal.time_optimal(ObjectivePath(CHAPTER[:2]))
+    finally:
+        optimal._toppra.cache_clear()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"gridpoints": 1}, "gridpoints"),
+        ({"gridpoints": 100.0}, "gridpoints"),
+        ({"corner_speeds": [0.02]}, "corner_speeds"),
+        ({"corner_speeds": [0.02, -1.0]}, "corner_speeds"),
+    ],
+)
+def test_bad_arguments(toppra, kwargs, match):
+    from mk3s_control.optimal import time_optimal
+
+    with pytest.raises(ParameterError, match=match):
+        time_optimal(ObjectivePath(CHAPTER), **kwargs)

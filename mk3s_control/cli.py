@@ -202,6 +202,72 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _positive_int(text):
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return n
+
+
+def _positive_float(text):
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}") from None
+    if not x > 0 or x == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return x
+
+
+def _cmd_sweep(args) -> int:
+    from .sweep import SweepInterrupted, load_sweep_spec, run_sweep
+
+    if args.scheduler is not None and args.workers is not None:
+        print("mk3s-control: error: give --workers or --scheduler, not both", file=sys.stderr)
+        return 2
+    spec = load_sweep_spec(args.spec)
+    try:
+        res = run_sweep(
+            spec,
+            args.output,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            force=args.force,
+            progress=not args.quiet,
+            connect_timeout=args.timeout,
+        )
+    except SweepInterrupted as exc:
+        print(
+            f"mk3s-control: interrupted; {exc.done} of {exc.total} settings are in "
+            f"{exc.path}; rerun the same command to resume",
+            file=sys.stderr,
+        )
+        return 130
+    ok, feasible = len(res.ok()), sum(r["feasible"] for r in res.rows)
+    print(
+        f"{len(res)} settings ({res.new} run now, {len(res) - res.new} resumed): {ok} ran, "
+        f"{len(res) - ok} failed, {feasible} feasible -> {args.output}/results.csv, "
+        f"{args.output}/summary.pdf"
+    )
+    best = res.best(1)
+    if best:
+        b = best[0]
+        vals = ", ".join(
+            f"{c} = {b[c]:g}" if isinstance(b[c], float) else f"{c} = {b[c]}"
+            for c in spec.parameter_columns
+        )
+        print(
+            f"best: {vals}: motion time {b['motion_time_s']:.3f} s, max contour error "
+            f"{1e3 * b['max_contour_error_m']:.3f} mm"
+        )
+    else:
+        print("best: no setting is feasible (no saturation and contour error <= tolerance)")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _OneLineParser(
         prog="mk3s-control",
@@ -254,6 +320,32 @@ def _parser() -> argparse.ArgumentParser:
     )
     rep.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
     rep.set_defaults(func=_cmd_report)
+
+    sw = sub.add_parser(
+        "sweep",
+        help="run a parameter sweep; writes DIR/results.csv and DIR/summary.pdf (resumable)",
+    )
+    sw.add_argument("spec", help="sweep specification (TOML; see mk3s_control.sweep)")
+    sw.add_argument("-o", "--output", required=True, help="output directory")
+    sw.add_argument(
+        "--workers",
+        type=_positive_int,
+        help="local worker processes (default: the cores available; 1 = this process)",
+    )
+    sw.add_argument(
+        "--scheduler", metavar="ADDRESS", help="Dask scheduler address, e.g. tcp://host:8786"
+    )
+    sw.add_argument(
+        "--timeout",
+        type=_positive_float,
+        default=5.0,
+        help="seconds to wait for the Dask scheduler (5)",
+    )
+    sw.add_argument(
+        "--force", action="store_true", help="discard results of a different spec in DIR"
+    )
+    sw.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    sw.set_defaults(func=_cmd_sweep)
     return parser
 
 

@@ -175,7 +175,7 @@ def test_uncapped_arcs_are_faster(chapter):
 
 
 # --------------------------------------------------------------------------- random paths
-def _random_paths(count, seed=7):
+def _random_paths(count, seed=1):
     rng = np.random.default_rng(seed)
     lo, hi = np.array([0.25, -0.15, 0.05]), np.array([0.45, 0.15, 0.35])
     out = []
@@ -192,7 +192,7 @@ def _random_paths(count, seed=7):
 def test_random_polylines(toppra, index):
     from mk3s_control.optimal import compare_with_optimal, time_optimal
 
-    path = _random_paths(6)[index]
+    path = _random_paths(6)[index]  # seed 1: three with a middle piece below v_r, three without
     try:
         cmp = compare_with_optimal(path, ROBOT, PLANNER, gridpoints=1000)
     except PlanningError as exc:  # documented: a segment too short for its speed changes

@@ -19,6 +19,7 @@ __all__ = [
     "plot_corner_zooms",
     "plot_contour_error",
     "plot_compensator",
+    "plot_robustness",
 ]
 
 COLORS = {"objective": "black", "conventional": "tab:red", "proposed": "tab:blue", "plan": "0.55"}
@@ -428,6 +429,71 @@ def plot_compensator(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0):
     fig.suptitle(
         f"Goto compensator, eq. (16): Kp = {kp:g}, Kv = {kv:g} 1/s, "
         f"mu1 = {mu1:g}, mu2 = {mu2:g}, gamma = {gamma:g} rad/s",
+        fontsize=11,
+    )
+    return fig
+
+
+def plot_robustness(rows, tolerance):
+    """Compensators under model error: contour error and saturation per compensator.
+
+    Parameters
+    ----------
+    rows : list of RobustnessRow
+        From :func:`~mk3s_control.robustness.compare_compensators`.
+    tolerance : float
+        ``rho`` [m], drawn as a line.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Left: max contour error [mm] of every real servo (dots) and of the
+        nominal one (star) per compensator; right: the largest fraction of
+        the motion time a joint is saturated [%].
+    """
+    fig = _figure((11.69, 5.2))
+    ax_e, ax_s = fig.subplots(1, 2)
+    kinds = list(dict.fromkeys(r.kind for r in rows))
+    rng = np.random.default_rng(0)  # jitter only, for legibility
+    for i, kind in enumerate(kinds):
+        rr = [r for r in rows if r.kind == kind]
+        err = np.array([1e3 * r.max_contour_error_m for r in rr])
+        sat = np.array([100 * r.saturated_fraction for r in rr])
+        jit = i + rng.uniform(-0.12, 0.12, size=len(rr) - 1)
+        for ax, vals in ((ax_e, err), (ax_s, sat)):
+            ax.scatter(
+                jit,
+                vals[1:],
+                s=14,
+                color="tab:blue",
+                alpha=0.6,
+                label="real gains off by up to the spread" if i == 0 else None,
+            )
+            ax.scatter(
+                [i],
+                vals[:1],
+                marker="*",
+                s=160,
+                color="tab:red",
+                zorder=3,
+                label="nominal" if i == 0 else None,
+            )
+    ax_e.axhline(
+        1e3 * tolerance, color="k", ls="--", lw=1, label=f"tolerance {1e3 * tolerance:g} mm"
+    )
+    for ax, ylabel, title in (
+        (ax_e, "max contour error [mm]", "contour error"),
+        (ax_s, "max saturated time of a joint [%]", "saturation"),
+    ):
+        ax.set_xticks(range(len(kinds)), kinds)
+        ax.set_xlabel("compensator")
+        ax.set_ylabel(ylabel)
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+    ax_e.legend(fontsize=8, loc="upper left")
+    fig.suptitle(
+        "Compensators under model error: per-joint Kp, Kv of the real servos "
+        "drawn uniformly around the model",
         fontsize=11,
     )
     return fig

@@ -23,6 +23,10 @@ __all__ = ["build_report", "DEFAULT_REPORT"]
 #: Where ``mk3s-control report`` writes by default.
 DEFAULT_REPORT = Path("reports") / "seed-experiment.pdf"
 _PAGE = (11.69, 8.27)
+#: The model-error study of the report: real servos per compensator, gain spread, seed.
+ROBUST_SAMPLES = 16
+ROBUST_SPREAD = 0.2
+ROBUST_SEED = 0
 _METADATA = {
     "Title": "mk3s_control report",
     "Author": "mk3s_control",
@@ -164,6 +168,57 @@ def _title_page(config, results):
     )
     return _text_page(
         "mk3s_control: the chapter's experiment (Munasinghe & Nakamura, sec. 4)", blocks
+    )
+
+
+def robustness_table(rows) -> list[str]:
+    """Summarise :func:`~mk3s_control.robustness.compare_compensators` rows, one line a kind."""
+    kinds = list(dict.fromkeys(r.kind for r in rows))
+    head = (
+        f"{'compensator':<12}{'motion [s]':>11}{'nominal [mm]':>14}{'median [mm]':>13}"
+        f"{'worst [mm]':>12}{'saturating':>12}{'worst sat [%]':>15}"
+    )
+    lines = [head]
+    for kind in kinds:
+        rr = [r for r in rows if r.kind == kind]
+        err = np.array([1e3 * r.max_contour_error_m for r in rr])
+        sat = np.array([r.saturated_fraction for r in rr])
+        pert = sat[1:] if len(sat) > 1 else sat
+        lines.append(
+            f"{kind:<12}{rr[0].motion_time_s:>11.3f}{err[0]:>14.3f}"
+            f"{np.median(err[1:] if len(err) > 1 else err):>13.3f}{err.max():>12.3f}"
+            f"{f'{int((pert > 0).sum())}/{len(pert)}':>12}{100 * sat.max():>15.1f}"
+        )
+    return lines
+
+
+def _robustness_page(config, rows):
+    n = max(r.sample for r in rows)
+    return _text_page(
+        "Compensators under model error",
+        [
+            (
+                f"Real Kp, Kv = model x U[{1 - ROBUST_SPREAD:g}, {1 + ROBUST_SPREAD:g}] "
+                "per joint, "
+                f"{n} draws (seed {ROBUST_SEED}), the same for every compensator",
+                robustness_table(rows),
+            ),
+            (
+                "Reading",
+                [
+                    "Each compensator gets its own plan (accel_headroom='auto' for the nominal "
+                    "servo), so motion times differ.",
+                    "nominal: max contour error with the model's gains; median/worst: over the "
+                    "perturbed servos; saturating: how many",
+                    "perturbed servos saturate a joint at least once.  Unequal gains make the "
+                    "joints lag differently, so the end effector",
+                    "leaves the path on the straight lines too; a plan at the nominal limit "
+                    "saturates a servo whose gains are higher.",
+                    "inverse: u = q + qd/Kp + qdd/(Kp Kv); zpetc: Tomizuka's zero phase error "
+                    "tracking controller for the ZOH servo.",
+                ],
+            ),
+        ],
     )
 
 
@@ -320,12 +375,13 @@ def build_report(config: Config | None = None, path=DEFAULT_REPORT, *, progress=
 
     from . import plots
     from .experiment import run_experiment
+    from .robustness import compare_compensators
 
     config = default_config() if config is None else config
     path = Path(path)
     if path.suffix.lower() != ".pdf":
         raise ParameterError(f"report path must end in .pdf, got {str(path)!r}")
-    steps = 9
+    steps = 11
 
     def say(k, what):
         if progress:
@@ -336,6 +392,10 @@ def build_report(config: Config | None = None, path=DEFAULT_REPORT, *, progress=
         say(k, f"planning and simulating the {method} method")
         results[method] = run_experiment(config, method=method)
     path_obj = results["proposed"].path
+    say(3, f"compensators under model error ({ROBUST_SAMPLES} real servos each)")
+    robust = compare_compensators(
+        config, samples=ROBUST_SAMPLES, spread=ROBUST_SPREAD, seed=ROBUST_SEED
+    )
     pages = [
         ("title page and metrics", lambda: _title_page(config, results)),
         ("Fig. 6: speed and joint accelerations", lambda: plots.plot_fig6(results)),
@@ -352,12 +412,17 @@ def build_report(config: Config | None = None, path=DEFAULT_REPORT, *, progress=
                 config.poles.gamma,
             ),
         ),
+        ("model-error table and figure", lambda: _robustness_page(config, robust)),
+        ("", lambda: plots.plot_robustness(robust, config.planner.tolerance)),
         ("symbolic results", _symbolic_page),
     ]
     buf = io.BytesIO()
     with PdfPages(buf, metadata=_METADATA) as pdf:
-        for k, (what, make) in enumerate(pages, start=3):
-            say(k, what)
+        k = 3
+        for what, make in pages:
+            if what:
+                k += 1
+                say(k, what)
             pdf.savefig(make())
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(path, buf.getvalue())

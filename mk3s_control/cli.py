@@ -152,29 +152,9 @@ def _cmd_report(args) -> int:
 
 
 def _summary_table(results) -> str:
-    rows = [
-        ("motion time [s]", lambda m: f"{m.motion_time_s:.3f}"),
-        ("max contour error [mm]", lambda m: f"{1e3 * m.max_contour_error_m:.3f}"),
-        ("RMS contour error [mm]", lambda m: f"{1e3 * m.rms_contour_error_m:.3f}"),
-        (
-            "saturated fraction j1/j2/j3 [%]",
-            lambda m: "/".join(f"{100 * x:.1f}" for x in m.saturated_fraction),
-        ),
-        (
-            "max |accel demand|/limit",
-            lambda m: "/".join(f"{x:.2f}" for x in m.max_demand_over_limit),
-        ),
-        ("max speed [m/s]", lambda m: f"{m.max_speed_m_per_s:.4f}"),
-        ("final error [mm]", lambda m: f"{1e3 * m.final_error_m:.4f}"),
-    ]
-    names = [r.method for r in results]
-    w0 = max(len(r[0]) for r in rows)
-    cells = [[fn(r.metrics) for r in results] for _, fn in rows]
-    w = [max(len(names[i]), *(len(c[i]) for c in cells)) for i in range(len(results))]
-    out = [f"{'':<{w0}}  " + "  ".join(f"{n:>{w[i]}}" for i, n in enumerate(names))]
-    for (label, _), row in zip(rows, cells, strict=True):
-        out.append(f"{label:<{w0}}  " + "  ".join(f"{c:>{w[i]}}" for i, c in enumerate(row)))
-    return "\n".join(out)
+    from .metrics import summary_table
+
+    return "\n".join(summary_table({r.method: r.metrics for r in results}))
 
 
 def _cmd_simulate(args) -> int:

@@ -12,7 +12,16 @@ import numpy as np
 
 from .exceptions import ParameterError
 
-__all__ = ["Interval", "Metrics", "PlanMark", "compute_metrics", "plan_marks", "true_runs"]
+__all__ = [
+    "Interval",
+    "Metrics",
+    "PlanMark",
+    "SUMMARY_ROWS",
+    "compute_metrics",
+    "plan_marks",
+    "summary_table",
+    "true_runs",
+]
 
 
 @dataclass(frozen=True)
@@ -237,3 +246,49 @@ def plan_marks(report) -> tuple:
         PlanMark(name=f"N{k + 1}", segment=lab, joint=j, sign=sg, start_s=a, end_s=b)
         for k, (a, b, lab, j, sg) in enumerate(marks)
     )
+
+
+def _fmt_nan(x, fmt):
+    return "-" if np.isnan(x) else fmt.format(x)
+
+
+#: Rows of the summary table: label with units, and how to format a Metrics value.
+SUMMARY_ROWS = (
+    ("motion time [s]", lambda m: f"{m.motion_time_s:.3f}"),
+    ("max contour error [mm]", lambda m: f"{1e3 * m.max_contour_error_m:.3f}"),
+    ("RMS contour error [mm]", lambda m: f"{1e3 * m.rms_contour_error_m:.3f}"),
+    (
+        "saturated time j1/j2/j3 [%]",
+        lambda m: "/".join(f"{100 * x:.1f}" for x in m.saturated_fraction),
+    ),
+    ("max accel demand / limit", lambda m: "/".join(f"{x:.2f}" for x in m.max_demand_over_limit)),
+    ("max speed on lines [m/s]", lambda m: _fmt_nan(m.max_line_speed_m_per_s, "{:.4f}")),
+    ("max speed at corners [m/s]", lambda m: _fmt_nan(m.max_corner_speed_m_per_s, "{:.4f}")),
+    ("final error [mm]", lambda m: f"{1e3 * m.final_error_m:.4f}"),
+)
+
+
+def summary_table(metrics_by_name: dict) -> list[str]:
+    """Format metrics side by side, one line per figure of merit.
+
+    Parameters
+    ----------
+    metrics_by_name : dict of str to Metrics
+        Column name (e.g. the method) to its metrics, in column order.
+
+    Returns
+    -------
+    list of str
+        Header line, then one line per row of :data:`SUMMARY_ROWS`; columns
+        right-aligned to their widest cell.
+    """
+    names = list(metrics_by_name)
+    cells = [[fn(metrics_by_name[n]) for n in names] for _, fn in SUMMARY_ROWS]
+    w0 = max(len(label) for label, _ in SUMMARY_ROWS)
+    widths = [max(len(n), *(len(row[i]) for row in cells)) for i, n in enumerate(names)]
+    out = [" " * w0 + "".join(f"  {n:>{w}}" for n, w in zip(names, widths, strict=True))]
+    for (label, _), row in zip(SUMMARY_ROWS, cells, strict=True):
+        out.append(
+            f"{label:<{w0}}" + "".join(f"  {c:>{w}}" for c, w in zip(row, widths, strict=True))
+        )
+    return out

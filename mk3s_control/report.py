@@ -80,34 +80,10 @@ def _config_lines(c: Config):
 
 
 def _metrics_lines(results):
+    from .metrics import summary_table
+
     names = [m for m in ("proposed", "conventional") if m in results]
-    rows = [
-        ("motion time [s]", lambda m: f"{m.motion_time_s:.3f}"),
-        ("max contour error [mm]", lambda m: f"{1e3 * m.max_contour_error_m:.3f}"),
-        ("RMS contour error [mm]", lambda m: f"{1e3 * m.rms_contour_error_m:.3f}"),
-        (
-            "saturated time j1/j2/j3 [%]",
-            lambda m: "/".join(f"{100 * x:.1f}" for x in m.saturated_fraction),
-        ),
-        (
-            "max accel demand / limit",
-            lambda m: "/".join(f"{x:.2f}" for x in m.max_demand_over_limit),
-        ),
-        ("max speed on lines [m/s]", lambda m: f"{m.max_line_speed_m_per_s:.4f}"),
-        (
-            "max speed at corners [m/s]",
-            lambda m: (
-                "-"
-                if np.isnan(m.max_corner_speed_m_per_s)
-                else f"{m.max_corner_speed_m_per_s:.4f}"
-            ),
-        ),
-        ("final error [mm]", lambda m: f"{1e3 * m.final_error_m:.4f}"),
-    ]
-    lines = [f"{'':<30}" + "".join(f"{n:>20}" for n in names)]
-    for label, fn in rows:
-        lines.append(f"{label:<30}" + "".join(f"{fn(results[n].metrics):>20}" for n in names))
-    return lines
+    return summary_table({n: results[n].metrics for n in names})
 
 
 def _chunks(items, n):

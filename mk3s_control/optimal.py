@@ -34,7 +34,9 @@ acceleration), evaluated at ``substeps`` points per grid interval: toppra
 enforces the limits only at the grid points, so the measured values can
 exceed 1 between them.  toppra's own output trajectory (a cubic spline in
 joint space through the grid points, ``compute_trajectory``'s default) is
-measured as well, in ``spline_violations``.  The comparison is fair only at
+measured as well, in ``spline_violations``: a C2 spline cannot follow the
+jumps of a bang-bang joint acceleration, and it exceeds the limits by
+15-30 % however fine the grid.  The comparison is fair only at
 the *same* limits: call the planner with the same
 :class:`~mk3s_control.params.RobotParams` (``run_experiment``'s default
 ``accel_headroom = "auto"`` plans at lowered limits).
@@ -617,10 +619,16 @@ def time_optimal(
     geometry (the straight lines and arcs), not the small deviations of its
     via-point pieces (at most 1 % of ``rho``).
 
+    toppra's time converges at first order in the grid spacing (from
+    above: it halves its excess when the grid is doubled), so
+    ``2 T(2N) - T(N)`` estimates the continuous optimum.
+
     Examples
     --------
-    >>> from mk3s_control.planner import ObjectivePath
-    >>> res = time_optimal(ObjectivePath([[0.35, 0, 0.1], [0.41, 0.1, 0.15]]))  # doctest: +SKIP
+    >>> pts = [(0.35, 0, 0.1), (0.41, 0.1, 0.15), (0.28, -0.1, 0.3), (0.35, 0, 0.35)]
+    >>> res = time_optimal(ObjectivePath(pts))  # the chapter's path at 0.72 rad/s^2
+    >>> round(res.duration, 2), bool(res.violations.accel_ratio.max() < 1 + 1e-6)
+    (5.75, True)
     """
     toppra, JointPath, OneSidedAcceleration, PathSpeed = _toppra()
     if isinstance(gridpoints, bool) or not isinstance(gridpoints, (int, np.integer)):
@@ -748,6 +756,17 @@ def compare_with_optimal(
         If toppra is missing or an argument is invalid.
     PlanningError
         If either method finds no motion.
+
+    Notes
+    -----
+    Where the planner's time exceeds the optimum, ``pieces`` shows where.
+    Measured causes (``benchmarks/bench_optimal.py``): eq. (9) rounds each
+    arc's speed down (``N`` rounded up), which costs less than ``2 t_s``
+    per arc; and a middle piece whose line speed the planner lowered below
+    ``v_r`` (:mod:`~mk3s_control.planner.lines`, departure 2: the speed the
+    line's *largest* joint curvature allows, with a 5 % margin; departure
+    4: short segments) runs at that speed along its whole length, where the
+    optimum slows down only near the curvature peak.
     """
     plan = build_proposed_plan(path, robot, planner)
     opt = time_optimal(

@@ -978,6 +978,41 @@ class SweepResult:
         feas.sort(key=lambda r: (r["motion_time_s"], r["max_contour_error_m"], r["index"]))
         return feas[:n]
 
+    def by_grid_point(self) -> list:
+        """Summarise the random draws of each grid point (robustness over the samples).
+
+        Returns
+        -------
+        list of dict
+            One dict per grid point, in setting order: the grid parameters'
+            columns, ``settings``, ``failed``, ``feasible_fraction``,
+            ``median_max_contour_error_m``, ``worst_max_contour_error_m``,
+            ``worst_saturated_fraction`` (largest over joints and draws),
+            ``max_motion_time_s`` (``nan`` where nothing ran).
+        """
+        cols = [c for p in self.spec.parameters if not p.random for c in p.columns]
+        groups: dict = {}
+        for r in self.rows:
+            groups.setdefault(tuple(r[c] for c in cols), []).append(r)
+        out = []
+        for key, rows in groups.items():
+            ok = [r for r in rows if r["status"] == "ok"]
+            err = np.array([r["max_contour_error_m"] for r in ok])
+            sat = [r[f"saturated_fraction_{j}"] for r in ok for j in _J]
+            out.append(
+                {
+                    **dict(zip(cols, key, strict=True)),
+                    "settings": len(rows),
+                    "failed": len(rows) - len(ok),
+                    "feasible_fraction": sum(r["feasible"] for r in rows) / len(rows),
+                    "median_max_contour_error_m": float(np.median(err)) if ok else math.nan,
+                    "worst_max_contour_error_m": float(err.max()) if ok else math.nan,
+                    "worst_saturated_fraction": float(max(sat)) if ok else math.nan,
+                    "max_motion_time_s": max(r["motion_time_s"] for r in ok) if ok else math.nan,
+                }
+            )
+        return out
+
     def plot(self):
         """Plot the metrics against the varied parameters.
 
@@ -1006,8 +1041,6 @@ def _check_output(out: Path, spec: SweepSpec, force: bool):
     if out.exists() and not out.is_dir():
         raise SweepError(f"output path exists and is not a directory: {str(out)!r}")
     if not out.exists():
-        if not out.resolve().parent.is_dir():
-            raise SweepError(f"parent directory does not exist: {str(out.resolve().parent)!r}")
         return [], False
     fp = out / _FINGERPRINT
     if not fp.exists():
@@ -1201,7 +1234,7 @@ def _run(spec, settings, out, done_rows, rewrite, workers, client, progress, sum
     fd = None
     res_path = None
     if out is not None:
-        out.mkdir(exist_ok=True)
+        out.mkdir(parents=True, exist_ok=True)
         meta = {
             "fingerprint": spec.fingerprint,
             "settings": len(settings),

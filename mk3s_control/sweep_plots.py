@@ -9,8 +9,9 @@
   influential parameters, influence being the largest absolute Spearman
   rank correlation with the three metrics.
 
-The metrics are the maximum contour error [mm], the motion time [s] and
-the largest saturated fraction over the joints [%].  Feasible settings
+The metrics are the maximum contour error [mm], the motion time [s], the
+largest saturated fraction over the joints [%] and the largest acceleration
+demand over the limit.  Feasible settings
 (no saturation, contour error within the tolerance) are drawn filled,
 infeasible ones hollow or hatched, failed settings listed on the first
 page; the best settings (:meth:`~mk3s_control.sweep.SweepResult.best`)
@@ -21,6 +22,7 @@ imported on first use.
 from __future__ import annotations
 
 import io
+import textwrap
 
 import numpy as np
 
@@ -42,7 +44,28 @@ _METRICS = (
     ("max_contour_error_m", "max contour error [mm]", 1e3),
     ("motion_time_s", "motion time [s]", 1.0),
     ("max_saturated_fraction", "max saturated fraction [%]", 100.0),
+    ("max_demand_over_limit", "max |accel demand| / limit [-]", 1.0),
 )
+_UNITS = (
+    ("_rad_per_s2", "rad/s$^2$"),
+    ("_rad_per_s", "rad/s"),
+    ("_m_per_s", "m/s"),
+    ("_per_s", "1/s"),
+    ("_rpm", "rev/min"),
+    ("_rel", "x base"),
+    ("_m", "m"),
+    ("_s", "s"),
+)
+
+
+def _label(col: str) -> str:
+    """Axis label of a parameter column: the unit suffix as ``[unit]``."""
+    for suffix, unit in _UNITS:
+        if col.endswith(suffix):
+            return f"{col[: -len(suffix)]} [{unit}]"
+    return col
+
+
 _N_BEST = 5
 
 
@@ -53,9 +76,10 @@ def _figure(size=_PAGE):
 
 
 def _metric(result, key) -> np.ndarray:
-    if key == "max_saturated_fraction":
-        sat = np.column_stack([result.column(f"saturated_fraction_j{j}") for j in (1, 2, 3)])
-        return sat.max(axis=1) if len(sat) else np.zeros(0)
+    if key in ("max_saturated_fraction", "max_demand_over_limit"):
+        name = key.removeprefix("max_") if key == "max_saturated_fraction" else key
+        cols = np.column_stack([result.column(f"{name}_j{j}") for j in (1, 2, 3)])
+        return cols.max(axis=1) if len(cols) else np.zeros(0)
     return result.column(key)
 
 
@@ -143,9 +167,21 @@ def _text_page(result):
     for r in best:
         vals = ", ".join(f"{c} = {_fmt(r[c])}" for c in cols)
         lines.append(
-            f"  #{r['index']}: {vals}; motion time {r['motion_time_s']:.3f} s, max contour "
-            f"error {1e3 * r['max_contour_error_m']:.3f} mm"
+            f"  #{r['index']}: motion time {r['motion_time_s']:.3f} s, max contour "
+            f"error {1e3 * r['max_contour_error_m']:.3f} mm at"
         )
+        lines += textwrap.wrap(vals, 150, initial_indent="      ", subsequent_indent="      ")
+    grid_cols = [c for p in spec.parameters if not p.random for c in p.columns]
+    if spec.samples and grid_cols:
+        lines += ["", f"robustness over the {spec.samples} random draws, per grid point:"]
+        for g in result.by_grid_point()[:12]:
+            vals = ", ".join(f"{c} = {_fmt(g[c])}" for c in grid_cols)
+            lines.append(
+                f"  {vals}: feasible {100 * g['feasible_fraction']:.0f} %, max contour error "
+                f"median {1e3 * g['median_max_contour_error_m']:.3f} / worst "
+                f"{1e3 * g['worst_max_contour_error_m']:.3f} mm, worst saturated fraction "
+                f"{100 * g['worst_saturated_fraction']:.2f} %"
+            )
     errors = result.errors()
     if errors:
         lines += ["", f"failed settings ({len(errors)}; first 8):"]
@@ -155,7 +191,7 @@ def _text_page(result):
     y = 0.91
     for line in lines:
         fig.text(0.04, y, line, fontsize=8, family="monospace", va="top")
-        y -= 0.024
+        y -= 0.021
     return fig
 
 
@@ -174,7 +210,7 @@ def _is_full_grid(result, cols) -> bool:
 
 def _heatmaps(result, xcol, ycol):
     fig = _figure()
-    axes = fig.subplots(1, len(_METRICS), squeeze=False)[0]
+    axes = fig.subplots(2, 2).ravel()
     xs = sorted(set(result.column(xcol).tolist()), key=_sort_key)
     ys = sorted(set(result.column(ycol).tolist()), key=_sort_key)
     xi = np.array([xs.index(v) for v in result.column(xcol).tolist()])
@@ -186,7 +222,20 @@ def _heatmaps(result, xcol, ycol):
         grid = np.full((len(ys), len(xs)), np.nan)
         grid[yi, xi] = _metric(result, key) * scale
         im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
-        fig.colorbar(im, ax=ax, label=label, shrink=0.8)
+        fig.colorbar(im, ax=ax, label=label)
+        if len(xs) * len(ys) <= 100:
+            for i, j in zip(yi, xi, strict=True):
+                if np.isfinite(grid[i, j]):
+                    lum = np.mean(im.cmap(im.norm(grid[i, j]))[:3])
+                    ax.text(
+                        j,
+                        i - 0.28,
+                        f"{grid[i, j]:.4g}",
+                        ha="center",
+                        va="center",
+                        fontsize=6.5,
+                        color="k" if lum > 0.5 else "w",
+                    )
         if key == "max_contour_error_m" and np.isfinite(tol) and np.isfinite(grid).sum() > 3:
             if np.nanmin(grid) < tol * scale < np.nanmax(grid):
                 ax.contour(grid, levels=[tol * scale], colors="w", linewidths=1.5)
@@ -198,8 +247,8 @@ def _heatmaps(result, xcol, ycol):
         ax.plot(xi[top], yi[top], "*", color="gold", mec="k", ms=18)
         ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=45, fontsize=7)
         ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys], fontsize=7)
-        ax.set_xlabel(xcol)
-        ax.set_ylabel(ycol)
+        ax.set_xlabel(_label(xcol))
+        ax.set_ylabel(_label(ycol))
         ax.set_title(label, fontsize=10)
     fig.suptitle("Heat maps: red x = infeasible or failed, stars = best settings (gold: the best)")
     return fig
@@ -235,7 +284,7 @@ def _scatter(result, cols):
             if c == 0:
                 ax.set_ylabel(label)
             if r == len(_METRICS) - 1:
-                ax.set_xlabel(col)
+                ax.set_xlabel(_label(col))
             ax.grid(alpha=0.3)
     fig.suptitle(
         "Metrics against the varied parameters: filled = feasible, hollow = infeasible, "

@@ -435,3 +435,19 @@ def test_import_loads_neither_dask_nor_tqdm():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_by_grid_point_summarises_the_draws_of_each_grid_point():
+    res = run_sweep({"parameter": [CORNER, KP_REL], "samples": 2, "seed": 1})
+    groups = res.by_grid_point()
+    assert [g["planner.corner_speed_m_per_s"] for g in groups] == [0.015, 0.02]
+    for g in groups:
+        rows = [
+            r
+            for r in res.rows
+            if r["planner.corner_speed_m_per_s"] == g["planner.corner_speed_m_per_s"]
+        ]
+        assert g["settings"] == 2 and g["failed"] == 0
+        assert g["feasible_fraction"] == sum(r["feasible"] for r in rows) / 2
+        assert g["worst_max_contour_error_m"] == max(r["max_contour_error_m"] for r in rows)
+        assert g["median_max_contour_error_m"] <= g["worst_max_contour_error_m"]

@@ -12,6 +12,7 @@ __all__ = [
     "SingularityError",
     "SingularityWarning",
     "PlanningError",
+    "MissingDependencyError",
 ]
 
 
@@ -42,3 +43,7 @@ class PlanningError(Mk3sError):
     segment is too short to change speed between its two corner speeds
     under the joint acceleration limits.
     """
+
+
+class MissingDependencyError(Mk3sError, ImportError):
+    """An optional dependency (an extra of the package) is needed but not installed."""

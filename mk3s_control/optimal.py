@@ -51,7 +51,7 @@ from functools import cache
 
 import numpy as np
 
-from .exceptions import ParameterError, PlanningError
+from .exceptions import MissingDependencyError, ParameterError, PlanningError
 from .kinematics import end_effector_velocity, forward_kinematics, inverse_kinematics
 from .params import RobotParams
 from .planner._joint import cartesian_to_joint
@@ -368,7 +368,7 @@ def _toppra():
         import toppra.constraint
         import toppra.parametrizer
     except ImportError:
-        raise ParameterError(
+        raise MissingDependencyError(
             "time_optimal needs toppra, which is not installed: pip install 'mk3s_control[bench]'"
         ) from None
     from toppra.constraint import DiscretizationType, LinearConstraint

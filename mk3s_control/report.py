@@ -147,6 +147,84 @@ def _title_page(config, results):
     )
 
 
+def optimal_lines(config, plan_robot) -> list[str]:
+    """Compare the proposed planner with toppra's time optimum, as text lines for the report.
+
+    Parameters
+    ----------
+    config : Config
+        The configuration (path, planner settings).
+    plan_robot : RobotParams
+        The limits the experiment planned with (accel headroom applied).
+
+    Returns
+    -------
+    list of str
+        One block per set of limits (the servo's own, and the experiment's
+        planning limits): motion times at two toppra grids, the
+        extrapolated optimum ``2 T(2N) - T(N)``, the ratio, and the measured
+        violations of each motion; or one line saying toppra is missing.
+    """
+    from .exceptions import MissingDependencyError
+    from .optimal import compare_with_optimal
+    from .planner import ObjectivePath
+
+    path = ObjectivePath(config.points, config.robot.link_lengths, elbow=config.elbow)
+    lines = []
+    for title, robot in (
+        ("servo limits (planner called directly, no headroom)", config.robot),
+        ("the experiment's planning limits (accel_headroom applied)", plan_robot),
+    ):
+        try:
+            coarse = compare_with_optimal(path, robot, config.planner, gridpoints=2000)
+            fine = compare_with_optimal(path, robot, config.planner, gridpoints=4000)
+        except MissingDependencyError as exc:
+            return [str(exc)]
+        best = 2 * fine.optimal_time - coarse.optimal_time
+        pv = fine.planner_violations
+        ov, sv = fine.optimal.violations, fine.optimal.spline_violations
+        lims = ", ".join(f"{a:.4g}" for a in robot.max_joint_accel)
+        lines += [
+            f"{title}: {lims} rad/s^2",
+            f"   planner {fine.planner_time:.4f} s;  toppra {coarse.optimal_time:.4f} s (2000 "
+            f"intervals), {fine.optimal_time:.4f} s (4000);  extrapolated optimum {best:.4f} s",
+            f"   planner / optimum = {fine.planner_time / best:.5f}",
+            f"   max |qdd|/limit - 1:  planner {pv.accel_ratio.max() - 1:+.1e},  toppra's motion "
+            f"{ov.accel_ratio.max() - 1:+.1e},  toppra's spline output "
+            f"{sv.accel_ratio.max() - 1:+.1e}",
+            f"   max speed/bound - 1:  planner {pv.speed_ratio - 1:+.1e},  toppra's motion "
+            f"{ov.speed_ratio - 1:+.1e},  toppra's spline output {sv.speed_ratio - 1:+.1e}",
+            "",
+        ]
+    return lines
+
+
+def _optimal_page(config, plan_robot):
+    return _text_page(
+        "Against the time-optimal planner (toppra, same path and limits)",
+        [
+            (
+                "The planner's lines and arcs, in Cartesian arc length, through TOPP-RA with the "
+                "same joint acceleration and speed limits",
+                optimal_lines(config, plan_robot),
+            ),
+            (
+                "Reading",
+                [
+                    "toppra's time converges from above at first order in its grid, so the "
+                    "optimum is extrapolated from two grids.",
+                    "Both motions are measured on a fine resampling; toppra's own cubic-spline "
+                    "output exceeds the acceleration",
+                    "limit (it cannot follow bang-bang accelerations), the motion its velocity "
+                    "profile defines does not.",
+                    "The remaining gap is mostly eq. (9) rounding each arc's speed down "
+                    "(under 2 t_s per arc); see mk3s_control.optimal.",
+                ],
+            ),
+        ],
+    )
+
+
 def robustness_table(rows) -> list[str]:
     """Summarise :func:`~mk3s_control.robustness.compare_compensators` rows, one line a kind."""
     kinds = list(dict.fromkeys(r.kind for r in rows))
@@ -357,7 +435,7 @@ def build_report(config: Config | None = None, path=DEFAULT_REPORT, *, progress=
     path = Path(path)
     if path.suffix.lower() != ".pdf":
         raise ParameterError(f"report path must end in .pdf, got {str(path)!r}")
-    steps = 11
+    steps = 12
 
     def say(k, what):
         if progress:
@@ -387,6 +465,10 @@ def build_report(config: Config | None = None, path=DEFAULT_REPORT, *, progress=
                 config.poles.mu2,
                 config.poles.gamma,
             ),
+        ),
+        (
+            "against the time-optimal planner",
+            lambda: _optimal_page(config, results["proposed"].planning_robot),
         ),
         ("model-error table and figure", lambda: _robustness_page(config, robust)),
         ("", lambda: plots.plot_robustness(robust, config.planner.tolerance)),

@@ -18,7 +18,12 @@ import numpy as np
 import pytest
 
 from mk3s_control import RobotParams
-from mk3s_control.exceptions import Mk3sError, ParameterError, PlanningError
+from mk3s_control.exceptions import (
+    MissingDependencyError,
+    Mk3sError,
+    ParameterError,
+    PlanningError,
+)
 from mk3s_control.kinematics import jacobian
 from mk3s_control.planner import ObjectivePath, PlannerParams, check_constraints
 from mk3s_control.planner.constraints import DEVIATION_RTOL, SPEED_RTOL
@@ -226,7 +231,7 @@ def test_missing_toppra_is_reported(monkeypatch):
     optimal._toppra.cache_clear()
     monkeypatch.setitem(sys.modules, "toppra", None)
     try:
-        with pytest.raises(ParameterError, match="bench"):
+        with pytest.raises(MissingDependencyError, match="bench"):
             optimal.time_optimal(ObjectivePath(CHAPTER[:2]))
     finally:
         optimal._toppra.cache_clear()

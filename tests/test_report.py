@@ -24,7 +24,7 @@ def _text(path):
 
 def test_pages_and_metrics_in_the_text(report):
     reader = PdfReader(report)
-    assert len(reader.pages) == 9
+    assert len(reader.pages) == 10
     text = _text(report)
     for method in ("proposed", "conventional"):
         m = run_experiment(method=method).metrics
@@ -38,6 +38,7 @@ def test_pages_and_metrics_in_the_text(report):
         "Contour error",
         "Goto compensator",
         "Compensators under model error",
+        "Against the time-optimal planner",
         "Symbolic results",
     ):
         assert heading in text, heading
@@ -54,7 +55,7 @@ def test_cli_report_progress_and_bad_path(tmp_path, capsys):
     out = tmp_path / "sub" / "x.pdf"
     assert main(["report", "-o", str(out)]) == 0
     captured = capsys.readouterr()
-    assert "[1/11]" in captured.err and "[11/11]" in captured.err
+    assert "[1/12]" in captured.err and "[12/12]" in captured.err
     assert out.exists() and out.read_bytes().startswith(b"%PDF")
     assert main(["report", "-o", str(tmp_path / "x.txt")]) == 2
     assert "must end in .pdf" in capsys.readouterr().err

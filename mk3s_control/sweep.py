@@ -97,6 +97,7 @@ import math
 import os
 import sys
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -1102,6 +1103,27 @@ def _worker_init():  # pragma: no cover - runs in the worker processes
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is handled by the parent
 
 
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextmanager
+def _one_blas_thread():
+    """Let spawned workers inherit one BLAS/OpenMP thread each (unless the user set them).
+
+    N workers with multi-threaded BLAS each oversubscribe the cores; measured
+    on 2 cores, two such workers were slower than one process.  Dask's
+    workers limit the threads the same way.
+    """
+    added = [k for k in _THREAD_VARS if k not in os.environ]
+    for k in added:
+        os.environ[k] = "1"
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
+
+
 def _iterate(todo, workers, client):
     """Yield rows of ``todo`` as they finish (any order)."""
     if client is not None:
@@ -1135,7 +1157,8 @@ def _iterate(todo, workers, client):
         initializer=_worker_init,
     )
     try:
-        futures = [pool.submit(evaluate_setting, s) for s in todo]
+        with _one_blas_thread():  # the workers are spawned while submitting
+            futures = [pool.submit(evaluate_setting, s) for s in todo]
         for fut in as_completed(futures):
             try:
                 yield fut.result()

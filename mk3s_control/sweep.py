@@ -1156,18 +1156,41 @@ def _iterate(todo, workers, client):
         mp_context=multiprocessing.get_context("spawn"),
         initializer=_worker_init,
     )
+    finished = False
     try:
         with _one_blas_thread():  # the workers are spawned while submitting
             futures = [pool.submit(evaluate_setting, s) for s in todo]
         for fut in as_completed(futures):
             try:
-                yield fut.result()
+                row = fut.result()
             except BrokenProcessPool:
                 raise SweepError(
                     "a worker process died; the settings finished so far are kept, rerun to resume"
                 ) from None
+            yield row
+        finished = True
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        if finished:
+            pool.shutdown(wait=True)
+        else:
+            _stop_pool(pool)
+
+
+def _stop_pool(pool) -> None:
+    """Stop a process pool at once (Ctrl-C or an error): cancel the queue, end the workers.
+
+    A graceful ``shutdown(wait=True)`` after a KeyboardInterrupt in the
+    middle of ``as_completed`` was seen to hang at exit, joining workers
+    that never got their stop signal; the workers only ever compute pure
+    settings, so ending them loses nothing that was recorded.
+    """
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in procs:
+        proc.join(timeout=5)
 
 
 def run_sweep(
@@ -1287,14 +1310,18 @@ def _run(spec, settings, out, done_rows, rewrite, workers, client, progress, sum
         if todo:
             if out is not None and (out / _SUMMARY).exists():
                 (out / _SUMMARY).unlink()  # rewritten when every setting is done
-            for row in _iterate(todo, workers, client):
-                line = _row_line(row, columns)
-                if fd is not None:
-                    _append(fd, line.encode("utf-8"))
-                done[row["id"]] = _canonical(line, columns)
-                n_new += 1
-                if bar is not None:
-                    bar.update(1)
+            rows_in = _iterate(todo, workers, client)
+            try:
+                for row in rows_in:
+                    line = _row_line(row, columns)
+                    if fd is not None:
+                        _append(fd, line.encode("utf-8"))
+                    done[row["id"]] = _canonical(line, columns)
+                    n_new += 1
+                    if bar is not None:
+                        bar.update(1)
+            finally:
+                rows_in.close()  # stops the workers at once on Ctrl-C or an error
         complete = True
     except KeyboardInterrupt:
         raise SweepInterrupted(len(done), len(settings), res_path) from None

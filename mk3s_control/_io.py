@@ -37,12 +37,22 @@ def atomic_write_bytes(path, data: bytes) -> Path:
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        # mkstemp makes the file private (0600); give it the mode a plain open() would
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def csv_text(header, columns, *, text_columns=()) -> str:
@@ -75,6 +85,7 @@ def output_directory(path, *, overwrite: bool = False):
     if not parent.is_dir():
         raise ParameterError(f"parent directory does not exist: {str(parent)!r}")
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent))
+    os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; the output is not
     try:
         (tmp / MARKER).write_text("written by mk3s-control\n", encoding="utf-8")
         yield tmp

@@ -11,8 +11,7 @@ and read from CSV with the units in the column names.
 from __future__ import annotations
 
 import csv
-import os
-import tempfile
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -178,23 +177,19 @@ class Trajectory:
         ``q1_rad .. q3_rad``, ``qd1_rad_per_s ..``, ``qdd1_rad_per_s2 ..``,
         ``x_m, y_m, z_m``, ``speed_m_per_s``, ``label``.
         """
+        from ._io import atomic_write_text
+
         path = Path(path)
         folder = path.parent if str(path.parent) else Path(".")
         if not folder.is_dir():
             raise ParameterError(f"path directory does not exist: {str(folder)!r}")
         data = np.column_stack((self.t, self.q, self.qd, self.qdd, self.x, self.speed))
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-        try:
-            with os.fdopen(fd, "w", newline="") as fh:
-                writer = csv.writer(fh, lineterminator="\n")
-                writer.writerow(_columns())
-                for row, lab in zip(data, self.labels, strict=True):
-                    writer.writerow([f"{val:.17g}" for val in row] + [lab])
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(_columns())
+        for row, lab in zip(data, self.labels, strict=True):
+            writer.writerow([f"{val:.17g}" for val in row] + [lab])
+        atomic_write_text(path, buf.getvalue())
         return path
 
     @classmethod

@@ -193,3 +193,19 @@ def test_failed_run_leaves_previous_output_untouched(tmp_path):
             raise KeyboardInterrupt
     assert (out / "trajectory.csv").read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
+
+
+def test_outputs_get_ordinary_permissions(tmp_path):
+    # files and folders are made private by mkstemp/mkdtemp; the outputs must not be
+    import os
+    import stat
+
+    out = tmp_path / "o"
+    assert main(["plan", "-o", str(out)]) == 0
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o777 & ~mask
+    from mk3s_control._io import atomic_write_text
+
+    f = atomic_write_text(tmp_path / "x.txt", "hello")
+    assert stat.S_IMODE(f.stat().st_mode) == 0o666 & ~mask

@@ -21,7 +21,26 @@ def timed(fn, repeat=5):
     return best
 
 
+def import_time(module, repeat=5):
+    """Best wall time of a fresh interpreter importing ``module`` [s]."""
+    import subprocess
+    import sys
+
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", f"import {module}"], check=True)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
 def main():
+    base = import_time("numpy")
+    t_control, t_mk = import_time("control") - base, import_time("mk3s_control") - base
+    print(
+        f"import control: {1e3 * t_control:.0f} ms, import mk3s_control: {1e3 * t_mk:.0f} ms "
+        f"(beyond numpy's; ratio {t_mk / t_control:.2f})"
+    )
     rows = []
     t0 = time.perf_counter()
     symbolic.goto_derivation()

@@ -20,13 +20,34 @@ from .kinematics import end_effector_velocity, forward_kinematics
 from .params import CompensatorPoles, RobotParams
 from .simulate import ServoResponse, simulate_servos
 
-__all__ = ["COMPENSATORS", "ClosedLoopResult", "taught_data", "evaluate"]
+__all__ = ["COMPENSATORS", "ClosedLoopResult", "nearest_labels", "taught_data", "evaluate"]
 
 #: Compensator kinds understood by :func:`taught_data`.
 COMPENSATORS = ("goto", "none", "inverse", "zpetc")
 
 #: Label of the samples appended after the plan, while the servos settle.
 SETTLE_LABEL = "settle"
+
+
+def nearest_labels(trajectory, x) -> np.ndarray:
+    """Label of the planned point nearest to each position.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The plan (positions ``trajectory.x`` and ``labels``).
+    x : array_like, shape (n, 3)
+        End-effector positions [m].
+
+    Returns
+    -------
+    ndarray of str, shape (n,)
+        ``trajectory.labels`` at the planned sample closest to each point.
+    """
+    from scipy.spatial import cKDTree
+
+    _, idx = cKDTree(trajectory.x).query(v.finite_array("x", x, last_dim=3))
+    return trajectory.labels[idx]
 
 
 def taught_data(q, dt, robot=None, *, kind="goto", poles=None, qd=None, qdd=None) -> np.ndarray:
@@ -104,7 +125,10 @@ class ClosedLoopResult:
     planned_samples : int
         Number of samples belonging to the plan (the rest is settling).
     labels : ndarray of str, shape (n,)
-        The plan's segment labels, then ``"settle"``.
+        The plan's segment labels, then ``"settle"`` (by time).
+    where : ndarray of str, shape (n,)
+        The label of the planned point nearest to the end effector (by
+        position): the piece the robot is actually on, which lags the plan.
     q : ndarray, shape (n, 3)
         Planned joint trajectory [rad], held at its end while settling.
     u : ndarray, shape (n, 3)
@@ -124,6 +148,7 @@ class ClosedLoopResult:
     t: np.ndarray
     planned_samples: int
     labels: np.ndarray
+    where: np.ndarray
     q: np.ndarray
     u: np.ndarray
     response: ServoResponse
@@ -230,6 +255,7 @@ def evaluate(
         t=trajectory.t[0] + np.arange(n_plan + n_extra) * dt,
         planned_samples=n_plan,
         labels=labels,
+        where=nearest_labels(trajectory, x),
         q=q,
         u=u,
         response=resp,

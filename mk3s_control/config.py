@@ -72,6 +72,10 @@ class Config:
     accel_headroom : "auto", "none" or float
         ``[planner] accel_headroom``: the proposed planner plans at
         ``max_joint_accel / headroom`` (see :mod:`mk3s_control.experiment`).
+    speed_headroom : "auto" or "none"
+        ``[planner] speed_headroom``: "auto" lowers the planned speeds until
+        the simulated nominal end-effector speed stays within ``v_r`` and
+        ``v_t`` (see :mod:`mk3s_control.experiment`).
     error_budget : "none", "auto" or float
         ``[planner] error_budget``: share of ``rho`` reserved for the servo's
         tracking error; the proposed planner plans at ``rho (1 - share)``
@@ -94,6 +98,7 @@ class Config:
     method: str = "proposed"
     planner: object = None
     accel_headroom: object = "auto"
+    speed_headroom: str = "auto"
     error_budget: object = "none"
     real_robot: RobotParams | None = None
     settle_time: float = 0.5
@@ -142,6 +147,7 @@ _SCHEMA = {
     "planner": {
         "method": "str",
         "accel_headroom": "headroom",
+        "speed_headroom": "str",
         "error_budget": "budget",
         **{k: "num" for k in _PLANNER_KEYS},
         "corner_speed": "num_or_auto",
@@ -280,6 +286,11 @@ def config_from_dict(data: dict, base: Config | None = None) -> Config:
     planner = _build(_planner_params_cls(), planner_kw, dict.fromkeys(_PLANNER_KEYS, "planner"))
     headroom = get("planner", "accel_headroom", base.accel_headroom)
     budget = get("planner", "error_budget", base.error_budget)
+    speed_headroom = _choice(
+        "planner.speed_headroom",
+        get("planner", "speed_headroom", base.speed_headroom),
+        ("auto", "none"),
+    )
     real = base.real_robot
     if clean.get("real_servo"):
         start = robot if real is None else real.replace(link_lengths=robot.link_lengths)
@@ -303,6 +314,7 @@ def config_from_dict(data: dict, base: Config | None = None) -> Config:
         method=method,
         planner=planner,
         accel_headroom=headroom,
+        speed_headroom=speed_headroom,
         error_budget=budget,
         real_robot=real,
         settle_time=settle,
@@ -415,6 +427,9 @@ def config_to_toml(config: Config | None = None) -> str:
         "# plan at max_joint_accel / headroom so the compensated servo's overshoot",
         '# does not saturate eq. (4): "auto" (L1 norm of the servo chain), "none", or k >= 1',
         f"accel_headroom = {_fmt(c.accel_headroom)}",
+        "# lower the planned speeds so the simulated speed stays within v_r, v_t:",
+        '# "auto" or "none"',
+        f"speed_headroom = {_fmt(c.speed_headroom)}",
         '# share of rho reserved for the servo\'s error: "none" (the chapter), a number in',
         '# (0, 1), or "auto" (estimated from T(s) and the arcs, checked by simulation)',
         f"error_budget = {_fmt(c.error_budget)}",

@@ -22,7 +22,12 @@ never exceeds ``qdd_max`` in continuous time.  The servo is driven by held
 of the limit with the chapter's values), so "auto" then plans, simulates the
 linear servo and lowers the planning limits by the measured excess until
 the sampled demand stays within the limit at both ends of every interval
-(at most 6 refinements; ``PlanningError`` otherwise).  ``"none"`` plans at
+(at most 6 refinements; ``PlanningError`` otherwise).  The same overshoot
+lifts the end effector's speed about 0.8 % above ``v_r`` after each
+acceleration piece; ``speed_headroom = "auto"`` (default) lowers the
+planned rated and corner speeds in the same loop until the simulated
+nominal speed stays within ``v_r`` (and ``v_t`` while the end effector is
+on an arc).  ``"none"`` plans at
 the limit itself, as the chapter's text reads; a number ``k >= 1`` plans at
 ``qdd_max / k`` without refinement.
 """
@@ -139,6 +144,8 @@ class ExperimentResult:
         Taught data and the servos' response.
     metrics : Metrics
         Figures of merit of the response.
+    plan : PlanResult or None
+        The planning half (planner settings used, servo share, ...).
     """
 
     config: Config
@@ -149,6 +156,7 @@ class ExperimentResult:
     constraints: object
     closed_loop: ClosedLoopResult
     metrics: Metrics
+    plan: object = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -173,6 +181,9 @@ class PlanResult:
         Taught data for the trajectory [rad] (the configured compensator).
     planning_tolerance : float
         The tolerance the planner used [m]: ``rho`` less the servo's share.
+    planner_params : PlannerParams or None
+        The planner settings actually used (tolerance, rated and corner
+        speeds after the headroom and budget refinements).
     servo_share : float
         Share of ``rho`` reserved for the servo's error (``error_budget``).
     """
@@ -186,6 +197,7 @@ class PlanResult:
     taught: np.ndarray
     planning_tolerance: float = float("nan")
     servo_share: float = 0.0
+    planner_params: object = None
 
 
 def plan_experiment(config: Config | None = None, method: str | None = None) -> PlanResult:
@@ -231,7 +243,7 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
         share = float(budget)
     if share is not None:
         planner = config.planner.replace(tolerance=rho * (1.0 - share))
-        robot_plan, traj, taught = _plan_with_headroom(config, path, method, planner)
+        robot_plan, planner, traj, taught = _plan_with_headroom(config, path, method, planner)
     else:
         planner, robot_plan, traj, taught, share = _plan_with_auto_budget(config, path)
     return PlanResult(
@@ -244,17 +256,29 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
         taught=taught,
         planning_tolerance=planner.tolerance,
         servo_share=share,
+        planner_params=planner,
     )
 
 
 def _plan_with_headroom(config, path, method, planner):
-    """Plan and compensate; with accel_headroom "auto", refine until the sampled demand fits."""
-    from .closed_loop import taught_data
+    """Plan and compensate, refining the planning limits for the nominal closed loop.
+
+    With ``accel_headroom = "auto"`` the acceleration limits are lowered
+    until the sampled servo demand fits; with ``speed_headroom = "auto"``
+    the rated and corner speeds are lowered until the simulated end
+    effector's speed stays within the nominal ``v_r`` and ``v_t``.
+    Returns ``(robot_plan, planner_plan, trajectory, taught)``.
+    """
+    from .closed_loop import nearest_labels, taught_data
+    from .kinematics import end_effector_velocity
     from .planner import plan_trajectory
 
     robot_plan = planning_robot(config, method)
+    plan = planner
+    refine_accel = method == "proposed" and config.accel_headroom == "auto"
+    refine_speed = method == "proposed" and config.speed_headroom == "auto"
     for _ in range(_MAX_REFINE + 1):
-        traj = plan_trajectory(path, robot_plan, planner, method=method)
+        traj = plan_trajectory(path, robot_plan, plan, method=method)
         taught = taught_data(
             traj.q,
             traj.sample_time,
@@ -264,17 +288,59 @@ def _plan_with_headroom(config, path, method, planner):
             qd=traj.qd,
             qdd=traj.qdd,
         )
-        if method == "conventional" or config.accel_headroom != "auto":
-            return robot_plan, traj, taught
-        excess = _sampled_demand_excess(taught, traj.sample_time, config.robot)
-        if np.all(excess <= 1.0):
-            return robot_plan, traj, taught
-        limits = np.asarray(robot_plan.max_joint_accel) / np.maximum(excess * _REFINE_MARGIN, 1.0)
-        robot_plan = robot_plan.replace(max_joint_accel=tuple(limits))
+        if not (refine_accel or refine_speed):
+            return robot_plan, plan, traj, taught
+        resp = _linear_response(taught, traj.sample_time, config.robot)
+        done = True
+        if refine_accel:
+            peak = np.maximum(np.abs(resp.demand), np.abs(resp.demand_end)).max(axis=0)
+            excess = peak / np.asarray(config.robot.max_joint_accel)
+            if np.any(excess > 1.0):
+                done = False
+                limits = np.asarray(robot_plan.max_joint_accel) / np.maximum(
+                    excess * _REFINE_MARGIN, 1.0
+                )
+                robot_plan = robot_plan.replace(max_joint_accel=tuple(limits))
+        if refine_speed:
+            links = config.robot.link_lengths
+            speed = np.linalg.norm(end_effector_velocity(resp.theta, resp.thetad, links), axis=1)
+            on_arc = np.char.startswith(nearest_labels(traj, _fk(resp.theta, links)), "corner")
+            line_excess = speed.max() / planner.rated_speed
+            arc_excess = (speed[on_arc].max() if on_arc.any() else 0.0) / (
+                planner.corner_speed_limit
+            )
+            changes = {}
+            if line_excess > 1.0:
+                changes["rated_speed"] = plan.rated_speed / (line_excess * _REFINE_MARGIN)
+            if arc_excess > 1.0 and plan.corner_speed != "auto":
+                changes["corner_speed"] = plan.corner_speed / (arc_excess * _REFINE_MARGIN)
+            if changes:
+                done = False
+                rated = changes.get("rated_speed", plan.rated_speed)
+                if plan.corner_speed != "auto":
+                    changes["corner_speed"] = min(
+                        changes.get("corner_speed", plan.corner_speed), rated
+                    )
+                plan = plan.replace(**changes)
+        if done:
+            return robot_plan, plan, traj, taught
     raise PlanningError(
-        f"accel_headroom='auto' did not converge in {_MAX_REFINE} refinements: the sampled "
-        f"servo still demands {excess.max():.3f} times the acceleration limit"
+        f"the acceleration/speed headroom did not converge in {_MAX_REFINE} refinements"
     )
+
+
+def _fk(theta, links):
+    from .kinematics import forward_kinematics
+
+    return forward_kinematics(theta, links)
+
+
+def _linear_response(taught, dt, robot):
+    """Simulate the nominal servo without saturation driven by ``taught`` (and 5 rest samples)."""
+    from .simulate import simulate_servos
+
+    u = np.vstack([taught, np.repeat(taught[-1:], 5, axis=0)])
+    return simulate_servos(u, dt, robot.position_gain, robot.velocity_gain, np.inf)
 
 
 #: With error_budget = "auto" the simulated max contour error must stay below
@@ -345,12 +411,12 @@ def _plan_with_auto_budget(config, path):
     for _ in range(_MAX_REFINE + 1):
         if share is None:
             planner = config.planner.replace(tolerance=rho)
-            _, traj, _ = _plan_with_headroom(config, path, "proposed", planner)
+            _, _, traj, _ = _plan_with_headroom(config, path, "proposed", planner)
             share = min(
                 servo_error_estimate(config, traj) / rho + _BUDGET_MARGIN, _MAX_SERVO_SHARE
             )
         planner = config.planner.replace(tolerance=rho * (1.0 - share))
-        robot_plan, traj, taught = _plan_with_headroom(config, path, "proposed", planner)
+        robot_plan, planner, traj, taught = _plan_with_headroom(config, path, "proposed", planner)
         loop = evaluate(
             traj,
             path,
@@ -375,20 +441,6 @@ def _plan_with_auto_budget(config, path):
 
 _MAX_REFINE = 6
 _REFINE_MARGIN = 1.002
-
-
-def _sampled_demand_excess(taught, dt, robot) -> np.ndarray:
-    """Max |demand| / limit per joint of the linear (unsaturated) servo driven by ``taught``.
-
-    The demand is taken at both ends of every sample interval, so the ripple
-    of the held input (``Kp Kv |du|`` per sample) is included.
-    """
-    from .simulate import simulate_servos
-
-    u = np.vstack([taught, np.repeat(taught[-1:], 5, axis=0)])
-    resp = simulate_servos(u, dt, robot.position_gain, robot.velocity_gain, np.inf)
-    peak = np.maximum(np.abs(resp.demand), np.abs(resp.demand_end)).max(axis=0)
-    return peak / np.asarray(robot.max_joint_accel)
 
 
 def run_experiment(config: Config | None = None, method: str | None = None) -> ExperimentResult:
@@ -436,4 +488,5 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
         constraints=plan.constraints,
         closed_loop=loop,
         metrics=compute_metrics(loop, plan.path),
+        plan=plan,
     )

@@ -64,8 +64,9 @@ class Metrics:
     saturated_fraction : tuple of 3 float
         Fraction of the motion time each joint is saturated.
     max_line_speed_m_per_s, max_corner_speed_m_per_s : float
-        Largest end-effector speed on samples labelled as lines and as
-        corners [m/s] (``nan`` if there are none).
+        Largest end-effector speed while the end effector is on a line or
+        on an arc of the plan (nearest planned point) [m/s] (``nan`` if
+        never).
     max_speed_m_per_s : float
         Largest end-effector speed [m/s].
     final_error_m : float
@@ -169,7 +170,7 @@ def compute_metrics(result, path) -> Metrics:
     n_plan = result.planned_samples
     amax = result.accel_max
     err = result.contour_error
-    labels = result.labels.astype(str)
+    labels = result.where.astype(str)  # where the robot is, not where the plan is
     is_corner = np.char.startswith(labels, "corner")
     is_line = np.char.startswith(labels, "line")
     return Metrics(

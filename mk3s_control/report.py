@@ -147,7 +147,7 @@ def _title_page(config, results):
     )
 
 
-def optimal_lines(config, plan_robot) -> list[str]:
+def optimal_lines(config, plan_robot, plan_params=None) -> list[str]:
     """Compare the proposed planner with toppra's time optimum, as text lines for the report.
 
     Parameters
@@ -156,6 +156,9 @@ def optimal_lines(config, plan_robot) -> list[str]:
         The configuration (path, planner settings).
     plan_robot : RobotParams
         The limits the experiment planned with (accel headroom applied).
+    plan_params : PlannerParams, optional
+        The planner settings the experiment used (speed headroom applied);
+        default ``config.planner``.
 
     Returns
     -------
@@ -171,13 +174,14 @@ def optimal_lines(config, plan_robot) -> list[str]:
 
     path = ObjectivePath(config.points, config.robot.link_lengths, elbow=config.elbow)
     lines = []
-    for title, robot in (
-        ("servo limits (planner called directly, no headroom)", config.robot),
-        ("the experiment's planning limits (accel_headroom applied)", plan_robot),
+    plan_params = config.planner if plan_params is None else plan_params
+    for title, robot, params in (
+        ("servo limits (planner called directly, no headroom)", config.robot, config.planner),
+        ("the experiment's planning limits (headroom applied)", plan_robot, plan_params),
     ):
         try:
-            coarse = compare_with_optimal(path, robot, config.planner, gridpoints=2000)
-            fine = compare_with_optimal(path, robot, config.planner, gridpoints=4000)
+            coarse = compare_with_optimal(path, robot, params, gridpoints=2000)
+            fine = compare_with_optimal(path, robot, params, gridpoints=4000)
         except MissingDependencyError as exc:
             return [str(exc)]
         best = 2 * fine.optimal_time - coarse.optimal_time
@@ -185,7 +189,7 @@ def optimal_lines(config, plan_robot) -> list[str]:
         ov, sv = fine.optimal.violations, fine.optimal.spline_violations
         lims = ", ".join(f"{a:.4g}" for a in robot.max_joint_accel)
         lines += [
-            f"{title}: {lims} rad/s^2",
+            f"{title}: {lims} rad/s^2, v_r {params.rated_speed:.5g} m/s",
             f"   planner {fine.planner_time:.4f} s;  toppra {coarse.optimal_time:.4f} s (2000 "
             f"intervals), {fine.optimal_time:.4f} s (4000);  extrapolated optimum {best:.4f} s",
             f"   planner / optimum = {fine.planner_time / best:.5f}",
@@ -199,14 +203,14 @@ def optimal_lines(config, plan_robot) -> list[str]:
     return lines
 
 
-def _optimal_page(config, plan_robot):
+def _optimal_page(config, plan_robot, plan_params=None):
     return _text_page(
         "Against the time-optimal planner (toppra, same path and limits)",
         [
             (
                 "The planner's lines and arcs, in Cartesian arc length, through TOPP-RA with the "
                 "same joint acceleration and speed limits",
-                optimal_lines(config, plan_robot),
+                optimal_lines(config, plan_robot, plan_params),
             ),
             (
                 "Reading",
@@ -468,7 +472,11 @@ def build_report(config: Config | None = None, path=DEFAULT_REPORT, *, progress=
         ),
         (
             "against the time-optimal planner",
-            lambda: _optimal_page(config, results["proposed"].planning_robot),
+            lambda: _optimal_page(
+                config,
+                results["proposed"].planning_robot,
+                results["proposed"].plan.planner_params,
+            ),
         ),
         ("model-error table and figure", lambda: _robustness_page(config, robust)),
         ("", lambda: plots.plot_robustness(robust, config.planner.tolerance)),

@@ -182,3 +182,26 @@ def test_one_plan_mark_per_forward_and_reverse_piece(chapter):
     for m in marks:
         sel = (res.trajectory.t >= m.start_s) & (res.trajectory.t <= m.end_s)
         assert m.sign * res.trajectory.qdd[sel, m.joint - 1].mean() > 0
+
+
+def test_speed_headroom_keeps_the_simulated_speed_within_the_rated_speeds(chapter):
+    # constraint (6) on the robot, not only on the plan: the compensated servo's velocity
+    # overshoot would lift the speed ~0.8 % above v_r; "auto" plans slower to absorb it
+    cfg = chapter["proposed"].config
+    m = chapter["proposed"].metrics
+    assert m.max_speed_m_per_s <= cfg.planner.rated_speed * (1 + 1e-9), m.max_speed_m_per_s
+    assert m.max_corner_speed_m_per_s <= cfg.planner.corner_speed_limit * (1 + 1e-9)
+    off = run_experiment(cfg.replace(speed_headroom="none")).metrics
+    assert off.max_speed_m_per_s > cfg.planner.rated_speed  # what it absorbs
+    # the plan's speeds were lowered, not the constraint: the report shows the reduced v_r
+    assert chapter["proposed"].plan.planner_params.rated_speed < cfg.planner.rated_speed
+
+
+def test_speed_headroom_values():
+    from mk3s_control.config import ConfigError, config_from_dict
+
+    assert config_from_dict({"planner": {"speed_headroom": "none"}}).speed_headroom == "none"
+    with pytest.raises(ConfigError, match="planner.speed_headroom must be one of"):
+        config_from_dict({"planner": {"speed_headroom": "fast"}})
+    with pytest.raises(ConfigError, match="planner.speed_headroom must be a string"):
+        config_from_dict({"planner": {"speed_headroom": 2}})

@@ -288,14 +288,11 @@ def compensate(
     rest produces no start-up transient: ``u = q`` while ``q`` is constant.
     Eq. (16).
     """
-    q = v.finite_array("q", q)
-    if q.ndim not in (1, 2) or (q.ndim == 2 and q.shape[1] != 3) or q.shape[0] < 1:
-        raise ParameterError(f"q must have shape (n,) or (n, 3) with n >= 1, got {q.shape}")
+    q = _joint_columns("q", q)
     dt = v.sample_time("dt", dt)
     cols = q.reshape(q.shape[0], -1)
     m = cols.shape[1]
-    kp_v = v.positive_vector("kp", kp, m) if m > 1 else [v.positive_scalar("kp", kp)]
-    kv_v = v.positive_vector("kv", kv, m) if m > 1 else [v.positive_scalar("kv", kv)]
+    kp_v, kv_v = _per_joint("kp", kp, m), _per_joint("kv", kv, m)
     out = np.empty_like(cols)
     for j in range(m):
         fd = goto_compensator(kp_v[j], kv_v[j], mu1, mu2, gamma, dt, method=method)

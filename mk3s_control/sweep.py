@@ -104,13 +104,8 @@ from pathlib import Path
 import numpy as np
 
 from ._io import atomic_write_text
-from .config import Config, ConfigError, config_from_dict, default_config, load_config
+from .config import Config, ConfigError, config_from_dict, default_config, load_config, tomllib
 from .exceptions import ParameterError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
 
 __all__ = [
     "METRIC_COLUMNS",

@@ -11,7 +11,7 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from . import _validate as v
+from . import validation as v
 from .exceptions import ParameterError
 
 __all__ = ["group_delay", "flat_bandwidth", "impulse_l1_norm"]

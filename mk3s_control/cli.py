@@ -57,7 +57,7 @@ def _load(args):
 
 
 def _trajectory_csv(res, taught) -> str:
-    from ._io import csv_text
+    from .fileio import csv_text
 
     tr = res.trajectory
     header = ["t"] + [f"{p}{j}" for p in ("q", "qd", "qdd", "u") for j in (1, 2, 3)]
@@ -70,7 +70,7 @@ def _trajectory_csv(res, taught) -> str:
 
 
 def _response_csv(res) -> str:
-    from ._io import csv_text
+    from .fileio import csv_text
 
     loop = res.closed_loop
     r = loop.response
@@ -127,8 +127,8 @@ def _cmd_config(args) -> int:
 
 
 def _cmd_plan(args) -> int:
-    from ._io import output_directory
     from .experiment import plan_experiment
+    from .fileio import output_directory
 
     config = _load(args)
     method = _method(args, config)
@@ -158,8 +158,8 @@ def _summary_table(results) -> str:
 
 
 def _cmd_simulate(args) -> int:
-    from ._io import output_directory
     from .experiment import run_experiment
+    from .fileio import output_directory
 
     config = _load(args)
     method = _method(args, config)

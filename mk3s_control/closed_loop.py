@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _validate as v
+from . import validation as v
 from .compensator import compensate, inverse_compensate, zpetc_compensate
 from .exceptions import ParameterError
 from .kinematics import end_effector_velocity, forward_kinematics

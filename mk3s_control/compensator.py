@@ -16,7 +16,7 @@ import control
 import numpy as np
 import scipy.signal
 
-from . import _validate as v
+from . import validation as v
 from .exceptions import ParameterError
 from .params import CompensatorPoles
 

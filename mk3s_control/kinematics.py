@@ -14,7 +14,7 @@ from functools import cache
 
 import numpy as np
 
-from . import _validate as v
+from . import validation as v
 from .exceptions import ParameterError, SingularityError, SingularityWarning, UnreachableError
 from .params import DEFAULT_LINK_LENGTHS
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from . import _validate as v
+from . import validation as v
 from .exceptions import ParameterError
 
 __all__ = ["RobotParams", "CompensatorPoles", "DEFAULT_LINK_LENGTHS"]

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ._io import atomic_write_bytes
 from .config import Config, default_config
 from .exceptions import ParameterError
+from .fileio import atomic_write_bytes
 
 __all__ = ["build_report", "DEFAULT_REPORT"]
 

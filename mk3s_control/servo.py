@@ -14,7 +14,7 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from . import _validate as v
+from . import validation as v
 from .exceptions import ParameterError
 
 __all__ = [

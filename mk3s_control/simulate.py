@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from . import _validate as v
+from . import validation as v
 from .exceptions import ParameterError
 
 __all__ = ["ServoResponse", "simulate_servos"]

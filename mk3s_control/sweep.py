@@ -103,9 +103,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ._io import atomic_write_text
 from .config import Config, ConfigError, config_from_dict, default_config, load_config, tomllib
 from .exceptions import ParameterError
+from .fileio import atomic_write_text
 
 __all__ = [
     "METRIC_COLUMNS",

@@ -26,7 +26,7 @@ import textwrap
 
 import numpy as np
 
-from ._io import atomic_write_bytes
+from .fileio import atomic_write_bytes
 
 __all__ = ["plot_sweep", "write_summary"]
 

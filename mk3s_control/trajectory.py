@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import _validate as v
+from . import validation as v
 from .exceptions import ParameterError
 
 __all__ = ["Trajectory"]
@@ -177,7 +177,7 @@ class Trajectory:
         ``q1_rad .. q3_rad``, ``qd1_rad_per_s ..``, ``qdd1_rad_per_s2 ..``,
         ``x_m, y_m, z_m``, ``speed_m_per_s``, ``label``.
         """
-        from ._io import atomic_write_text
+        from .fileio import atomic_write_text
 
         path = Path(path)
         folder = path.parent if str(path.parent) else Path(".")

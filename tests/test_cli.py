@@ -182,7 +182,7 @@ def test_foreign_output_directory_is_refused_unless_overwrite(tmp_path, capsys):
 
 
 def test_failed_run_leaves_previous_output_untouched(tmp_path):
-    from mk3s_control._io import output_directory
+    from mk3s_control.fileio import output_directory
 
     out = tmp_path / "o"
     assert main(["plan", "-o", str(out)]) == 0
@@ -205,7 +205,7 @@ def test_outputs_get_ordinary_permissions(tmp_path):
     mask = os.umask(0)
     os.umask(mask)
     assert stat.S_IMODE(out.stat().st_mode) == 0o777 & ~mask
-    from mk3s_control._io import atomic_write_text
+    from mk3s_control.fileio import atomic_write_text
 
     f = atomic_write_text(tmp_path / "x.txt", "hello")
     assert stat.S_IMODE(f.stat().st_mode) == 0o666 & ~mask

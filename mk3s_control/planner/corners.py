@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import _validate as v
+from .. import validation as v
 from ..exceptions import ParameterError
 
 __all__ = [

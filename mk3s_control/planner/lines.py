@@ -54,7 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from .. import _validate as v
+from .. import validation as v
 from ..exceptions import ParameterError, PlanningError
 from ..kinematics import forward_kinematics, inverse_kinematics, jacobian
 from ._joint import unwrap_to, velocity_product

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import _validate as v
+from .. import validation as v
 from ..exceptions import ParameterError, PlanningError
 from ..kinematics import end_effector_velocity, forward_kinematics
 from ..trajectory import Trajectory

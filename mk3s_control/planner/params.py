@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
-from .. import _validate as v
+from .. import validation as v
 from ..exceptions import ParameterError
 
 __all__ = ["PlannerParams"]

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from .. import _validate as v
+from .. import validation as v
 from ..exceptions import ParameterError, SingularityError, UnreachableError
 from ..kinematics import inverse_kinematics, singularity_measure
 from ..params import DEFAULT_LINK_LENGTHS

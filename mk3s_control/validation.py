@@ -1,4 +1,4 @@
-"""Private input checks shared by the public functions.
+"""Input checks shared by the public functions (internal: the API is the public functions).
 
 Each helper returns the cleaned value or raises
 :class:`~mk3s_control.exceptions.ParameterError` with a one-line message

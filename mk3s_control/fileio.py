@@ -1,4 +1,4 @@
-"""Private file output helpers: atomic files and whole output directories.
+"""File output helpers shared by the CLI, the report and the sweeps: atomic files and folders.
 
 Nothing is ever half-written: a file is written to a temporary name in its
 destination folder and moved into place with :func:`os.replace`; an output

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from .choices import METHODS
 from .exceptions import Mk3sError
 
 __all__ = ["main"]
@@ -277,7 +278,7 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("config", nargs="?", help="TOML configuration (default: the chapter's)")
         p.add_argument("-o", "--output", default="results", help="output directory (results)")
         p.add_argument(
-            "--method", choices=("proposed", "conventional"), help="override [planner] method"
+            "--method", choices=METHODS, help="override [planner] method"
         )
         p.add_argument(
             "--overwrite",

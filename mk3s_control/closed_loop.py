@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import validation as v
+from .choices import COMPENSATOR_KINDS
 from .compensator import compensate, inverse_compensate, zpetc_compensate
 from .exceptions import ParameterError
 from .kinematics import end_effector_velocity, forward_kinematics
@@ -23,7 +24,7 @@ from .simulate import ServoResponse, simulate_servos
 __all__ = ["COMPENSATORS", "ClosedLoopResult", "nearest_labels", "taught_data", "evaluate"]
 
 #: Compensator kinds understood by :func:`taught_data`.
-COMPENSATORS = ("goto", "none", "inverse", "zpetc")
+COMPENSATORS = COMPENSATOR_KINDS
 
 #: Label of the samples appended after the plan, while the servos settle.
 SETTLE_LABEL = "settle"

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .choices import COMPENSATOR_KINDS, ELBOWS, ENGINES, HEADROOM_MODES, METHODS
 from .exceptions import Mk3sError, ParameterError
 from .params import CompensatorPoles, RobotParams
 
@@ -35,8 +36,6 @@ __all__ = [
 #: The chapter's objective path (section 4.1) [m].
 CHAPTER_POINTS = ((0.35, 0.0, 0.10), (0.41, 0.10, 0.15), (0.28, -0.10, 0.30), (0.35, 0.0, 0.35))
 
-METHODS = ("proposed", "conventional")
-ENGINES = ("fast", "control")
 
 
 class ConfigError(ParameterError):
@@ -267,11 +266,11 @@ def config_from_dict(data: dict, base: Config | None = None) -> Config:
         robot_kw,
         {**dict.fromkeys(_ROBOT_KEYS, "robot"), **dict.fromkeys(_SERVO_KEYS, "servo")},
     )
-    elbow = _choice("robot.elbow", get("robot", "elbow", base.elbow), ("up", "down"))
+    elbow = _choice("robot.elbow", get("robot", "elbow", base.elbow), ELBOWS)
     kind = _choice(
         "compensator.kind",
         get("compensator", "kind", base.compensator),
-        ("goto", "none", "inverse", "zpetc"),
+        COMPENSATOR_KINDS,
     )
     mus = get("compensator", "regulator_poles", (base.poles.mu1, base.poles.mu2))
     gamma = get("compensator", "observer_pole", base.poles.gamma)
@@ -289,7 +288,7 @@ def config_from_dict(data: dict, base: Config | None = None) -> Config:
     speed_headroom = _choice(
         "planner.speed_headroom",
         get("planner", "speed_headroom", base.speed_headroom),
-        ("auto", "none"),
+        HEADROOM_MODES,
     )
     real = base.real_robot
     if clean.get("real_servo"):

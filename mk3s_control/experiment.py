@@ -39,6 +39,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from .choices import METHODS
 from .closed_loop import ClosedLoopResult, evaluate
 from .config import Config, ConfigError, default_config
 from .exceptions import ParameterError, PlanningError
@@ -230,8 +231,8 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     if not isinstance(config, Config):
         raise ParameterError(f"config must be a Config, got {type(config).__name__}")
     method = config.method if method is None else method
-    if method not in ("proposed", "conventional"):
-        raise ConfigError(f"method must be 'proposed' or 'conventional', got {method!r}")
+    if method not in METHODS:
+        raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
     path = ObjectivePath(config.points, config.robot.link_lengths, elbow=config.elbow)
     budget = config.error_budget
     rho = config.planner.tolerance

@@ -15,6 +15,7 @@ from functools import cache
 import numpy as np
 
 from . import validation as v
+from .choices import ELBOWS
 from .exceptions import ParameterError, SingularityError, SingularityWarning, UnreachableError
 from .params import DEFAULT_LINK_LENGTHS
 
@@ -26,7 +27,6 @@ __all__ = [
     "end_effector_velocity",
 ]
 
-_ELBOWS = ("up", "down")
 _ON_SINGULAR = ("warn", "raise", "ignore")
 
 
@@ -212,8 +212,8 @@ def inverse_kinematics(
     """
     x = v.finite_array("x", x, last_dim=3)
     l1, l2, l3 = _lengths(link_lengths)
-    if elbow not in _ELBOWS:
-        raise ParameterError(f"elbow must be one of {_ELBOWS}, got {elbow!r}")
+    if elbow not in ELBOWS:
+        raise ParameterError(f"elbow must be one of {ELBOWS}, got {elbow!r}")
     if on_singular not in _ON_SINGULAR:
         raise ParameterError(f"on_singular must be one of {_ON_SINGULAR}, got {on_singular!r}")
     singular_tol = v.positive_scalar("singular_tol", singular_tol)

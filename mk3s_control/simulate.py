@@ -26,11 +26,11 @@ import numpy as np
 import scipy.linalg
 
 from . import validation as v
+from .choices import ENGINES
 from .exceptions import ParameterError
 
 __all__ = ["ServoResponse", "simulate_servos"]
 
-_ENGINES = ("fast", "control")
 
 
 @dataclass(frozen=True)
@@ -138,8 +138,8 @@ def simulate_servos(
     Eq. (4): ``thetadd = sat[Kv {Kp (u - theta) - thetad}]`` per joint.
     """
     u, dt, kp, kv, amax, x0 = _check_inputs(u, dt, kp, kv, accel_max, initial_state)
-    if engine not in _ENGINES:
-        raise ParameterError(f"engine must be one of {_ENGINES}, got {engine!r}")
+    if engine not in ENGINES:
+        raise ParameterError(f"engine must be one of {ENGINES}, got {engine!r}")
     if int(substeps) != substeps or substeps < 1:
         raise ParameterError(f"substeps must be a positive integer, got {substeps!r}")
     if engine == "control":

@@ -103,6 +103,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .choices import ELBOWS, ENGINES, METHODS
 from .config import Config, ConfigError, config_from_dict, default_config, load_config, tomllib
 from .exceptions import ParameterError
 from .fileio import atomic_write_text
@@ -152,10 +153,10 @@ SWEEPABLE = {
 }
 
 _CHOICES = {
-    "robot.elbow": ("up", "down"),
+    "robot.elbow": ELBOWS,
     "compensator.kind": ("goto", "none"),
-    "planner.method": ("proposed", "conventional"),
-    "simulation.engine": ("fast", "control"),
+    "planner.method": METHODS,
+    "simulation.engine": ENGINES,
 }
 
 _J = ("j1", "j2", "j3")

@@ -11,6 +11,7 @@ sampled every ``t_s``) -> ``check_constraints`` (constraints 5-7)::
 
 from __future__ import annotations
 
+from ..choices import METHODS
 from ..exceptions import ParameterError, PlanningError
 from ..params import RobotParams
 from ..trajectory import Trajectory
@@ -41,7 +42,6 @@ __all__ = [
     "tangent_corner",
 ]
 
-_METHODS = ("proposed", "conventional")
 _DEFAULT_ROBOT = RobotParams()
 _DEFAULT_PLANNER = PlannerParams()
 
@@ -77,8 +77,8 @@ def plan_trajectory(
     PlanningError
         If the proposed planner finds no plan (see :func:`plan_proposed`).
     """
-    if method not in _METHODS:
-        raise ParameterError(f"method must be one of {_METHODS}, got {method!r}")
+    if method not in METHODS:
+        raise ParameterError(f"method must be one of {METHODS}, got {method!r}")
     if method == "proposed":
         return plan_proposed(path, robot, planner)
     return plan_conventional(path, robot, planner)

@@ -8,6 +8,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from .. import validation as v
+from ..choices import ELBOWS
 from ..exceptions import ParameterError, SingularityError, UnreachableError
 from ..kinematics import inverse_kinematics, singularity_measure
 from ..params import DEFAULT_LINK_LENGTHS
@@ -21,7 +22,6 @@ _CHECK_SPACING = 5e-4
 #: Normalised ``|det J|`` below which a point is too close to a singularity
 #: (the default of :func:`~mk3s_control.kinematics.inverse_kinematics`).
 _SINGULAR_TOL = 1e-3
-_ELBOWS = ("up", "down")
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,8 +78,8 @@ class ObjectivePath:
         if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
             raise ParameterError(f"points must have shape (m, 3) with m >= 2, got {pts.shape}")
         lengths = tuple(float(x) for x in v.positive_vector("link_lengths", self.link_lengths))
-        if self.elbow not in _ELBOWS:
-            raise ParameterError(f"elbow must be one of {_ELBOWS}, got {self.elbow!r}")
+        if self.elbow not in ELBOWS:
+            raise ParameterError(f"elbow must be one of {ELBOWS}, got {self.elbow!r}")
         seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
         for k in np.flatnonzero(seg <= _DUPLICATE_TOL):
             raise ParameterError(

@@ -1,0 +1,21 @@
+"""The enumerations of the toolbox, defined once.
+
+Every module that accepts one of these choices (the planners, the
+compensators, the simulation engines, the configuration, the sweeps and the
+command line) takes its options from here, so they cannot disagree.
+"""
+
+from __future__ import annotations
+
+__all__ = ["COMPENSATOR_KINDS", "ELBOWS", "ENGINES", "HEADROOM_MODES", "METHODS"]
+
+#: Planners: the proposed method of section 3 and the conventional uniform-speed one.
+METHODS = ("proposed", "conventional")
+#: Feedforward compensators: Goto's eq. (16), none, the exact servo inverse, Tomizuka's ZPETC.
+COMPENSATOR_KINDS = ("goto", "none", "inverse", "zpetc")
+#: Simulation engines: the fast exact-step engine and the python-control reference.
+ENGINES = ("fast", "control")
+#: Inverse-kinematics branches.
+ELBOWS = ("up", "down")
+#: Named modes of ``[planner] accel_headroom`` and ``speed_headroom`` (besides numbers).
+HEADROOM_MODES = ("auto", "none")

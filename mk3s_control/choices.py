@@ -7,7 +7,7 @@ command line) takes its options from here, so they cannot disagree.
 
 from __future__ import annotations
 
-__all__ = ["COMPENSATOR_KINDS", "ELBOWS", "ENGINES", "HEADROOM_MODES", "METHODS"]
+__all__ = ["BUDGET_MODES", "COMPENSATOR_KINDS", "ELBOWS", "ENGINES", "HEADROOM_MODES", "METHODS"]
 
 #: Planners: the proposed method of section 3 and the conventional uniform-speed one.
 METHODS = ("proposed", "conventional")
@@ -19,3 +19,5 @@ ENGINES = ("fast", "control")
 ELBOWS = ("up", "down")
 #: Named modes of ``[planner] accel_headroom`` and ``speed_headroom`` (besides numbers).
 HEADROOM_MODES = ("auto", "none")
+#: Named modes of ``[planner] error_budget`` (besides a share of the tolerance).
+BUDGET_MODES = ("none", "auto")

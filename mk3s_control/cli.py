@@ -90,7 +90,7 @@ def _metrics_json(res) -> str:
     import numpy as np
 
     rep = res.constraints
-    limits = np.asarray(res.config.robot.max_joint_accel)
+    limits = np.asarray(res.config.servo.max_joint_accel)
     plan_limits = np.asarray(res.planning_robot.max_joint_accel)
     from dataclasses import asdict
 
@@ -99,7 +99,7 @@ def _metrics_json(res) -> str:
     at_limit = [asdict(m) for m in plan_marks(rep)]
     data = {
         "method": res.method,
-        "compensator": res.config.compensator,
+        "compensator": res.config.compensator.kind,
         **res.metrics.to_dict(),
         "plan": {
             "planning_accel_limit_rad_per_s2": plan_limits.tolist(),
@@ -117,7 +117,7 @@ def _metrics_json(res) -> str:
 
 
 def _method(args, config):
-    return args.method if args.method is not None else config.method
+    return args.method if args.method is not None else config.planner.method
 
 
 def _cmd_config(args) -> int:
@@ -176,8 +176,8 @@ def _cmd_simulate(args) -> int:
         results.append(run_experiment(config, method=other))
         results.sort(key=lambda r: r.method != "proposed")
     print(
-        f"compensator: {config.compensator}, tolerance {1e3 * config.planner.tolerance:g} mm; "
-        f"files for {method} in {args.output}/"
+        f"compensator: {config.compensator.kind}, tolerance "
+        f"{1e3 * config.planner.tolerance:g} mm; files for {method} in {args.output}/"
     )
     print(_summary_table(results))
     return 0

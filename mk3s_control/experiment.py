@@ -75,8 +75,8 @@ def accel_headroom(config: Config) -> np.ndarray:
     Parameters
     ----------
     config : Config
-        Uses ``planner_headroom``, the servo gains, the compensator kind and
-        its poles.
+        Uses ``[planner] accel_headroom``, the servo gains, the compensator
+        kind and its poles.
 
     Returns
     -------
@@ -88,16 +88,16 @@ def accel_headroom(config: Config) -> np.ndarray:
     -----
     See the module docstring; eq. (4), (5) and (16).
     """
-    mode = config.accel_headroom
+    mode = config.planner.accel_headroom
     if mode == "none":
         return np.ones(3)
     if mode != "auto":
         return np.full(3, float(mode))
-    r, p = config.robot, config.poles
+    s, p = config.servo, config.poles
     return np.array(
         [
-            max(1.0, _chain_l1(kp, kv, config.compensator, p.mu1, p.mu2, p.gamma))
-            for kp, kv in zip(r.position_gain, r.velocity_gain, strict=True)
+            max(1.0, _chain_l1(kp, kv, config.compensator.kind, p.mu1, p.mu2, p.gamma))
+            for kp, kv in zip(s.position_gain, s.velocity_gain, strict=True)
         ]
     )
 
@@ -111,16 +111,17 @@ def planning_robot(config: Config, method: str) -> RobotParams:
         The run configuration.
     method : {"proposed", "conventional"}
         The conventional planner ignores acceleration limits, so it gets
-        ``config.robot`` unchanged.
+        ``config.robot_params`` unchanged.
 
     Returns
     -------
     RobotParams
     """
+    robot = config.robot_params
     if method == "conventional":
-        return config.robot
-    limits = np.asarray(config.robot.max_joint_accel) / accel_headroom(config)
-    return config.robot.replace(max_joint_accel=tuple(limits))
+        return robot
+    limits = np.asarray(robot.max_joint_accel) / accel_headroom(config)
+    return robot.replace(max_joint_accel=tuple(limits))
 
 
 @dataclass(frozen=True, eq=False)
@@ -209,7 +210,7 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     config : Config, optional
         Default: the chapter's experiment.
     method : {"proposed", "conventional"}, optional
-        Overrides ``config.method``.
+        Overrides ``config.planner.method``.
 
     Returns
     -------
@@ -230,11 +231,11 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     config = default_config() if config is None else config
     if not isinstance(config, Config):
         raise ParameterError(f"config must be a Config, got {type(config).__name__}")
-    method = config.method if method is None else method
+    method = config.planner.method if method is None else method
     if method not in METHODS:
         raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
-    path = ObjectivePath(config.points, config.robot.link_lengths, elbow=config.elbow)
-    budget = config.error_budget
+    path = ObjectivePath(config.path.points, config.robot.link_lengths, elbow=config.robot.elbow)
+    budget = config.planner.error_budget
     rho = config.planner.tolerance
     if method == "conventional" or budget == "none":
         share = 0.0
@@ -243,7 +244,7 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     else:
         share = float(budget)
     if share is not None:
-        planner = config.planner.replace(tolerance=rho * (1.0 - share))
+        planner = config.planner_params.replace(tolerance=rho * (1.0 - share))
         robot_plan, planner, traj, taught = _plan_with_headroom(config, path, method, planner)
     else:
         planner, robot_plan, traj, taught, share = _plan_with_auto_budget(config, path)
@@ -274,28 +275,29 @@ def _plan_with_headroom(config, path, method, planner):
     from .kinematics import end_effector_velocity
     from .planner import plan_trajectory
 
+    robot = config.robot_params
     robot_plan = planning_robot(config, method)
     plan = planner
-    refine_accel = method == "proposed" and config.accel_headroom == "auto"
-    refine_speed = method == "proposed" and config.speed_headroom == "auto"
+    refine_accel = method == "proposed" and config.planner.accel_headroom == "auto"
+    refine_speed = method == "proposed" and config.planner.speed_headroom == "auto"
     for _ in range(_MAX_REFINE + 1):
         traj = plan_trajectory(path, robot_plan, plan, method=method)
         taught = taught_data(
             traj.q,
             traj.sample_time,
-            config.robot,
-            kind=config.compensator,
+            robot,
+            kind=config.compensator.kind,
             poles=config.poles,
             qd=traj.qd,
             qdd=traj.qdd,
         )
         if not (refine_accel or refine_speed):
             return robot_plan, plan, traj, taught
-        resp = _linear_response(taught, traj.sample_time, config.robot)
+        resp = _linear_response(taught, traj.sample_time, robot)
         done = True
         if refine_accel:
             peak = np.maximum(np.abs(resp.demand), np.abs(resp.demand_end)).max(axis=0)
-            excess = peak / np.asarray(config.robot.max_joint_accel)
+            excess = peak / np.asarray(robot.max_joint_accel)
             if np.any(excess > 1.0):
                 done = False
                 limits = np.asarray(robot_plan.max_joint_accel) / np.maximum(
@@ -303,7 +305,7 @@ def _plan_with_headroom(config, path, method, planner):
                 )
                 robot_plan = robot_plan.replace(max_joint_accel=tuple(limits))
         if refine_speed:
-            links = config.robot.link_lengths
+            links = robot.link_lengths
             speed = np.linalg.norm(end_effector_velocity(resp.theta, resp.thetad, links), axis=1)
             on_arc = np.char.startswith(nearest_labels(traj, _fk(resp.theta, links)), "corner")
             line_excess = speed.max() / planner.rated_speed
@@ -378,12 +380,12 @@ def servo_error_estimate(config: Config, trajectory) -> float:
     from .compensator import tracking_tf
     from .servo import servo_tf
 
-    real = config.robot if config.real_robot is None else config.real_robot
+    real = config.real_robot_params or config.robot_params
     kp, kv = real.position_gain[0], real.velocity_gain[0]
-    if config.compensator == "goto":
+    if config.compensator.kind == "goto":
         p = config.poles
         chain = tracking_tf(kp, kv, p.mu1, p.mu2, p.gamma)
-    elif config.compensator == "none":
+    elif config.compensator.kind == "none":
         chain = servo_tf(kp, kv)
     else:
         return 0.0
@@ -411,21 +413,21 @@ def _plan_with_auto_budget(config, path):
     share = None
     for _ in range(_MAX_REFINE + 1):
         if share is None:
-            planner = config.planner.replace(tolerance=rho)
+            planner = config.planner_params.replace(tolerance=rho)
             _, _, traj, _ = _plan_with_headroom(config, path, "proposed", planner)
             share = min(
                 servo_error_estimate(config, traj) / rho + _BUDGET_MARGIN, _MAX_SERVO_SHARE
             )
-        planner = config.planner.replace(tolerance=rho * (1.0 - share))
+        planner = config.planner_params.replace(tolerance=rho * (1.0 - share))
         robot_plan, planner, traj, taught = _plan_with_headroom(config, path, "proposed", planner)
         loop = evaluate(
             traj,
             path,
-            config.robot,
-            compensator=config.compensator,
+            config.robot_params,
+            compensator=config.compensator.kind,
             poles=config.poles,
-            real_robot=config.real_robot,
-            settle_time=config.settle_time,
+            real_robot=config.real_robot_params,
+            settle_time=config.simulation.settle_time,
         )
         error = float(loop.contour_error.max())
         target = (1.0 - _BUDGET_MARGIN) * rho
@@ -452,7 +454,7 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
     config : Config, optional
         Default: the chapter's experiment (:func:`~mk3s_control.config.default_config`).
     method : {"proposed", "conventional"}, optional
-        Overrides ``config.method``.
+        Overrides ``config.planner.method``.
 
     Returns
     -------
@@ -473,12 +475,12 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
     loop = evaluate(
         plan.trajectory,
         plan.path,
-        config.robot,
-        compensator=config.compensator,
+        config.robot_params,
+        compensator=config.compensator.kind,
         poles=config.poles,
-        real_robot=config.real_robot,
-        settle_time=config.settle_time,
-        engine=config.engine,
+        real_robot=config.real_robot_params,
+        settle_time=config.simulation.settle_time,
+        engine=config.simulation.engine,
     )
     return ExperimentResult(
         config=config,

@@ -68,7 +68,7 @@ def plot_fig6(results):
         ax.set_ylabel("speed [m/s]")
         ax.set_title(f"{method} ({res.metrics.motion_time_s:.2f} s)")
         ax.legend(loc="lower center", fontsize=8, frameon=False)
-        limits = np.asarray(cfg.robot.max_joint_accel)
+        limits = np.asarray(cfg.servo.max_joint_accel)
         sats = res.metrics.saturation_intervals
         marks = plan_marks(res.constraints) if method == "proposed" else ()
         for j in range(3):

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Config, default_config
+from .config import Config, config_lines, default_config
 from .exceptions import ParameterError
 from .fileio import atomic_write_bytes
 
@@ -54,31 +54,6 @@ def _text_page(title, blocks):
     return fig
 
 
-def _config_lines(c: Config):
-    r, p = c.robot, c.planner
-
-    def vec(x, fmt="{:g}"):
-        return "(" + ", ".join(fmt.format(v) for v in x) + ")"
-
-    return [
-        f"link lengths L1, L2, L3      {vec(r.link_lengths)} m   (assumption: not in the chapter)",
-        f"position gains Kp            {vec(r.position_gain)} 1/s",
-        f"velocity gains Kv            {vec(r.velocity_gain)} 1/s",
-        f"acceleration limits          {vec(r.max_joint_accel)} rad/s^2",
-        f"compensator                  {c.compensator}: mu1 = {c.poles.mu1:g}, mu2 = "
-        f"{c.poles.mu2:g}, gamma = {c.poles.gamma:g} rad/s",
-        "path points                  " + ", ".join(vec(pt, "{:.3g}") for pt in c.points) + " m",
-        f"rated speed v_r              {p.rated_speed:g} m/s;  corner speed v_t {p.corner_speed}"
-        f" m/s;  conventional speed {p.conventional_speed:g} m/s",
-        f"tolerance rho                {1e3 * p.tolerance:g} mm;  sample time t_s "
-        f"{1e3 * p.sample_time:g} ms (assumption);  via spacing {1e3 * p.via_spacing:g} mm",
-        f"acceleration headroom        {c.accel_headroom} (the proposed planner plans at "
-        "limit / headroom)",
-        f"elbow branch {c.elbow};  settle time simulated after the plan {c.settle_time:g} s;  "
-        f"engine {c.engine}",
-    ]
-
-
 def _metrics_lines(results):
     from .metrics import summary_table
 
@@ -94,7 +69,7 @@ def _title_page(config, results):
     from .metrics import plan_marks
 
     blocks = [
-        ("Configuration (SI units)", _config_lines(config)),
+        ("Configuration (SI units; * = assumption, not in the chapter)", config_lines(config)),
         (
             "Closed-loop metrics (simulated robot, saturating servos of eq. 4)",
             _metrics_lines(results),
@@ -158,7 +133,7 @@ def optimal_lines(config, plan_robot, plan_params=None) -> list[str]:
         The limits the experiment planned with (accel headroom applied).
     plan_params : PlannerParams, optional
         The planner settings the experiment used (speed headroom applied);
-        default ``config.planner``.
+        default ``config.planner_params``.
 
     Returns
     -------
@@ -172,11 +147,15 @@ def optimal_lines(config, plan_robot, plan_params=None) -> list[str]:
     from .optimal import compare_with_optimal
     from .planner import ObjectivePath
 
-    path = ObjectivePath(config.points, config.robot.link_lengths, elbow=config.elbow)
+    path = ObjectivePath(config.path.points, config.robot.link_lengths, elbow=config.robot.elbow)
     lines = []
-    plan_params = config.planner if plan_params is None else plan_params
+    plan_params = config.planner_params if plan_params is None else plan_params
     for title, robot, params in (
-        ("servo limits (planner called directly, no headroom)", config.robot, config.planner),
+        (
+            "servo limits (planner called directly, no headroom)",
+            config.robot_params,
+            config.planner_params,
+        ),
         ("the experiment's planning limits (headroom applied)", plan_robot, plan_params),
     ):
         try:
@@ -463,8 +442,8 @@ def build_report(config: Config | None = None, path=DEFAULT_REPORT, *, progress=
         (
             "compensator",
             lambda: plots.plot_compensator(
-                config.robot.position_gain[0],
-                config.robot.velocity_gain[0],
+                config.servo.position_gain[0],
+                config.servo.velocity_gain[0],
                 config.poles.mu1,
                 config.poles.mu2,
                 config.poles.gamma,

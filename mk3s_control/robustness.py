@@ -1,6 +1,6 @@
 """Compensators under model error: the real servo gains differ from the model's.
 
-The compensator and the planner use the nominal gains (``config.robot``);
+The compensator and the planner use the nominal gains (``[servo]``);
 the servos that run have each joint's ``Kp`` and ``Kv`` scaled by factors
 drawn uniformly from ``[1 - spread, 1 + spread]``, independently per joint,
 so the joints lag differently and the end effector leaves the path.  The
@@ -126,21 +126,22 @@ def compare_compensators(
     factors = gain_errors(samples, spread, seed)
     rows = []
     for kind in kinds:
-        cfg = config.replace(compensator=kind, method="proposed")
+        cfg = config.replace(kind=kind, method="proposed")
         plan = plan_experiment(cfg)
+        robot = cfg.robot_params
         for i, (fkp, fkv) in enumerate(factors):
-            real = cfg.robot.replace(
-                position_gain=tuple(np.asarray(cfg.robot.position_gain) * fkp),
-                velocity_gain=tuple(np.asarray(cfg.robot.velocity_gain) * fkv),
+            real = robot.replace(
+                position_gain=tuple(np.asarray(robot.position_gain) * fkp),
+                velocity_gain=tuple(np.asarray(robot.velocity_gain) * fkv),
             )
             loop = evaluate(
                 plan.trajectory,
                 plan.path,
-                cfg.robot,
+                robot,
                 compensator=kind,
                 poles=cfg.poles,
                 real_robot=real,
-                settle_time=cfg.settle_time,
+                settle_time=cfg.simulation.settle_time,
             )
             n = loop.planned_samples
             rows.append(

@@ -1,0 +1,389 @@
+"""The run configuration: :class:`Config` (one table object per TOML table), loading from TOML."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+from ..params import CompensatorPoles, RobotParams
+from .schema import ConfigError, Key
+from .tables import (
+    TABLES,
+    CompensatorConfig,
+    PathConfig,
+    PlannerConfig,
+    RealServoConfig,
+    RobotConfig,
+    ServoConfig,
+    SimulationConfig,
+)
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+__all__ = [
+    "Config",
+    "all_keys",
+    "config_from_dict",
+    "default_config",
+    "find_key",
+    "load_config",
+    "tomllib",
+]
+
+
+def all_keys() -> dict:
+    """Return every configuration key: ``{"table.key": Key}``, in file order.
+
+    Returns
+    -------
+    dict of str to Key
+    """
+    return {k.path: k for cls in TABLES.values() for k in cls.KEYS.values()}
+
+
+def _tables_of_key() -> dict:
+    out: dict = {}
+    for cls in TABLES.values():
+        for name in cls.KEYS:
+            out.setdefault(name, []).append(cls.TABLE)
+    return out
+
+
+_KEY_TABLES = _tables_of_key()
+
+
+def find_key(path: str) -> Key:
+    """Return the :class:`Key` named ``"table.key"``.
+
+    Parameters
+    ----------
+    path : str
+        E.g. ``"planner.sample_time"``.
+
+    Returns
+    -------
+    Key
+
+    Raises
+    ------
+    ConfigError
+        For an unknown table or key (the known ones listed).
+    """
+    if not isinstance(path, str) or path.count(".") != 1:
+        raise ConfigError(f"a configuration key is named 'table.key', got {path!r}")
+    name, key = path.split(".")
+    if name not in TABLES:
+        raise ConfigError(f"unknown table [{name}] (known: {', '.join(TABLES)})")
+    keys = TABLES[name].KEYS
+    if key not in keys:
+        raise ConfigError(f"unknown key {name}.{key} (known in [{name}]: {', '.join(keys)})")
+    return keys[key]
+
+
+@dataclass(frozen=True, init=False)
+class Config:
+    """A complete, validated run configuration: one frozen table object per TOML table.
+
+    Attribute names are the TOML tables and, inside them, the TOML keys:
+    ``cfg.planner.sample_time`` is ``[planner] sample_time``.
+
+    Parameters
+    ----------
+    robot : RobotConfig, optional
+        ``[robot]``; default the chapter's (as for every table).
+    servo : ServoConfig, optional
+        ``[servo]``.
+    compensator : CompensatorConfig, optional
+        ``[compensator]``.
+    path : PathConfig, optional
+        ``[path]``.
+    planner : PlannerConfig, optional
+        ``[planner]``.
+    real_servo : RealServoConfig, optional
+        ``[real_servo]``.
+    simulation : SimulationConfig, optional
+        ``[simulation]``.
+    **keys
+        Shortcuts for keys whose name is unique across the tables, applied
+        on top of the tables, e.g. ``Config(accel_headroom="none")``; a
+        name in two tables (``position_gain``) is refused.
+
+    Raises
+    ------
+    ConfigError
+        For an invalid value (the message names ``table.key``), an unknown
+        or ambiguous keyword, or a table of the wrong type.
+
+    See Also
+    --------
+    default_config, load_config, config_from_dict, config_to_toml
+
+    Examples
+    --------
+    >>> cfg = Config(accel_headroom="none")
+    >>> cfg.planner.accel_headroom, cfg.servo.position_gain
+    ('none', (15.0, 15.0, 15.0))
+    >>> cfg.replace_key("planner.sample_time", 0.002).planner_params.sample_time
+    0.002
+    """
+
+    robot: RobotConfig
+    servo: ServoConfig
+    compensator: CompensatorConfig
+    path: PathConfig
+    planner: PlannerConfig
+    real_servo: RealServoConfig
+    simulation: SimulationConfig
+
+    def __init__(
+        self,
+        robot=None,
+        servo=None,
+        compensator=None,
+        path=None,
+        planner=None,
+        real_servo=None,
+        simulation=None,
+        **keys,
+    ):
+        given = dict(
+            robot=robot,
+            servo=servo,
+            compensator=compensator,
+            path=path,
+            planner=planner,
+            real_servo=real_servo,
+            simulation=simulation,
+        )
+        changes: dict = {}
+        for name, value in keys.items():
+            tables = _KEY_TABLES.get(name)
+            if tables is None:
+                raise ConfigError(
+                    f"Config has no table or key {name!r} (tables: {', '.join(TABLES)}; "
+                    "keys are listed in mk3s-control config)"
+                )
+            if len(tables) > 1:
+                where = " and ".join(f"{t}.{name}" for t in tables)
+                raise ConfigError(
+                    f"{name} is ambiguous ({where}): use replace_key('{tables[0]}.{name}', ...)"
+                )
+            changes.setdefault(tables[0], {})[name] = value
+        for name, cls in TABLES.items():
+            value = given[name]
+            if value is None:
+                value = cls(**changes.get(name, {}))
+            elif not isinstance(value, cls):
+                raise ConfigError(f"{name} must be a {cls.__name__}, got {type(value).__name__}")
+            elif name in changes:
+                value = dataclasses.replace(value, **changes[name])
+            object.__setattr__(self, name, value)
+
+    def replace(self, **changes) -> Config:
+        """Return a copy with some tables or (unique) keys changed.
+
+        Parameters
+        ----------
+        **changes
+            Table objects by table name (``planner=PlannerConfig(...)``)
+            and/or keys whose name is unique across the tables
+            (``error_budget=0.3``).
+
+        Returns
+        -------
+        Config
+            Validated again.
+        """
+        tables = {name: getattr(self, name) for name in TABLES}
+        tables.update({k: changes.pop(k) for k in list(changes) if k in TABLES})
+        return Config(**tables, **changes)
+
+    def replace_key(self, key: str, value) -> Config:
+        """Return a copy with one key, named ``"table.key"``, changed.
+
+        Parameters
+        ----------
+        key : str
+            E.g. ``"planner.sample_time"`` or ``"servo.position_gain"``.
+        value : object
+            As the TOML file would give it (a per-joint key takes a number
+            or 3 numbers); ``None`` resets a ``[real_servo]`` key to the model.
+
+        Returns
+        -------
+        Config
+
+        Raises
+        ------
+        ConfigError
+            For an unknown key or an invalid value.
+        """
+        k = find_key(key)
+        table = dataclasses.replace(getattr(self, k.table), **{k.name: value})
+        return self.replace(**{k.table: table})
+
+    def get_key(self, key: str):
+        """Return the value of ``"table.key"``; a key left out gives its fallback's value.
+
+        Parameters
+        ----------
+        key : str
+            E.g. ``"real_servo.position_gain"`` (the model's gains unless given).
+
+        Returns
+        -------
+        object
+            The canonical value (float, str or tuple).
+        """
+        k = find_key(key)
+        value = getattr(getattr(self, k.table), k.name)
+        return self.get_key(k.fallback) if value is None and k.fallback else value
+
+    def to_dict(self) -> dict:
+        """Return the configuration as TOML-shaped data (keys left out are omitted).
+
+        Returns
+        -------
+        dict
+            ``{table: {key: value}}`` with tuples as lists, which
+            :func:`config_from_dict` reads back to an equal ``Config``.
+        """
+        out = {}
+        for name in TABLES:
+            tab = getattr(self, name)
+            out[name] = {
+                k: _plain(getattr(tab, k)) for k in tab.KEYS if getattr(tab, k) is not None
+            }
+        return out
+
+    # ----------------------------------------------------------- numeric layer
+
+    @cached_property
+    def robot_params(self) -> RobotParams:
+        """The arm and its servo model, ``[robot]`` and ``[servo]``, as RobotParams."""
+        r, s = self.robot, self.servo
+        return RobotParams(
+            link_lengths=r.link_lengths,
+            position_gain=s.position_gain,
+            velocity_gain=s.velocity_gain,
+            max_joint_accel=s.max_joint_accel,
+            rated_rpm=r.rated_rpm,
+            gear_ratio=r.gear_ratio,
+        )
+
+    @cached_property
+    def real_robot_params(self) -> RobotParams | None:
+        """RobotParams of the servos that run (``[real_servo]``); None when they are the model."""
+        given = {
+            k: getattr(self.real_servo, k)
+            for k in self.real_servo.KEYS
+            if getattr(self.real_servo, k) is not None
+        }
+        real = self.robot_params.replace(**given) if given else self.robot_params
+        return None if real == self.robot_params else real
+
+    @cached_property
+    def poles(self) -> CompensatorPoles:
+        """``[compensator]`` regulator and observer poles as CompensatorPoles."""
+        c = self.compensator
+        return CompensatorPoles(*c.regulator_poles, c.observer_pole)
+
+    @cached_property
+    def planner_params(self):
+        """The planner's numeric settings (``[planner]`` less the modes) as PlannerParams."""
+        from ..planner.params import PlannerParams
+
+        names = [f.name for f in dataclasses.fields(PlannerParams)]
+        return PlannerParams(**{n: getattr(self.planner, n) for n in names})
+
+
+def _plain(value):
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def default_config() -> Config:
+    """Return the chapter's experiment (section 4.1) as a :class:`Config`.
+
+    Returns
+    -------
+    Config
+        Link lengths (0.10, 0.25, 0.25) m and sample time 1 ms are the
+        project's assumptions (the chapter gives neither).
+    """
+    return Config()
+
+
+def config_from_dict(data: dict, base: Config | None = None) -> Config:
+    """Build a :class:`Config` from TOML-shaped data, on top of ``base`` (default the chapter's).
+
+    Parameters
+    ----------
+    data : dict
+        ``{table: {key: value}}`` as parsed from a configuration file;
+        missing tables and keys keep ``base``'s values.
+    base : Config, optional
+        Values for the keys ``data`` leaves out.
+
+    Returns
+    -------
+    Config
+
+    Raises
+    ------
+    ConfigError
+        For an unknown table or key (the known ones listed), a wrong type
+        or an invalid value; the message names the key as ``table.key``.
+    """
+    base = default_config() if base is None else base
+    if not isinstance(data, dict):
+        raise ConfigError(f"configuration must be a table, got {type(data).__name__}")
+    tables = {}
+    for name, body in data.items():
+        if name not in TABLES:
+            raise ConfigError(f"unknown table [{name}] (known: {', '.join(TABLES)})")
+        if not isinstance(body, dict):
+            raise ConfigError(f"{name} must be a table, got {body!r}")
+        for key in body:
+            find_key(f"{name}.{key}")
+        tables[name] = dataclasses.replace(getattr(base, name), **body)
+    return base.replace(**tables)
+
+
+def load_config(path) -> Config:
+    """Read a TOML configuration file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.  Keys it leaves out keep the chapter's defaults.
+
+    Returns
+    -------
+    Config
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing or unreadable, is not valid TOML, or has an
+        unknown key, a wrong type or an invalid value.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"configuration file not found: {str(path)!r}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read configuration file {str(path)!r}: {exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{str(path)!r} is not valid TOML: {exc}") from None
+    return config_from_dict(data)

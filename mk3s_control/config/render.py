@@ -1,0 +1,205 @@
+"""Views of the schema: the commented TOML file and the Markdown configuration reference."""
+
+from __future__ import annotations
+
+import json
+
+from .core import Config, default_config
+from .schema import ConfigError, Key, describe
+from .tables import TABLES
+
+__all__ = ["config_lines", "config_to_toml", "configuration_reference", "toml_value"]
+
+_HEADER = (
+    "# mk3s_control configuration: SI units throughout.",
+    "# Defaults are the chapter's experiment (section 4.1); values marked",
+    "# 'assumption' are not given by the chapter.",
+)
+
+
+def toml_value(value) -> str:
+    """Render a canonical configuration value as a TOML value.
+
+    Parameters
+    ----------
+    value : float, str, tuple or list
+        A value as a table holds it (points: a tuple of 3-tuples).
+
+    Returns
+    -------
+    str
+        Floats in ``repr`` form (they read back exactly); a list of points
+        one point per line.
+
+    Raises
+    ------
+    ConfigError
+        For a complex number (TOML has none; give complex poles from Python).
+    """
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (tuple, list)):
+        items = [toml_value(v) for v in value]
+        if value and isinstance(value[0], (tuple, list)):
+            return "[\n" + "".join(f"    {x},\n" for x in items) + "]"
+        return "[" + ", ".join(items) + "]"
+    if isinstance(value, complex):
+        raise ConfigError(f"complex value {value!r} cannot be written to TOML")
+    if isinstance(value, bool):
+        raise ConfigError(f"cannot write {value!r} to a configuration")
+    return repr(float(value))
+
+
+def _comment(k: Key) -> str:
+    text = k.doc
+    if k.unit not in ("", "-"):
+        text += f" [{k.unit}]"
+    if k.assumption:
+        text += " (assumption)"
+    if k.choices:
+        text += f"; {describe(k)}"
+    return text
+
+
+def config_to_toml(config: Config | None = None) -> str:
+    """Render a configuration as commented TOML that :func:`load_config` reads back equal.
+
+    Parameters
+    ----------
+    config : Config, optional
+        Default: the chapter's experiment.
+
+    Returns
+    -------
+    str
+        TOML text, units in the comments; a ``[real_servo]`` key left out
+        (the model's value) is written commented out.
+
+    Raises
+    ------
+    ConfigError
+        If the regulator poles are complex (TOML has no complex numbers;
+        use the Python API for them).
+    """
+    config = default_config() if config is None else config
+    if not isinstance(config, Config):
+        raise ConfigError(f"config must be a Config, got {type(config).__name__}")
+    lines = list(_HEADER)
+    for name, cls in TABLES.items():
+        tab = getattr(config, name)
+        lines += ["", f"[{name}]"]
+        lines += [f"# {line}" for line in _table_summary(cls)]
+        for k in cls.KEYS.values():
+            value = getattr(tab, k.name)
+            try:
+                text = toml_value(config.get_key(k.path))
+            except ConfigError:
+                raise ConfigError(f"{k.path}: {k.kind} values cannot be written to TOML") from None
+            prefix = "# " if value is None else ""
+            lines.append(f"{prefix}{k.name} = {text}   # {_comment(k)}")
+    return "\n".join(lines) + "\n"
+
+
+def _table_summary(cls) -> list:
+    """Return the first paragraph of a table's docstring, without the ``[table]:`` lead."""
+    first = cls.__doc__.strip().split("\n\n")[0]
+    text = " ".join(first.split()).split(": ", 1)[-1]
+    return [text[0].upper() + text[1:]]
+
+
+def config_lines(config: Config, width: int = 125) -> list:
+    """Summarise a configuration in short text lines, one table after the other (for the report).
+
+    Parameters
+    ----------
+    config : Config
+        The configuration.
+    width : int, default 125
+        Longest line in characters; a table's keys wrap onto further lines.
+
+    Returns
+    -------
+    list of str
+        ``"[table]  key value unit, ..."``; per-joint values that are equal
+        for the three joints are printed once, a key left out as its
+        fallback's value, an assumption of ours with a ``*``.
+    """
+    lines = []
+    for name, cls in TABLES.items():
+        items = []
+        for k in cls.KEYS.values():
+            value = config.get_key(k.path)
+            if k.per_joint and len(set(value)) == 1:
+                value = value[0]
+            unit = f" {k.unit}" if k.unit not in ("", "-") else ""
+            star = "*" if k.assumption else ""
+            items.append(f"{k.name}{star} {_short(value)}{unit}")
+        lead = f"{f'[{name}]':<14}"
+        line = lead
+        for item in items:
+            if line != lead and len(line) + len(item) + 2 > width:
+                lines.append(line + ",")
+                line = " " * len(lead)
+            line += ("" if line.strip() == "" or line == lead else ", ") + item
+        lines.append(line)
+    return lines
+
+
+def _short(value) -> str:
+    if isinstance(value, tuple):
+        return "(" + ", ".join(_short(v) for v in value) + ")"
+    if isinstance(value, str):
+        return value
+    return f"{value:.6g}"
+
+
+def configuration_reference() -> str:
+    """Return the configuration reference (Markdown), generated from the schema.
+
+    Returns
+    -------
+    str
+        One section per table: its description and a table of its keys
+        (default, unit, accepted values, description); ``docs/configuration.md``
+        is this text.
+    """
+    cfg = default_config()
+    out = [
+        "# Configuration reference",
+        "",
+        "<!-- Generated from the schema in mk3s_control.config; do not edit: run",
+        "     python -c 'from mk3s_control.config import configuration_reference as r; "
+        "print(r(), end=\"\")' > docs/configuration.md -->",
+        "",
+        "A configuration is a TOML file of the tables below (`mk3s-control config` prints the",
+        "defaults, the chapter's experiment of section 4.1); keys it leaves out keep their",
+        "defaults. SI units throughout. From Python, `mk3s_control.load_config(path)` reads one,",
+        "`Config(key=value)` and `cfg.replace_key(\"table.key\", value)` change keys, and",
+        "`cfg.table.key` reads them. Per-joint keys take one number (all three joints) or a list",
+        "of 3. Every key can be varied by `mk3s-control sweep` as `name = \"table.key\"`; numeric",
+        "keys also by `linspace`, `uniform`, `normal` and `relative` (see `mk3s_control.sweep`).",
+        "*Assumption*: the default is ours, the chapter does not give it.",
+    ]
+    for name, cls in TABLES.items():
+        doc = " ".join(cls.__doc__.split("    Parameters\n")[0].split())
+        out += ["", f"## [{name}]", "", doc.replace("``", "`"), ""]
+        out += ["| key | default | unit | values | description |", "| --- " * 5 + "|"]
+        for k in cls.KEYS.values():
+            value = getattr(getattr(cfg, name), k.name)
+            default = f"`{_md_value(value)}`" if value is not None else f"`{k.fallback}`"
+            notes = []
+            if k.per_joint:
+                notes.append("per joint")
+            if k.assumption:
+                notes.append("*assumption*")
+            if not k.sweepable:
+                notes.append("not sweepable")
+            desc = k.doc + (f" ({', '.join(notes)})" if notes else "")
+            unit = k.unit if k.unit else "-"
+            out.append(f"| `{k.name}` | {default} | {unit} | {describe(k)} | {desc} |")
+    return "\n".join(out) + "\n"
+
+
+def _md_value(value) -> str:
+    text = toml_value(value)
+    return " ".join(text.replace("[\n", "[").replace(",\n]", "]").split())

@@ -1,0 +1,293 @@
+"""The tables of a configuration file, one frozen dataclass each; field names are the TOML keys.
+
+The defaults are the chapter's experiment (section 4.1), taken from the
+numeric layer's own defaults (:class:`~mk3s_control.params.RobotParams`,
+:class:`~mk3s_control.params.CompensatorPoles`,
+:class:`~mk3s_control.planner.params.PlannerParams`) so they are stated once.
+"""
+
+from __future__ import annotations
+
+from ..choices import (
+    BUDGET_MODES,
+    COMPENSATOR_KINDS,
+    ELBOWS,
+    ENGINES,
+    HEADROOM_MODES,
+    METHODS,
+)
+from ..exceptions import ParameterError
+from ..params import CompensatorPoles, RobotParams
+from ..planner.params import PlannerParams
+from .schema import (
+    AT_LEAST_ONE,
+    NEGATIVE,
+    NON_NEGATIVE,
+    OPEN_UNIT,
+    POSITIVE,
+    ConfigError,
+    describe,
+    key,
+    show,
+    table,
+)
+
+__all__ = [
+    "CHAPTER_POINTS",
+    "TABLES",
+    "CompensatorConfig",
+    "PathConfig",
+    "PlannerConfig",
+    "RealServoConfig",
+    "RobotConfig",
+    "ServoConfig",
+    "SimulationConfig",
+]
+
+#: The chapter's objective path (section 4.1) [m].
+CHAPTER_POINTS = ((0.35, 0.0, 0.10), (0.41, 0.10, 0.15), (0.28, -0.10, 0.30), (0.35, 0.0, 0.35))
+
+_ROBOT = RobotParams()
+_POLES = CompensatorPoles()
+_PLANNER = PlannerParams()
+
+
+@table("robot")
+class RobotConfig:
+    """``[robot]``: the arm's geometry and drives (eq. 1, section 2.3)."""
+
+    link_lengths: tuple = key(
+        _ROBOT.link_lengths,
+        "per_joint",
+        "m",
+        "link lengths L1, L2, L3 of eq. (1)",
+        bound=POSITIVE,
+        assumption=True,
+    )
+    rated_rpm: tuple = key(
+        _ROBOT.rated_rpm,
+        "per_joint",
+        "rev/min",
+        "rated motor speed RPM_r per joint",
+        bound=POSITIVE,
+        assumption=True,
+    )
+    gear_ratio: tuple = key(
+        _ROBOT.gear_ratio,
+        "per_joint",
+        "-",
+        "gear reduction N_G per joint",
+        bound=POSITIVE,
+        assumption=True,
+    )
+    elbow: str = key("up", "choice", "", "inverse-kinematics branch", choices=ELBOWS)
+
+
+_SERVO_DOCS = {
+    "position_gain": ("1/s", "position-loop gain Kp per joint, eq. (4)"),
+    "velocity_gain": ("1/s", "velocity-loop gain Kv per joint, eq. (4)"),
+    "max_joint_accel": ("rad/s^2", "acceleration limit per joint, eq. (4) and constraint (5)"),
+}
+
+
+@table("servo")
+class ServoConfig:
+    """``[servo]``: the joint servos' model (eq. 4); the compensator and the planner use it."""
+
+    position_gain: tuple = key(
+        _ROBOT.position_gain, "per_joint", *_SERVO_DOCS["position_gain"], bound=POSITIVE
+    )
+    velocity_gain: tuple = key(
+        _ROBOT.velocity_gain, "per_joint", *_SERVO_DOCS["velocity_gain"], bound=POSITIVE
+    )
+    max_joint_accel: tuple = key(
+        _ROBOT.max_joint_accel, "per_joint", *_SERVO_DOCS["max_joint_accel"], bound=POSITIVE
+    )
+
+
+@table("compensator")
+class CompensatorConfig:
+    """``[compensator]``: the feedforward compensator and the poles of eq. (16)."""
+
+    kind: str = key(
+        "goto",
+        "choice",
+        "",
+        "feedforward compensator (goto: eq. 16; inverse: the servo model's inverse; "
+        "zpetc: Tomizuka's ZPETC)",
+        choices=COMPENSATOR_KINDS,
+    )
+    regulator_poles: tuple = key(
+        (_POLES.mu1, _POLES.mu2),
+        "pair",
+        "rad/s",
+        "regulator poles mu1, mu2 of eq. (16)",
+        bound=NEGATIVE,
+    )
+    observer_pole: float = key(
+        _POLES.gamma, "number", "rad/s", "observer pole gamma of eq. (16)", bound=NEGATIVE
+    )
+
+    def check(self):
+        """Check that the regulator poles are real or a complex-conjugate pair."""
+        k = self.KEYS["regulator_poles"]
+        try:
+            poles = CompensatorPoles(*self.regulator_poles, self.observer_pole)
+        except ParameterError:  # the observer pole is checked already: the pair is wrong
+            raise ConfigError(
+                f"{k.path} must be {describe(k)}, got {show(self.regulator_poles)}"
+            ) from None
+        object.__setattr__(self, "regulator_poles", (poles.mu1, poles.mu2))
+
+
+@table("path")
+class PathConfig:
+    """``[path]``: the objective path O(s), corner points, start first (section 4.1)."""
+
+    points: tuple = key(CHAPTER_POINTS, "points", "m", "corner points of the objective path")
+
+
+@table("planner")
+class PlannerConfig:
+    """``[planner]``: the planner, its constraints (5)-(7) and the closed-loop refinements.
+
+    ``accel_headroom``: the proposed planner plans at ``max_joint_accel /
+    headroom`` so that the compensated servo's overshoot does not saturate
+    eq. (4); ``"auto"`` uses the L1 norm of the servo chain and refines by
+    simulation.  ``speed_headroom = "auto"`` lowers the planned speeds until
+    the simulated speed stays within ``v_r`` and ``v_t``.  ``error_budget``
+    reserves a share of ``rho`` for the servo's error (see
+    :mod:`mk3s_control.experiment`).
+    """
+
+    method: str = key("proposed", "choice", "", "trajectory planner", choices=METHODS)
+    accel_headroom: object = key(
+        "auto",
+        "number",
+        "-",
+        "acceleration limits divided by this factor when planning",
+        bound=AT_LEAST_ONE,
+        choices=HEADROOM_MODES,
+    )
+    speed_headroom: str = key(
+        "auto",
+        "choice",
+        "",
+        "lower the planned speeds until the simulated speed stays within v_r and v_t",
+        choices=HEADROOM_MODES,
+    )
+    error_budget: object = key(
+        "none",
+        "number",
+        "-",
+        "share of rho reserved for the servo's tracking error",
+        bound=OPEN_UNIT,
+        choices=BUDGET_MODES,
+    )
+    rated_speed: float = key(
+        _PLANNER.rated_speed, "number", "m/s", "rated speed v_r, constraint (6)", bound=POSITIVE
+    )
+    corner_speed: object = key(
+        _PLANNER.corner_speed,
+        "number",
+        "m/s",
+        'corner speed v_t^max, constraint (6) ("auto": the largest within (5))',
+        bound=POSITIVE,
+        choices=("auto",),
+    )
+    tolerance: float = key(
+        _PLANNER.tolerance, "number", "m", "tolerance rho, constraint (7)", bound=POSITIVE
+    )
+    sample_time: float = key(
+        _PLANNER.sample_time,
+        "number",
+        "s",
+        "sample time t_s, eq. (9)",
+        bound=POSITIVE,
+        assumption=True,
+    )
+    conventional_speed: float = key(
+        _PLANNER.conventional_speed,
+        "number",
+        "m/s",
+        "uniform speed of the conventional planner",
+        bound=POSITIVE,
+    )
+    via_spacing: float = key(
+        _PLANNER.via_spacing,
+        "number",
+        "m",
+        "distance between via points on the lines (section 3.3.1)",
+        bound=POSITIVE,
+        assumption=True,
+    )
+
+    def check(self):
+        """Check constraint (6)'s ordering: the corner speed does not exceed the rated speed."""
+        if self.corner_speed != "auto" and self.corner_speed > self.rated_speed:
+            raise ConfigError(
+                f"planner.corner_speed must not exceed planner.rated_speed = "
+                f"{self.rated_speed!r} m/s, got {self.corner_speed!r}"
+            )
+
+
+@table("real_servo")
+class RealServoConfig:
+    """``[real_servo]``: the servos that actually run (model error); a key left out is [servo]'s.
+
+    The compensator and the planner keep the model (``[servo]``); a key left
+    out (``None``) takes the model's value.
+    """
+
+    position_gain: tuple | None = key(
+        None,
+        "per_joint",
+        *_SERVO_DOCS["position_gain"],
+        bound=POSITIVE,
+        fallback="servo.position_gain",
+    )
+    velocity_gain: tuple | None = key(
+        None,
+        "per_joint",
+        *_SERVO_DOCS["velocity_gain"],
+        bound=POSITIVE,
+        fallback="servo.velocity_gain",
+    )
+    max_joint_accel: tuple | None = key(
+        None,
+        "per_joint",
+        *_SERVO_DOCS["max_joint_accel"],
+        bound=POSITIVE,
+        fallback="servo.max_joint_accel",
+    )
+
+
+@table("simulation")
+class SimulationConfig:
+    """``[simulation]``: the closed-loop simulation of the saturating servos."""
+
+    settle_time: float = key(
+        0.5, "number", "s", "time simulated after the plan ends", bound=NON_NEGATIVE
+    )
+    engine: str = key(
+        "fast",
+        "choice",
+        "",
+        "simulation engine (fast: exact steps; control: the python-control reference)",
+        choices=ENGINES,
+    )
+
+
+#: The tables in file order: TOML name -> class.
+TABLES = {
+    cls.TABLE: cls
+    for cls in (
+        RobotConfig,
+        ServoConfig,
+        CompensatorConfig,
+        PathConfig,
+        PlannerConfig,
+        RealServoConfig,
+        SimulationConfig,
+    )
+}

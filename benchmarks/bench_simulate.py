@@ -21,7 +21,7 @@ def main():
     for method in ("proposed", "conventional"):
         plan = plan_experiment(method=method)
         u = np.vstack([plan.taught, np.repeat(plan.taught[-1:], 500, axis=0)])
-        r = plan.config.robot
+        r = plan.config.robot_params
         args = (
             u,
             plan.trajectory.sample_time,

@@ -17,6 +17,7 @@ from .compensator import (
     residual_lag,
     tracking_tf,
 )
+from .config import Config, ConfigError, default_config, load_config
 from .exceptions import (
     Mk3sError,
     ParameterError,
@@ -57,6 +58,8 @@ __version__ = "0.1.0"
 
 __all__ = [
     "CompensatorPoles",
+    "Config",
+    "ConfigError",
     "ConstraintReport",
     "ObjectivePath",
     "PlannerParams",
@@ -79,6 +82,8 @@ __all__ = [
     "arm_servo_nlsys",
     "arm_servo_ss",
     "compensate",
+    "default_config",
+    "load_config",
     "end_effector_velocity",
     "forward_kinematics",
     "goto_coefficients",

@@ -72,14 +72,14 @@ def test_zpetc_tracks_a_smooth_move_with_the_zoh_servo():
 
 @pytest.mark.parametrize("kind", ["none", "goto", "inverse", "zpetc"])
 def test_each_compensator_keeps_the_chapter_path_inside_the_tolerance(kind):
-    res = run_experiment(default_config().replace(compensator=kind))
+    res = run_experiment(default_config().replace(kind=kind))
     m = res.metrics
     assert max(m.saturated_fraction) == 0.0, (kind, m.saturated_fraction)
     assert m.max_contour_error_m <= 1.05 * RHO, (kind, m.max_contour_error_m)
 
 
 def test_unknown_compensator_kind_is_refused():
-    with pytest.raises(ConfigError, match="compensator.kind must be one of"):
+    with pytest.raises(ConfigError, match='compensator.kind must be "goto", "none", "inverse" or'):
         config_from_dict({"compensator": {"kind": "pid"}})
     with pytest.raises(ParameterError, match="needs the plan's qd and qdd"):
         from mk3s_control.closed_loop import taught_data
@@ -119,8 +119,7 @@ def test_bad_robustness_arguments(kwargs, match):
 def test_unequal_gains_make_the_error_leave_the_path():
     # NOTES.md: equal gains lag alike and stay on the path, unequal ones do not
     cfg = default_config()
-    real = cfg.robot.replace(position_gain=(12.0, 15.0, 18.0))
-    off = run_experiment(cfg.replace(real_robot=real)).metrics
+    off = run_experiment(cfg.replace_key("real_servo.position_gain", (12.0, 15.0, 18.0))).metrics
     assert off.max_contour_error_m > 1.5 * run_experiment(cfg).metrics.max_contour_error_m
 
 
@@ -136,17 +135,15 @@ def test_auto_corner_speed_validation():
     with pytest.raises(ParameterError, match="rated_speed must be positive"):
         PlannerParams(rated_speed=-0.1)
     assert config_from_dict({"planner": {"corner_speed": "auto"}}).planner.corner_speed == "auto"
-    with pytest.raises(ConfigError, match='planner.corner_speed must be a number or "auto"'):
+    with pytest.raises(ConfigError, match='planner.corner_speed must be "auto" or a number > 0'):
         config_from_dict({"planner": {"corner_speed": "fast"}})
 
 
 @pytest.mark.parametrize("rho", [0.002, 0.005])
 def test_auto_corner_speed_saves_time_and_keeps_the_limits(rho):
     cfg = default_config()
-    fixed = plan_experiment(cfg.replace(planner=cfg.planner.replace(tolerance=rho)))
-    auto = plan_experiment(
-        cfg.replace(planner=cfg.planner.replace(tolerance=rho, corner_speed="auto"))
-    )
+    fixed = plan_experiment(cfg.replace(tolerance=rho))
+    auto = plan_experiment(cfg.replace(tolerance=rho, corner_speed="auto"))
     assert auto.trajectory.duration < fixed.trajectory.duration
     rep = auto.constraints
     assert rep.ok, (rep.accel_ratio, rep.max_corner_speed)
@@ -176,9 +173,11 @@ def test_auto_corner_speed_saves_time_and_keeps_the_limits(rho):
 )
 def test_error_budget_values(value, ok):
     if ok:
-        assert config_from_dict({"planner": {"error_budget": value}}).error_budget == value
+        cfg = config_from_dict({"planner": {"error_budget": value}})
+        assert cfg.planner.error_budget == value
     else:
-        with pytest.raises(ConfigError, match="leaves room for the path"):
+        with pytest.raises(ConfigError, match=r'planner.error_budget must be "none", "auto" or a '
+                           r"number in \(0, 1\)"):
             config_from_dict({"planner": {"error_budget": value}})
 
 
@@ -197,10 +196,10 @@ def test_auto_budget_keeps_the_closed_loop_error_inside_rho_with_margin():
 
 
 def test_auto_budget_refuses_when_the_servo_alone_exceeds_rho():
-    cfg = default_config()
-    real = cfg.robot.replace(position_gain=(12.0, 15.0, 18.0))  # unequal lags: ~2 mm error
+    # unequal lags: ~2 mm error
+    cfg = default_config().replace_key("real_servo.position_gain", (12.0, 15.0, 18.0))
     with pytest.raises(PlanningError, match="leaves no room for the path"):
-        plan_experiment(cfg.replace(error_budget="auto", real_robot=real))
+        plan_experiment(cfg.replace(error_budget="auto"))
 
 
 def test_auto_budget_on_random_polylines():
@@ -220,8 +219,8 @@ def test_auto_budget_on_random_polylines():
 
 def test_simulated_saturation_matches_between_engines_for_each_kind():
     # the new compensators run through the same servos: spot-check the engines agree
-    res = run_experiment(default_config().replace(compensator="zpetc"))
-    r = res.config.robot
+    res = run_experiment(default_config().replace(kind="zpetc"))
+    r = res.config.robot_params
     u = res.closed_loop.u[:1500]
     args = (u, DT, r.position_gain, r.velocity_gain, r.max_joint_accel)
     np.testing.assert_allclose(

@@ -120,12 +120,12 @@ def test_rerun_replaces_own_output_whole(tmp_path):
 BAD_CASES = [
     ("[servo]\nkp = 3\n", "unknown key servo.kp"),
     ("[foo]\nx = 1\n", "unknown table [foo]"),
-    ('[planner]\ncorner_speed = "fast"\n', "planner.corner_speed must be a number"),
-    ("[servo]\nposition_gain = [15, 15]\n", "servo.position_gain must be a number or a list"),
+    ('[planner]\ncorner_speed = "fast"\n', 'planner.corner_speed must be "auto" or a number'),
+    ("[servo]\nposition_gain = [15, 15]\n", "servo.position_gain must be a number > 0 or a list"),
     ("[path]\npoints = [[0.35, 0, 0.1], [2.0, 0, 0]]\n", "points[1] = [2.0, 0.0, 0.0] is outside"),
     ("[compensator]\nobserver_pole = 5.0\n", "compensator.observer_pole"),
     ("x = = 3\n", "is not valid TOML"),
-    ("[planner]\ntolerance = -1\n", "planner.tolerance must be positive"),
+    ("[planner]\ntolerance = -1\n", "planner.tolerance must be a number > 0, got -1"),
     # an infeasible plan: the path turns back on itself, no arc fits the corner
     (
         "[path]\npoints = [[0.35, 0, 0.1], [0.41, 0.1, 0.15], [0.35, 0, 0.1]]\n",

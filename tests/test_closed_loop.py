@@ -71,7 +71,7 @@ def test_planning_at_the_limit_saturates_at_the_switches():
 
 @pytest.mark.parametrize("kind", ["goto", "none"])
 def test_headroom_is_the_l1_norm_and_the_total_variation_of_the_step(kind):
-    cfg = default_config().replace(compensator=kind)
+    cfg = default_config().replace(kind=kind)
     sys = tracking_tf(15, 15) if kind == "goto" else servo_tf(15, 15)
     # independent: ||h||_1 = total variation of the step response
     t = np.linspace(0, 3, 300001)
@@ -138,14 +138,16 @@ def test_evaluate_rejects_bad_arguments(chapter):
         evaluate(res.trajectory, res.path, compensator="pid")
     with pytest.raises(ParameterError, match="link_lengths must equal"):
         evaluate(
-            res.trajectory, res.path, real_robot=res.config.robot.replace(link_lengths=(1, 1, 1))
+            res.trajectory,
+            res.path,
+            real_robot=res.config.robot_params.replace(link_lengths=(1, 1, 1)),
         )
 
 
 def test_model_error_changes_the_response(chapter):
     res = chapter["proposed"]
-    real = res.config.robot.replace(position_gain=(12.0, 15.0, 18.0))
-    off = evaluate(res.trajectory, res.path, res.config.robot, real_robot=real)
+    real = res.config.robot_params.replace(position_gain=(12.0, 15.0, 18.0))
+    off = evaluate(res.trajectory, res.path, res.config.robot_params, real_robot=real)
     assert off.contour_error.max() > res.closed_loop.contour_error.max()
 
 
@@ -154,7 +156,7 @@ def test_engines_agree_on_the_chapters_conventional_run(chapter):
     from mk3s_control.simulate import simulate_servos
 
     loop = chapter["conventional"].closed_loop
-    r = chapter["conventional"].config.robot
+    r = chapter["conventional"].config.robot_params
     u = loop.u[3000:5000]
     x0 = np.column_stack([loop.response.theta[3000], loop.response.thetad[3000]])
     args = (u, loop.sample_time, r.position_gain, r.velocity_gain, r.max_joint_accel)
@@ -190,7 +192,7 @@ def test_speed_headroom_keeps_the_simulated_speed_within_the_rated_speeds(chapte
     cfg = chapter["proposed"].config
     m = chapter["proposed"].metrics
     assert m.max_speed_m_per_s <= cfg.planner.rated_speed * (1 + 1e-9), m.max_speed_m_per_s
-    assert m.max_corner_speed_m_per_s <= cfg.planner.corner_speed_limit * (1 + 1e-9)
+    assert m.max_corner_speed_m_per_s <= cfg.planner_params.corner_speed_limit * (1 + 1e-9)
     off = run_experiment(cfg.replace(speed_headroom="none")).metrics
     assert off.max_speed_m_per_s > cfg.planner.rated_speed  # what it absorbs
     # the plan's speeds were lowered, not the constraint: the report shows the reduced v_r
@@ -200,8 +202,9 @@ def test_speed_headroom_keeps_the_simulated_speed_within_the_rated_speeds(chapte
 def test_speed_headroom_values():
     from mk3s_control.config import ConfigError, config_from_dict
 
-    assert config_from_dict({"planner": {"speed_headroom": "none"}}).speed_headroom == "none"
-    with pytest.raises(ConfigError, match="planner.speed_headroom must be one of"):
+    cfg = config_from_dict({"planner": {"speed_headroom": "none"}})
+    assert cfg.planner.speed_headroom == "none"
+    with pytest.raises(ConfigError, match='planner.speed_headroom must be "auto" or "none"'):
         config_from_dict({"planner": {"speed_headroom": "fast"}})
-    with pytest.raises(ConfigError, match="planner.speed_headroom must be a string"):
+    with pytest.raises(ConfigError, match='planner.speed_headroom must be "auto" or "none"'):
         config_from_dict({"planner": {"speed_headroom": 2}})

@@ -13,15 +13,17 @@ import sys
 
 import numpy as np
 import pytest
+from schema_values import invalid_values, valid_values
 
 from mk3s_control import sweep as sw
 from mk3s_control.cli import main
-from mk3s_control.config import config_from_dict
+from mk3s_control.config import all_keys, config_from_dict, default_config
 from mk3s_control.sweep import (
     SweepError,
     SweepInterrupted,
     read_results,
     run_sweep,
+    runner,
     setting_config,
     sweep_spec,
 )
@@ -106,9 +108,11 @@ def test_relative_real_servo_gains_keep_the_compensator_model():
     for s in spec.settings():
         factors = np.array([v for c, v in s.values if c != "sample"])
         cfg = setting_config(s)
-        assert cfg.robot.position_gain == (15.0, 15.0, 15.0)  # the model is nominal
-        np.testing.assert_allclose(cfg.real_robot.position_gain, 15.0 * factors, rtol=1e-15)
-        assert cfg.real_robot.velocity_gain == cfg.robot.velocity_gain
+        assert cfg.servo.position_gain == (15.0, 15.0, 15.0)  # the model is nominal
+        np.testing.assert_allclose(
+            cfg.real_robot_params.position_gain, 15.0 * factors, rtol=1e-15
+        )
+        assert cfg.real_robot_params.velocity_gain == cfg.servo.velocity_gain
 
 
 def test_joint_index_changes_only_that_joint():
@@ -117,7 +121,7 @@ def test_joint_index_changes_only_that_joint():
     )
     assert spec.parameter_columns == ("servo.velocity_gain_j2_per_s",)
     cfg = setting_config(spec.settings()[1])
-    assert cfg.robot.velocity_gain == (15.0, 20.0, 15.0)
+    assert cfg.servo.velocity_gain == (15.0, 20.0, 15.0)
 
 
 def test_relative_real_servo_follows_a_swept_model_gain():
@@ -135,8 +139,10 @@ def test_relative_real_servo_follows_a_swept_model_gain():
         }
     )
     cfg = setting_config(spec.settings()[0])
-    assert cfg.robot.position_gain == (10.0, 10.0, 10.0)
-    np.testing.assert_allclose(cfg.real_robot.position_gain, (11.0, 10.0, 10.0), rtol=1e-15)
+    assert cfg.servo.position_gain == (10.0, 10.0, 10.0)
+    np.testing.assert_allclose(
+        cfg.real_robot_params.position_gain, (11.0, 10.0, 10.0), rtol=1e-15
+    )
 
 
 def test_regulator_poles_alias_sets_both_and_mu1_sets_one():
@@ -180,7 +186,8 @@ def test_base_file_is_relative_to_the_spec(tmp_path):
     "data, words",
     [
         ({"parameter": [{"name": "servo.kp", "values": [1]}]}, "unknown parameter 'servo.kp'"),
-        ({"parameter": [{"name": "path.points", "values": [1]}]}, "unknown parameter"),
+        ({"parameter": [{"name": "compensator.gamma", "values": [1]}]}, "unknown parameter"),
+        ({"parameter": [{"name": "path.points", "values": [1]}]}, "path.points must be a list"),
         ({"parameter": [{"name": "planner.tolerance", "values": []}]}, "empty grid"),
         ({"parameter": [{"name": "planner.tolerance", "linspace": [1, 2, 0]}]}, "empty grid"),
         ({"parameter": [KP_REL], "samples": 0, "seed": 1}, "samples must be >= 1"),
@@ -264,7 +271,7 @@ def test_resume_after_an_interruption_and_a_torn_line(tmp_path, monkeypatch):
     spec = sweep_spec({"parameter": [CORNER, METHOD]})
     ref = run_sweep(spec, tmp_path / "ref", summary=False)
     calls = []
-    real = sw.evaluate_setting
+    real = runner.evaluate_setting
 
     def flaky(setting):
         calls.append(setting.index)
@@ -272,7 +279,7 @@ def test_resume_after_an_interruption_and_a_torn_line(tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return real(setting)
 
-    monkeypatch.setattr(sw, "evaluate_setting", flaky)
+    monkeypatch.setattr(runner, "evaluate_setting", flaky)
     out = tmp_path / "out"
     with pytest.raises(SweepInterrupted) as exc:
         run_sweep(spec, out)
@@ -284,7 +291,7 @@ def test_resume_after_an_interruption_and_a_torn_line(tmp_path, monkeypatch):
     with open(out / "results.csv", "a", encoding="utf-8") as fh:
         fh.write(_csv(tmp_path / "ref").splitlines()[3][:40])
     calls.clear()
-    monkeypatch.setattr(sw, "evaluate_setting", real)
+    monkeypatch.setattr(runner, "evaluate_setting", real)
     res = run_sweep(spec, out)
     assert res.new == 2
     assert _csv(out) == _csv(tmp_path / "ref")
@@ -410,7 +417,7 @@ def test_cli_workers_and_scheduler_are_exclusive(tmp_path, capsys):
 
 
 def test_cli_interrupt_keeps_results_and_says_how_to_resume(tmp_path, capsys, monkeypatch):
-    real = sw.evaluate_setting
+    real = runner.evaluate_setting
     calls = []
 
     def flaky(setting):
@@ -419,7 +426,7 @@ def test_cli_interrupt_keeps_results_and_says_how_to_resume(tmp_path, capsys, mo
             raise KeyboardInterrupt
         return real(setting)
 
-    monkeypatch.setattr(sw, "evaluate_setting", flaky)
+    monkeypatch.setattr(runner, "evaluate_setting", flaky)
     spec = _write_spec(tmp_path)
     out = tmp_path / "out"
     assert main(["sweep", str(spec), "-o", str(out), "-q", "--workers", "1"]) == 130
@@ -451,3 +458,84 @@ def test_by_grid_point_summarises_the_draws_of_each_grid_point():
         assert g["feasible_fraction"] == sum(r["feasible"] for r in rows) / 2
         assert g["worst_max_contour_error_m"] == max(r["max_contour_error_m"] for r in rows)
         assert g["median_max_contour_error_m"] <= g["worst_max_contour_error_m"]
+
+
+# --------------------------------------------------------------------------- schema
+
+
+def test_every_configuration_key_is_a_sweep_parameter():
+    assert set(all_keys()) <= set(sw.SWEEPABLE)
+    assert set(sw.SWEEPABLE) - set(all_keys()) == {"compensator.mu1", "compensator.mu2"}
+
+
+@pytest.mark.parametrize("path", list(all_keys()))
+def test_the_sweep_accepts_every_value_the_configuration_accepts(tmp_path, path):
+    # the generic form of the bug of issue 12 (compensator.kind = "zpetc" was refused)
+    pairs = valid_values(all_keys()[path])
+    raws = [raw for raw, _ in pairs]
+    # as mk3s-control sweep reads it: a spec file (JSON values are TOML values)
+    spec_file = _write_spec(
+        tmp_path, f'[[parameter]]\nname = "{path}"\nvalues = {json.dumps(raws)}\n'
+    )
+    spec = sw.load_sweep_spec(spec_file)
+    assert len(spec) == len(raws)
+    assert [setting_config(s).get_key(path) for s in spec.settings()] == [w for _, w in pairs]
+    cfg_rows = [dict(s.values) for s in spec.settings()]
+    assert all(set(r) == set(spec.parameter_columns) for r in cfg_rows)
+
+
+@pytest.mark.parametrize("path", list(all_keys()))
+def test_the_sweep_refuses_what_the_configuration_refuses(path):
+    k = all_keys()[path]
+    for raw in invalid_values(k):
+        if k.kind == "pair" and isinstance(raw, float):
+            continue  # the sweep's shorthand: one number for mu1 = mu2
+        with pytest.raises(SweepError) as exc:
+            sweep_spec({"parameter": [{"name": path, "values": [raw]}]})
+        assert f"{path} must be" in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_the_new_compensator_kinds_run_in_a_sweep():
+    res = run_sweep({"parameter": [{"name": "compensator.kind", "values": ["inverse", "zpetc"]}]})
+    assert [r["compensator.kind"] for r in res.rows] == ["inverse", "zpetc"]
+    assert all(r["status"] == "ok" for r in res.rows), [r["error"] for r in res.rows]
+
+
+def test_vector_grid_values_get_one_column_per_entry_with_the_schema_unit():
+    spec = sweep_spec(
+        {
+            "parameter": [
+                {"name": "servo.max_joint_accel", "values": [0.7, [0.6, 0.7, 0.8]]},
+                {"name": "compensator.regulator_poles", "values": [[-50, -70]]},
+                {"name": "path.points", "values": [[[0.35, 0, 0.1], [0.3, 0.05, 0.2]]]},
+            ]
+        }
+    )
+    assert spec.parameter_columns == (
+        "servo.max_joint_accel_j1_rad_per_s2",
+        "servo.max_joint_accel_j2_rad_per_s2",
+        "servo.max_joint_accel_j3_rad_per_s2",
+        "compensator.regulator_poles_mu1_rad_per_s",
+        "compensator.regulator_poles_mu2_rad_per_s",
+        "path.points_m",
+    )
+    first, second = spec.settings()
+    assert dict(first.values)["servo.max_joint_accel_j2_rad_per_s2"] == 0.7
+    assert json.loads(dict(first.values)["path.points_m"]) == [[0.35, 0, 0.1], [0.3, 0.05, 0.2]]
+    cfg = setting_config(second)
+    assert cfg.servo.max_joint_accel == (0.6, 0.7, 0.8)
+    assert (cfg.poles.mu1, cfg.poles.mu2) == (-50.0, -70.0)
+    assert cfg.path.points == ((0.35, 0.0, 0.1), (0.3, 0.05, 0.2))
+
+
+def test_relative_values_need_numbers_in_the_base():
+    with pytest.raises(SweepError, match="needs real numbers in the base, planner.accel_headroom"):
+        sweep_spec({"parameter": [{"name": "planner.accel_headroom", "values": [1.5],
+                                   "relative": True}]})
+    with pytest.raises(SweepError, match="relative = true needs a numeric key"):
+        sweep_spec({"parameter": [{"name": "path.points", "values": [1.0], "relative": True}]})
+    spec = sweep_spec(
+        {"parameter": [{"name": "planner.accel_headroom", "values": [1.5], "relative": True}]},
+        base=default_config().replace(accel_headroom=1.2),
+    )
+    assert setting_config(spec.settings()[0]).planner.accel_headroom == pytest.approx(1.8)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 from .core import Config, default_config
 from .schema import ConfigError, Key, describe
@@ -102,9 +103,16 @@ def config_to_toml(config: Config | None = None) -> str:
 
 def _table_summary(cls) -> list:
     """Return the first paragraph of a table's docstring, without the ``[table]:`` lead."""
-    first = cls.__doc__.strip().split("\n\n")[0]
-    text = " ".join(first.split()).split(": ", 1)[-1]
-    return [text[0].upper() + text[1:]]
+    return [_paragraphs(cls)[0]]
+
+
+def _paragraphs(cls) -> list:
+    """Return the paragraphs of a table's docstring before its Parameters, as plain text."""
+    text = cls.__doc__.split("    Parameters\n")[0]
+    paras = [" ".join(p.split()) for p in text.strip().split("\n\n") if p.strip()]
+    first = paras[0].split(": ", 1)[-1]
+    paras[0] = first[0].upper() + first[1:]
+    return [re.sub(r":\w+:`~?([^`]+)`", r"``\1``", p).replace("``", "`") for p in paras]
 
 
 def config_lines(config: Config, width: int = 125) -> list:
@@ -181,8 +189,7 @@ def configuration_reference() -> str:
         "*Assumption*: the default is ours, the chapter does not give it.",
     ]
     for name, cls in TABLES.items():
-        doc = " ".join(cls.__doc__.split("    Parameters\n")[0].split())
-        out += ["", f"## [{name}]", "", doc.replace("``", "`"), ""]
+        out += ["", f"## [{name}]", "", " ".join(_paragraphs(cls)), ""]
         out += ["| key | default | unit | values | description |", "| --- " * 5 + "|"]
         for k in cls.KEYS.values():
             value = getattr(getattr(cfg, name), k.name)
@@ -201,5 +208,6 @@ def configuration_reference() -> str:
 
 
 def _md_value(value) -> str:
-    text = toml_value(value)
-    return " ".join(text.replace("[\n", "[").replace(",\n]", "]").split())
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_md_value(v) for v in value) + "]"
+    return toml_value(value)

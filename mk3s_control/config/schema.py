@@ -31,6 +31,7 @@ __all__ = [
     "ConfigError",
     "Key",
     "describe",
+    "is_real",
     "key",
     "normalize",
     "show",
@@ -337,13 +338,14 @@ def _alternatives(items) -> str:
     return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " or " + items[-1]
 
 
-def _is_real(x) -> bool:
+def is_real(x) -> bool:
+    """Whether ``x`` is a real number (int, float or a numpy scalar; not a bool)."""
     return isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))
 
 
 def _real(x, bound) -> float | None:
     """``float(x)`` if ``x`` is a finite real number within ``bound``, else None."""
-    if not _is_real(x):
+    if not is_real(x):
         return None
     x = float(x)
     if not math.isfinite(x) or (bound is not None and x not in bound):
@@ -402,7 +404,7 @@ def _normalize(k: Key, value):
         x = _real(value, k.bound)
         return _BAD if x is None else x
     if k.kind == "per_joint":
-        if _is_real(value):
+        if is_real(value):
             value = [value] * 3
         seq = _sequence(value, 3)
         vals = None if seq is None else [_real(x, k.bound) for x in seq]
@@ -426,7 +428,7 @@ def _normalize(k: Key, value):
 def _pair(seq, bound):
     out = []
     for x in seq:
-        if _is_real(x):
+        if is_real(x):
             x = _real(x, bound)
             if x is None:
                 return _BAD

@@ -235,8 +235,8 @@ class PlannerConfig:
 class RealServoConfig:
     """``[real_servo]``: the servos that actually run (model error); a key left out is [servo]'s.
 
-    The compensator and the planner keep the model (``[servo]``); a key left
-    out (``None``) takes the model's value.
+    The compensator and the planner keep the model; from Python, ``None`` is
+    a key left out.
     """
 
     position_gain: tuple | None = key(

@@ -26,7 +26,7 @@ import textwrap
 
 import numpy as np
 
-from .fileio import atomic_write_bytes
+from ..fileio import atomic_write_bytes
 
 __all__ = ["plot_sweep", "write_summary"]
 
@@ -46,23 +46,16 @@ _METRICS = (
     ("max_saturated_fraction", "max saturated fraction [%]", 100.0),
     ("max_demand_over_limit", "max |accel demand| / limit [-]", 1.0),
 )
-_UNITS = (
-    ("_rad_per_s2", "rad/s$^2$"),
-    ("_rad_per_s", "rad/s"),
-    ("_m_per_s", "m/s"),
-    ("_per_s", "1/s"),
-    ("_rpm", "rev/min"),
-    ("_rel", "x base"),
-    ("_m", "m"),
-    ("_s", "s"),
-)
 
 
-def _label(col: str) -> str:
-    """Axis label of a parameter column: the unit suffix as ``[unit]``."""
-    for suffix, unit in _UNITS:
-        if col.endswith(suffix):
-            return f"{col[: -len(suffix)]} [{unit}]"
+def _label(result, col: str) -> str:
+    """Axis label of a parameter column: its name and the key's unit from the schema."""
+    for p in result.spec.parameters:
+        if col in p.columns:
+            unit = "x base" if p.relative else p.key.unit
+            suffix = "_rel" if p.relative else f"_{p.key.suffix}" if p.key.suffix else ""
+            name = col[: len(col) - len(suffix)]
+            return name if unit in ("", "-") else f"{name} [{unit.replace('^2', '$^2$')}]"
     return col
 
 
@@ -247,8 +240,8 @@ def _heatmaps(result, xcol, ycol):
         ax.plot(xi[top], yi[top], "*", color="gold", mec="k", ms=18)
         ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=45, fontsize=7)
         ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys], fontsize=7)
-        ax.set_xlabel(_label(xcol))
-        ax.set_ylabel(_label(ycol))
+        ax.set_xlabel(_label(result, xcol))
+        ax.set_ylabel(_label(result, ycol))
         ax.set_title(label, fontsize=10)
     fig.suptitle("Heat maps: red x = infeasible or failed, stars = best settings (gold: the best)")
     return fig
@@ -284,7 +277,7 @@ def _scatter(result, cols):
             if c == 0:
                 ax.set_ylabel(label)
             if r == len(_METRICS) - 1:
-                ax.set_xlabel(_label(col))
+                ax.set_xlabel(_label(result, col))
             ax.grid(alpha=0.3)
     fig.suptitle(
         "Metrics against the varied parameters: filled = feasible, hollow = infeasible, "

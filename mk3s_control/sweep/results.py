@@ -1,0 +1,355 @@
+"""The results of a sweep: ``results.csv`` rows (written, appended, read back) and the table."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..config.schema import is_real
+from ..exceptions import ParameterError
+from ..fileio import atomic_write_text
+
+__all__ = [
+    "JOINTS",
+    "METRIC_COLUMNS",
+    "RESULTS_FILE",
+    "TAIL_COLUMNS",
+    "SweepResult",
+    "append_line",
+    "canonical_row",
+    "parse_lines",
+    "read_results",
+    "row_line",
+    "write_sorted",
+]
+
+JOINTS = ("j1", "j2", "j3")
+#: Metric columns of ``results.csv`` (after the parameters), units in the names.
+METRIC_COLUMNS = (
+    "motion_time_s",
+    "max_contour_error_m",
+    "rms_contour_error_m",
+    *(f"max_accel_over_limit_{j}" for j in JOINTS),
+    *(f"max_demand_over_limit_{j}" for j in JOINTS),
+    *(f"saturated_fraction_{j}" for j in JOINTS),
+    "max_line_speed_m_per_s",
+    "max_corner_speed_m_per_s",
+    "max_speed_m_per_s",
+    "final_error_m",
+    "saturation_interval_count",
+    "tolerance_m",
+)
+#: The last columns of ``results.csv``.
+TAIL_COLUMNS = ("feasible", "error", "warnings")
+RESULTS_FILE = "results.csv"
+
+
+def _cell(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return "" if math.isnan(value) else repr(value)
+    return str(value)
+
+
+def row_line(row: dict, columns) -> str:
+    """Return one row of ``results.csv`` as a complete CSV line (with its newline).
+
+    Parameters
+    ----------
+    row : dict
+        Column -> value (missing columns are empty cells).
+    columns : sequence of str
+        The file's columns, in order.
+
+    Returns
+    -------
+    str
+    """
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow([_cell(row.get(c, "")) for c in columns])
+    return buf.getvalue()
+
+
+def _parse_value(col: str, text: str):
+    if col in ("index", "sample"):
+        return int(text)
+    if col in METRIC_COLUMNS:
+        return float(text) if text else float("nan")
+    if col == "feasible":
+        return text == "true"
+    if col in ("id", "status", "error", "warnings"):
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def parse_lines(text: str, columns):
+    """Parse ``results.csv`` text; incomplete and foreign lines are dropped.
+
+    Parameters
+    ----------
+    text : str
+        The file's contents.
+    columns : sequence of str or None
+        Expected header; rows of a file with another header are dropped.
+        ``None``: any header.
+
+    Returns
+    -------
+    header : list of str or None
+        The header (``None`` for an empty file).
+    rows : list of dict
+        The complete rows, in file order.
+    dropped : int
+        Lines dropped (a truncated last line, a foreign or broken row).
+    """
+    lines = text.split("\n")
+    dropped = 0
+    if lines[-1] != "":
+        dropped = 1  # a truncated last line (no newline) is dropped
+    lines.pop()
+    if not lines:
+        return None, [], dropped
+    header = next(csv.reader([lines[0]]))
+    rows = []
+    for line in lines[1:]:
+        try:
+            cells = next(csv.reader([line]))
+        except (csv.Error, StopIteration):
+            dropped += 1
+            continue
+        if len(cells) != len(header) or (columns is not None and header != list(columns)):
+            dropped += 1
+            continue
+        try:
+            row = {c: _parse_value(c, x) for c, x in zip(header, cells, strict=True)}
+        except ValueError:
+            dropped += 1
+            continue
+        if row["status"] not in ("ok", "error"):
+            dropped += 1
+            continue
+        rows.append(row)
+    return header, rows, dropped
+
+
+def canonical_row(line: str, columns) -> dict:
+    """Parse a row as it reads back from ``results.csv`` (so fresh and resumed rows are alike).
+
+    Parameters
+    ----------
+    line : str
+        A line from :func:`row_line`.
+    columns : sequence of str
+        The columns of the line.
+
+    Returns
+    -------
+    dict
+    """
+    cells = next(csv.reader([line]))
+    return {c: _parse_value(c, x) for c, x in zip(columns, cells, strict=True)}
+
+
+def read_results(path) -> list:
+    """Read a sweep's ``results.csv`` (a truncated last line is dropped).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        ``results.csv`` or the sweep's output directory.
+
+    Returns
+    -------
+    list of dict
+        One dict per row, in file order: numbers as float (metrics ``nan``
+        where empty), ``index`` and ``sample`` as int, ``feasible`` as bool.
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / RESULTS_FILE
+    _, rows, _ = parse_lines(path.read_text(encoding="utf-8"), None)
+    return rows
+
+
+def append_line(fd: int, data: bytes) -> None:
+    """Append ``data`` to the open file ``fd`` completely and fsync it.
+
+    Parameters
+    ----------
+    fd : int
+        A file descriptor opened with ``O_APPEND``.
+    data : bytes
+        One or more complete lines.
+    """
+    view = memoryview(data)
+    while view:
+        n = os.write(fd, view)
+        view = view[n:]
+    os.fsync(fd)
+
+
+def write_sorted(path: Path, rows, columns) -> None:
+    """Write ``results.csv`` atomically: the header, then the rows in setting order.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+    rows : iterable of dict
+        Rows with an ``index``.
+    columns : sequence of str
+        The columns.
+    """
+    ordered = sorted(rows, key=lambda r: r["index"])
+    text = row_line(dict(zip(columns, columns, strict=True)), columns)
+    text += "".join(row_line(r, columns) for r in ordered)
+    atomic_write_text(path, text)
+
+
+@dataclass(frozen=True, eq=False)
+class SweepResult:
+    """The table of a sweep: one row per setting, plain Python types.
+
+    Attributes
+    ----------
+    spec : SweepSpec
+        The sweep.
+    rows : tuple of dict
+        One dict per setting done, in setting order (see
+        :func:`~mk3s_control.sweep.evaluate_setting`).
+    output : pathlib.Path or None
+        The output directory, ``None`` for an in-memory sweep.
+    new : int
+        Settings computed in this call (the others were resumed from ``output``).
+    """
+
+    spec: object
+    rows: tuple
+    output: Path | None = None
+    new: int = 0
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    @property
+    def columns(self) -> tuple:
+        """Column names (as in ``results.csv``)."""
+        return self.spec.columns
+
+    def column(self, name: str) -> np.ndarray:
+        """Return one column as an array (float for numbers, str otherwise).
+
+        Parameters
+        ----------
+        name : str
+            A column name, e.g. ``"max_contour_error_m"``.
+
+        Returns
+        -------
+        ndarray, shape (len(self),)
+        """
+        if name not in self.columns:
+            raise ParameterError(f"no column {name!r} (columns: {', '.join(self.columns)})")
+        vals = [r.get(name) for r in self.rows]
+        if name == "feasible":
+            return np.array(vals, dtype=bool)
+        if all(v is None or is_real(v) for v in vals):
+            return np.array([np.nan if v is None else v for v in vals], dtype=float)
+        return np.array([str(v) for v in vals])
+
+    def to_array(self) -> np.ndarray:
+        """Return the table as a numpy structured array (one field per column).
+
+        Returns
+        -------
+        ndarray, shape (len(self),)
+            Numeric columns as float64, ``feasible`` as bool, text as str.
+        """
+        cols = [(c, self.column(c)) for c in self.columns]
+        dtype = [(c, a.dtype) for c, a in cols]
+        out = np.empty(len(self.rows), dtype=dtype)
+        for c, a in cols:
+            out[c] = a
+        return out
+
+    def ok(self) -> list:
+        """Rows that ran (``status == "ok"``)."""
+        return [r for r in self.rows if r["status"] == "ok"]
+
+    def errors(self) -> list:
+        """Rows that failed (``status == "error"``)."""
+        return [r for r in self.rows if r["status"] == "error"]
+
+    def best(self, n: int = 1) -> list:
+        """Return the best settings: feasible, then smallest motion time and contour error.
+
+        Parameters
+        ----------
+        n : int, default 1
+            How many.
+
+        Returns
+        -------
+        list of dict
+            At most ``n`` rows, best first; empty if no setting is feasible.
+        """
+        feas = [r for r in self.rows if r["feasible"]]
+        feas.sort(key=lambda r: (r["motion_time_s"], r["max_contour_error_m"], r["index"]))
+        return feas[:n]
+
+    def by_grid_point(self) -> list:
+        """Summarise the random draws of each grid point (robustness over the samples).
+
+        Returns
+        -------
+        list of dict
+            One dict per grid point, in setting order: the grid parameters'
+            columns, ``settings``, ``failed``, ``feasible_fraction``,
+            ``median_max_contour_error_m``, ``worst_max_contour_error_m``,
+            ``worst_saturated_fraction`` (largest over joints and draws),
+            ``max_motion_time_s`` (``nan`` where nothing ran).
+        """
+        cols = [c for p in self.spec.parameters if not p.random for c in p.columns]
+        groups: dict = {}
+        for r in self.rows:
+            groups.setdefault(tuple(r[c] for c in cols), []).append(r)
+        out = []
+        for key, rows in groups.items():
+            ok = [r for r in rows if r["status"] == "ok"]
+            err = np.array([r["max_contour_error_m"] for r in ok])
+            sat = [r[f"saturated_fraction_{j}"] for r in ok for j in JOINTS]
+            out.append(
+                {
+                    **dict(zip(cols, key, strict=True)),
+                    "settings": len(rows),
+                    "failed": len(rows) - len(ok),
+                    "feasible_fraction": sum(r["feasible"] for r in rows) / len(rows),
+                    "median_max_contour_error_m": float(np.median(err)) if ok else math.nan,
+                    "worst_max_contour_error_m": float(err.max()) if ok else math.nan,
+                    "worst_saturated_fraction": float(max(sat)) if ok else math.nan,
+                    "max_motion_time_s": max(r["motion_time_s"] for r in ok) if ok else math.nan,
+                }
+            )
+        return out
+
+    def plot(self):
+        """Plot the metrics against the varied parameters.
+
+        Returns
+        -------
+        list of matplotlib.figure.Figure
+            See :func:`mk3s_control.sweep.plots.plot_sweep`.
+        """
+        from .plots import plot_sweep
+
+        return plot_sweep(self)

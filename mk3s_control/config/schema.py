@@ -305,7 +305,17 @@ def _type_text(k: Key) -> str:
 
 
 def show(value) -> str:
-    """Return ``repr(value)`` on one line (for messages)."""
+    """Return ``repr(value)`` on one line (for messages).
+
+    Parameters
+    ----------
+    value : object
+        Any value.
+
+    Returns
+    -------
+    str
+    """
     return " ".join(repr(value).split())
 
 
@@ -339,7 +349,17 @@ def _alternatives(items) -> str:
 
 
 def is_real(x) -> bool:
-    """Whether ``x`` is a real number (int, float or a numpy scalar; not a bool)."""
+    """Return whether ``x`` is a real number (int, float or a numpy scalar; not a bool).
+
+    Parameters
+    ----------
+    x : object
+        Any value.
+
+    Returns
+    -------
+    bool
+    """
     return isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))
 
 

@@ -142,8 +142,12 @@ def test_replace_and_replace_key():
     assert real.robot_params == cfg.robot_params
     assert real.real_robot_params == cfg.robot_params.replace(position_gain=(12, 13, 14))
     assert real.replace_key("real_servo.position_gain", None).real_robot_params is None
-    # a real servo equal to the model is the model
-    assert cfg.replace_key("real_servo.velocity_gain", 15).real_robot_params is None
+    # a real servo equal to the model is the model (and follows it), as a file read before had
+    same = cfg.replace_key("real_servo.velocity_gain", 15)
+    assert same == cfg and same.real_servo.velocity_gain is None
+    assert same.replace_key("servo.velocity_gain", 12).real_robot_params is None
+    kept = real.replace_key("real_servo.velocity_gain", 15)  # differs from the model as a whole
+    assert kept.replace_key("servo.velocity_gain", 12).real_robot_params.velocity_gain == (15,) * 3
     table = dataclasses.replace(cfg.planner, tolerance=5e-4)
     assert cfg.replace(planner=table).planner.tolerance == 5e-4
     for bad, words in [

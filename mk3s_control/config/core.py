@@ -120,6 +120,11 @@ class Config:
         For an invalid value (the message names ``table.key``), an unknown
         or ambiguous keyword, or a table of the wrong type.
 
+    Notes
+    -----
+    A ``[real_servo]`` whose given keys all equal ``[servo]``'s is the model
+    and is stored as left out, so it follows later changes of ``[servo]``.
+
     See Also
     --------
     default_config, load_config, config_from_dict, config_to_toml
@@ -184,6 +189,16 @@ class Config:
             elif name in changes:
                 value = dataclasses.replace(value, **changes[name])
             object.__setattr__(self, name, value)
+        self._check()
+
+    def _check(self):
+        """Rules across tables (each table checked its own keys already)."""
+        # [real_servo] equal to [servo] is the model: one representation (equality, repr and
+        # the sweep's setting ids do not depend on how it was written), as the loader always had
+        real, servo = self.real_servo, self.servo
+        given = [k for k in real.KEYS if getattr(real, k) is not None]
+        if given and all(getattr(real, k) == getattr(servo, k) for k in given):
+            object.__setattr__(self, "real_servo", RealServoConfig())
 
     def replace(self, **changes) -> Config:
         """Return a copy with some tables or (unique) keys changed.
@@ -285,8 +300,7 @@ class Config:
             for k in self.real_servo.KEYS
             if getattr(self.real_servo, k) is not None
         }
-        real = self.robot_params.replace(**given) if given else self.robot_params
-        return None if real == self.robot_params else real
+        return self.robot_params.replace(**given) if given else None
 
     @cached_property
     def poles(self) -> CompensatorPoles:

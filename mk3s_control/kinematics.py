@@ -5,11 +5,17 @@ shape (3,) or many of shape (n, 3) and return arrays of the matching
 shape.  The Jacobian is derived symbolically from eq. (1) by
 :func:`mk3s_control.symbolic.jacobian_expr` and lambdified once, on first
 use.
+
+The module functions validate their arguments; :class:`Arm` holds link
+lengths validated once and evaluates the same formulas on arrays its
+callers have already checked (the planner and the closed loop build one
+``Arm`` per problem and call its methods in their inner loops).
 """
 
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
@@ -20,18 +26,207 @@ from .exceptions import ParameterError, SingularityError, SingularityWarning, Un
 from .params import DEFAULT_LINK_LENGTHS
 
 __all__ = [
+    "Arm",
     "forward_kinematics",
     "jacobian",
     "inverse_kinematics",
     "singularity_measure",
     "end_effector_velocity",
+    "unwrap_theta1",
 ]
 
 _ON_SINGULAR = ("warn", "raise", "ignore")
 
 
-def _lengths(link_lengths) -> np.ndarray:
-    return v.positive_vector("link_lengths", link_lengths, 3)
+@dataclass(frozen=True)
+class Arm:
+    """The arm's kinematics, eq. (1), (2) and their derivatives, for validated link lengths.
+
+    Parameters
+    ----------
+    link_lengths : array_like, shape (3,), default (0.10, 0.25, 0.25)
+        ``(L1, L2, L3)`` [m], finite and positive (checked once, here).
+
+    Raises
+    ------
+    ParameterError
+        If a link length is not finite and positive.
+
+    Notes
+    -----
+    The methods do **not** validate their array arguments: they take float
+    arrays of the documented shapes, finite, as the module functions
+    (:func:`forward_kinematics`, :func:`jacobian`, ...) pass them after
+    checking, or as the planner computes them.  Use the module functions
+    for user input.
+
+    Examples
+    --------
+    >>> Arm().forward(np.zeros(3))
+    array([0.1, 0. , 0.5])
+    """
+
+    link_lengths: tuple = DEFAULT_LINK_LENGTHS
+
+    def __post_init__(self):
+        lengths = v.positive_vector("link_lengths", self.link_lengths, 3)
+        object.__setattr__(self, "link_lengths", tuple(float(x) for x in lengths))
+
+    @classmethod
+    def of(cls, link_lengths) -> Arm:
+        """Return ``link_lengths`` itself if it is an :class:`Arm`, else ``Arm(link_lengths)``."""
+        return link_lengths if isinstance(link_lengths, Arm) else cls(link_lengths)
+
+    def forward(self, q) -> np.ndarray:
+        """End-effector position of eq. (1) [m], shape like ``q`` ((3,) or (n, 3)) [rad]."""
+        l1, l2, l3 = self.link_lengths
+        t1, t2, t3 = q[..., 0], q[..., 1], q[..., 2]
+        reach = l1 + l2 * np.sin(t2) + l3 * np.sin(t2 + t3)
+        z = l2 * np.cos(t2) + l3 * np.cos(t2 + t3)
+        return np.stack([reach * np.cos(t1), reach * np.sin(t1), z], axis=-1)
+
+    def jacobian(self, q) -> np.ndarray:
+        """``J(theta)`` of eq. (2) [m/rad], shape (3, 3) or (n, 3, 3) for ``q`` (3,) or (n, 3)."""
+        funcs = _jacobian_function()
+        args = (q[..., 0], q[..., 1], q[..., 2], *self.link_lengths)
+        shape = q.shape[:-1]
+        out = np.empty((*shape, 3, 3))
+        for i in range(3):
+            for j in range(3):
+                out[..., i, j] = np.broadcast_to(funcs[i][j](*args), shape)
+        return out
+
+    def velocity(self, q, qd) -> np.ndarray:
+        """``xdot = J(q) qd`` of eq. (2) [m/s], shape like ``q``."""
+        return np.einsum("...ij,...j->...i", self.jacobian(q), qd)
+
+    def singularity_measure(self, q) -> np.ndarray:
+        """Normalised ``|det J|`` (see :func:`singularity_measure`), shape ``q.shape[:-1]``."""
+        l1, l2, l3 = self.link_lengths
+        reach = l1 + l2 * np.sin(q[..., 1]) + l3 * np.sin(q[..., 1] + q[..., 2])
+        return np.abs(l2 * l3 * np.sin(q[..., 2]) * reach) / (l2 * l3 * (l1 + l2 + l3))
+
+    def inverse(self, x, elbow: str = "up") -> np.ndarray:
+        """Closed-form inverse of eq. (1) (see :func:`inverse_kinematics`), no singularity check.
+
+        Parameters
+        ----------
+        x : ndarray, shape (3,) or (n, 3)
+            End-effector positions [m].
+        elbow : {"up", "down"}, default "up"
+            Elbow branch.
+
+        Returns
+        -------
+        ndarray, shape like ``x``
+            Joint angles [rad].
+
+        Raises
+        ------
+        UnreachableError
+            If a point is outside the reachable workspace.
+        """
+        l1, l2, l3 = self.link_lengths
+        pts = np.atleast_2d(x)
+        a = np.hypot(pts[:, 0], pts[:, 1]) - l1
+        z = pts[:, 2]
+        d2 = a * a + z * z
+        c3 = (d2 - l2 * l2 - l3 * l3) / (2.0 * l2 * l3)
+        slack = 1e-12
+        bad = np.flatnonzero((c3 > 1.0 + slack) | (c3 < -1.0 - slack))
+        if bad.size:
+            k = int(bad[0])
+            raise UnreachableError(
+                f"x[{k}] = {pts[k].tolist()} is unreachable: its distance from the shoulder is "
+                f"{np.sqrt(d2[k]):.6g} m, outside [{abs(l2 - l3):.6g}, {l2 + l3:.6g}] m"
+                + (f" ({bad.size} unreachable points in all)" if bad.size > 1 else "")
+            )
+        t3 = np.arccos(np.clip(c3, -1.0, 1.0))
+        if elbow == "down":
+            t3 = -t3
+        t2 = np.arctan2(a, z) - np.arctan2(l3 * np.sin(t3), l2 + l3 * np.cos(t3))
+        t1 = np.arctan2(pts[:, 1], pts[:, 0])
+        return np.stack([t1, t2, t3], axis=-1).reshape(np.shape(x))
+
+    def velocity_product(self, q, qd) -> np.ndarray:
+        """``xdd - J(q) qdd``: the part of the end-effector acceleration due to ``qd`` alone.
+
+        Parameters
+        ----------
+        q, qd : ndarray, shape (n, 3)
+            Joint positions [rad] and velocities [rad/s].
+
+        Returns
+        -------
+        ndarray, shape (n, 3)
+            ``dJ/dt qd`` [m/s^2], from differentiating eq. (1) twice.
+
+        Notes
+        -----
+        With ``R = L1 + L2 sin t2 + L3 sin(t2 + t3)``, ``phi = t2 + t3`` and
+        ``Rdot = L2 cos t2 t2' + L3 cos phi phi'``:
+        with ``S = L2 sin t2 t2'^2 + L3 sin phi phi'^2``:
+        ``h_x = -S cos t1 - 2 Rdot sin t1 t1' - R cos t1 t1'^2``,
+        ``h_y = -S sin t1 + 2 Rdot cos t1 t1' - R sin t1 t1'^2``,
+        ``h_z = -L2 cos t2 t2'^2 - L3 cos phi phi'^2``.
+        """
+        l1, l2, l3 = self.link_lengths
+        t1, t2, t3 = q[:, 0], q[:, 1], q[:, 2]
+        w1, w2, w3 = qd[:, 0], qd[:, 1], qd[:, 2]
+        phi, wphi = t2 + t3, w2 + w3
+        s1, c1, s2, c2 = np.sin(t1), np.cos(t1), np.sin(t2), np.cos(t2)
+        sp, cp = np.sin(phi), np.cos(phi)
+        reach = l1 + l2 * s2 + l3 * sp
+        reach_d = l2 * c2 * w2 + l3 * cp * wphi
+        reach_dd = -(l2 * s2 * w2**2 + l3 * sp * wphi**2)
+        hx = reach_dd * c1 - 2 * reach_d * s1 * w1 - reach * c1 * w1**2
+        hy = reach_dd * s1 + 2 * reach_d * c1 * w1 - reach * s1 * w1**2
+        hz = -l2 * c2 * w2**2 - l3 * cp * wphi**2
+        return np.stack([hx, hy, hz], axis=-1)
+
+    def joint_motion(self, x, xd, xdd, elbow, theta1_ref):
+        """Joint position, velocity and acceleration of a Cartesian motion.
+
+        Parameters
+        ----------
+        x, xd, xdd : ndarray, shape (n, 3)
+            End-effector position [m], velocity [m/s], acceleration [m/s^2]
+            (or, with arc length ``s`` in the role of time, ``x(s)``,
+            ``dx/ds`` [-], ``d2x/ds2`` [1/m]).
+        elbow : {"up", "down"}
+            Inverse-kinematics branch.
+        theta1_ref : float
+            ``theta1`` is unwrapped to within pi of this value [rad].
+
+        Returns
+        -------
+        q, qd, qdd : ndarray, shape (n, 3)
+            ``q = IK(x)``, ``qd = J^-1 xd`` (eq. 2), ``qdd = J^-1 (xdd - Jdot qd)``.
+        """
+        q = unwrap_theta1(np.atleast_2d(self.inverse(x, elbow)).copy(), theta1_ref)
+        jac = self.jacobian(q)
+        qd = np.linalg.solve(jac, xd[..., None])[..., 0]
+        qdd = np.linalg.solve(jac, (xdd - self.velocity_product(q, qd))[..., None])[..., 0]
+        return q, qd, qdd
+
+
+def unwrap_theta1(q, theta1_ref) -> np.ndarray:
+    """Shift ``theta1`` by multiples of 2 pi to within pi of ``theta1_ref``, in place.
+
+    Parameters
+    ----------
+    q : ndarray, shape (n, 3)
+        Joint angles [rad]; column 0 is changed in place.
+    theta1_ref : float
+        Reference angle [rad].
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        ``q`` itself.
+    """
+    q[:, 0] = theta1_ref + np.mod(q[:, 0] - theta1_ref + np.pi, 2 * np.pi) - np.pi
+    return q
 
 
 def forward_kinematics(q, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarray:
@@ -68,11 +263,7 @@ def forward_kinematics(q, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarray:
     array([0.1, 0. , 0.5])
     """
     q = v.finite_array("q", q, last_dim=3)
-    l1, l2, l3 = _lengths(link_lengths)
-    t1, t2, t3 = q[..., 0], q[..., 1], q[..., 2]
-    reach = l1 + l2 * np.sin(t2) + l3 * np.sin(t2 + t3)
-    z = l2 * np.cos(t2) + l3 * np.cos(t2 + t3)
-    return np.stack([reach * np.cos(t1), reach * np.sin(t1), z], axis=-1)
+    return Arm.of(link_lengths).forward(q)
 
 
 @cache
@@ -116,15 +307,7 @@ def jacobian(q, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarray:
     the first call (about a second) and is cached for the session.
     """
     q = v.finite_array("q", q, last_dim=3)
-    lengths = _lengths(link_lengths)
-    funcs = _jacobian_function()
-    args = (q[..., 0], q[..., 1], q[..., 2], *lengths)
-    shape = q.shape[:-1]
-    out = np.empty((*shape, 3, 3))
-    for i in range(3):
-        for j in range(3):
-            out[..., i, j] = np.broadcast_to(funcs[i][j](*args), shape)
-    return out
+    return Arm.of(link_lengths).jacobian(q)
 
 
 def singularity_measure(q, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarray:
@@ -150,9 +333,7 @@ def singularity_measure(q, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarray:
     on joint 1's axis.
     """
     q = v.finite_array("q", q, last_dim=3)
-    l1, l2, l3 = _lengths(link_lengths)
-    reach = l1 + l2 * np.sin(q[..., 1]) + l3 * np.sin(q[..., 1] + q[..., 2])
-    return np.abs(l2 * l3 * np.sin(q[..., 2]) * reach) / (l2 * l3 * (l1 + l2 + l3))
+    return Arm.of(link_lengths).singularity_measure(q)
 
 
 def inverse_kinematics(
@@ -211,37 +392,17 @@ def inverse_kinematics(
     True
     """
     x = v.finite_array("x", x, last_dim=3)
-    l1, l2, l3 = _lengths(link_lengths)
+    arm = Arm.of(link_lengths)
     if elbow not in ELBOWS:
         raise ParameterError(f"elbow must be one of {ELBOWS}, got {elbow!r}")
     if on_singular not in _ON_SINGULAR:
         raise ParameterError(f"on_singular must be one of {_ON_SINGULAR}, got {on_singular!r}")
     singular_tol = v.positive_scalar("singular_tol", singular_tol)
-
-    pts = np.atleast_2d(x)
-    a = np.hypot(pts[:, 0], pts[:, 1]) - l1
-    z = pts[:, 2]
-    d2 = a * a + z * z
-    c3 = (d2 - l2 * l2 - l3 * l3) / (2.0 * l2 * l3)
-    slack = 1e-12
-    bad = np.flatnonzero((c3 > 1.0 + slack) | (c3 < -1.0 - slack))
-    if bad.size:
-        k = int(bad[0])
-        raise UnreachableError(
-            f"x[{k}] = {pts[k].tolist()} is unreachable: its distance from the shoulder is "
-            f"{np.sqrt(d2[k]):.6g} m, outside [{abs(l2 - l3):.6g}, {l2 + l3:.6g}] m"
-            + (f" ({bad.size} unreachable points in all)" if bad.size > 1 else "")
-        )
-    t3 = np.arccos(np.clip(c3, -1.0, 1.0))
-    if elbow == "down":
-        t3 = -t3
-    t2 = np.arctan2(a, z) - np.arctan2(l3 * np.sin(t3), l2 + l3 * np.cos(t3))
-    t1 = np.arctan2(pts[:, 1], pts[:, 0])
-    q = np.stack([t1, t2, t3], axis=-1)
-
+    q = arm.inverse(x, elbow)
     if on_singular != "ignore":
         # The wrist on joint 1's axis leaves theta1 undefined: count it as singular too.
-        meas = singularity_measure(q, (l1, l2, l3))
+        pts = np.atleast_2d(x)
+        meas = arm.singularity_measure(np.atleast_2d(q))
         near = np.flatnonzero((meas < singular_tol) | (np.hypot(pts[:, 0], pts[:, 1]) < 1e-12))
         if near.size:
             k = int(near[0])
@@ -253,7 +414,7 @@ def inverse_kinematics(
             if on_singular == "raise":
                 raise SingularityError(msg)
             warnings.warn(msg, SingularityWarning, stacklevel=2)
-    return q.reshape(x.shape)
+    return q
 
 
 def end_effector_velocity(q, qd, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarray:
@@ -282,4 +443,4 @@ def end_effector_velocity(q, qd, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarra
     qd = v.finite_array("qd", qd, last_dim=3)
     if qd.shape != q.shape:
         raise ParameterError(f"qd must have the shape of q {q.shape}, got {qd.shape}")
-    return np.einsum("...ij,...j->...i", jacobian(q, link_lengths), qd)
+    return Arm.of(link_lengths).velocity(q, qd)

@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .exceptions import ParameterError
+from .runs import true_runs
 
 __all__ = [
     "Interval",
@@ -98,27 +99,6 @@ class Metrics:
             elif isinstance(val, float) and not np.isfinite(val):
                 d[key] = None
         return d
-
-
-def true_runs(mask) -> list[tuple[int, int]]:
-    """Return the runs of True in a boolean vector.
-
-    Parameters
-    ----------
-    mask : array_like of bool, shape (n,)
-        The condition per sample.
-
-    Returns
-    -------
-    list of (int, int)
-        ``(start, stop)`` index pairs, ``stop`` exclusive, in order.
-    """
-    m = np.asarray(mask, dtype=bool)
-    if m.ndim != 1:
-        raise ParameterError(f"mask must be one-dimensional, got shape {m.shape}")
-    edges = np.diff(np.concatenate(([0], m.astype(np.int8), [0])))
-    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-    return list(zip(starts.tolist(), stops.tolist(), strict=True))
 
 
 def _intervals(t, masks, prefix) -> tuple:

@@ -227,14 +227,15 @@ def test_random_polylines(toppra, index):
 # --------------------------------------------------------------------------- errors
 def test_missing_toppra_is_reported(monkeypatch):
     from mk3s_control import optimal
+    from mk3s_control.optimal import solver
 
-    optimal._toppra.cache_clear()
+    solver.load_toppra.cache_clear()
     monkeypatch.setitem(sys.modules, "toppra", None)
     try:
         with pytest.raises(MissingDependencyError, match="bench"):
             optimal.time_optimal(ObjectivePath(CHAPTER[:2]))
     finally:
-        optimal._toppra.cache_clear()
+        solver.load_toppra.cache_clear()
 
 
 @pytest.mark.parametrize(

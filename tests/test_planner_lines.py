@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from mk3s_control import ParameterError, forward_kinematics, inverse_kinematics, jacobian
 from mk3s_control.planner import PlanningError
-from mk3s_control.planner._joint import cartesian_to_joint
+from mk3s_control.kinematics import Arm
 from mk3s_control.planner.lines import plan_line, via_point_run, via_step_time
 
 LINKS = (0.10, 0.25, 0.25)
@@ -90,7 +90,7 @@ def test_via_point_run_hits_every_via_point_with_continuous_velocity():
     assert np.all(np.max(np.abs(run.qdd) / AMAX, axis=1) == pytest.approx(1.0, rel=1e-12))
 
 
-def test_cartesian_to_joint_matches_finite_differences():
+def test_joint_motion_matches_finite_differences():
     # a smooth Cartesian curve; qd, qdd from eq. (2) and its derivative against central
     # differences of IK (h = 1e-4 s: truncation ~h^2 q''' ~ 1e-8, rounding ~1e-16/h^2 ~ 1e-8)
     def curve(t):
@@ -101,7 +101,7 @@ def test_cartesian_to_joint_matches_finite_differences():
 
     t = np.linspace(0, 3, 7)
     h = 1e-4
-    q, qd, qdd = cartesian_to_joint(*curve(t), LINKS, "up", 0.0)
+    q, qd, qdd = Arm(LINKS).joint_motion(*curve(t), "up", 0.0)
     qm = inverse_kinematics(curve(t - h)[0], LINKS)
     qp = inverse_kinematics(curve(t + h)[0], LINKS)
     np.testing.assert_allclose(qd, (qp - qm) / (2 * h), atol=1e-6)

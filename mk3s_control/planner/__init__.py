@@ -21,6 +21,7 @@ from .corners import CornerGeometry, CornerSampling, chapter_corner, tangent_cor
 from .lines import LinePlan
 from .params import PlannerParams
 from .path import ObjectivePath
+from .problem import PlanningProblem
 from .proposed import ProposedPlan, build_proposed_plan, plan_proposed
 
 __all__ = [
@@ -32,6 +33,7 @@ __all__ = [
     "ObjectivePath",
     "PlannerParams",
     "PlanningError",
+    "PlanningProblem",
     "ProposedPlan",
     "build_proposed_plan",
     "chapter_corner",

@@ -9,9 +9,11 @@ import numpy as np
 
 from ..exceptions import ParameterError
 from ..params import RobotParams
+from ..runs import value_runs
 from ..trajectory import Trajectory
 from .params import PlannerParams
 from .path import ObjectivePath
+from .problem import PlanningProblem
 
 __all__ = ["AtLimitInterval", "ConstraintReport", "check_constraints"]
 
@@ -143,7 +145,8 @@ def check_constraints(
     Raises
     ------
     ParameterError
-        For arguments of the wrong type.
+        For arguments of the wrong type, or a path whose link lengths
+        differ from the robot's.
 
     Notes
     -----
@@ -153,41 +156,31 @@ def check_constraints(
     at-limit runs show the chapter's claim (arrows N1-N6 of Fig. 6) that
     some joint runs at its limit throughout every forward and reverse piece.
     """
-    for name, val, cls in (
-        ("traj", traj, Trajectory),
-        ("path", path, ObjectivePath),
-        ("robot", robot, RobotParams),
-        ("planner", planner, PlannerParams),
-    ):
-        if not isinstance(val, cls):
-            raise ParameterError(f"{name} must be a {cls.__name__}, got {type(val).__name__}")
-    amax = np.asarray(robot.max_joint_accel)
+    if not isinstance(traj, Trajectory):
+        raise ParameterError(f"traj must be a Trajectory, got {type(traj).__name__}")
+    amax = PlanningProblem(path, robot, planner).accel_max
     ratio = np.abs(traj.qdd) / amax
     corner = np.char.startswith(traj.labels.astype(str), "corner")
     line_speed = float(traj.speed[~corner].max()) if (~corner).any() else math.nan
     corner_speed = float(traj.speed[corner].max()) if corner.any() else math.nan
     step = np.max(np.abs(np.diff(traj.qd, axis=0)), axis=0) / (amax * traj.sample_time)
 
-    at_limit = []
     worst = ratio.max(axis=1)
     joint = ratio.argmax(axis=1)
     hit = worst >= 1.0 - AT_LIMIT_RTOL
     sign = np.sign(traj.qdd[np.arange(len(traj)), joint]).astype(int)
-    for label, a, b in traj.segments():
-        k = a
-        while k < b:
-            if not hit[k]:
-                k += 1
-                continue
-            j = k
-            while j + 1 < b and hit[j + 1] and joint[j + 1] == joint[k] and sign[j + 1] == sign[k]:
-                j += 1
-            at_limit.append(
-                AtLimitInterval(
-                    label, float(traj.t[k]), float(traj.t[j]), int(joint[k]) + 1, int(sign[k])
-                )
-            )
-            k = j + 1
+    # runs within one piece where some joint is at its limit, the same joint with one sign
+    at_limit = tuple(
+        AtLimitInterval(
+            str(traj.labels[a]),
+            float(traj.t[a]),
+            float(traj.t[b - 1]),
+            int(joint[a]) + 1,
+            int(sign[a]),
+        )
+        for a, b in value_runs(traj.labels, hit, np.where(hit, joint, -1), np.where(hit, sign, 0))
+        if hit[a]
+    )
     return ConstraintReport(
         accel_ratio=ratio.max(axis=0),
         max_line_speed=line_speed,
@@ -197,5 +190,5 @@ def check_constraints(
         max_deviation=float(path.distance(traj.x).max()),
         tolerance=planner.tolerance,
         velocity_step_ratio=step,
-        at_limit=tuple(at_limit),
+        at_limit=at_limit,
     )

@@ -6,13 +6,11 @@ import math
 
 import numpy as np
 
-from ..kinematics import end_effector_velocity, forward_kinematics, jacobian
 from ..params import RobotParams
 from ..trajectory import Trajectory
-from ._joint import cartesian_to_joint
 from .params import PlannerParams
 from .path import ObjectivePath
-from .proposed import _check
+from .problem import PlanningProblem
 
 __all__ = ["plan_conventional"]
 
@@ -72,7 +70,7 @@ def plan_conventional(
       and what saturates it (S1-S3 in Fig. 6); on the straight parts it
       approximates the smooth ``d2q/ds2 v^2``.
     """
-    _check(path, robot, planner)
+    arm = PlanningProblem(path, robot, planner).arm
     vel, ts = planner.conventional_speed, planner.sample_time
     total = path.length / vel
     k_end = max(1, math.ceil(total / ts - 1e-9))
@@ -81,13 +79,13 @@ def plan_conventional(
     xd = vel * path.directions[seg]
     xd[0] = 0.0
     xd[t >= total] = 0.0
-    q, qd, _ = cartesian_to_joint(x, xd, np.zeros_like(x), robot.link_lengths, path.elbow, 0.0)
+    q, qd, _ = arm.joint_motion(x, xd, np.zeros_like(x), path.elbow, 0.0)
     q[:, 0] = np.unwrap(q[:, 0])
     # re-solve at the unwrapped angles (theta1 moved by multiples of 2 pi only)
-    qd = np.linalg.solve(jacobian(q, robot.link_lengths), xd[..., None])[..., 0]
+    qd = np.linalg.solve(arm.jacobian(q), xd[..., None])[..., 0]
     qdd = np.zeros_like(qd)
     qdd[:-1] = np.diff(qd, axis=0) / ts
-    speed = np.linalg.norm(end_effector_velocity(q, qd, robot.link_lengths), axis=1)
+    speed = np.linalg.norm(arm.velocity(q, qd), axis=1)
     labels = np.array([f"line{s + 1}" for s in seg])
-    x = forward_kinematics(q, robot.link_lengths)
+    x = arm.forward(q)
     return Trajectory(t=t, q=q, qd=qd, qdd=qdd, x=x, speed=speed, labels=labels)

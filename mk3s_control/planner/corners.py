@@ -32,6 +32,7 @@ import numpy as np
 
 from .. import validation as v
 from ..exceptions import ParameterError
+from .geometry import Arc, angle_at, unit
 
 __all__ = [
     "CornerGeometry",
@@ -103,6 +104,12 @@ class CornerGeometry:
         return self.radius / math.tan(self.beta / 2.0)
 
     @property
+    def arc(self) -> Arc:
+        """The arc from ``D`` to ``E`` (centre, radius, start direction, direction of travel)."""
+        g, r = self.centre, self.radius
+        return Arc(g, r, (self.D - g) / r, unit(self.B_prime - self.D), self.angle)
+
+    @property
     def max_deviation(self) -> float:
         """Largest distance of the arc from the objective lines ``AB, BC`` [m].
 
@@ -110,10 +117,43 @@ class CornerGeometry:
         ``D, E`` for the chapter's); ``r (1 - sin(beta/2))`` for a reduced
         tangent arc.
         """
-        u1, u2 = _unit(self.A - self.B), _unit(self.C - self.B)
+        u1, u2 = unit(self.A - self.B), unit(self.C - self.B)
         pts = np.array([self.D, self.R, self.E])
         d1, d2 = _line_distance(pts, self.B, u1), _line_distance(pts, self.B, u2)
         return float(np.minimum(d1, d2).max())
+
+    @classmethod
+    def tangent(cls, a, b, c, rho, max_tangent_length=math.inf) -> CornerGeometry:
+        """:func:`tangent_corner` for arguments already checked (float arrays, ``rho > 0``)."""
+        beta, bis, f = _frame(a, b, c)
+        u1, u2 = unit(a - b), unit(c - b)
+        s = math.sin(beta / 2)
+        t = math.tan(beta / 2)
+        r = min(rho / (1.0 - s), max_tangent_length * t)
+        centre = b + bis * (r / s)
+        big_r = centre - bis * r
+        tl = r / t
+        d = b + u1 * tl
+        e = b + u2 * tl
+        return cls(a, b, c, a, b, c, f, big_r, d, e, centre, r, beta, "tangent")
+
+    @classmethod
+    def chapter(cls, a, b, c, rho) -> CornerGeometry:
+        """:func:`chapter_corner` for arguments already checked (float arrays, ``rho > 0``)."""
+        beta, bis, f = _frame(a, b, c)
+        ac = np.linalg.norm(a - c)
+        a_hat, c_hat = angle_at(c, a, b), angle_at(b, c, a)
+        s = math.sin(beta / 2)
+        a_p = a + (a - c) / ac * (rho / math.sin(a_hat))
+        c_p = c + (c - a) / ac * (rho / math.sin(c_hat))
+        b_p = b + unit(b - f) * (rho / s)
+        r = 2.0 * rho / (1.0 - s)
+        big_r = b + bis * (rho / s)
+        centre = big_r + bis * r
+        tl = r / math.tan(beta / 2)
+        d = b_p + unit(a_p - b_p) * tl
+        e = b_p + unit(c_p - b_p) * tl
+        return cls(a, b, c, a_p, b_p, c_p, f, big_r, d, e, centre, r, beta, "chapter")
 
 
 @dataclass(frozen=True)
@@ -141,9 +181,14 @@ class CornerSampling:
     speed: float
     duration: float
 
-
-def _unit(a):
-    return a / np.linalg.norm(a)
+    @classmethod
+    def of(cls, radius, beta, speed, sample_time) -> CornerSampling:
+        """:func:`corner_sampling` for arguments already checked (floats, in range)."""
+        delta = speed * sample_time / radius
+        half = (math.pi - beta) / 2.0
+        n = max(1, math.ceil(half / delta))
+        dp = half / n
+        return cls(delta, int(n), dp, radius * dp / sample_time, 2 * n * sample_time)
 
 
 def _line_distance(x, p, u):
@@ -184,30 +229,31 @@ def corner_angle(a, b, c) -> float:
     keeps full precision near 0 and pi.
     """
     a, b, c = _points(a, b, c)
-    d1, d2 = a - b, c - b
-    n1, n2 = np.linalg.norm(d1), np.linalg.norm(d2)
-    if n1 == 0 or n2 == 0:
-        raise ParameterError(f"B = {b.tolist()} must differ from A and C")
-    u1, u2 = d1 / n1, d2 / n2
-    return float(math.atan2(np.linalg.norm(np.cross(u1, u2)), float(u1 @ u2)))
+    _distinct(a, b, c)
+    return angle_at(a, b, c)
 
 
-def _frame(a, b, c, rho):
-    rho = v.positive_scalar("rho", rho)
-    beta = corner_angle(a, b, c)
+def _frame(a, b, c):
+    """Corner angle, unit bisector and foot ``F`` of the bisector on ``AC``."""
+    beta = angle_at(a, b, c)
     if not 0.0 < beta < math.pi:
         raise ParameterError(
             f"corner at B = {b.tolist()} has beta = {beta!r} rad: a rounded corner needs "
             "0 < beta < pi (collinear points need no arc, a reversal admits none)"
         )
-    u1, u2 = _unit(a - b), _unit(c - b)
-    bis = _unit(u1 + u2)
+    u1, u2 = unit(a - b), unit(c - b)
+    bis = unit(u1 + u2)
     ac = np.linalg.norm(a - c)
-    c_hat = corner_angle(b, c, a)
+    c_hat = angle_at(b, c, a)
     # foot of the bisector on AC by the law of sines: CF = BC sin(beta/2) / sin(C + beta/2)
     cf = np.linalg.norm(c - b) * math.sin(beta / 2) / math.sin(c_hat + beta / 2)
     f = c + (a - c) / ac * cf
-    return rho, beta, u1, u2, bis, f
+    return beta, bis, f
+
+
+def _distinct(a, b, c):
+    if np.linalg.norm(a - b) == 0 or np.linalg.norm(c - b) == 0:
+        raise ParameterError(f"B = {b.tolist()} must differ from A and C")
 
 
 def chapter_corner(a, b, c, rho) -> CornerGeometry:
@@ -245,20 +291,9 @@ def chapter_corner(a, b, c, rho) -> CornerGeometry:
     ``B'`` on ``B'A'`` and ``B'C'``.
     """
     a, b, c = _points(a, b, c)
-    rho, beta, u1, u2, bis, f = _frame(a, b, c, rho)
-    ac = np.linalg.norm(a - c)
-    a_hat, c_hat = corner_angle(c, a, b), corner_angle(b, c, a)
-    s = math.sin(beta / 2)
-    a_p = a + (a - c) / ac * (rho / math.sin(a_hat))
-    c_p = c + (c - a) / ac * (rho / math.sin(c_hat))
-    b_p = b + _unit(b - f) * (rho / s)
-    r = 2.0 * rho / (1.0 - s)
-    big_r = b + bis * (rho / s)
-    centre = big_r + bis * r
-    tl = r / math.tan(beta / 2)
-    d = b_p + _unit(a_p - b_p) * tl
-    e = b_p + _unit(c_p - b_p) * tl
-    return CornerGeometry(a, b, c, a_p, b_p, c_p, f, big_r, d, e, centre, r, beta, "chapter")
+    rho = v.positive_scalar("rho", rho)
+    _distinct(a, b, c)
+    return CornerGeometry.chapter(a, b, c, rho)
 
 
 def tangent_corner(a, b, c, rho, max_tangent_length=math.inf) -> CornerGeometry:
@@ -297,17 +332,10 @@ def tangent_corner(a, b, c, rho, max_tangent_length=math.inf) -> CornerGeometry:
     module docstring.
     """
     a, b, c = _points(a, b, c)
-    rho, beta, u1, u2, bis, f = _frame(a, b, c, rho)
+    rho = v.positive_scalar("rho", rho)
+    _distinct(a, b, c)
     max_tl = v.positive_scalar("max_tangent_length", max_tangent_length, allow_inf=True)
-    s = math.sin(beta / 2)
-    t = math.tan(beta / 2)
-    r = min(rho / (1.0 - s), max_tl * t)
-    centre = b + bis * (r / s)
-    big_r = centre - bis * r
-    tl = r / t
-    d = b + u1 * tl
-    e = b + u2 * tl
-    return CornerGeometry(a, b, c, a, b, c, f, big_r, d, e, centre, r, beta, "tangent")
+    return CornerGeometry.tangent(a, b, c, rho, max_tl)
 
 
 def corner_sampling(radius, beta, speed, sample_time) -> CornerSampling:
@@ -346,11 +374,7 @@ def corner_sampling(radius, beta, speed, sample_time) -> CornerSampling:
         raise ParameterError(f"beta must be in (0, pi) rad, got {beta!r}")
     vt = v.positive_scalar("speed", speed)
     ts = v.sample_time("sample_time", sample_time)
-    delta = vt * ts / r
-    half = (math.pi - beta) / 2.0
-    n = max(1, math.ceil(half / delta))
-    dp = half / n
-    return CornerSampling(delta, int(n), dp, r * dp / ts, 2 * n * ts)
+    return CornerSampling.of(r, beta, vt, ts)
 
 
 def arc_points(corner: CornerGeometry, phi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -388,11 +412,4 @@ def arc_points(corner: CornerGeometry, phi) -> tuple[np.ndarray, np.ndarray, np.
     if not isinstance(corner, CornerGeometry):
         raise ParameterError(f"corner must be a CornerGeometry, got {type(corner).__name__}")
     phi = np.atleast_1d(v.finite_array("phi", phi))
-    g, r = corner.centre, corner.radius
-    e1 = (corner.D - g) / r
-    e2 = _unit(corner.B_prime - corner.D)
-    c, s = np.cos(phi)[:, None], np.sin(phi)[:, None]
-    x = g + r * (c * e1 + s * e2)
-    tangent = -s * e1 + c * e2
-    normal = -(c * e1 + s * e2)
-    return x, tangent, normal
+    return corner.arc.points(phi)

@@ -56,8 +56,8 @@ from scipy.optimize import brentq
 
 from .. import validation as v
 from ..exceptions import ParameterError, PlanningError
-from ..kinematics import forward_kinematics, inverse_kinematics, jacobian
-from ._joint import unwrap_to, velocity_product
+from ..kinematics import Arm, unwrap_theta1
+from .geometry import StraightPiece
 from .merge import CartesianPiece, JointCorrection, Piece
 
 __all__ = [
@@ -67,6 +67,7 @@ __all__ = [
     "ViaPiece",
     "LinePlan",
     "plan_line",
+    "plan_segment",
 ]
 
 #: Share of each joint's limit kept free on a middle piece for the junction blends.
@@ -253,7 +254,11 @@ def via_point_run(q_via, qd0, accel_max, link_lengths, stop_speed=math.inf) -> V
     qd0 = v.finite_array("qd0", qd0, last_dim=3)
     amax = v.positive_vector("accel_max", accel_max)
     stop = v.positive_scalar("stop_speed", stop_speed, allow_inf=True)
-    jac = jacobian(q_via, link_lengths)
+    return _via_point_run(q_via, qd0, amax, Arm.of(link_lengths), stop)
+
+
+def _via_point_run(q_via, qd0, amax, arm, stop) -> ViaPointRun:
+    jac = arm.jacobian(q_via)
     steps_q, steps_qd, steps_qdd, durs = [], [], [], []
     w = np.array(qd0, dtype=float)
     amax_l = amax.tolist()
@@ -342,18 +347,18 @@ class LinePlan:
     blend_deviation: float
 
 
-def _profile(run, link_lengths, p1, u):
+def _profile(run, arm, p1, u):
     t = run.substeps()
     q, qd, _ = run.evaluate(t)
-    x = forward_kinematics(q, link_lengths)
-    xd = np.einsum("nij,nj->ni", jacobian(q, link_lengths), qd)
+    x = arm.forward(q)
+    xd = np.einsum("nij,nj->ni", arm.jacobian(q), qd)
     rel = x - p1
     s = rel @ u
     dev = np.linalg.norm(rel - s[:, None] * u, axis=1)
     return t, s, np.linalg.norm(xd, axis=1), dev
 
 
-def _cut(run, prof, speed, link_lengths):
+def _cut(run, prof, speed, arm):
     """Run cut at the first time its end-effector speed reaches ``speed`` (None if never)."""
     t, _, sp, _ = prof
     if sp[0] >= speed:
@@ -365,7 +370,7 @@ def _cut(run, prof, speed, link_lengths):
 
     def f(tt):
         q, qd, _ = run.evaluate(np.array([tt]))
-        return float(np.linalg.norm(jacobian(q, link_lengths)[0] @ qd[0])) - speed
+        return float(np.linalg.norm(arm.jacobian(q)[0] @ qd[0])) - speed
 
     tc = brentq(f, t[i - 1], t[i], xtol=1e-14, rtol=1e-14) if f(t[i]) > 0 else t[i]
     return run.truncated(tc)
@@ -392,6 +397,63 @@ def _meeting_speed(prof_f, prof_b):
     w = g[i - 1] / (g[i - 1] - g[i])
     s_star = grid[i - 1] + w * (grid[i] - grid[i - 1])
     return float(np.interp(s_star, s_f, v_f))
+
+
+@dataclass(frozen=True, eq=False)
+class _Segment:
+    """One straight segment to plan, with checked values (what :func:`plan_line` validates)."""
+
+    label: str
+    p1: np.ndarray
+    p2: np.ndarray
+    v1: float
+    v2: float
+    accel_max: np.ndarray
+    arm: Arm
+    elbow: str
+    rated_speed: float
+    tolerance: float
+    via_spacing: float
+    theta1_ref: float
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(self.p2 - self.p1))
+
+    @property
+    def direction(self) -> np.ndarray:
+        return (self.p2 - self.p1) / self.length
+
+
+@dataclass(frozen=True, eq=False)
+class _Runs:
+    """The forward and reverse via-point runs of a segment, and what they share.
+
+    Fixed while :func:`_assemble` tries the candidate line speeds.
+    """
+
+    seg: _Segment
+    fwd: ViaPointRun
+    bwd: ViaPointRun
+    prof_f: tuple
+    prof_b: tuple
+    #: max |d2q/ds2| per joint along the line [rad/m^2]
+    curv: np.ndarray
+    via_spacing: float
+    via_deviation: float
+
+
+def _middle_speed_cap(curv, accel_max, rated_speed) -> float:
+    """Speed of a middle piece: ``v_r``, or less where the line's joint curvature needs it.
+
+    The middle piece runs at one speed ``v_L`` along the whole line
+    (eq. 15), so its joint accelerations are ``q''(s) v_L^2``; ``v_L`` is
+    capped so that they use at most ``1 - _MIDDLE_MARGIN`` of each joint's
+    limit (departure 2 in the module docstring).
+    """
+    with np.errstate(divide="ignore", over="ignore"):
+        v_curv = float(np.min(np.sqrt((1 - _MIDDLE_MARGIN) * accel_max / curv)))
+    return min(rated_speed, v_curv)
 
 
 def plan_line(
@@ -466,36 +528,91 @@ def plan_line(
     v2 = float(v2)
     if not (math.isfinite(v1) and math.isfinite(v2) and v1 >= 0 and v2 >= 0):
         raise ParameterError(f"v1 and v2 must be finite and >= 0, got {v1!r}, {v2!r}")
-    amax = v.positive_vector("accel_max", accel_max)
-    lengths = tuple(v.positive_vector("link_lengths", link_lengths))
-    v_r = v.positive_scalar("rated_speed", rated_speed)
-    rho = v.positive_scalar("tolerance", tolerance)
-    h = v.positive_scalar("via_spacing", via_spacing)
-    u = (p2 - p1) / length
+    seg = _Segment(
+        label,
+        p1,
+        p2,
+        v1,
+        v2,
+        v.positive_vector("accel_max", accel_max),
+        Arm.of(link_lengths),
+        elbow,
+        v.positive_scalar("rated_speed", rated_speed),
+        v.positive_scalar("tolerance", tolerance),
+        v.positive_scalar("via_spacing", via_spacing),
+        float(theta1_ref),
+    )
+    return _plan(seg)
 
+
+def plan_segment(problem, piece: StraightPiece, v1: float, v2: float, theta1_ref: float):
+    """Plan one straight piece of a validated problem (what :func:`plan_line` does, unchecked).
+
+    Parameters
+    ----------
+    problem : PlanningProblem
+        The validated problem: arm, elbow, acceleration limits, ``v_r``,
+        ``rho`` and via spacing.
+    piece : StraightPiece
+        The segment (its label and end points).
+    v1, v2 : float
+        End-effector speed at the start and end [m/s], >= 0.
+    theta1_ref : float
+        ``theta1`` at the start is unwrapped to within pi of this [rad].
+
+    Returns
+    -------
+    LinePlan
+
+    Raises
+    ------
+    PlanningError
+        As :func:`plan_line`.
+    """
+    planner = problem.planner
+    seg = _Segment(
+        piece.label,
+        piece.start,
+        piece.end,
+        float(v1),
+        float(v2),
+        problem.accel_max,
+        problem.arm,
+        problem.elbow,
+        planner.rated_speed,
+        planner.tolerance,
+        planner.via_spacing,
+        float(theta1_ref),
+    )
+    return _plan(seg)
+
+
+def _plan(seg: _Segment) -> LinePlan:
+    """Via-point runs from both ends, then the middle piece at the highest speed that fits."""
+    label, p1, v1, v2 = seg.label, seg.p1, seg.v1, seg.v2
+    amax, arm, rho = seg.accel_max, seg.arm, seg.tolerance
+    length, u = seg.length, seg.direction
+    h = seg.via_spacing
     for _ in range(_MAX_REFINE + 1):
         n = max(2, math.ceil(length / h))
         s = np.linspace(0.0, length, n + 1)
         xs = p1 + s[:, None] * u
-        q_via = inverse_kinematics(xs, lengths, elbow=elbow, on_singular="ignore")
-        q_via = unwrap_to(q_via.copy(), theta1_ref)
+        q_via = unwrap_theta1(arm.inverse(xs, seg.elbow).copy(), seg.theta1_ref)
         q_via[:, 0] = np.unwrap(q_via[:, 0])
-        jac = jacobian(q_via, lengths)
+        jac = arm.jacobian(q_via)
         q1 = np.linalg.solve(jac, np.broadcast_to(u, q_via.shape)[..., None])[..., 0]
-        q2 = np.linalg.solve(jac, -velocity_product(q_via, q1, lengths)[..., None])[..., 0]
+        q2 = np.linalg.solve(jac, -arm.velocity_product(q_via, q1)[..., None])[..., 0]
         curv = np.max(np.abs(q2), axis=0)  # max |d2q/ds2| per joint [rad/m^2]
-        with np.errstate(divide="ignore", over="ignore"):
-            v_curv = float(np.min(np.sqrt((1 - _MIDDLE_MARGIN) * amax / curv)))
-        v_cap = min(v_r, v_curv)
+        v_cap = _middle_speed_cap(curv, amax, seg.rated_speed)
         if max(v1, v2) > v_cap:
             raise PlanningError(
                 f"{label}: end speed {max(v1, v2):.6g} m/s exceeds the {v_cap:.6g} m/s the "
                 "joint accelerations allow on this line"
             )
-        fwd = via_point_run(q_via, q1[0] * v1, amax, lengths, v_cap)
-        bwd = via_point_run(q_via[::-1], -q1[-1] * v2, amax, lengths, v_cap)
-        prof_f = _profile(fwd, lengths, p1, u)
-        prof_b = _profile(bwd, lengths, p1, u)
+        fwd = _via_point_run(q_via, q1[0] * v1, amax, arm, v_cap)
+        bwd = _via_point_run(q_via[::-1], -q1[-1] * v2, amax, arm, v_cap)
+        prof_f = _profile(fwd, arm, p1, u)
+        prof_b = _profile(bwd, arm, p1, u)
         via_dev = float(max(prof_f[3].max(), prof_b[3].max()))
         if via_dev <= _DEVIATION_SHARE * rho:
             break
@@ -506,6 +623,7 @@ def plan_line(
             f"via spacing {h * 2:.3g} m (limit {_DEVIATION_SHARE * rho:.3g} m)"
         )
 
+    runs = _Runs(seg, fwd, bwd, prof_f, prof_b, curv, h, via_dev)
     # v_cap first; then a little below the speed where forward and reverse meet (or below
     # v_cap when they do not meet but the junction blends did not fit)
     v_meet = _meeting_speed(prof_f, prof_b)
@@ -514,24 +632,7 @@ def plan_line(
         max((1.0 - eps) * v_top, v1, v2) for eps in (0.01, 0.02, 0.05, 0.1, 0.2, 0.4, 0.7)
     ]
     for v_line in candidates:
-        plan = _assemble(
-            fwd,
-            bwd,
-            prof_f,
-            prof_b,
-            v_line,
-            v1,
-            v2,
-            amax,
-            curv,
-            lengths,
-            elbow,
-            p1,
-            u,
-            label,
-            h,
-            via_dev,
-        )
+        plan = _assemble(runs, v_line)
         if plan is not None:
             return plan
     raise PlanningError(
@@ -540,27 +641,27 @@ def plan_line(
     )
 
 
-def _assemble(
-    fwd, bwd, prof_f, prof_b, v_line, v1, v2, amax, curv, lengths, elbow, p1, u, label, h, via_dev
-):
+def _assemble(runs: _Runs, v_line: float):
     """Cut the runs at ``v_line`` and join them by a middle piece; None if they do not fit."""
-    f_cut = _cut(fwd, prof_f, v_line, lengths) if v1 < v_line else fwd.truncated(0.0)
-    b_cut = _cut(bwd, prof_b, v_line, lengths) if v2 < v_line else bwd.truncated(0.0)
+    seg, arm = runs.seg, runs.seg.arm
+    f_cut = _cut(runs.fwd, runs.prof_f, v_line, arm) if seg.v1 < v_line else runs.fwd.truncated(0)
+    b_cut = _cut(runs.bwd, runs.prof_b, v_line, arm) if seg.v2 < v_line else runs.bwd.truncated(0)
     if f_cut is None or b_cut is None:
         return None
     q_f, qd_f, _ = f_cut.evaluate(np.array([f_cut.duration]))
     q_r, qd_rb, _ = b_cut.evaluate(np.array([b_cut.duration]))
     q_f, qd_f, q_r, qd_r = q_f[0], qd_f[0], q_r[0], -qd_rb[0]
-    x_f, x_r = forward_kinematics(np.array([q_f, q_r]), lengths)
-    if (x_r - x_f) @ u <= 0:
+    x_f, x_r = arm.forward(np.array([q_f, q_r]))
+    if (x_r - x_f) @ seg.direction <= 0:
         return None
     span = float(np.linalg.norm(x_r - x_f))
     u_m = (x_r - x_f) / span
     t_mid = span / v_line
-    jac_f, jac_r = jacobian(np.array([q_f, q_r]), lengths)
+    jac_f, jac_r = arm.jacobian(np.array([q_f, q_r]))
     e_f = qd_f - np.linalg.solve(jac_f, u_m * v_line)
     e_r = qd_r - np.linalg.solve(jac_r, u_m * v_line)
-    budget = amax - curv * v_line**2
+    # joint acceleration the middle piece leaves free for the junction blends
+    budget = seg.accel_max - runs.curv * v_line**2
     if np.any(budget <= 0):
         return None
     corrections = []
@@ -582,12 +683,13 @@ def _assemble(
         n = t.shape[0]
         return x0 + t[:, None] * vel, np.tile(vel, (n, 1)), np.zeros((n, 3))
 
+    label = seg.label
     pieces: list[Piece] = []
     if f_cut.duration > 0:
         pieces.append(ViaPiece(f"{label}/forward", f_cut))
     pieces.append(
-        CartesianPiece(f"{label}/middle", t_mid, motion, lengths, elbow, q_f[0], corrections)
+        CartesianPiece(f"{label}/middle", t_mid, motion, arm, seg.elbow, q_f[0], corrections)
     )
     if b_cut.duration > 0:
         pieces.append(ViaPiece(f"{label}/reverse", b_cut, reverse=True))
-    return LinePlan(pieces, float(v_line), float(h), via_dev, blend_dev)
+    return LinePlan(pieces, float(v_line), float(runs.via_spacing), runs.via_deviation, blend_dev)

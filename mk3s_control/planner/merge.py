@@ -18,9 +18,8 @@ import numpy as np
 
 from .. import validation as v
 from ..exceptions import ParameterError, PlanningError
-from ..kinematics import end_effector_velocity, forward_kinematics
+from ..kinematics import Arm
 from ..trajectory import Trajectory
-from ._joint import cartesian_to_joint
 
 __all__ = [
     "Piece",
@@ -120,8 +119,9 @@ class CartesianPiece(Piece):
     motion : callable
         ``motion(t) -> (x, xd, xdd)``, each shape (n, 3), for local times
         ``t`` of shape (n,) [m, m/s, m/s^2].
-    link_lengths : sequence of 3 float
-        ``(L1, L2, L3)`` [m].
+    link_lengths : sequence of 3 float or Arm
+        ``(L1, L2, L3)`` [m], or the :class:`~mk3s_control.kinematics.Arm`
+        built from them.
     elbow : {"up", "down"}
         IK branch.
     theta1_ref : float
@@ -149,7 +149,8 @@ class CartesianPiece(Piece):
         self.label = label
         self.duration = v.positive_scalar("duration", duration)
         self.motion = motion
-        self.link_lengths = tuple(link_lengths)
+        self.arm = Arm.of(link_lengths)
+        self.link_lengths = self.arm.link_lengths
         self.elbow = elbow
         self.theta1_ref = float(theta1_ref)
         self.corrections = tuple(corrections)
@@ -157,7 +158,7 @@ class CartesianPiece(Piece):
     def evaluate(self, t):  # noqa: D102 (documented in Piece)
         t = np.atleast_1d(np.asarray(t, dtype=float))
         x, xd, xdd = self.motion(t)
-        q, qd, qdd = cartesian_to_joint(x, xd, xdd, self.link_lengths, self.elbow, self.theta1_ref)
+        q, qd, qdd = self.arm.joint_motion(x, xd, xdd, self.elbow, self.theta1_ref)
         for corr in self.corrections:
             c, cd, cdd = corr.evaluate(t, self.duration)
             q, qd, qdd = q + c, qd + cd, qdd + cdd
@@ -174,8 +175,9 @@ def merge_pieces(pieces: Sequence[Piece], sample_time, link_lengths) -> Trajecto
         start and the last must end at rest.
     sample_time : float
         ``t_s`` [s], > 0.
-    link_lengths : sequence of 3 float
-        ``(L1, L2, L3)`` [m], for the Cartesian columns.
+    link_lengths : sequence of 3 float or Arm
+        ``(L1, L2, L3)`` [m] (or their :class:`~mk3s_control.kinematics.Arm`),
+        for the Cartesian columns.
 
     Returns
     -------
@@ -197,6 +199,7 @@ def merge_pieces(pieces: Sequence[Piece], sample_time, link_lengths) -> Trajecto
     time, so a sample at a junction belongs to the later piece.
     """
     ts = v.sample_time("sample_time", sample_time)
+    arm = Arm.of(link_lengths)
     pieces = [p for p in pieces if p.duration > 0]
     if not pieces:
         raise ParameterError("pieces must contain at least one piece of positive duration")
@@ -224,6 +227,6 @@ def merge_pieces(pieces: Sequence[Piece], sample_time, link_lengths) -> Trajecto
             raise PlanningError(f"the last piece {pieces[-1].label!r} does not end at rest")
         q[after], qd[after], qdd[after] = q_end, 0.0, 0.0
         labels[after] = REST_LABEL
-    x = forward_kinematics(q, link_lengths)
-    speed = np.linalg.norm(end_effector_velocity(q, qd, link_lengths), axis=1)
+    x = arm.forward(q)
+    speed = np.linalg.norm(arm.velocity(q, qd), axis=1)
     return Trajectory(t=t, q=q, qd=qd, qdd=qdd, x=x, speed=speed, labels=labels.astype(str))

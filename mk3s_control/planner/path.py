@@ -10,8 +10,9 @@ from scipy.optimize import minimize_scalar
 from .. import validation as v
 from ..choices import ELBOWS
 from ..exceptions import ParameterError, SingularityError, UnreachableError
-from ..kinematics import inverse_kinematics, singularity_measure
+from ..kinematics import Arm
 from ..params import DEFAULT_LINK_LENGTHS
+from .geometry import angle_at
 
 __all__ = ["ObjectivePath"]
 
@@ -120,11 +121,11 @@ class ObjectivePath:
 
         ``beta = angle(A - B, C - B)`` for consecutive points ``A, B, C``
         (section 3.2): ``pi`` for collinear points, near 0 for a reversal.
-        Computed with ``atan2(|u1 x u2|, u1 . u2)``, accurate at both ends.
+        Computed by :func:`~mk3s_control.planner.geometry.angle_at`, as the
+        planner's corners are.
         """
-        d = self.directions
-        u1, u2 = -d[:-1], d[1:]
-        return np.arctan2(np.linalg.norm(np.cross(u1, u2), axis=1), np.sum(u1 * u2, axis=1))
+        p = self.points
+        return np.array([angle_at(p[k - 1], p[k], p[k + 1]) for k in range(1, self.n_points - 1)])
 
     def point_at(self, s) -> tuple[np.ndarray, np.ndarray]:
         """Point at arc length ``s`` along the polyline.
@@ -187,6 +188,7 @@ class ObjectivePath:
                 f"points[{k}] = {self.points[k].tolist()} is outside the reachable workspace: "
                 f"distance {d[k]:.6g} m from the shoulder, outside [{lo:.6g}, {hi:.6g}] m"
             )
+        arm = Arm(self.link_lengths)
         for k in range(self.n_points - 1):
             a, b = self.points[k], self.points[k + 1]
             n = max(33, int(np.ceil(np.linalg.norm(b - a) / _CHECK_SPACING)) + 1)
@@ -215,8 +217,7 @@ class ObjectivePath:
                     "the shoulder, "
                     f"outside [{lo:.6g}, {hi:.6g}] m"
                 )
-            q = inverse_kinematics(xs, self.link_lengths, elbow=self.elbow, on_singular="ignore")
-            meas = singularity_measure(q, self.link_lengths)
+            meas = arm.singularity_measure(arm.inverse(xs, self.elbow))
             near = np.flatnonzero((meas < _SINGULAR_TOL) | (np.hypot(xs[:, 0], xs[:, 1]) < 1e-9))
             if near.size:
                 i = int(near[0])

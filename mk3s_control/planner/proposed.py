@@ -32,21 +32,20 @@ Handling of the cases the chapter does not discuss
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..exceptions import ParameterError, PlanningError
-from ..kinematics import inverse_kinematics
+from ..exceptions import PlanningError
 from ..params import RobotParams
 from ..trajectory import Trajectory
-from ._joint import cartesian_to_joint
-from .corners import CornerGeometry, CornerSampling, arc_points, corner_sampling, tangent_corner
-from .lines import LinePlan, plan_line
+from .corners import CornerGeometry, CornerSampling
+from .geometry import angle_at, walk
+from .lines import LinePlan, plan_segment
 from .merge import CartesianPiece, Piece, merge_pieces
 from .params import PlannerParams
 from .path import ObjectivePath
+from .problem import PlanningProblem
 
 __all__ = ["ProposedPlan", "build_proposed_plan", "plan_proposed"]
 
@@ -83,6 +82,12 @@ class ProposedPlan:
         One per straight segment, in order (``line1`` first).
     pieces : list of Piece
         All pieces in time order.
+    path_pieces : tuple of StraightPiece and ArcPiece
+        The geometric path the pieces follow, ``line1, corner1, line2, ...``
+        (:func:`~mk3s_control.planner.geometry.walk`): each line's end
+        points and each arc, as functions of Cartesian arc length.
+    problem : PlanningProblem
+        The path, arm and planner settings the plan was built for.
     """
 
     points: np.ndarray
@@ -91,25 +96,13 @@ class ProposedPlan:
     corner_speed_caps: list
     lines: list
     pieces: list
+    path_pieces: tuple
+    problem: PlanningProblem
 
     @property
     def duration(self) -> float:
         """Motion time: the sum of the piece durations [s]."""
         return float(sum(p.duration for p in self.pieces))
-
-
-def _check(path, robot, planner):
-    if not isinstance(path, ObjectivePath):
-        raise ParameterError(f"path must be an ObjectivePath, got {type(path).__name__}")
-    if not isinstance(robot, RobotParams):
-        raise ParameterError(f"robot must be a RobotParams, got {type(robot).__name__}")
-    if not isinstance(planner, PlannerParams):
-        raise ParameterError(f"planner must be a PlannerParams, got {type(planner).__name__}")
-    if not np.allclose(path.link_lengths, robot.link_lengths, rtol=0, atol=1e-12):
-        raise ParameterError(
-            f"path.link_lengths {path.link_lengths} differ from robot.link_lengths "
-            f"{robot.link_lengths}"
-        )
 
 
 def _drop_collinear(points, rho):
@@ -127,33 +120,16 @@ def _drop_collinear(points, rho):
     return np.array(kept)
 
 
-def _arc_motion(corner: CornerGeometry, omega: float):
-    g, r = corner.centre, corner.radius
-    e1 = (corner.D - g) / r
-    e2 = (corner.B_prime - corner.D) / np.linalg.norm(corner.B_prime - corner.D)
-
-    def motion(t):
-        th = omega * np.asarray(t, dtype=float)[:, None]
-        c, s = np.cos(th), np.sin(th)
-        x = g + r * (c * e1 + s * e2)
-        xd = r * omega * (-s * e1 + c * e2)
-        xdd = -r * omega**2 * (c * e1 + s * e2)
-        return x, xd, xdd
-
-    return motion
-
-
-def _corner_speed_cap(corner, robot, elbow, theta1_ref):
+def _corner_speed_cap(corner: CornerGeometry, problem: PlanningProblem, theta1_ref):
+    """Largest constant speed on the arc at which every joint meets (5) [m/s]."""
     phi = np.linspace(0.0, corner.angle, _ARC_CHECK_POINTS)
-    x, tangent, normal = arc_points(corner, phi)
-    _, _, q2 = cartesian_to_joint(
-        x, tangent, normal / corner.radius, robot.link_lengths, elbow, theta1_ref
+    x, tangent, normal = corner.arc.points(phi)
+    _, _, q2 = problem.arm.joint_motion(
+        x, tangent, normal / corner.radius, problem.elbow, theta1_ref
     )
     curv = np.max(np.abs(q2), axis=0)
     with np.errstate(divide="ignore", over="ignore"):
-        return float(
-            np.min(np.sqrt(np.asarray(robot.max_joint_accel) / curv)) * (1 - _ARC_SPEED_MARGIN)
-        )
+        return float(np.min(np.sqrt(problem.accel_max / curv)) * (1 - _ARC_SPEED_MARGIN))
 
 
 def build_proposed_plan(
@@ -191,15 +167,18 @@ def build_proposed_plan(
     eq. (9); lines by :func:`~.lines.plan_line` (eq. 10-15).  See the
     module docstring for the cases the chapter does not treat.
     """
-    _check(path, robot, planner)
+    return _build(PlanningProblem(path, robot, planner))
+
+
+def _build(problem: PlanningProblem) -> ProposedPlan:
+    planner = problem.planner
     rho, ts = planner.tolerance, planner.sample_time
-    lengths, elbow = robot.link_lengths, path.elbow
-    pts = _drop_collinear(np.asarray(path.points), rho)
+    pts = _drop_collinear(np.asarray(problem.path.points), rho)
     m = pts.shape[0]
     seg_len = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     n_seg = m - 1
 
-    theta1 = float(inverse_kinematics(pts[0], lengths, elbow=elbow, on_singular="ignore")[0])
+    theta1 = float(problem.arm.inverse(pts[0], problem.elbow)[0])
     corners: list[CornerGeometry] = []
     samplings: list[CornerSampling] = []
     caps: list[float] = []
@@ -208,58 +187,43 @@ def build_proposed_plan(
         share_in = _END_SHARE if i - 1 == 0 else _INTERIOR_SHARE
         share_out = _END_SHARE if i == n_seg - 1 else _INTERIOR_SHARE
         max_tl = min(share_in * seg_len[i - 1], share_out * seg_len[i])
-        u1, u2 = (a - b) / seg_len[i - 1], (c - b) / seg_len[i]
-        beta = math.atan2(np.linalg.norm(np.cross(u1, u2)), float(u1 @ u2))
+        beta = angle_at(a, b, c)
         if beta < _MIN_BETA:
             raise PlanningError(
                 f"corner{i} at {b.tolist()} reverses the path (beta = {beta:.3g} rad): no arc fits"
             )
-        corner = tangent_corner(a, b, c, rho, max_tl)
-        cap = _corner_speed_cap(corner, robot, elbow, theta1)
-        samp = corner_sampling(
+        corner = CornerGeometry.tangent(a, b, c, rho, float(max_tl))
+        cap = _corner_speed_cap(corner, problem, theta1)
+        samp = CornerSampling.of(
             corner.radius, corner.beta, min(planner.corner_speed_limit, cap), ts
         )
         corners.append(corner)
         samplings.append(samp)
         caps.append(cap)
 
+    path_pieces = walk(pts, corners)
     pieces: list[Piece] = []
     lines: list[LinePlan] = []
     for k in range(n_seg):
-        p1 = pts[0] if k == 0 else corners[k - 1].E
-        p2 = pts[-1] if k == n_seg - 1 else corners[k].D
         v1 = 0.0 if k == 0 else samplings[k - 1].speed
         v2 = 0.0 if k == n_seg - 1 else samplings[k].speed
-        line = plan_line(
-            p1,
-            p2,
-            v1,
-            v2,
-            label=f"line{k + 1}",
-            accel_max=robot.max_joint_accel,
-            link_lengths=lengths,
-            elbow=elbow,
-            rated_speed=planner.rated_speed,
-            tolerance=rho,
-            via_spacing=planner.via_spacing,
-            theta1_ref=theta1,
-        )
+        line = plan_segment(problem, path_pieces[2 * k], v1, v2, theta1)
         lines.append(line)
         pieces.extend(line.pieces)
         theta1 = float(line.pieces[-1].end()[0][0])
         if k < n_seg - 1:
-            corner, samp = corners[k], samplings[k]
+            arc_piece, samp = path_pieces[2 * k + 1], samplings[k]
             arc = CartesianPiece(
-                f"corner{k + 1}",
+                arc_piece.label,
                 samp.duration,
-                _arc_motion(corner, samp.delta_prime / ts),
-                lengths,
-                elbow,
+                arc_piece.arc.motion(samp.delta_prime / ts),
+                problem.arm,
+                problem.elbow,
                 theta1,
             )
             pieces.append(arc)
             theta1 = float(arc.end()[0][0])
-    return ProposedPlan(pts, corners, samplings, caps, lines, pieces)
+    return ProposedPlan(pts, corners, samplings, caps, lines, pieces, path_pieces, problem)
 
 
 def plan_proposed(
@@ -310,5 +274,5 @@ def plan_proposed(
     >>> str(traj.labels[0]), str(traj.labels[-2])
     ('line1/forward', 'line2/reverse')
     """
-    plan = build_proposed_plan(path, robot, planner)
-    return merge_pieces(plan.pieces, planner.sample_time, robot.link_lengths)
+    plan = _build(PlanningProblem(path, robot, planner))
+    return merge_pieces(plan.pieces, planner.sample_time, plan.problem.arm)

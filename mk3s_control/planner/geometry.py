@@ -1,0 +1,240 @@
+"""The planner's geometry: corner angles, arcs and the walk along lines and arcs.
+
+Every formula here is used by more than one module (the objective path, the
+corner constructions, the proposed planner, the toppra comparison in
+:mod:`mk3s_control.optimal`), and is written once.  The functions take
+float arrays that their callers have already validated and check nothing;
+the public functions that take user input
+(:func:`~mk3s_control.planner.corners.corner_angle`,
+:func:`~mk3s_control.planner.corners.arc_points`, ...) validate and call
+these.
+
+The path the proposed planner follows is a sequence of pieces in
+Cartesian space, ``line1, corner1, line2, ..., line<m-1>``
+(:func:`walk`): line ``k`` runs from the path's start (or the end ``E``
+of arc ``k - 1``) to the path's end (or the start ``D`` of arc ``k``);
+arc ``k`` runs from ``D`` to ``E`` of corner ``k``.  Each piece gives its
+points as a function of its own arc length, with the first two
+derivatives (:meth:`StraightPiece.points`, :meth:`ArcPiece.points`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "angle_between",
+    "angle_at",
+    "unit",
+    "Arc",
+    "StraightPiece",
+    "ArcPiece",
+    "walk",
+]
+
+
+def unit(a) -> np.ndarray:
+    """Return ``a / |a|`` for a non-zero vector ``a`` of shape (3,)."""
+    return a / np.linalg.norm(a)
+
+
+def angle_between(u, w) -> float:
+    """Angle between two non-zero vectors of shape (3,) [rad], in [0, pi].
+
+    Parameters
+    ----------
+    u, w : ndarray, shape (3,)
+        The vectors (the callers pass unit vectors).
+
+    Returns
+    -------
+    float
+        ``atan2(|u x w|, u . w)``.
+
+    Notes
+    -----
+    Section 3.2 gives ``beta = acos((AB^2 + BC^2 - AC^2) / (2 AB BC))``;
+    ``atan2`` evaluates the same angle and keeps full precision near 0
+    and pi, where ``acos`` loses half the digits.
+    """
+    return float(math.atan2(np.linalg.norm(np.cross(u, w)), float(u @ w)))
+
+
+def angle_at(a, b, c) -> float:
+    """Corner angle ``beta`` of the triangle ``ABC`` at ``B`` [rad] (section 3.2).
+
+    Parameters
+    ----------
+    a, b, c : ndarray, shape (3,)
+        Points ``A, B, C`` [m], with ``B`` distinct from ``A`` and ``C``.
+
+    Returns
+    -------
+    float
+        :func:`angle_between` of the unit vectors from ``B`` to ``A`` and to ``C``.
+    """
+    d1, d2 = a - b, c - b
+    return angle_between(d1 / np.linalg.norm(d1), d2 / np.linalg.norm(d2))
+
+
+@dataclass(frozen=True, eq=False)
+class Arc:
+    """A circular arc ``M(phi) = G + r (cos(phi) e1 + sin(phi) e2)``, ``0 <= phi <= angle``.
+
+    Attributes
+    ----------
+    centre : ndarray, shape (3,)
+        Centre ``G`` [m].
+    radius : float
+        Radius ``r`` [m].
+    e1 : ndarray, shape (3,)
+        Unit vector from ``G`` to the start ``D``.
+    e2 : ndarray, shape (3,)
+        Unit direction of travel at ``D`` (perpendicular to ``e1``).
+    angle : float
+        Angle the arc subtends [rad].
+
+    Notes
+    -----
+    This is the chapter's ``M`` (section 3.2: ``DM' = r tan(n delta')`` on
+    the tangent at ``D``, ``M`` on ``GM'`` at distance ``r``) written
+    without the tangent, which fails at ``n delta' = pi/2``.
+    """
+
+    centre: np.ndarray
+    radius: float
+    e1: np.ndarray
+    e2: np.ndarray
+    angle: float
+
+    @property
+    def length(self) -> float:
+        """Arc length ``r * angle`` [m]."""
+        return self.radius * self.angle
+
+    def points(self, phi):
+        """Points, unit tangents and unit inward normals at angles ``phi`` (shape (n,)) [rad].
+
+        Returns ``x`` [m], ``tangent`` (direction of travel) and ``normal``
+        (towards the centre), each of shape (n, 3).
+        """
+        c, s = np.cos(phi)[:, None], np.sin(phi)[:, None]
+        x = self.centre + self.radius * (c * self.e1 + s * self.e2)
+        tangent = -s * self.e1 + c * self.e2
+        normal = -(c * self.e1 + s * self.e2)
+        return x, tangent, normal
+
+    def motion(self, omega: float):
+        """Run the arc at constant angular rate ``omega`` [rad/s] from ``D`` at ``t = 0``.
+
+        Returns ``motion(t) -> (x, xd, xdd)`` for local times ``t`` of shape
+        (n,) [s], each of shape (n, 3) [m, m/s, m/s^2]: ``xd = r omega``
+        times the tangent, ``xdd = r omega^2`` times the inward normal.
+        """
+        r = self.radius
+
+        def motion(t):
+            x, tangent, normal = self.points(omega * np.asarray(t, dtype=float))
+            return x, r * omega * tangent, r * omega**2 * normal
+
+        return motion
+
+
+@dataclass(frozen=True, eq=False)
+class StraightPiece:
+    """A straight piece of the planned path from ``start`` to ``end``.
+
+    Attributes
+    ----------
+    label : str
+        ``"line1"``, ``"line2"``, ...
+    start, end : ndarray, shape (3,)
+        End points [m] (``P1``, ``P2`` of section 3.3).
+    length : float
+        ``|end - start|`` [m].
+    direction : ndarray, shape (3,)
+        Unit vector from ``start`` to ``end``.
+    """
+
+    label: str
+    start: np.ndarray
+    end: np.ndarray
+
+    @property
+    def length(self) -> float:
+        """``|end - start|`` [m]."""
+        return float(np.linalg.norm(self.end - self.start))
+
+    @property
+    def direction(self) -> np.ndarray:
+        """Unit vector from ``start`` to ``end``, shape (3,)."""
+        return (self.end - self.start) / self.length
+
+    def points(self, sigma):
+        """Return ``x``, ``dx/ds``, ``d2x/ds2`` at arc lengths ``sigma`` (n,) from ``start``."""
+        direction = self.direction
+        x = self.start + sigma[:, None] * direction
+        return x, np.ascontiguousarray(np.broadcast_to(direction, x.shape)), np.zeros_like(x)
+
+
+@dataclass(frozen=True, eq=False)
+class ArcPiece:
+    """A rounded corner of the planned path, from ``D`` to ``E``.
+
+    Attributes
+    ----------
+    label : str
+        ``"corner1"``, ``"corner2"``, ...
+    arc : Arc
+        The arc.
+    """
+
+    label: str
+    arc: Arc
+
+    @property
+    def length(self) -> float:
+        """Length of the arc [m]."""
+        return float(self.arc.length)
+
+    def points(self, sigma):
+        """Return ``x``, ``dx/ds``, ``d2x/ds2`` at arc lengths ``sigma`` (n,) [m] from ``D``.
+
+        ``sigma`` is clipped to ``[0, length]``; ``d2x/ds2`` is the inward
+        normal over the radius.
+        """
+        r = self.arc.radius
+        x, tangent, normal = self.arc.points(np.clip(sigma, 0.0, self.length) / r)
+        return x, tangent, normal / r
+
+
+def walk(points, corners) -> tuple:
+    """Walk the planned path: its pieces in order, ``line1, corner1, line2, ...``.
+
+    Parameters
+    ----------
+    points : ndarray, shape (m, 3)
+        The path's points [m] (the proposed planner's, after dropping
+        collinear interior points).
+    corners : sequence of CornerGeometry
+        The ``m - 2`` rounded corners, in order.
+
+    Returns
+    -------
+    tuple of StraightPiece and ArcPiece
+        ``2 m - 3`` pieces: line ``k`` from ``points[0]`` (``k = 0``) or
+        corner ``k - 1``'s ``E`` to ``points[-1]`` (last line) or corner
+        ``k``'s ``D``; between them the arcs.
+    """
+    n_seg = len(points) - 1
+    out = []
+    for k in range(n_seg):
+        p1 = points[0] if k == 0 else corners[k - 1].E
+        p2 = points[-1] if k == n_seg - 1 else corners[k].D
+        out.append(StraightPiece(f"line{k + 1}", p1, p2))
+        if k < n_seg - 1:
+            out.append(ArcPiece(f"corner{k + 1}", corners[k].arc))
+    return tuple(out)

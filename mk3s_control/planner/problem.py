@@ -1,0 +1,92 @@
+"""A planning problem: the objective path, the arm and the planner settings, checked together.
+
+The public planners (:func:`~mk3s_control.planner.plan_proposed`,
+:func:`~mk3s_control.planner.plan_conventional`,
+:func:`~mk3s_control.planner.build_proposed_plan`,
+:func:`~mk3s_control.planner.check_constraints`, the toppra comparison in
+:mod:`mk3s_control.optimal`) take ``(path, robot, planner)`` as before and
+build one :class:`PlanningProblem` at entry; everything below them takes
+the problem and checks nothing again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..exceptions import ParameterError
+from ..kinematics import Arm
+from ..params import RobotParams
+from .params import PlannerParams
+from .path import ObjectivePath
+
+__all__ = ["PlanningProblem"]
+
+
+@dataclass(frozen=True, eq=False)
+class PlanningProblem:
+    """An objective path, the arm that follows it and the planner settings, validated once.
+
+    Parameters
+    ----------
+    path : ObjectivePath
+        Objective path ``O(s)``; its link lengths must be the robot's.
+    robot : RobotParams
+        The arm: link lengths and the acceleration limits of constraint (5).
+    planner : PlannerParams
+        ``v_r``, ``v_t``, ``rho``, ``t_s``, via spacing (constraints 6, 7).
+
+    Attributes
+    ----------
+    arm : Arm
+        The kinematics of ``robot.link_lengths`` (eq. 1, 2).
+    accel_max : ndarray, shape (3,)
+        ``thetadd_j^max`` of constraint (5) [rad/s^2], read-only: the one
+        place the planners read the acceleration limits from.
+
+    Raises
+    ------
+    ParameterError
+        If an argument has the wrong type, or the path's link lengths
+        differ from the robot's (by more than 1e-12 m).
+
+    Examples
+    --------
+    >>> problem = PlanningProblem(
+    ...     ObjectivePath([[0.35, 0, 0.1], [0.41, 0.1, 0.15]]), RobotParams(), PlannerParams()
+    ... )
+    >>> problem.elbow, problem.accel_max.tolist()
+    ('up', [0.72, 0.72, 0.72])
+    """
+
+    path: ObjectivePath
+    robot: RobotParams
+    planner: PlannerParams
+    arm: Arm = field(init=False, repr=False)
+    accel_max: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self):
+        for name, cls in (
+            ("path", ObjectivePath),
+            ("robot", RobotParams),
+            ("planner", PlannerParams),
+        ):
+            val = getattr(self, name)
+            if not isinstance(val, cls):
+                raise ParameterError(f"{name} must be a {cls.__name__}, got {type(val).__name__}")
+        path, robot = self.path, self.robot
+        if not np.allclose(path.link_lengths, robot.link_lengths, rtol=0, atol=1e-12):
+            raise ParameterError(
+                f"path.link_lengths {path.link_lengths} differ from robot.link_lengths "
+                f"{robot.link_lengths}"
+            )
+        accel = np.array(robot.max_joint_accel, dtype=float)
+        accel.flags.writeable = False
+        object.__setattr__(self, "arm", Arm(robot.link_lengths))
+        object.__setattr__(self, "accel_max", accel)
+
+    @property
+    def elbow(self) -> str:
+        """Inverse-kinematics branch, the path's (``"up"`` or ``"down"``)."""
+        return self.path.elbow

@@ -17,7 +17,7 @@ from . import validation as v
 from .choices import COMPENSATOR_KINDS
 from .compensator import compensate, inverse_compensate, zpetc_compensate
 from .exceptions import ParameterError
-from .kinematics import end_effector_velocity, forward_kinematics
+from .kinematics import Arm
 from .params import CompensatorPoles, RobotParams
 from .simulate import ServoResponse, simulate_servos
 
@@ -45,9 +45,13 @@ def nearest_labels(trajectory, x) -> np.ndarray:
     ndarray of str, shape (n,)
         ``trajectory.labels`` at the planned sample closest to each point.
     """
+    return _nearest_labels(trajectory, v.finite_array("x", x, last_dim=3))
+
+
+def _nearest_labels(trajectory, x):
     from scipy.spatial import cKDTree
 
-    _, idx = cKDTree(trajectory.x).query(v.finite_array("x", x, last_dim=3))
+    _, idx = cKDTree(trajectory.x).query(x)
     return trajectory.labels[idx]
 
 
@@ -100,19 +104,16 @@ def taught_data(q, dt, robot=None, *, kind="goto", poles=None, qd=None, qdd=None
         raise ParameterError(f"robot must be a RobotParams, got {type(robot).__name__}")
     if not isinstance(poles, CompensatorPoles):
         raise ParameterError(f"poles must be a CompensatorPoles, got {type(poles).__name__}")
-    q = v.finite_array("q", q)
     kp, kv = robot.position_gain, robot.velocity_gain
     if kind == "none":
-        return np.array(q, copy=True)
+        return np.array(v.finite_array("q", q), copy=True)
     if kind == "inverse":
         if qd is None or qdd is None:
             raise ParameterError('kind="inverse" needs the plan\'s qd and qdd')
         return inverse_compensate(q, qd, qdd, kp, kv)
     if kind == "zpetc":
         return zpetc_compensate(q, dt, kp, kv)
-    return compensate(
-        q, dt, robot.position_gain, robot.velocity_gain, poles.mu1, poles.mu2, poles.gamma
-    )
+    return compensate(q, dt, kp, kv, poles=poles)
 
 
 @dataclass(frozen=True, eq=False)
@@ -248,15 +249,14 @@ def evaluate(
     resp = simulate_servos(
         u, dt, real.position_gain, real.velocity_gain, real.max_joint_accel, engine=engine
     )
-    x = forward_kinematics(resp.theta, robot.link_lengths)
-    speed = np.linalg.norm(
-        end_effector_velocity(resp.theta, resp.thetad, robot.link_lengths), axis=1
-    )
+    arm = Arm(robot.link_lengths)
+    x = arm.forward(resp.theta)
+    speed = np.linalg.norm(arm.velocity(resp.theta, resp.thetad), axis=1)
     return ClosedLoopResult(
         t=trajectory.t[0] + np.arange(n_plan + n_extra) * dt,
         planned_samples=n_plan,
         labels=labels,
-        where=nearest_labels(trajectory, x),
+        where=_nearest_labels(trajectory, x),
         q=q,
         u=u,
         response=resp,

@@ -66,9 +66,14 @@ class GotoCoefficients:
 
 
 def _check(kp, kv, mu1, mu2, gamma):
+    """Validate the gains and poles of one joint's compensator (the public functions' entry)."""
     kp = v.positive_scalar("kp", kp)
     kv = v.positive_scalar("kv", kv)
-    poles = CompensatorPoles(mu1, mu2, gamma)
+    return kp, kv, CompensatorPoles(mu1, mu2, gamma)
+
+
+def _coefficients(kp: float, kv: float, poles: CompensatorPoles) -> GotoCoefficients:
+    """Eq. (16) for checked gains and poles (refuses a pole on a servo pole)."""
     plant = np.roots([1.0, kv, kp * kv])
     for name, p in (("mu1", poles.mu1), ("mu2", poles.mu2), ("gamma", poles.gamma)):
         if np.any(np.abs(plant - p) <= 1e-9 * np.abs(plant)):
@@ -76,7 +81,33 @@ def _check(kp, kv, mu1, mu2, gamma):
                 f"{name} = {p!r} coincides with a servo pole {plant.tolist()}: "
                 "the compensator would cancel itself"
             )
-    return kp, kv, poles
+    msum, mprod, g = poles.regulator_sum, poles.regulator_product, poles.gamma
+    b = (kv + g) * msum + kv**2 + mprod + kv * g
+    a0 = -mprod * g
+    den = (1.0, -(msum + g), mprod + g * msum, -mprod * g)
+    return GotoCoefficients(
+        a0=a0,
+        a1=b - mprod * g / kp,
+        a2=b / kp - mprod * g / (kp * kv),
+        a3=b / (kp * kv),
+        P=b,
+        Q=a0,
+        den=den,
+    )
+
+
+def _discrete_goto(c: GotoCoefficients, dt, method, name):
+    """``F(s)`` of coefficients ``c``, or its discretisation for a checked ``dt`` and method."""
+    sys = control.tf(list(c.num), list(c.den), inputs="r", outputs="u", name=name)
+    if dt is None:
+        return sys
+    return control.sample_system(sys, dt, method=method, name=name)
+
+
+def _method(method):
+    if method not in _METHODS:
+        raise ParameterError(f"method must be one of {_METHODS}, got {method!r}")
+    return method
 
 
 def goto_coefficients(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> GotoCoefficients:
@@ -108,20 +139,7 @@ def goto_coefficients(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> GotoCoeffic
     Then ``P = B`` and ``Q = a0``, and the numerator of ``F`` is
     ``(s^2 + Kv s + Kp Kv)(P s + Q) / (Kp Kv)``.
     """
-    kp, kv, poles = _check(kp, kv, mu1, mu2, gamma)
-    msum, mprod, g = poles.regulator_sum, poles.regulator_product, poles.gamma
-    b = (kv + g) * msum + kv**2 + mprod + kv * g
-    a0 = -mprod * g
-    den = (1.0, -(msum + g), mprod + g * msum, -mprod * g)
-    return GotoCoefficients(
-        a0=a0,
-        a1=b - mprod * g / kp,
-        a2=b / kp - mprod * g / (kp * kv),
-        a3=b / (kp * kv),
-        P=b,
-        Q=a0,
-        den=den,
-    )
+    return _coefficients(*_check(kp, kv, mu1, mu2, gamma))
 
 
 def goto_compensator(
@@ -171,13 +189,10 @@ def goto_compensator(
     1.0
     """
     c = goto_coefficients(kp, kv, mu1, mu2, gamma)
-    sys = control.tf(list(c.num), list(c.den), inputs="r", outputs="u", name=name)
-    if dt is None:
-        return sys
-    dt = v.sample_time("dt", dt)
-    if method not in _METHODS:
-        raise ParameterError(f"method must be one of {_METHODS}, got {method!r}")
-    return control.sample_system(sys, dt, method=method, name=name)
+    if dt is not None:
+        dt = v.sample_time("dt", dt)
+        _method(method)
+    return _discrete_goto(c, dt, method, name)
 
 
 def tracking_tf(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> control.TransferFunction:
@@ -253,6 +268,7 @@ def compensate(
     gamma=-200.0,
     *,
     method="tustin",
+    poles=None,
 ) -> np.ndarray:
     """Apply the compensator to a sampled joint trajectory: taught data out.
 
@@ -269,6 +285,9 @@ def compensate(
         Compensator poles [rad/s], the same for every joint.
     method : {"tustin", "zoh"}, keyword-only
         Discretisation of ``F`` (see :func:`goto_compensator`).
+    poles : CompensatorPoles, keyword-only, optional
+        The poles as one validated object, used instead of ``mu1, mu2,
+        gamma`` when given.
 
     Returns
     -------
@@ -293,9 +312,15 @@ def compensate(
     cols = q.reshape(q.shape[0], -1)
     m = cols.shape[1]
     kp_v, kv_v = _per_joint("kp", kp, m), _per_joint("kv", kv, m)
+    if poles is None:
+        poles = CompensatorPoles(mu1, mu2, gamma)
+    elif not isinstance(poles, CompensatorPoles):
+        raise ParameterError(f"poles must be a CompensatorPoles, got {type(poles).__name__}")
+    _method(method)
     out = np.empty_like(cols)
     for j in range(m):
-        fd = goto_compensator(kp_v[j], kv_v[j], mu1, mu2, gamma, dt, method=method)
+        c = _coefficients(float(kp_v[j]), float(kv_v[j]), poles)
+        fd = _discrete_goto(c, dt, method, None)
         b = np.asarray(fd.num[0][0], dtype=float)
         a = np.asarray(fd.den[0][0], dtype=float)
         zi = scipy.signal.lfilter_zi(b, a) * cols[0, j]
@@ -389,9 +414,13 @@ def zpetc_coefficients(kp, kv, dt) -> np.ndarray:
     ``G F = (1 + beta^2 + 2 beta cos wT) / (1 + beta)^2``: real (zero phase)
     at every frequency, 1 at DC.
     """
+    return _zpetc_taps(kp, kv, v.sample_time("dt", dt))
+
+
+def _zpetc_taps(kp, kv, dt) -> np.ndarray:
     from .servo import servo_tf
 
-    gd = servo_tf(kp, kv, v.sample_time("dt", dt))
+    gd = servo_tf(kp, kv, dt)
     num = np.trim_zeros(np.asarray(gd.num[0][0], float), "f")
     den = np.asarray(gd.den[0][0], float)
     b1, b2 = num
@@ -438,7 +467,7 @@ def zpetc_compensate(q, dt, kp, kv) -> np.ndarray:
     kp_v, kv_v = _per_joint("kp", kp, m), _per_joint("kv", kv, m)
     out = np.empty_like(cols)
     for j in range(m):
-        c = zpetc_coefficients(kp_v[j], kv_v[j], dt)
+        c = _zpetc_taps(kp_v[j], kv_v[j], dt)
         r = np.concatenate([[cols[0, j]], cols[:, j], [cols[-1, j]] * 2])  # r(-1) .. r(n+1)
         # u(k) = c0 r(k+2) + c1 r(k+1) + c2 r(k) + c3 r(k-1); r(k) sits at index k + 1
         out[:, j] = c[0] * r[3:] + c[1] * r[2:-1] + c[2] * r[1:-2] + c[3] * r[:-3]

@@ -11,6 +11,8 @@ eq. (16) cancels the eq. (4) denominator, not the eq. (3) one).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import control
 import numpy as np
 
@@ -24,6 +26,7 @@ __all__ = [
     "arm_servo_nlsys",
     "servo_acceleration",
     "sample_nlsys",
+    "joint_zoh",
 ]
 
 
@@ -170,6 +173,50 @@ def servo_nlsys(kp, kv, accel_max, *, name=None) -> control.NonlinearIOSystem:
     )
 
 
+def _joint_ss(kp, kv) -> control.StateSpace:
+    """One joint's linear servo in the coordinates ``(theta, omega)``, input ``u``."""
+    return control.ss([[0.0, 1.0], [-kp * kv, -kv]], [[0.0], [kp * kv]], [[1.0, 0.0]], [[0.0]])
+
+
+def joint_zoh(kp: float, kv: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold step of one joint's linear servo, eq. (4) without saturation.
+
+    Parameters
+    ----------
+    kp, kv : float
+        Gains [1/s], finite and > 0 (**not checked**: the callers,
+        :func:`arm_servo_ss` and :func:`~mk3s_control.simulate.simulate_servos`,
+        have validated them).
+    dt : float
+        Sample time [s], > 0 (not checked).
+
+    Returns
+    -------
+    phi : ndarray, shape (2, 2)
+        State transition over one sample, state ``(theta, omega)``.
+    gamma : ndarray, shape (2,)
+        Input vector: ``x(k+1) = phi x(k) + gamma u(k)`` for ``u`` held
+        over the sample.  Both read-only.
+
+    Notes
+    -----
+    ``control.sample_system(..., method="zoh")`` of
+    ``thetadd = Kv (Kp (u - theta) - thetad)``; the one place the servo's
+    ZOH step is computed.  Cached per ``(kp, kv, dt)``.
+    """
+    return _joint_zoh(float(kp), float(kv), float(dt))
+
+
+@lru_cache(maxsize=256)
+def _joint_zoh(kp, kv, dt):
+    sysd = control.sample_system(_joint_ss(kp, kv), dt, method="zoh")
+    phi = np.array(sysd.A, dtype=float)
+    gam = np.array(sysd.B, dtype=float)[:, 0]
+    phi.flags.writeable = False
+    gam.flags.writeable = False
+    return phi, gam
+
+
 def _joint_vectors(kp, kv, accel_max=None):
     kp = v.positive_vector("kp", kp, 3)
     kv = v.positive_vector("kv", kv, 3)
@@ -203,29 +250,36 @@ def arm_servo_ss(kp, kv, dt=None) -> control.StateSpace:
     Notes
     -----
     Eq. (4) per joint, linear region; joints are decoupled (section 2.2).
+    The sampled model is assembled from each joint's :func:`joint_zoh`
+    (the matrix exponential of a block-diagonal system is block diagonal),
+    the same numbers the fast simulation engine steps with.
     """
     kp, kv = _joint_vectors(kp, kv)
+    if dt is not None:
+        dt = v.sample_time("dt", dt)
     a = np.zeros((6, 6))
     b = np.zeros((6, 3))
     c = np.zeros((3, 6))
     for j in range(3):
         # canonical (theta, omega) coordinates, independent of tf2ss's realisation
-        a[2 * j : 2 * j + 2, 2 * j : 2 * j + 2] = [[0.0, 1.0], [-kp[j] * kv[j], -kv[j]]]
-        b[2 * j + 1, j] = kp[j] * kv[j]
+        blk = slice(2 * j, 2 * j + 2)
+        if dt is None:
+            a[blk, blk] = [[0.0, 1.0], [-kp[j] * kv[j], -kv[j]]]
+            b[2 * j + 1, j] = kp[j] * kv[j]
+        else:
+            a[blk, blk], b[blk, j] = joint_zoh(kp[j], kv[j], dt)
         c[j, 2 * j] = 1.0
-    sys = control.ss(
+    return control.ss(
         a,
         b,
         c,
         np.zeros((3, 3)),
+        *(() if dt is None else (dt,)),
         inputs=["u1", "u2", "u3"],
         outputs=["theta1", "theta2", "theta3"],
         states=[f"{n}{j}" for j in (1, 2, 3) for n in ("theta", "omega")],
-        name="arm_servo",
+        name="arm_servo" if dt is None else "arm_servo$sampled",
     )
-    if dt is None:
-        return sys
-    return control.sample_system(sys, v.sample_time("dt", dt), method="zoh")
 
 
 def sample_nlsys(sys, dt, *, rtol=1e-10, atol=1e-12, name=None) -> control.NonlinearIOSystem:

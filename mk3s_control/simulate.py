@@ -12,7 +12,8 @@ of eq. (4) with acceleration saturation.  Two engines compute the response:
 ``"fast"``
     This module's fixed-step engine.  Over each sample the input is
     constant, so a joint that stays in the linear region moves by the exact
-    zero-order-hold step ``x+ = Phi x + Gamma u`` and a joint that stays
+    zero-order-hold step ``x+ = Phi x + Gamma u``
+    (:func:`~mk3s_control.servo.joint_zoh`) and a joint that stays
     saturated moves on the exact constant-acceleration parabola; only the
     few samples in which a joint enters or leaves saturation are integrated
     with fine RK4 sub-steps.  It agrees with the reference to about 1e-9 rad.
@@ -23,11 +24,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from . import validation as v
 from .choices import ENGINES
 from .exceptions import ParameterError
+from .servo import joint_zoh
 
 __all__ = ["ServoResponse", "simulate_servos"]
 
@@ -173,22 +174,6 @@ def _simulate_control(u, dt, kp, kv, amax, x0):
     return out[0:3].T.copy(), out[3:6].T.copy()
 
 
-def _zoh_matrices(dt, kp, kv):
-    """Exact ZOH step of the linear servo per joint: Phi (3, 2, 2), Gamma (3, 2)."""
-    phi = np.empty((3, 2, 2))
-    gam = np.empty((3, 2))
-    for j in range(3):
-        a = np.array([[0.0, 1.0], [-kp[j] * kv[j], -kv[j]]])
-        b = np.array([0.0, kp[j] * kv[j]])
-        big = np.zeros((3, 3))
-        big[:2, :2] = a
-        big[:2, 2] = b
-        e = scipy.linalg.expm(big * dt)
-        phi[j] = e[:2, :2]
-        gam[j] = e[:2, 2]
-    return phi, gam
-
-
 def _simulate_fast(u, dt, kp, kv, amax, x0, substeps):
     """Scalar per-joint engine: u (n, 3), x0 (3, 2) -> theta, thetad (n, 3).
 
@@ -197,10 +182,10 @@ def _simulate_fast(u, dt, kp, kv, amax, x0, substeps):
     sequential recursion.
     """
     n = u.shape[0]
-    phi, gam = _zoh_matrices(dt, kp, kv)
     theta = np.empty((n, 3))
     thetad = np.empty((n, 3))
     for j in range(3):
+        phi, gam = joint_zoh(kp[j], kv[j], dt)
         theta[:, j], thetad[:, j] = _joint_fast(
             u[:, j].tolist(),
             dt,
@@ -209,8 +194,8 @@ def _simulate_fast(u, dt, kp, kv, amax, x0, substeps):
             float(amax[j]),
             float(x0[j, 0]),
             float(x0[j, 1]),
-            phi[j],
-            gam[j],
+            phi,
+            gam,
             substeps,
         )
     return theta, thetad

@@ -21,7 +21,14 @@ from .kinematics import Arm
 from .params import CompensatorPoles, RobotParams
 from .simulate import ServoResponse, simulate_servos
 
-__all__ = ["COMPENSATORS", "ClosedLoopResult", "nearest_labels", "taught_data", "evaluate"]
+__all__ = [
+    "COMPENSATORS",
+    "ClosedLoopResult",
+    "arc_error_estimate",
+    "nearest_labels",
+    "taught_data",
+    "evaluate",
+]
 
 #: Compensator kinds understood by :func:`taught_data`.
 COMPENSATORS = COMPENSATOR_KINDS
@@ -265,3 +272,111 @@ def evaluate(
         contour_error=path.distance(x),
         accel_max=np.asarray(real.max_joint_accel, float),
     )
+
+
+def arc_error_estimate(trajectory, robot=None, *, compensator="goto", poles=None, real_robot=None):
+    """Estimate the servos' tracking error on the arcs of a plan, joint by joint [m].
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The planned trajectory (arcs labelled ``corner*``).
+    robot : RobotParams, optional
+        The nominal model: its link lengths give the Jacobian.  Default
+        :class:`~mk3s_control.params.RobotParams`.
+    compensator : {"goto", "none", "inverse", "zpetc"}, keyword-only
+        The servo chain ``H_j``: ``T_j = G_j F_j`` with the Goto
+        compensator, ``G_j`` without; the model inverses give ``H = 1``
+        and the estimate 0.
+    poles : CompensatorPoles, optional
+        Compensator poles; default the chapter's.
+    real_robot : RobotParams, optional
+        The servos that run (their gains ``Kp_j, Kv_j`` make ``H_j``);
+        default ``robot``.
+
+    Returns
+    -------
+    float
+        The largest, over the arcs, of the amplitude of the steady-state
+        tracking error of a circle of the arc's radius ``r`` run at its
+        speed ``v`` (``w = v / r``); with equal chains on all joints this
+        is ``r |1 - H(j w)|``.
+
+    Raises
+    ------
+    ParameterError
+        For invalid arguments.
+
+    Notes
+    -----
+    On an arc with centre ``G``, start direction ``e1`` and direction of
+    travel ``e2``, ``x - G = Re(r (e1 - j e2) e^{j w t})``.  Joint ``j``
+    moves, to first order in ``r``, by ``Re(b_j e^{j w t})`` with
+    ``b = r J^-1 (e1 - j e2)`` (``J`` of eq. 2 at the arc's middle sample)
+    and lags by ``Re((1 - H_j(j w)) b_j e^{j w t})``; the end effector's
+    error is ``Re(a e^{j w t})`` with ``a = J ((1 - H_j(j w)) b_j)_j``, an
+    ellipse whose largest semi-axis is returned.  ``r``, ``G`` and ``v``
+    are measured on the plan (circle through the first, middle and last
+    sample of the arc; mean speed).  Eq. (2), (4), (16).
+    """
+    from .compensator import tracking_tf
+    from .servo import servo_tf
+    from .trajectory import Trajectory
+
+    robot = RobotParams() if robot is None else robot
+    real = robot if real_robot is None else real_robot
+    poles = CompensatorPoles() if poles is None else poles
+    if not isinstance(trajectory, Trajectory):
+        raise ParameterError(f"trajectory must be a Trajectory, got {type(trajectory).__name__}")
+    for name, val, cls in (
+        ("robot", robot, RobotParams),
+        ("real_robot", real, RobotParams),
+        ("poles", poles, CompensatorPoles),
+    ):
+        if not isinstance(val, cls):
+            raise ParameterError(f"{name} must be a {cls.__name__}, got {type(val).__name__}")
+    if compensator not in COMPENSATORS:
+        raise ParameterError(f"compensator must be one of {COMPENSATORS}, got {compensator!r}")
+    if compensator in ("inverse", "zpetc"):
+        return 0.0
+    gains = list(zip(real.position_gain, real.velocity_gain, strict=True))
+    if compensator == "goto":
+        chains = [tracking_tf(kp, kv, poles.mu1, poles.mu2, poles.gamma) for kp, kv in gains]
+    else:
+        chains = [servo_tf(kp, kv) for kp, kv in gains]
+    arm = Arm(robot.link_lengths)
+    worst = 0.0
+    for label, a, b in trajectory.segments():
+        if not label.startswith("corner") or b - a < 3:
+            continue
+        mid = a + (b - a) // 2
+        circle = _circle(trajectory.x[a], trajectory.x[mid], trajectory.x[b - 1])
+        if circle is None:
+            continue
+        radius, e1, e2 = circle
+        omega = float(np.mean(trajectory.speed[a:b])) / radius
+        lag = np.array([1.0 - complex(h(1j * omega)) for h in chains])
+        jac = arm.jacobian(trajectory.q[mid])
+        amp = np.linalg.solve(jac, radius * (e1 - 1j * e2))
+        err = jac @ (lag * amp)
+        p, q, s = err.real @ err.real, err.imag @ err.imag, err.real @ err.imag
+        worst = max(worst, float(np.sqrt(0.5 * (p + q) + np.hypot(0.5 * (p - q), s))))
+    return worst
+
+
+def _circle(p0, p1, p2):
+    """Radius, unit start direction ``e1`` and direction of travel ``e2`` of the circle p0-p1-p2.
+
+    None for collinear points.
+    """
+    u, w = p1 - p0, p2 - p0
+    n = np.cross(u, w)
+    nn = n @ n
+    if nn <= 0:
+        return None
+    s01, s12, s02 = np.linalg.norm(u), np.linalg.norm(p2 - p1), np.linalg.norm(w)
+    radius = s01 * s12 * s02 / (2 * np.sqrt(nn))
+    centre = p0 + ((u @ u) * np.cross(w, n) + (w @ w) * np.cross(n, u)) / (2 * nn)
+    e1 = (p0 - centre) / np.linalg.norm(p0 - centre)
+    e2 = u - (u @ e1) * e1
+    return float(radius), e1, e2 / np.linalg.norm(e2)

@@ -129,35 +129,50 @@ class ExperimentResult:
 
     Attributes
     ----------
-    config : Config
-        The configuration run.
-    method : str
-        ``"proposed"`` or ``"conventional"``.
-    path : ObjectivePath
-        The objective path.
-    planning_robot : RobotParams
-        The limits the planner used (see :func:`planning_robot`).
-    trajectory : Trajectory
-        The planned joint trajectory.
-    constraints : ConstraintReport
-        The plan checked against (5)-(7) with the planning limits.
+    plan : PlanResult
+        The planning half (trajectory, taught data, planner settings used,
+        servo share, ...).
     closed_loop : ClosedLoopResult
         Taught data and the servos' response.
     metrics : Metrics
         Figures of merit of the response.
-    plan : PlanResult or None
-        The planning half (planner settings used, servo share, ...).
+    config, method, path, planning_robot, trajectory, constraints
+        Read through to ``plan`` (see :class:`PlanResult`).
     """
 
-    config: Config
-    method: str
-    path: object
-    planning_robot: RobotParams
-    trajectory: object
-    constraints: object
+    plan: PlanResult
     closed_loop: ClosedLoopResult
     metrics: Metrics
-    plan: object = None
+
+    @property
+    def config(self) -> Config:
+        """The configuration run."""
+        return self.plan.config
+
+    @property
+    def method(self) -> str:
+        """``"proposed"`` or ``"conventional"``."""
+        return self.plan.method
+
+    @property
+    def path(self):
+        """The objective path (ObjectivePath)."""
+        return self.plan.path
+
+    @property
+    def planning_robot(self) -> RobotParams:
+        """The limits the planner used (see :func:`planning_robot`)."""
+        return self.plan.planning_robot
+
+    @property
+    def trajectory(self):
+        """The planned joint trajectory (Trajectory)."""
+        return self.plan.trajectory
+
+    @property
+    def constraints(self):
+        """The plan checked against (5)-(7) with the planning limits (ConstraintReport)."""
+        return self.plan.constraints
 
 
 @dataclass(frozen=True, eq=False)
@@ -364,44 +379,27 @@ def servo_error_estimate(config: Config, trajectory) -> float:
     Returns
     -------
     float
-        ``max_arcs r |1 - H(j v / r)|``: the radial error of a servo chain
-        ``H`` (``T`` with the Goto compensator, ``G`` without, 1 for the
-        model inverses) tracking a circle of radius ``r`` at speed ``v``,
-        with ``r`` and ``v`` measured on each arc of the plan.
+        The largest tracking error of the servo chains ``H_j`` (``T_j``
+        with the Goto compensator, ``G_j`` without, 1 for the model
+        inverses) on a circle of each arc's radius ``r`` at its speed
+        ``v``; ``max_arcs r |1 - H(j v / r)|`` when all joints are alike.
 
     Notes
     -----
     The first-order estimate behind ``error_budget = "auto"``; the plan is
-    then checked by simulation.  Uses eq. (4), (16) and the arc geometry of
-    section 3.2.
+    then checked by simulation.  Each joint's chain uses that joint's gains
+    (:func:`~mk3s_control.closed_loop.arc_error_estimate`).  Uses eq. (2),
+    (4), (16) and the arc geometry of section 3.2.
     """
-    from .compensator import tracking_tf
-    from .servo import servo_tf
+    from .closed_loop import arc_error_estimate
 
-    real = config.robot if config.real_robot is None else config.real_robot
-    kp, kv = real.position_gain[0], real.velocity_gain[0]
-    if config.compensator == "goto":
-        p = config.poles
-        chain = tracking_tf(kp, kv, p.mu1, p.mu2, p.gamma)
-    elif config.compensator == "none":
-        chain = servo_tf(kp, kv)
-    else:
-        return 0.0
-    worst = 0.0
-    for label, a, b in trajectory.segments():
-        if not label.startswith("corner") or b - a < 3:
-            continue
-        x = trajectory.x[a:b]
-        speed = float(np.mean(trajectory.speed[a:b]))
-        # radius from three points of the arc: circumradius of (start, middle, end)
-        p0, p1, p2 = x[0], x[(b - a) // 2], x[-1]
-        s01, s12, s02 = (np.linalg.norm(p1 - p0), np.linalg.norm(p2 - p1), np.linalg.norm(p2 - p0))
-        area2 = np.linalg.norm(np.cross(p1 - p0, p2 - p0))
-        if area2 <= 0:
-            continue
-        radius = s01 * s12 * s02 / (2 * area2)
-        worst = max(worst, radius * abs(1 - chain(1j * speed / radius)))
-    return worst
+    return arc_error_estimate(
+        trajectory,
+        config.robot,
+        compensator=config.compensator,
+        poles=config.poles,
+        real_robot=config.real_robot,
+    )
 
 
 def _plan_with_auto_budget(config, path):
@@ -480,14 +478,4 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
         settle_time=config.settle_time,
         engine=config.engine,
     )
-    return ExperimentResult(
-        config=config,
-        method=plan.method,
-        path=plan.path,
-        planning_robot=plan.planning_robot,
-        trajectory=plan.trajectory,
-        constraints=plan.constraints,
-        closed_loop=loop,
-        metrics=compute_metrics(loop, plan.path),
-        plan=plan,
-    )
+    return ExperimentResult(plan=plan, closed_loop=loop, metrics=compute_metrics(loop, plan.path))

@@ -67,14 +67,16 @@ class PlanningProblem:
     accel_max: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
-        for name, cls in (
-            ("path", ObjectivePath),
-            ("robot", RobotParams),
-            ("planner", PlannerParams),
+        for name, cls, article in (
+            ("path", ObjectivePath, "an"),
+            ("robot", RobotParams, "a"),
+            ("planner", PlannerParams, "a"),
         ):
             val = getattr(self, name)
             if not isinstance(val, cls):
-                raise ParameterError(f"{name} must be a {cls.__name__}, got {type(val).__name__}")
+                raise ParameterError(
+                    f"{name} must be {article} {cls.__name__}, got {type(val).__name__}"
+                )
         path, robot = self.path, self.robot
         if not np.allclose(path.link_lengths, robot.link_lengths, rtol=0, atol=1e-12):
             raise ParameterError(

@@ -74,11 +74,32 @@ class Arm:
 
     @classmethod
     def of(cls, link_lengths) -> Arm:
-        """Return ``link_lengths`` itself if it is an :class:`Arm`, else ``Arm(link_lengths)``."""
+        """Return ``link_lengths`` itself if it is an :class:`Arm`, else ``Arm(link_lengths)``.
+
+        Parameters
+        ----------
+        link_lengths : Arm or array_like, shape (3,)
+            An arm, or ``(L1, L2, L3)`` [m] to validate.
+
+        Returns
+        -------
+        Arm
+        """
         return link_lengths if isinstance(link_lengths, Arm) else cls(link_lengths)
 
     def forward(self, q) -> np.ndarray:
-        """End-effector position of eq. (1) [m], shape like ``q`` ((3,) or (n, 3)) [rad]."""
+        """End-effector position of eq. (1).
+
+        Parameters
+        ----------
+        q : ndarray, shape (3,) or (n, 3)
+            Joint angles [rad].
+
+        Returns
+        -------
+        ndarray, shape like ``q``
+            ``(x, y, z)`` [m].
+        """
         l1, l2, l3 = self.link_lengths
         t1, t2, t3 = q[..., 0], q[..., 1], q[..., 2]
         reach = l1 + l2 * np.sin(t2) + l3 * np.sin(t2 + t3)
@@ -86,7 +107,18 @@ class Arm:
         return np.stack([reach * np.cos(t1), reach * np.sin(t1), z], axis=-1)
 
     def jacobian(self, q) -> np.ndarray:
-        """``J(theta)`` of eq. (2) [m/rad], shape (3, 3) or (n, 3, 3) for ``q`` (3,) or (n, 3)."""
+        """Jacobian ``J(theta)`` of eq. (2).
+
+        Parameters
+        ----------
+        q : ndarray, shape (3,) or (n, 3)
+            Joint angles [rad].
+
+        Returns
+        -------
+        ndarray, shape (3, 3) or (n, 3, 3)
+            ``d x_i / d theta_j`` [m/rad].
+        """
         funcs = _jacobian_function()
         args = (q[..., 0], q[..., 1], q[..., 2], *self.link_lengths)
         shape = q.shape[:-1]
@@ -97,11 +129,33 @@ class Arm:
         return out
 
     def velocity(self, q, qd) -> np.ndarray:
-        """``xdot = J(q) qd`` of eq. (2) [m/s], shape like ``q``."""
+        """End-effector velocity ``xdot = J(q) qd`` of eq. (2).
+
+        Parameters
+        ----------
+        q, qd : ndarray, shape (3,) or (n, 3)
+            Joint angles [rad] and velocities [rad/s].
+
+        Returns
+        -------
+        ndarray, shape like ``q``
+            Velocity [m/s].
+        """
         return np.einsum("...ij,...j->...i", self.jacobian(q), qd)
 
     def singularity_measure(self, q) -> np.ndarray:
-        """Normalised ``|det J|`` (see :func:`singularity_measure`), shape ``q.shape[:-1]``."""
+        """Normalised ``|det J|`` in [0, 1] (see :func:`singularity_measure`).
+
+        Parameters
+        ----------
+        q : ndarray, shape (3,) or (n, 3)
+            Joint angles [rad].
+
+        Returns
+        -------
+        float or ndarray, shape (n,)
+            ``|det J| / (L2 L3 (L1 + L2 + L3))``.
+        """
         l1, l2, l3 = self.link_lengths
         reach = l1 + l2 * np.sin(q[..., 1]) + l3 * np.sin(q[..., 1] + q[..., 2])
         return np.abs(l2 * l3 * np.sin(q[..., 2]) * reach) / (l2 * l3 * (l1 + l2 + l3))

@@ -176,7 +176,20 @@ class PlanPath:
         return self.evaluate_pieces(s, self.piece_index(s, side))
 
     def evaluate_pieces(self, s, idx):
-        """As :meth:`evaluate`, with the piece of each ``s`` given (``idx``, shape (n,))."""
+        """Position and joint path at arc lengths ``s`` on given pieces.
+
+        Parameters
+        ----------
+        s : ndarray, shape (n,)
+            Arc lengths [m].
+        idx : ndarray of int, shape (n,)
+            Index of the piece whose formulas to use at each ``s``.
+
+        Returns
+        -------
+        x, q, dq, ddq : ndarray, shape (n, 3)
+            As :meth:`evaluate`.
+        """
         out = [np.empty((s.shape[0], 3)) for _ in range(4)]
         for j in np.unique(idx):
             sel = idx == j

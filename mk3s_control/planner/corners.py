@@ -124,7 +124,27 @@ class CornerGeometry:
 
     @classmethod
     def tangent(cls, a, b, c, rho, max_tangent_length=math.inf) -> CornerGeometry:
-        """:func:`tangent_corner` for arguments already checked (float arrays, ``rho > 0``)."""
+        """Construct the tangent corner from checked arguments (see :func:`tangent_corner`).
+
+        Parameters
+        ----------
+        a, b, c : ndarray, shape (3,)
+            Points ``A, B, C`` [m], float arrays, ``B`` distinct from both.
+        rho : float
+            Tolerance [m], > 0.
+        max_tangent_length : float, default inf
+            Upper bound on ``DB = EB`` [m], > 0.
+
+        Returns
+        -------
+        CornerGeometry
+            ``variant="tangent"``.
+
+        Raises
+        ------
+        ParameterError
+            If ``beta`` is not in (0, pi).
+        """
         beta, bis, f = _frame(a, b, c)
         u1, u2 = unit(a - b), unit(c - b)
         s = math.sin(beta / 2)
@@ -139,7 +159,25 @@ class CornerGeometry:
 
     @classmethod
     def chapter(cls, a, b, c, rho) -> CornerGeometry:
-        """:func:`chapter_corner` for arguments already checked (float arrays, ``rho > 0``)."""
+        """Construct the chapter's corner from checked arguments (see :func:`chapter_corner`).
+
+        Parameters
+        ----------
+        a, b, c : ndarray, shape (3,)
+            Points ``A, B, C`` [m], float arrays, ``B`` distinct from both.
+        rho : float
+            Tolerance [m], > 0.
+
+        Returns
+        -------
+        CornerGeometry
+            ``variant="chapter"``.
+
+        Raises
+        ------
+        ParameterError
+            If ``beta`` is not in (0, pi).
+        """
         beta, bis, f = _frame(a, b, c)
         ac = np.linalg.norm(a - c)
         a_hat, c_hat = angle_at(c, a, b), angle_at(b, c, a)
@@ -183,7 +221,23 @@ class CornerSampling:
 
     @classmethod
     def of(cls, radius, beta, speed, sample_time) -> CornerSampling:
-        """:func:`corner_sampling` for arguments already checked (floats, in range)."""
+        """Sample an arc by eq. (9) from checked arguments (see :func:`corner_sampling`).
+
+        Parameters
+        ----------
+        radius : float
+            Arc radius [m], > 0.
+        beta : float
+            Corner angle [rad], in (0, pi).
+        speed : float
+            Requested tangential speed [m/s], > 0.
+        sample_time : float
+            ``t_s`` [s], > 0.
+
+        Returns
+        -------
+        CornerSampling
+        """
         delta = speed * sample_time / radius
         half = (math.pi - beta) / 2.0
         n = max(1, math.ceil(half / delta))

@@ -37,7 +37,18 @@ __all__ = [
 
 
 def unit(a) -> np.ndarray:
-    """Return ``a / |a|`` for a non-zero vector ``a`` of shape (3,)."""
+    """Return the unit vector along ``a``.
+
+    Parameters
+    ----------
+    a : ndarray, shape (3,)
+        A non-zero vector.
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        ``a / |a|``.
+    """
     return a / np.linalg.norm(a)
 
 
@@ -116,10 +127,21 @@ class Arc:
         return self.radius * self.angle
 
     def points(self, phi):
-        """Points, unit tangents and unit inward normals at angles ``phi`` (shape (n,)) [rad].
+        """Points, unit tangents and unit inward normals on the arc.
 
-        Returns ``x`` [m], ``tangent`` (direction of travel) and ``normal``
-        (towards the centre), each of shape (n, 3).
+        Parameters
+        ----------
+        phi : ndarray, shape (n,)
+            Angles travelled from ``D`` [rad].
+
+        Returns
+        -------
+        x : ndarray, shape (n, 3)
+            Points [m].
+        tangent : ndarray, shape (n, 3)
+            Unit tangents in the direction of travel.
+        normal : ndarray, shape (n, 3)
+            Unit vectors towards the centre.
         """
         c, s = np.cos(phi)[:, None], np.sin(phi)[:, None]
         x = self.centre + self.radius * (c * self.e1 + s * self.e2)
@@ -128,11 +150,19 @@ class Arc:
         return x, tangent, normal
 
     def motion(self, omega: float):
-        """Run the arc at constant angular rate ``omega`` [rad/s] from ``D`` at ``t = 0``.
+        """Run the arc at constant angular rate ``omega`` from ``D`` at ``t = 0``.
 
-        Returns ``motion(t) -> (x, xd, xdd)`` for local times ``t`` of shape
-        (n,) [s], each of shape (n, 3) [m, m/s, m/s^2]: ``xd = r omega``
-        times the tangent, ``xdd = r omega^2`` times the inward normal.
+        Parameters
+        ----------
+        omega : float
+            Angular rate [rad/s] (the speed is ``r omega``).
+
+        Returns
+        -------
+        callable
+            ``motion(t) -> (x, xd, xdd)`` for local times ``t`` of shape
+            (n,) [s], each of shape (n, 3) [m, m/s, m/s^2]: ``xd = r omega``
+            times the tangent, ``xdd = r omega^2`` times the inward normal.
         """
         r = self.radius
 
@@ -174,7 +204,18 @@ class StraightPiece:
         return (self.end - self.start) / self.length
 
     def points(self, sigma):
-        """Return ``x``, ``dx/ds``, ``d2x/ds2`` at arc lengths ``sigma`` (n,) from ``start``."""
+        """Return the points of the line and their derivatives in arc length.
+
+        Parameters
+        ----------
+        sigma : ndarray, shape (n,)
+            Arc lengths from ``start`` [m].
+
+        Returns
+        -------
+        x, dx, ddx : ndarray, shape (n, 3)
+            ``x`` [m], ``dx/ds`` (the direction) and ``d2x/ds2 = 0`` [1/m].
+        """
         direction = self.direction
         x = self.start + sigma[:, None] * direction
         return x, np.ascontiguousarray(np.broadcast_to(direction, x.shape)), np.zeros_like(x)
@@ -201,10 +242,18 @@ class ArcPiece:
         return float(self.arc.length)
 
     def points(self, sigma):
-        """Return ``x``, ``dx/ds``, ``d2x/ds2`` at arc lengths ``sigma`` (n,) [m] from ``D``.
+        """Return the points of the arc and their derivatives in arc length.
 
-        ``sigma`` is clipped to ``[0, length]``; ``d2x/ds2`` is the inward
-        normal over the radius.
+        Parameters
+        ----------
+        sigma : ndarray, shape (n,)
+            Arc lengths from ``D`` [m], clipped to ``[0, length]``.
+
+        Returns
+        -------
+        x, dx, ddx : ndarray, shape (n, 3)
+            ``x`` [m], ``dx/ds`` (the unit tangent) and ``d2x/ds2`` (the
+            inward normal over the radius) [1/m].
         """
         r = self.arc.radius
         x, tangent, normal = self.arc.points(np.clip(sigma, 0.0, self.length) / r)

@@ -33,7 +33,6 @@ from .servo import joint_zoh
 __all__ = ["ServoResponse", "simulate_servos"]
 
 
-
 @dataclass(frozen=True)
 class ServoResponse:
     """Joint response of the three saturating servos, sampled every ``dt``.

@@ -322,3 +322,26 @@ def test_arc_error_estimate_with_equal_joints_is_the_circle_formula(kind):
     assert arc_error_estimate(traj, robot, compensator="inverse") == 0.0
     with pytest.raises(ParameterError, match="compensator"):
         arc_error_estimate(traj, robot, compensator="bogus")
+
+
+# ------------------------------------------------------------------ results and plans
+def test_experiment_result_reads_the_plan_through():
+    from mk3s_control.experiment import run_experiment
+
+    res = run_experiment()
+    plan = res.plan
+    for name in ("config", "method", "path", "planning_robot", "trajectory", "constraints"):
+        assert getattr(res, name) is getattr(plan, name), name
+    assert res.metrics.motion_time_s == pytest.approx(plan.trajectory.duration, abs=1e-12)
+
+
+def test_time_optimal_refuses_a_plan_of_another_problem():
+    pytest.importorskip("toppra")
+    from mk3s_control.optimal import time_optimal
+
+    path, robot = ObjectivePath(CHAPTER), RobotParams()
+    plan = build_proposed_plan(path, robot, PlannerParams())
+    with pytest.raises(ParameterError, match="another path, robot or planner"):
+        time_optimal(path, robot, PlannerParams(tolerance=5e-4), gridpoints=100, plan=plan)
+    with pytest.raises(ParameterError, match="ProposedPlan"):
+        time_optimal(path, robot, PlannerParams(), gridpoints=100, plan="plan")

@@ -9,9 +9,9 @@ with toppra (Pham & Pham 2018, "A new approach to time-optimal path
 parameterization based on reachability analysis"):
 
 * constraint (5), ``|thetadd_j| <= thetadd_j^max``;
-* constraint (6), ``v <= v_r`` on the straight pieces and ``v <= v_arc`` on
-  each arc, with ``v_arc = min(v_t, cap)`` the planner's speed limit of that
-  arc including its constraint-(5) cap (``ProposedPlan.corner_speed_caps``).
+* constraint (6), ``v <= v_r`` on the straight pieces and ``v <= v_t`` on
+  each arc (``ProposedPlan.arc_speed_limit``), the speed free to vary along
+  it within (5), as the planner's own arcs do.
 
 The path is parameterised by its Cartesian arc length ``s`` [m], so
 ``|dx/ds| = 1`` and the end-effector speed is exactly the path velocity

@@ -67,10 +67,9 @@ class PlanPath:
         ``problem`` gives the arm, the elbow, the limits of constraint (5)
         and ``v_r``, the speed bound on the straight pieces.
     corner_speeds : sequence of float, optional
-        Speed bound on each arc [m/s]; default
-        ``min(v_t, plan.corner_speed_caps[k])`` (``v_t`` the planner's
-        ``corner_speed_limit``), the speed the planner aims at on arc ``k``
-        before eq. (9) rounds it down.
+        Speed bound on each arc [m/s]; default the planner's own,
+        ``plan.arc_speed_limit`` (``v_t``, or just below ``v_r`` with
+        ``corner_speed = "auto"``), with the speed free to vary along the arc.
 
     Attributes
     ----------
@@ -107,8 +106,7 @@ class PlanPath:
         problem = plan.problem
         n_arc = len(plan.corners)
         if corner_speeds is None:
-            v_t = problem.planner.corner_speed_limit
-            corner_speeds = [min(v_t, c) for c in plan.corner_speed_caps]
+            corner_speeds = [plan.arc_speed_limit] * n_arc
         speeds = np.asarray(corner_speeds, dtype=float).reshape(-1)
         if speeds.shape != (n_arc,) or not np.all(np.isfinite(speeds)) or np.any(speeds <= 0):
             raise ParameterError(

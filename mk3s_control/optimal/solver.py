@@ -290,7 +290,7 @@ def time_optimal(
         and every piece boundary is a grid point.
     corner_speeds : sequence of float, optional
         Speed bound on each arc [m/s]; default the planner's,
-        ``min(v_t, cap_k)``.
+        ``plan.arc_speed_limit`` (``v_t``).
     plan : ProposedPlan, optional
         The plan of ``path`` if already built (saves planning again); it
         must have been built for this ``path``, ``robot`` and ``planner``.
@@ -474,13 +474,11 @@ def compare_with_optimal(
     Notes
     -----
     Where the planner's time exceeds the optimum, ``pieces`` shows where.
-    Measured causes (``benchmarks/bench_optimal.py``): eq. (9) rounds each
-    arc's speed down (``N`` rounded up), which costs less than ``2 t_s``
-    per arc; and a middle piece whose line speed the planner lowered below
-    ``v_r`` (:mod:`~mk3s_control.planner.lines`, departure 2: the speed the
-    line's *largest* joint curvature allows, with a 5 % margin; departure
-    4: short segments) runs at that speed along its whole length, where the
-    optimum slows down only near the curvature peak.
+    Measured (``benchmarks/bench_optimal.py``): the planner's middle pieces
+    and arcs are themselves time-optimal profiles on grids of 1 mm and
+    0.1 mm, so what remains is the via-point pieces (eq. 10-14, one joint at
+    its limit per step rather than the optimal mix) and the line speed
+    ``v_r (1 - 1e-5)``: a few parts in 10^4 on the chapter's path.
     """
     opt = time_optimal(path, robot, planner, gridpoints=gridpoints, corner_speeds=corner_speeds)
     plan = opt.plan

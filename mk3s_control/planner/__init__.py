@@ -18,13 +18,16 @@ from ..trajectory import Trajectory
 from .constraints import AtLimitInterval, ConstraintReport, check_constraints
 from .conventional import plan_conventional
 from .corners import CornerGeometry, CornerSampling, chapter_corner, tangent_corner
+from .limits import AccelLimits
 from .lines import LinePlan
 from .params import PlannerParams
 from .path import ObjectivePath
 from .problem import PlanningProblem
 from .proposed import ProposedPlan, build_proposed_plan, plan_proposed
+from .topp import SpeedProfile
 
 __all__ = [
+    "AccelLimits",
     "AtLimitInterval",
     "ConstraintReport",
     "CornerGeometry",
@@ -35,6 +38,7 @@ __all__ = [
     "PlanningError",
     "PlanningProblem",
     "ProposedPlan",
+    "SpeedProfile",
     "build_proposed_plan",
     "chapter_corner",
     "check_constraints",
@@ -53,6 +57,7 @@ def plan_trajectory(
     robot: RobotParams = _DEFAULT_ROBOT,
     planner: PlannerParams = _DEFAULT_PLANNER,
     method: str = "proposed",
+    limits: AccelLimits | None = None,
 ) -> Trajectory:
     """Plan a trajectory along ``path`` with the proposed or the conventional method.
 
@@ -67,6 +72,10 @@ def plan_trajectory(
     method : {"proposed", "conventional"}, default "proposed"
         :func:`plan_proposed` (section 3) or :func:`plan_conventional`
         (uniform speed, section 4.1).
+    limits : AccelLimits, optional
+        The proposed planner's acceleration limits, derated from
+        ``robot.max_joint_accel`` (:class:`AccelLimits`); default
+        constraint (5) itself.  The conventional planner has none.
 
     Returns
     -------
@@ -82,5 +91,5 @@ def plan_trajectory(
     if method not in METHODS:
         raise ParameterError(f"method must be one of {METHODS}, got {method!r}")
     if method == "proposed":
-        return plan_proposed(path, robot, planner)
+        return plan_proposed(path, robot, planner, limits)
     return plan_conventional(path, robot, planner)

@@ -4,18 +4,19 @@ A straight segment ``P1 P2`` gets three pieces (Fig. 5):
 
 * **forward** from ``P1``: joint-space steps between equidistant via
   points by eqs. (10)-(14), each as short as the joint acceleration limits
-  allow, until the end-effector speed reaches the line speed ``v_L``;
+  allow (:mod:`~mk3s_control.planner.via`);
 * **reverse**: the same algorithm run from ``P2`` backwards in time;
-* **middle** from ``P_F`` to ``P_R`` at ``v_L`` in Cartesian space (eq. 15),
-  mapped to joint space.
+* **middle** from ``P_F`` to ``P_R`` in Cartesian space (eq. 15), mapped to
+  joint space, at the fastest speed the joint limits allow along it, capped
+  by ``v_r`` (:mod:`~mk3s_control.planner.topp`).
 
 Departures from the chapter, and why
 ------------------------------------
 1. *Step time (eq. 10-11).*  The printed eq. (10) is wrong for a negative
-   step (NOTES.md), and eq. (12) forces every joint through its step in the
-   common time, which can drive a non-limiting joint past its limit (for
-   example a joint that must brake).  :func:`via_step_time` instead takes
-   the smallest ``t > 0`` at which *every* joint's eq. (12) acceleration
+   step, and eq. (12) forces every joint through its step in the common
+   time, which can drive a non-limiting joint past its limit (for example
+   a joint that must brake).  :func:`via_step_time` instead takes the
+   smallest ``t > 0`` at which *every* joint's eq. (12) acceleration
    ``|2 (dq - qd t) / t^2| <= qdd_max``.  For each joint that set is
    ``(0, inf)`` minus the open intervals where
    ``a t^2 + 2 qd t - 2 dq < 0`` or ``a t^2 - 2 qd t + 2 dq < 0``; the
@@ -26,24 +27,32 @@ Departures from the chapter, and why
    non-limiting joints then zig-zag slightly between via points (eq. 13's
    end velocity ``2 dq / t - qd`` is a marginally stable recursion); it
    stays within the limits and its path deviation is measured.
-2. *Line speed.*  The middle piece needs joint accelerations
-   ``q''(s) v_L^2`` (curvature of the joint path of a Cartesian line); when
-   ``v_r`` would need more than 95 % of a joint's limit there, the segment's
-   line speed is lowered to meet that (``v_L <= v_r``).
+2. *Middle-piece speed.*  Eq. (15) runs the middle piece at ``v_r``, but a
+   Cartesian line needs joint accelerations ``q'(s) sddot + q''(s) sdot^2``
+   (the joint path of a line is curved), which at ``v_r`` can exceed (5).
+   The middle piece's speed instead follows ``s`` (time-optimal under (5)
+   and ``v <= v_r``, :func:`~mk3s_control.planner.topp.plan_profile`): it
+   runs at ``v_r`` where the joints allow and slows only where the joint
+   path's curvature needs it.  Where the forward and reverse runs are cut
+   follows from the same bound: the forward run is cut where its speed
+   first reaches ``(1 - eps)`` of the largest speed from which the line's
+   end speed ``v2`` can still be reached (a backward pass along the line),
+   the reverse run where it reaches ``(1 - eps)`` of the largest speed
+   reachable from the forward cut; ``eps = 1e-3`` first, larger if the
+   middle piece does not fit.  On a short segment the runs are cut before
+   ``v_r`` and the middle piece joins them below it.
 3. *Junctions.*  The via-point pieces end with joint velocities that are
    tangent to the line only up to a small error (tens of micro-m/s at the
    end effector with 1 mm via spacing).  The middle piece starts at
    ``P_F``, the end effector's position at the end of the forward piece,
    and ends at ``P_R``; a :class:`~mk3s_control.planner.merge.JointCorrection`
    in the first and last milliseconds of the middle piece takes up the
-   velocity mismatch, using at most half of the acceleration the middle
-   piece leaves free.  Position and velocity are then continuous at every
-   junction.
-4. *Short segments.*  When the forward and reverse pieces would meet below
-   ``v_L``, the line speed is lowered to a little below their meeting
-   speed (1 %, then more if the junction blends need room), so that a
-   short middle piece joins them; this keeps the junction continuous where
-   a direct forward/reverse join would leave a velocity kink.
+   velocity mismatch.  The middle piece is planned with 10 % of each
+   joint's limit kept free over the stretches the blends occupy, and the
+   blend uses at most half of that.  Position and velocity are then
+   continuous at every junction.
+4. *Speed margin.*  Lines are planned at ``v_r (1 - 1e-5)``: the junction
+   blends change the speed to second order in the mismatch they remove.
 """
 
 from __future__ import annotations
@@ -52,13 +61,22 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .. import validation as v
 from ..exceptions import ParameterError, PlanningError
 from ..kinematics import Arm, unwrap_theta1
 from .geometry import StraightPiece
+from .limits import AccelLimits
 from .merge import CartesianPiece, JointCorrection, Piece
+from .topp import (
+    SpeedProfile,
+    backward_pass,
+    forward_pass,
+    grid,
+    interval_constraints,
+    interval_limits,
+    plan_profile,
+)
 from .via import ViaPiece, ViaPointRun, via_point_run, via_step_time
 
 # the via-point algorithm lives in .via; its names stay importable from here
@@ -72,12 +90,22 @@ __all__ = [
     "plan_segment",
 ]
 
-#: Share of each joint's limit kept free on a middle piece for the junction blends.
-_MIDDLE_MARGIN = 0.05
+
 #: Largest accepted deviation of the via-point pieces from the line, as a share of rho.
 _DEVIATION_SHARE = 0.01
 #: Halvings of the via spacing tried before giving up.
 _MAX_REFINE = 6
+#: Grid of the middle piece's speed profile, and of the bounds that place the cuts [m].
+_GRID = 1e-3
+_BOUND_GRID = 4e-3
+#: Share of each joint's limit kept free for the junction blends where they act.
+_BLEND_SHARE = 0.1
+#: Lines are planned at v_r (1 - SPEED_MARGIN) (departure 4).
+SPEED_MARGIN = 1e-5
+#: Cuts at (1 - eps) of the bound, eps tried in turn (departure 2).
+_CUT_SHARES = (1e-3, 5e-3, 0.02, 0.05, 0.1, 0.2, 0.4, 0.7)
+#: Points of the vectorised search for a cut inside the via step that crosses the bound.
+_CUT_POINTS = 64
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,7 +118,7 @@ class LinePlan:
         ``forward``, ``middle``, ``reverse`` (a forward or reverse piece of
         zero length is left out).
     line_speed : float
-        Speed of the middle piece ``v_L <= v_r`` [m/s].
+        Largest speed of the middle piece, ``<= v_r`` [m/s].
     via_spacing : float
         Via spacing actually used [m].
     via_deviation : float
@@ -98,6 +126,8 @@ class LinePlan:
         (measured at 8 points per step).
     blend_deviation : float
         Bound on the end-effector displacement due to the junction blends [m].
+    middle_profile : SpeedProfile
+        The middle piece's speed along its chord ``P_F P_R``.
     """
 
     pieces: list
@@ -105,58 +135,7 @@ class LinePlan:
     via_spacing: float
     via_deviation: float
     blend_deviation: float
-
-
-def _profile(run, arm, p1, u):
-    t = run.substeps()
-    q, qd, _ = run.evaluate(t)
-    x = arm.forward(q)
-    xd = np.einsum("nij,nj->ni", arm.jacobian(q), qd)
-    rel = x - p1
-    s = rel @ u
-    dev = np.linalg.norm(rel - s[:, None] * u, axis=1)
-    return t, s, np.linalg.norm(xd, axis=1), dev
-
-
-def _cut(run, prof, speed, arm):
-    """Run cut at the first time its end-effector speed reaches ``speed`` (None if never)."""
-    t, _, sp, _ = prof
-    if sp[0] >= speed:
-        return run.truncated(0.0)
-    above = np.flatnonzero(sp >= speed)
-    if above.size == 0:
-        return None
-    i = int(above[0])
-
-    def f(tt):
-        q, qd, _ = run.evaluate(np.array([tt]))
-        return float(np.linalg.norm(arm.jacobian(q)[0] @ qd[0])) - speed
-
-    tc = brentq(f, t[i - 1], t[i], xtol=1e-14, rtol=1e-14) if f(t[i]) > 0 else t[i]
-    return run.truncated(tc)
-
-
-def _meeting_speed(prof_f, prof_b):
-    """Speed where the forward and reverse profiles (speed against position) cross."""
-    _, s_f, v_f, _ = prof_f
-    _, s_b, v_b, _ = prof_b
-    order = np.argsort(s_b)
-    s_b, v_b = s_b[order], v_b[order]
-    lo, hi = max(s_f.min(), s_b.min()), min(s_f.max(), s_b.max())
-    if not lo < hi:
-        return None
-    grid = np.unique(np.concatenate((s_f, s_b)))
-    grid = grid[(grid >= lo) & (grid <= hi)]
-    g = np.interp(grid, s_f, v_f) - np.interp(grid, s_b, v_b)
-    cross = np.flatnonzero(g >= 0)
-    if cross.size == 0 or g[0] > 0:
-        return None
-    i = int(cross[0])
-    if i == 0:
-        return float(np.interp(grid[0], s_f, v_f))
-    w = g[i - 1] / (g[i - 1] - g[i])
-    s_star = grid[i - 1] + w * (grid[i] - grid[i - 1])
-    return float(np.interp(s_star, s_f, v_f))
+    middle_profile: SpeedProfile
 
 
 @dataclass(frozen=True, eq=False)
@@ -168,7 +147,7 @@ class _Segment:
     p2: np.ndarray
     v1: float
     v2: float
-    accel_max: np.ndarray
+    limits: AccelLimits
     arm: Arm
     elbow: str
     rated_speed: float
@@ -184,36 +163,15 @@ class _Segment:
     def direction(self) -> np.ndarray:
         return (self.p2 - self.p1) / self.length
 
+    def joint_path(self, start, end, theta1_ref):
+        """``s -> (q, q', q'')`` along the chord ``start -> end`` [rad, rad/m, rad/m^2]."""
+        line = StraightPiece("", start, end)
+        arm, elbow = self.arm, self.elbow
 
-@dataclass(frozen=True, eq=False)
-class _Runs:
-    """The forward and reverse via-point runs of a segment, and what they share.
+        def path(s):
+            return arm.joint_motion(*line.points(np.asarray(s, dtype=float)), elbow, theta1_ref)
 
-    Fixed while :func:`_assemble` tries the candidate line speeds.
-    """
-
-    seg: _Segment
-    fwd: ViaPointRun
-    bwd: ViaPointRun
-    prof_f: tuple
-    prof_b: tuple
-    #: max |d2q/ds2| per joint along the line [rad/m^2]
-    curv: np.ndarray
-    via_spacing: float
-    via_deviation: float
-
-
-def _middle_speed_cap(curv, accel_max, rated_speed) -> float:
-    """Speed of a middle piece: ``v_r``, or less where the line's joint curvature needs it.
-
-    The middle piece runs at one speed ``v_L`` along the whole line
-    (eq. 15), so its joint accelerations are ``q''(s) v_L^2``; ``v_L`` is
-    capped so that they use at most ``1 - _MIDDLE_MARGIN`` of each joint's
-    limit (departure 2 in the module docstring).
-    """
-    with np.errstate(divide="ignore", over="ignore"):
-        v_curv = float(np.min(np.sqrt((1 - _MIDDLE_MARGIN) * accel_max / curv)))
-    return min(rated_speed, v_curv)
+        return path
 
 
 def plan_line(
@@ -230,6 +188,7 @@ def plan_line(
     tolerance: float,
     via_spacing: float,
     theta1_ref: float,
+    limits: AccelLimits | None = None,
 ) -> LinePlan:
     """Plan a straight segment: forward, middle and reverse pieces (section 3.3).
 
@@ -243,7 +202,7 @@ def plan_line(
     label : str
         Prefix of the piece labels, e.g. ``"line1"``.
     accel_max : array_like, shape (3,)
-        Joint acceleration limits [rad/s^2].
+        Joint acceleration limits of constraint (5) [rad/s^2].
     link_lengths : array_like, shape (3,)
         ``(L1, L2, L3)`` [m].
     elbow : {"up", "down"}
@@ -257,6 +216,9 @@ def plan_line(
         deviation is small enough.
     theta1_ref : float
         ``theta1`` at ``p1`` is unwrapped to within pi of this [rad].
+    limits : AccelLimits, optional
+        The limits to plan to, derated from ``accel_max``; default
+        constraint (5) itself.
 
     Returns
     -------
@@ -268,16 +230,15 @@ def plan_line(
         For invalid arguments.
     PlanningError
         If the segment is too short to change speed from ``v1`` to ``v2``
-        under the joint limits, or a corner speed exceeds what the line's
-        joint curvature allows; the message names ``label``.
+        under the joint limits; the message names ``label``.
 
     Notes
     -----
     Eqs. (10)-(15) with the departures listed in the module docstring.
-    Eq. (15) as corrected in NOTES.md: ``x(t) = P_F + v_L t u_m`` with
+    Eq. (15) with its lost ``t`` restored: ``x(t) = P_F + s(t) u_m`` with
     ``u_m`` the unit vector from ``P_F`` to ``P_R`` (``P_F``, ``P_R`` lie
-    within the via deviation of the line, so ``u_m`` is the line's
-    direction to within that over the segment length).
+    within the via deviation of the line) and ``s(t)`` the middle piece's
+    speed profile.
     """
     p1 = v.finite_array("p1", p1, last_dim=3)
     p2 = v.finite_array("p2", p2, last_dim=3)
@@ -288,13 +249,20 @@ def plan_line(
     v2 = float(v2)
     if not (math.isfinite(v1) and math.isfinite(v2) and v1 >= 0 and v2 >= 0):
         raise ParameterError(f"v1 and v2 must be finite and >= 0, got {v1!r}, {v2!r}")
+    amax = v.positive_vector("accel_max", accel_max)
+    if limits is None:
+        limits = AccelLimits.of(amax)
+    elif not isinstance(limits, AccelLimits):
+        raise ParameterError(f"limits must be an AccelLimits, got {type(limits).__name__}")
+    elif not np.allclose(limits.accel_max, amax, rtol=1e-12, atol=0):
+        raise ParameterError("limits.accel_max must equal accel_max")
     seg = _Segment(
         label,
         p1,
         p2,
         v1,
         v2,
-        v.positive_vector("accel_max", accel_max),
+        limits,
         Arm.of(link_lengths),
         elbow,
         v.positive_scalar("rated_speed", rated_speed),
@@ -336,7 +304,7 @@ def plan_segment(problem, piece: StraightPiece, v1: float, v2: float, theta1_ref
         piece.end,
         float(v1),
         float(v2),
-        problem.accel_max,
+        problem.limits,
         problem.arm,
         problem.elbow,
         planner.rated_speed,
@@ -347,109 +315,217 @@ def plan_segment(problem, piece: StraightPiece, v1: float, v2: float, theta1_ref
     return _plan(seg)
 
 
-def _plan(seg: _Segment) -> LinePlan:
-    """Via-point runs from both ends, then the middle piece at the highest speed that fits."""
-    label, p1, v1, v2 = seg.label, seg.p1, seg.v1, seg.v2
-    amax, arm, rho = seg.accel_max, seg.arm, seg.tolerance
-    length, u = seg.length, seg.direction
+@dataclass(frozen=True, eq=False)
+class _Runs:
+    """The forward and reverse via-point runs of a segment and their speed profiles."""
+
+    fwd: ViaPointRun
+    bwd: ViaPointRun
+    prof_f: tuple
+    prof_b: tuple
+    via_spacing: float
+    via_deviation: float
+
+
+def _profile(run, arm, p1, u):
+    """Return times, arc length along ``u``, speed and deviation of a run, 8 points a step."""
+    t = run.substeps()
+    q, qd, _ = run.evaluate(t)
+    x = arm.forward(q)
+    rel = x - p1
+    s = rel @ u
+    dev = np.linalg.norm(rel - s[:, None] * u, axis=1)
+    return t, s, np.linalg.norm(arm.velocity(q, qd), axis=1), dev
+
+
+def _via_runs(seg: _Segment, v_line: float) -> _Runs:
+    """Forward and reverse runs, the via spacing halved until they stay within 1 % of rho."""
+    arm, u, length, rho = seg.arm, seg.direction, seg.length, seg.tolerance
     h = seg.via_spacing
     for _ in range(_MAX_REFINE + 1):
         n = max(2, math.ceil(length / h))
         s = np.linspace(0.0, length, n + 1)
-        xs = p1 + s[:, None] * u
-        q_via = unwrap_theta1(arm.inverse(xs, seg.elbow).copy(), seg.theta1_ref)
+        x_via = seg.p1 + s[:, None] * u
+        q_via = unwrap_theta1(arm.inverse(x_via, seg.elbow).copy(), seg.theta1_ref)
         q_via[:, 0] = np.unwrap(q_via[:, 0])
-        jac = arm.jacobian(q_via)
-        q1 = np.linalg.solve(jac, np.broadcast_to(u, q_via.shape)[..., None])[..., 0]
-        q2 = np.linalg.solve(jac, -arm.velocity_product(q_via, q1)[..., None])[..., 0]
-        curv = np.max(np.abs(q2), axis=0)  # max |d2q/ds2| per joint [rad/m^2]
-        v_cap = _middle_speed_cap(curv, amax, seg.rated_speed)
-        if max(v1, v2) > v_cap:
-            raise PlanningError(
-                f"{label}: end speed {max(v1, v2):.6g} m/s exceeds the {v_cap:.6g} m/s the "
-                "joint accelerations allow on this line"
-            )
-        fwd = ViaPointRun.plan(q_via, q1[0] * v1, amax, arm, v_cap)
-        bwd = ViaPointRun.plan(q_via[::-1], -q1[-1] * v2, amax, arm, v_cap)
-        prof_f = _profile(fwd, arm, p1, u)
-        prof_b = _profile(bwd, arm, p1, u)
+        jac = arm.jacobian(q_via[[0, -1]])
+        q1 = np.linalg.solve(jac, np.broadcast_to(u, (2, 3))[..., None])[..., 0]
+        fwd = ViaPointRun.plan(q_via, q1[0] * seg.v1, seg.limits, arm, v_line)
+        bwd = ViaPointRun.plan(q_via[::-1], -q1[1] * seg.v2, seg.limits, arm, v_line)
+        prof_f = _profile(fwd, arm, seg.p1, u)
+        prof_b = _profile(bwd, arm, seg.p1, u)
         via_dev = float(max(prof_f[3].max(), prof_b[3].max()))
         if via_dev <= _DEVIATION_SHARE * rho:
-            break
+            return _Runs(fwd, bwd, prof_f, prof_b, h, via_dev)
         h /= 2.0
-    else:
-        raise PlanningError(
-            f"{label}: the via-point pieces deviate {via_dev:.3g} m from the line even with "
-            f"via spacing {h * 2:.3g} m (limit {_DEVIATION_SHARE * rho:.3g} m)"
-        )
+    raise PlanningError(
+        f"{seg.label}: the via-point pieces deviate {via_dev:.3g} m from the line even with "
+        f"via spacing {h * 2:.3g} m (limit {_DEVIATION_SHARE * rho:.3g} m): raise "
+        "planner.tolerance or lower planner.via_spacing"
+    )
 
-    runs = _Runs(seg, fwd, bwd, prof_f, prof_b, curv, h, via_dev)
-    # v_cap first; then a little below the speed where forward and reverse meet (or below
-    # v_cap when they do not meet but the junction blends did not fit)
-    v_meet = _meeting_speed(prof_f, prof_b)
-    v_top = v_cap if v_meet is None else min(v_meet, v_cap)
-    candidates = [v_cap] + [
-        max((1.0 - eps) * v_top, v1, v2) for eps in (0.01, 0.02, 0.05, 0.1, 0.2, 0.4, 0.7)
-    ]
-    for v_line in candidates:
-        plan = _assemble(runs, v_line)
+
+def _bound(joint_path, s, limits, cap2, x_start, forward):
+    """Largest ``sdot^2`` on grid ``s``: backward from ``x_start`` at the end, or forward from it.
+
+    For the cuts only (departure 2).  A speed-dependent limit is taken at the
+    speeds of a first pass at the static limits.
+    """
+    _, qp, qpp = joint_path(s)
+    ds = np.diff(s)
+    cap = np.full(s.size, cap2)
+
+    def run(lim):
+        beta, w, xcap = interval_constraints(qp, qpp, ds, lim)
+        if not forward:
+            return backward_pass(beta, w, xcap, ds, cap, x_start)
+        k = backward_pass(beta, w, xcap, ds, cap, cap2)
+        return forward_pass(beta, w, ds, k, x_start)[0]
+
+    static = AccelLimits(limits.accel_max, limits.scale)
+    x = run(interval_limits(static, qp, None))
+    if not limits.constant:
+        x = run(interval_limits(limits, qp, np.minimum(x, cap2)))
+    return x
+
+
+def _cut(run, prof, cap_fn, seg: _Segment):
+    """Cut a run where its speed first reaches ``cap_fn(s)``; None if it never does."""
+    t, s, sp, _ = prof
+    g = sp - cap_fn(s)
+    if g[0] >= 0:
+        return run.truncated(0.0)
+    above = np.flatnonzero(g >= 0)
+    if above.size == 0:
+        return None
+    i = int(above[0])
+    # the last of 64 points of the crossing sub-step still below the cap
+    tt = np.linspace(t[i - 1], t[i], _CUT_POINTS + 1)
+    q, qd, _ = run.evaluate(tt)
+    speed = np.linalg.norm(seg.arm.velocity(q, qd), axis=1)
+    below = np.flatnonzero(speed < cap_fn((seg.arm.forward(q) - seg.p1) @ seg.direction))
+    return run.truncated(tt[below[-1]] if below.size else t[i - 1])
+
+
+def _end_state(run, reverse):
+    q, qd, _ = run.evaluate(np.array([run.duration]))
+    return q[0], (-qd[0] if reverse else qd[0])
+
+
+def _plan(seg: _Segment) -> LinePlan:
+    """Via-point runs from both ends, cut where the fastest middle piece can join them."""
+    v_line = seg.rated_speed * (1.0 - SPEED_MARGIN)
+    runs = _via_runs(seg, v_line)
+    length = seg.length
+    path = seg.joint_path(seg.p1, seg.p2, seg.theta1_ref)
+    sb = grid(length, _BOUND_GRID)
+    b = _bound(path, sb, seg.limits, v_line**2, seg.v2**2, forward=False)
+    for eps in _CUT_SHARES:
+        plan = _assemble(seg, runs, v_line, sb, b, 1.0 - eps)
         if plan is not None:
             return plan
     raise PlanningError(
-        f"{label}: segment of {length:.6g} m is too short to go from {v1:.6g} m/s to "
-        f"{v2:.6g} m/s under the joint acceleration limits"
+        f"{seg.label}: segment of {length:.6g} m is too short to go from {seg.v1:.6g} m/s to "
+        f"{seg.v2:.6g} m/s under the joint acceleration limits"
     )
 
 
-def _assemble(runs: _Runs, v_line: float):
-    """Cut the runs at ``v_line`` and join them by a middle piece; None if they do not fit."""
-    seg, arm = runs.seg, runs.seg.arm
-    f_cut = _cut(runs.fwd, runs.prof_f, v_line, arm) if seg.v1 < v_line else runs.fwd.truncated(0)
-    b_cut = _cut(runs.bwd, runs.prof_b, v_line, arm) if seg.v2 < v_line else runs.bwd.truncated(0)
-    if f_cut is None or b_cut is None:
-        return None
-    q_f, qd_f, _ = f_cut.evaluate(np.array([f_cut.duration]))
-    q_r, qd_rb, _ = b_cut.evaluate(np.array([b_cut.duration]))
-    q_f, qd_f, q_r, qd_r = q_f[0], qd_f[0], q_r[0], -qd_rb[0]
-    x_f, x_r = arm.forward(np.array([q_f, q_r]))
-    if (x_r - x_f) @ seg.direction <= 0:
-        return None
-    span = float(np.linalg.norm(x_r - x_f))
-    u_m = (x_r - x_f) / span
-    t_mid = span / v_line
-    jac_f, jac_r = arm.jacobian(np.array([q_f, q_r]))
-    e_f = qd_f - np.linalg.solve(jac_f, u_m * v_line)
-    e_r = qd_r - np.linalg.solve(jac_r, u_m * v_line)
-    # joint acceleration the middle piece leaves free for the junction blends
-    budget = seg.accel_max - runs.curv * v_line**2
-    if np.any(budget <= 0):
-        return None
-    corrections = []
-    blend_dev = 0.0
-    taus = []
-    for e, at_end, jac in ((e_f, False, jac_f), (e_r, True, jac_r)):
-        if not np.any(e):
-            taus.append(0.0)
-            continue
-        tau = max(float(np.max(8.0 * np.abs(e) / budget)), 1e-6)
-        taus.append(tau)
-        corrections.append(JointCorrection(e, tau, at_end))
-        blend_dev += float(np.linalg.norm(jac @ e)) * 4.0 * tau / 27.0
-    if sum(taus) > t_mid:
-        return None
+def _assemble(seg: _Segment, runs: _Runs, v_line, sb, b, shrink):
+    """Cut the runs at ``shrink`` of their bounds and join them by a middle piece, or None."""
+    arm, u = seg.arm, seg.direction
 
-    def motion(t, x0=x_f, vel=u_m * v_line):
-        t = np.asarray(t, dtype=float)
-        n = t.shape[0]
-        return x0 + t[:, None] * vel, np.tile(vel, (n, 1)), np.zeros((n, 3))
+    def cap_f(sq):
+        return np.minimum(v_line, shrink * np.sqrt(np.maximum(np.interp(sq, sb, b), 0.0)))
 
-    label = seg.label
+    f_cut = _cut(runs.fwd, runs.prof_f, cap_f, seg) if seg.v1 < v_line else runs.fwd.truncated(0)
+    if f_cut is None:
+        return None
+    q_f, qd_f = _end_state(f_cut, False)
+    x_f = arm.forward(q_f)
+    s_f = float((x_f - seg.p1) @ u)
+    v_f = float(np.linalg.norm(arm.velocity(q_f, qd_f)))
+    if s_f >= seg.length - 1e-9:
+        return None
+    # the largest speed reachable from the forward cut, for the reverse cut
+    sr = s_f + grid(seg.length - s_f, _BOUND_GRID)
+    fr = _bound(
+        seg.joint_path(seg.p1, seg.p2, seg.theta1_ref),
+        sr,
+        seg.limits,
+        v_line**2,
+        v_f**2,
+        forward=True,
+    )
+
+    def cap_r(sq):
+        reach = np.sqrt(np.maximum(np.interp(sq, sr, fr, left=0.0), 0.0))
+        return np.minimum(v_line, shrink * reach)
+
+    b_cut = _cut(runs.bwd, runs.prof_b, cap_r, seg) if seg.v2 < v_line else runs.bwd.truncated(0)
+    if b_cut is None:
+        return None
+    q_r, qd_r = _end_state(b_cut, True)
+    x_r = arm.forward(q_r)
+    if (x_r - x_f) @ u <= 1e-9:
+        return None
+    v_r = float(np.linalg.norm(arm.velocity(q_r, qd_r)))
+    middle = _middle(seg, x_f, x_r, q_f, qd_f, q_r, qd_r, v_f, v_r, v_line)
+    if middle is None:
+        return None
+    piece, profile, blend_dev = middle
     pieces: list[Piece] = []
     if f_cut.duration > 0:
-        pieces.append(ViaPiece(f"{label}/forward", f_cut))
-    pieces.append(
-        CartesianPiece(f"{label}/middle", t_mid, motion, arm, seg.elbow, q_f[0], corrections)
-    )
+        pieces.append(ViaPiece(f"{seg.label}/forward", f_cut))
+    pieces.append(piece)
     if b_cut.duration > 0:
-        pieces.append(ViaPiece(f"{label}/reverse", b_cut, reverse=True))
-    return LinePlan(pieces, float(v_line), float(runs.via_spacing), runs.via_deviation, blend_dev)
+        pieces.append(ViaPiece(f"{seg.label}/reverse", b_cut, reverse=True))
+    return LinePlan(
+        pieces,
+        float(profile.speed.max()),
+        float(runs.via_spacing),
+        runs.via_deviation,
+        blend_dev,
+        profile,
+    )
+
+
+def _middle(seg, x_f, x_r, q_f, qd_f, q_r, qd_r, v_f, v_r, v_line):
+    """Plan the middle piece from ``(x_f, v_f)`` to ``(x_r, v_r)`` and its blends (or None)."""
+    arm = seg.arm
+    span = float(np.linalg.norm(x_r - x_f))
+    u_m = (x_r - x_f) / span
+    jac_f, jac_r = arm.jacobian(np.array([q_f, q_r]))
+    e_f = qd_f - np.linalg.solve(jac_f, u_m * v_f)
+    e_r = qd_r - np.linalg.solve(jac_r, u_m * v_r)
+    # the blends use at most half of the share of the limit kept free where they act
+    free = _BLEND_SHARE * seg.limits.static
+    tau_f = max(float(np.max(8.0 * np.abs(e_f) / free)), 1e-6)
+    tau_r = max(float(np.max(8.0 * np.abs(e_r) / free)), 1e-6)
+    s = grid(span, _GRID)
+    h = span / (s.size - 1)
+    mid = 0.5 * (s[:-1] + s[1:])
+    reach_f = 1.5 * max(v_f, 1e-3) * tau_f + 2 * h
+    reach_r = 1.5 * max(v_r, 1e-3) * tau_r + 2 * h
+    window = (mid < reach_f) | (mid > span - reach_r)
+    reserve = np.where(window[:, None], free, 0.0)
+    path = seg.joint_path(x_f, x_r, float(q_f[0]))
+    cap = np.full(s.size, v_line**2)
+    profile, k0 = plan_profile(path, s, seg.limits, cap, v_f**2, v_r**2, reserve)
+    if k0 < v_f**2 * (1 - 1e-12) or abs(profile.speed[-1] - v_r) > 1e-9 * max(v_r, 1e-3):
+        return None
+    t_mid = profile.duration
+    # the windows must cover the blends in time
+    s_tf = profile.at(np.array([min(tau_f, t_mid)]))[0][0]
+    s_tr = profile.at(np.array([max(t_mid - tau_r, 0.0)]))[0][0]
+    if tau_f + tau_r > t_mid or s_tf > reach_f - h or span - s_tr > reach_r - h:
+        return None
+    corrections = [JointCorrection(e_f, tau_f, False), JointCorrection(e_r, tau_r, True)]
+    blend_dev = sum(
+        float(np.linalg.norm(jac @ e)) * 4.0 * tau / 27.0
+        for jac, e, tau in ((jac_f, e_f, tau_f), (jac_r, e_r, tau_r))
+    )
+    chord = StraightPiece(f"{seg.label}/middle", x_f, x_r)
+    piece = CartesianPiece(
+        chord.label, t_mid, profile.motion(chord), arm, seg.elbow, float(q_f[0]), corrections
+    )
+    return piece, profile, blend_dev

@@ -18,6 +18,7 @@ import numpy as np
 from ..exceptions import ParameterError
 from ..kinematics import Arm
 from ..params import RobotParams
+from .limits import AccelLimits
 from .params import PlannerParams
 from .path import ObjectivePath
 
@@ -36,6 +37,10 @@ class PlanningProblem:
         The arm: link lengths and the acceleration limits of constraint (5).
     planner : PlannerParams
         ``v_r``, ``v_t``, ``rho``, ``t_s``, via spacing (constraints 6, 7).
+    limits : AccelLimits, optional
+        The joint acceleration limits the proposed planner plans to,
+        derated from ``robot.max_joint_accel`` (possibly with speed, see
+        :mod:`~mk3s_control.planner.limits`); default constraint (5) itself.
 
     Attributes
     ----------
@@ -48,8 +53,9 @@ class PlanningProblem:
     Raises
     ------
     ParameterError
-        If an argument has the wrong type, or the path's link lengths
-        differ from the robot's (by more than 1e-12 m).
+        If an argument has the wrong type, the path's link lengths
+        differ from the robot's (by more than 1e-12 m), or ``limits`` is
+        derated from other limits than the robot's.
 
     Examples
     --------
@@ -63,6 +69,7 @@ class PlanningProblem:
     path: ObjectivePath
     robot: RobotParams
     planner: PlannerParams
+    limits: AccelLimits | None = None
     arm: Arm = field(init=False, repr=False)
     accel_max: np.ndarray = field(init=False, repr=False)
 
@@ -85,6 +92,17 @@ class PlanningProblem:
             )
         accel = np.array(robot.max_joint_accel, dtype=float)
         accel.flags.writeable = False
+        if self.limits is None:
+            object.__setattr__(self, "limits", AccelLimits.of(accel))
+        elif not isinstance(self.limits, AccelLimits):
+            raise ParameterError(
+                f"limits must be an AccelLimits, got {type(self.limits).__name__}"
+            )
+        elif not np.allclose(self.limits.accel_max, accel, rtol=1e-12, atol=0):
+            raise ParameterError(
+                f"limits.accel_max {self.limits.accel_max} differ from robot.max_joint_accel "
+                f"{robot.max_joint_accel}"
+            )
         object.__setattr__(self, "arm", Arm(robot.link_lengths))
         object.__setattr__(self, "accel_max", accel)
 

@@ -17,15 +17,18 @@ Handling of the cases the chapter does not discuss
 * *Sharp corners* (``beta`` near 0) therefore get small arcs, and the
   corner speed follows from constraint (5) (below).  A reversal
   (``beta < 1e-9`` rad) admits no arc and raises :class:`PlanningError`.
-* *Corner speed*: the chapter lowers ``v_t`` "heuristically" to keep the
-  centripetal joint accelerations within (5); here the speed on each arc is
-  ``min(v_t, 0.999 sqrt(min_j qdd_max_j / max |d2 q_j / ds2|))`` with the
-  joint path curvature evaluated at 513 points of the arc, then rounded
-  down by eq. (9).  The arc is run at constant speed, so its joint
-  accelerations are ``d2q/ds2 v^2`` (centripetal and the tangential part of
-  the joint motion alike, through eq. 1's second derivative) and this is
-  the largest speed that meets (5).  With ``corner_speed = "auto"`` ``v_t``
-  is replaced by ``v_r``: every arc runs at that largest speed.
+* *Corner speed*: the chapter runs each arc at ``v_t`` (eq. 9), lowered
+  "heuristically" to keep the centripetal joint accelerations within (5).
+  Here each arc's speed varies along it, as fast as (5) and ``v <= v_t``
+  allow (:mod:`~mk3s_control.planner.arcs`); the arcs are planned first,
+  their end speeds capped by what the neighbouring lines' joint paths
+  admit there, and they give the lines their end speeds.  With
+  ``corner_speed = "auto"`` ``v_t`` is replaced by ``v_r``.
+* *Lines*: the middle pieces' speed varies too, within (5) and ``v_r``
+  (:mod:`~mk3s_control.planner.lines`, departure 2).  If a line cannot go
+  between the speeds its neighbouring arcs hand it (a short line between
+  fast arcs), those arcs' end speeds are halved and the line planned again
+  (up to 4 times).
 * *First and last segments* start and end at rest: their forward (first)
   and reverse (last) pieces start from zero velocity.
 """
@@ -39,9 +42,11 @@ import numpy as np
 from ..exceptions import PlanningError
 from ..params import RobotParams
 from ..trajectory import Trajectory
-from .corners import CornerGeometry, CornerSampling
-from .geometry import angle_at, walk
-from .lines import LinePlan, plan_segment
+from .arcs import arc_profile, line_end_cap
+from .corners import CornerGeometry
+from .geometry import StraightPiece, angle_at, walk
+from .limits import AccelLimits
+from .lines import SPEED_MARGIN, LinePlan, plan_segment
 from .merge import CartesianPiece, Piece, merge_pieces
 from .params import PlannerParams
 from .path import ObjectivePath
@@ -59,9 +64,10 @@ _INTERIOR_SHARE = 0.4
 _END_SHARE = 0.8
 #: Corners sharper than this [rad] are reversals.
 _MIN_BETA = 1e-9
-#: Points on the arc where the joint curvature is evaluated, and the speed margin.
-_ARC_CHECK_POINTS = 513
-_ARC_SPEED_MARGIN = 1e-3
+#: Times a line's neighbouring arcs are slowed before a line that does not fit is refused.
+_MAX_SLOWDOWNS = 4
+#: Factor on sdot^2 at an arc's end each time (the speed halves).
+_SLOWDOWN = 0.25
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,10 +80,10 @@ class ProposedPlan:
         The path's points after dropping collinear interior points [m].
     corners : list of CornerGeometry
         One per remaining interior point, in order (``corner1`` first).
-    samplings : list of CornerSampling
-        Eq. (9) sampling of each corner (its ``speed`` is the arc speed).
-    corner_speed_caps : list of float
-        Speed that constraint (5) allows on each arc [m/s].
+    arc_profiles : list of SpeedProfile
+        Speed along each arc (its arc length from ``D``).
+    arc_speed_limit : float
+        The speed bound on the arcs, ``min(v_t, v_r (1 - 1e-5))`` [m/s].
     lines : list of LinePlan
         One per straight segment, in order (``line1`` first).
     pieces : list of Piece
@@ -92,8 +98,8 @@ class ProposedPlan:
 
     points: np.ndarray
     corners: list
-    samplings: list
-    corner_speed_caps: list
+    arc_profiles: list
+    arc_speed_limit: float
     lines: list
     pieces: list
     path_pieces: tuple
@@ -120,22 +126,11 @@ def _drop_collinear(points, rho):
     return np.array(kept)
 
 
-def _corner_speed_cap(corner: CornerGeometry, problem: PlanningProblem, theta1_ref):
-    """Largest constant speed on the arc at which every joint meets (5) [m/s]."""
-    phi = np.linspace(0.0, corner.angle, _ARC_CHECK_POINTS)
-    x, tangent, normal = corner.arc.points(phi)
-    _, _, q2 = problem.arm.joint_motion(
-        x, tangent, normal / corner.radius, problem.elbow, theta1_ref
-    )
-    curv = np.max(np.abs(q2), axis=0)
-    with np.errstate(divide="ignore", over="ignore"):
-        return float(np.min(np.sqrt(problem.accel_max / curv)) * (1 - _ARC_SPEED_MARGIN))
-
-
 def build_proposed_plan(
     path: ObjectivePath,
     robot: RobotParams = _DEFAULT_ROBOT,
     planner: PlannerParams = _DEFAULT_PLANNER,
+    limits: AccelLimits | None = None,
 ) -> ProposedPlan:
     """Plan corners and straight lines of ``path`` (section 3), without sampling.
 
@@ -147,6 +142,9 @@ def build_proposed_plan(
         Arm (link lengths, ``max_joint_accel`` of constraint 5).
     planner : PlannerParams, default PlannerParams()
         ``v_r``, ``v_t``, ``rho``, ``t_s``, via spacing.
+    limits : AccelLimits, optional
+        The acceleration limits to plan to, derated from
+        ``robot.max_joint_accel``; default constraint (5) itself.
 
     Returns
     -------
@@ -163,26 +161,21 @@ def build_proposed_plan(
 
     Notes
     -----
-    Section 3.1 (Fig. 3); corners by :func:`~.corners.tangent_corner` and
-    eq. (9); lines by :func:`~.lines.plan_line` (eq. 10-15).  See the
-    module docstring for the cases the chapter does not treat.
+    Section 3.1 (Fig. 3); corners by :func:`~.corners.tangent_corner` at
+    variable speed (:mod:`~.arcs`, instead of eq. 9); lines by
+    :func:`~.lines.plan_line` (eq. 10-15).  See the module docstring for
+    the cases the chapter does not treat.
     """
-    return _build(PlanningProblem(path, robot, planner))
+    return _build(PlanningProblem(path, robot, planner, limits))
 
 
-def _build(problem: PlanningProblem) -> ProposedPlan:
-    planner = problem.planner
-    rho, ts = planner.tolerance, planner.sample_time
-    pts = _drop_collinear(np.asarray(problem.path.points), rho)
-    m = pts.shape[0]
+def _corners(problem: PlanningProblem, pts):
+    """Construct the tangent corners of the interior points, each within its share."""
+    rho = problem.planner.tolerance
     seg_len = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    n_seg = m - 1
-
-    theta1 = float(problem.arm.inverse(pts[0], problem.elbow)[0])
+    n_seg = pts.shape[0] - 1
     corners: list[CornerGeometry] = []
-    samplings: list[CornerSampling] = []
-    caps: list[float] = []
-    for i in range(1, m - 1):
+    for i in range(1, n_seg):
         a, b, c = pts[i - 1], pts[i], pts[i + 1]
         share_in = _END_SHARE if i - 1 == 0 else _INTERIOR_SHARE
         share_out = _END_SHARE if i == n_seg - 1 else _INTERIOR_SHARE
@@ -192,44 +185,91 @@ def _build(problem: PlanningProblem) -> ProposedPlan:
             raise PlanningError(
                 f"corner{i} at {b.tolist()} reverses the path (beta = {beta:.3g} rad): no arc fits"
             )
-        corner = CornerGeometry.tangent(a, b, c, rho, float(max_tl))
-        cap = _corner_speed_cap(corner, problem, theta1)
-        samp = CornerSampling.of(
-            corner.radius, corner.beta, min(planner.corner_speed_limit, cap), ts
-        )
-        corners.append(corner)
-        samplings.append(samp)
-        caps.append(cap)
+        corners.append(CornerGeometry.tangent(a, b, c, rho, float(max_tl)))
+    return corners
 
+
+def _theta1_refs(path_pieces):
+    """``theta1`` at the start of each piece, unwrapped along the path [rad]."""
+    pts = np.array([path_pieces[0].start] + [_piece_end(p) for p in path_pieces])
+    theta1 = np.unwrap(np.arctan2(pts[:, 1], pts[:, 0]))
+    return theta1[:-1]
+
+
+def _piece_end(piece):
+    if isinstance(piece, StraightPiece):
+        return piece.end
+    arc = piece.arc
+    return arc.points(np.array([arc.angle]))[0][0]
+
+
+def _build(problem: PlanningProblem) -> ProposedPlan:
+    planner = problem.planner
+    pts = _drop_collinear(np.asarray(problem.path.points), planner.tolerance)
+    corners = _corners(problem, pts)
     path_pieces = walk(pts, corners)
+    refs = _theta1_refs(path_pieces)
+    lines_geo, arcs_geo = path_pieces[0::2], path_pieces[1::2]
+    v_arc = min(planner.corner_speed_limit, planner.rated_speed * (1.0 - SPEED_MARGIN))
+    # what each line admits at its start and end, and the arcs between them
+    caps = [
+        tuple(line_end_cap(problem, ln, refs[2 * k], at_end) for at_end in (False, True))
+        for k, ln in enumerate(lines_geo)
+    ]
+    entry = [caps[k][1] for k in range(len(arcs_geo))]
+    exit_ = [caps[k + 1][0] for k in range(len(arcs_geo))]
+
+    def arc(k):
+        return arc_profile(problem, arcs_geo[k], refs[2 * k + 1], v_arc, entry[k], exit_[k])
+
+    profiles = [arc(k) for k in range(len(arcs_geo))]
     pieces: list[Piece] = []
     lines: list[LinePlan] = []
-    for k in range(n_seg):
-        v1 = 0.0 if k == 0 else samplings[k - 1].speed
-        v2 = 0.0 if k == n_seg - 1 else samplings[k].speed
-        line = plan_segment(problem, path_pieces[2 * k], v1, v2, theta1)
+    theta1 = float(refs[0])
+    for k, geo in enumerate(lines_geo):
+        line = _line(problem, k, geo, theta1, profiles, arc, entry, exit_)
         lines.append(line)
         pieces.extend(line.pieces)
         theta1 = float(line.pieces[-1].end()[0][0])
-        if k < n_seg - 1:
-            arc_piece, samp = path_pieces[2 * k + 1], samplings[k]
-            arc = CartesianPiece(
-                arc_piece.label,
-                samp.duration,
-                arc_piece.arc.motion(samp.delta_prime / ts),
+        if k < len(arcs_geo):
+            piece = CartesianPiece(
+                arcs_geo[k].label,
+                profiles[k].duration,
+                profiles[k].motion(arcs_geo[k]),
                 problem.arm,
                 problem.elbow,
                 theta1,
             )
-            pieces.append(arc)
-            theta1 = float(arc.end()[0][0])
-    return ProposedPlan(pts, corners, samplings, caps, lines, pieces, path_pieces, problem)
+            pieces.append(piece)
+            theta1 = float(piece.end()[0][0])
+    return ProposedPlan(pts, corners, profiles, v_arc, lines, pieces, path_pieces, problem)
+
+
+def _line(problem, k, geo, theta1, profiles, arc, entry, exit_):
+    """Plan line ``k``; slow its neighbouring arcs' ends if it cannot join them."""
+    n_arcs = len(profiles)
+    for attempt in range(_MAX_SLOWDOWNS + 1):
+        v1 = 0.0 if k == 0 else float(profiles[k - 1].speed[-1])
+        v2 = 0.0 if k == n_arcs else float(profiles[k].speed[0])
+        try:
+            return plan_segment(problem, geo, v1, v2, theta1)
+        except PlanningError:
+            if attempt == _MAX_SLOWDOWNS or (v1 == 0.0 and v2 == 0.0):
+                raise
+        if k > 0:
+            exit_[k - 1] = _SLOWDOWN * v1 * v1
+            profiles[k - 1] = arc(k - 1)
+        if k < n_arcs:
+            entry[k] = _SLOWDOWN * v2 * v2
+            profiles[k] = arc(k)
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def plan_proposed(
     path: ObjectivePath,
     robot: RobotParams = _DEFAULT_ROBOT,
     planner: PlannerParams = _DEFAULT_PLANNER,
+    limits: AccelLimits | None = None,
 ) -> Trajectory:
     """Realizable trajectory ``P(s)`` of the proposed method (section 3), sampled at ``t_s``.
 
@@ -241,6 +281,10 @@ def plan_proposed(
         The arm (its default link lengths are an assumption).
     planner : PlannerParams, default PlannerParams()
         The chapter's section 4.1 values by default.
+    limits : AccelLimits, optional
+        The acceleration limits to plan to, derated from
+        ``robot.max_joint_accel`` (possibly with the joint speed); default
+        constraint (5) itself.
 
     Returns
     -------
@@ -260,9 +304,10 @@ def plan_proposed(
 
     Notes
     -----
-    Constraints (5)-(7) hold by construction: joint accelerations within
-    ``max_joint_accel`` (the via-point pieces at the limit, eq. 10-14);
-    speed ``<= v_r`` on lines and ``<= v_t`` on arcs (eq. 9, 15); distance
+    Constraints (5)-(7) hold by construction, at every sample and between
+    samples: joint accelerations within ``limits`` (the via-point pieces
+    at the limit, eq. 10-14; the middle pieces and arcs by their speed
+    profiles); speed ``<= v_r`` on lines and ``<= v_t`` on arcs; distance
     from ``O(s)`` ``<= rho`` (arcs of eq. 8 on the inner half of the
     tolerance, lines within 1 % of ``rho``).  Check them with
     :func:`~mk3s_control.planner.constraints.check_constraints`.
@@ -274,5 +319,5 @@ def plan_proposed(
     >>> str(traj.labels[0]), str(traj.labels[-2])
     ('line1/forward', 'line2/reverse')
     """
-    plan = _build(PlanningProblem(path, robot, planner))
+    plan = _build(PlanningProblem(path, robot, planner, limits))
     return merge_pieces(plan.pieces, planner.sample_time, plan.problem.arm)

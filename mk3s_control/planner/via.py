@@ -20,6 +20,7 @@ import numpy as np
 from .. import validation as v
 from ..exceptions import ParameterError, PlanningError
 from ..kinematics import Arm
+from .limits import SPEED_SHARE, AccelLimits
 from .merge import Piece
 
 __all__ = ["via_step_time", "ViaPointRun", "via_point_run", "ViaPiece"]
@@ -28,6 +29,11 @@ __all__ = ["via_step_time", "ViaPointRun", "via_point_run", "ViaPiece"]
 _SUBSTEPS = 8
 #: Relative slack on the joint acceleration limit allowed for rounding in eq. (12).
 _ACCEL_ROUNDING = 1e-12
+#: Rounding of eq. (12) beyond that slack, in units of ``eps (|dq| + |qd| t) / t^2``.
+_ROUNDING_ULPS = 64
+_EPS = float(np.finfo(float).eps)
+#: Step-time iterations for a speed-dependent limit (1-2 are needed).
+_MAX_STEP_ITER = 12
 
 
 def _roots(a, b, c):
@@ -137,8 +143,10 @@ class ViaPointRun:
             Joint positions of the via points [rad], ``m >= 1``.
         qd0 : ndarray, shape (3,)
             Joint velocity at the first via point [rad/s].
-        accel_max : ndarray, shape (3,)
-            Joint acceleration limits [rad/s^2], > 0.
+        accel_max : ndarray, shape (3,), or AccelLimits
+            Joint acceleration limits [rad/s^2], > 0, or limits derated
+            with the joint speed (each step then meets the limit at the
+            larger of its two end speeds).
         arm : Arm
             The arm, for the end-effector speed (eq. 2).
         stop_speed : float
@@ -154,7 +162,8 @@ class ViaPointRun:
         PlanningError
             If rounding made a joint exceed its limit (a defect).
         """
-        return _run(q_via, qd0, accel_max, arm, stop_speed)
+        limits = accel_max if isinstance(accel_max, AccelLimits) else AccelLimits.of(accel_max)
+        return _run(q_via, qd0, limits, arm, stop_speed)
 
     def evaluate(self, t):
         """Return ``(q, qd, qdd)`` at times ``t`` (shape (n,)) by eqs. (13), (14)."""
@@ -215,15 +224,17 @@ def via_point_run(q_via, qd0, accel_max, link_lengths, stop_speed=math.inf) -> V
     ParameterError
         For bad shapes or values.
     PlanningError
-        If rounding made a joint exceed its limit by more than 1e-12
-        (relative); this would be a defect.
+        If a joint exceeds its limit by more than rounding (a defect).
 
     Notes
     -----
     Per step ``k``: ``t(k)`` by :func:`via_step_time` (eq. 10-11 corrected),
     ``thetadd_j(k) = 2 (dtheta_j(k) - thetad_j(k) t) / t^2`` (eq. 12),
     ``thetad_j(k+1) = thetad_j(k) + thetadd_j(k) t`` (eq. 13),
-    and the position of eq. (14) reaches ``theta_j(k+1)`` exactly.
+    and the position of eq. (14) reaches ``theta_j(k+1)`` exactly.  Where
+    eq. (12) cancels digits (a cruising joint on a very short step) its
+    rounding can put ``|thetadd_j|`` a few ulps of ``dq / t^2`` over the
+    limit; it is then clipped to the limit.
     """
     q_via = v.finite_array("q_via", q_via, last_dim=3)
     if q_via.ndim != 2 or q_via.shape[0] < 2:
@@ -234,26 +245,60 @@ def via_point_run(q_via, qd0, accel_max, link_lengths, stop_speed=math.inf) -> V
     return ViaPointRun.plan(q_via, qd0, amax, Arm.of(link_lengths), stop)
 
 
-def _run(q_via, qd0, amax, arm, stop) -> ViaPointRun:
-    jac = arm.jacobian(q_via)
+def _run(q_via, qd0, limits: AccelLimits, arm, stop) -> ViaPointRun:
+    """Eqs. (10)-(14) in plain floats (3-vectors in numpy cost more than their arithmetic).
+
+    Each step's limit is the derated limit at the larger of the joint's
+    speeds at the step's two ends (the speed is linear in a step, so that is
+    its maximum): the step time is found for a guessed limit (the previous
+    step's velocity change predicts this step's end velocity), and found
+    again for the limit at the resulting end speeds until the step meets it.
+    """
+    jac = arm.jacobian(q_via).reshape(-1, 9).tolist()
+    qv = q_via.tolist()
+    amax = list(limits.accel_max)
+    scale = list(limits.scale)
+    coef = list(limits.speed_coef)
+    floor = [(1.0 - SPEED_SHARE) * a for a in amax]
+    constant = limits.constant
+    w = [float(x) for x in qd0]
+    pred = [0.0, 0.0, 0.0]
+    stop2 = stop * stop
     steps_q, steps_qd, steps_qdd, durs = [], [], [], []
-    w = np.array(qd0, dtype=float)
-    amax_l = amax.tolist()
     reached = False
-    for k in range(q_via.shape[0] - 1):
-        dq = q_via[k + 1] - q_via[k]
-        t = _step_time(dq.tolist(), w.tolist(), amax_l)
-        acc = 2.0 * (dq - w * t) / (t * t)
-        if np.any(np.abs(acc) > amax * (1.0 + _ACCEL_ROUNDING)):
-            raise PlanningError(
-                f"via step {k}: eq. (12) acceleration {acc.tolist()} over the limit"
-            )
-        steps_q.append(q_via[k])
+
+    def limit(w0, w1):
+        return [
+            scale[j] * max(amax[j] - coef[j] * max(abs(w0[j]), abs(w1[j])), floor[j])
+            for j in range(3)
+        ]
+
+    static = [scale[j] * amax[j] for j in range(3)]
+    for k in range(len(qv) - 1):
+        q0, q1 = qv[k], qv[k + 1]
+        dq = [q1[0] - q0[0], q1[1] - q0[1], q1[2] - q0[2]]
+        lim = static if constant else limit(w, [w[j] + pred[j] for j in range(3)])
+        for _ in range(_MAX_STEP_ITER):
+            t = _step_time(dq, w, lim)
+            acc = [2.0 * (dq[j] - w[j] * t) / (t * t) for j in range(3)]
+            end = [w[j] + acc[j] * t for j in range(3)]
+            need = lim if constant else limit(w, end)
+            if all(abs(acc[j]) <= need[j] * (1.0 + _ACCEL_ROUNDING) for j in range(3)):
+                break
+            lim = [min(lim[j], need[j]) for j in range(3)]
+        acc = _rounded(k, acc, need, dq, w, t)
+        end = [w[j] + acc[j] * t for j in range(3)]
+        steps_q.append(q0)
         steps_qd.append(w)
         steps_qdd.append(acc)
         durs.append(t)
-        w = w + acc * t
-        if np.linalg.norm(jac[k + 1] @ w) >= stop:
+        pred = [end[j] - w[j] for j in range(3)]
+        w = end
+        m = jac[k + 1]
+        vx = m[0] * w[0] + m[1] * w[1] + m[2] * w[2]
+        vy = m[3] * w[0] + m[4] * w[1] + m[5] * w[2]
+        vz = m[6] * w[0] + m[7] * w[1] + m[8] * w[2]
+        if vx * vx + vy * vy + vz * vz >= stop2:
             reached = True
             break
     durs = np.array(durs)
@@ -267,6 +312,28 @@ def _run(q_via, qd0, amax, arm, stop) -> ViaPointRun:
         durs,
         reached,
     )
+
+
+def _rounded(k, acc, need, dq, w, t):
+    """Clip eq. (12)'s accelerations to their limit where only rounding put them over it.
+
+    ``2 (dq - w t) / t^2`` cancels digits when a joint cruises (``dq ~ w t``):
+    its rounding error is about ``eps (|dq| + |w| t) / t^2``, which for
+    very short steps (a tiny tolerance halves the via spacing) exceeds any
+    fixed relative slack.  Clipping moves the step's end by a rounding error.
+    """
+    out = list(acc)
+    for j in range(3):
+        if abs(acc[j]) <= need[j] * (1.0 + _ACCEL_ROUNDING):
+            continue
+        slack = _ROUNDING_ULPS * _EPS * (abs(dq[j]) + abs(w[j]) * t) / (t * t)
+        if abs(acc[j]) > need[j] * (1.0 + _ACCEL_ROUNDING) + slack:
+            raise PlanningError(
+                f"via step {k}: eq. (12) acceleration {acc[j]!r} rad/s^2 of joint {j + 1} over "
+                f"its limit {need[j]!r} (a defect; try another planner.via_spacing)"
+            )
+        out[j] = math.copysign(need[j], acc[j])
+    return out
 
 
 class ViaPiece(Piece):

@@ -1,0 +1,117 @@
+"""Speed along the rounded corners (section 3.2): time-optimal within ``v_t`` and (5).
+
+The chapter runs each arc at one speed ``v_t`` (eq. 9), lowered
+"heuristically" where the centripetal joint accelerations would exceed (5).
+Here the speed along each arc follows its joint path instead
+(:func:`~mk3s_control.planner.topp.plan_profile`): as fast as (5) and
+``v <= v_t`` allow at every point, so the arc slows only where its joint
+curvature needs it.  The arcs are planned before the lines, because their
+end speeds are the lines' ``v1`` and ``v2``: an arc's exit speed is capped
+by what the next line's joint path admits at its start, its entry speed by
+what the previous line admits at its end (:func:`line_end_cap`).  Eq. (9)'s
+rounding of ``N`` does not arise: the arc's duration is its profile's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .geometry import ArcPiece, StraightPiece
+from .limits import AccelLimits
+from .topp import SpeedProfile, grid, interval_constraints, interval_limits, plan_profile
+
+__all__ = ["ARC_GRID", "arc_profile", "line_end_cap"]
+
+#: Grid spacing of an arc's speed profile [m].
+ARC_GRID = 1e-4
+#: Length of the stretch at a line's end whose feasibility caps the arc speed next to it [m].
+_END_STRETCH = 2.5e-4
+
+
+def _joint_path(arm, elbow, geometry, theta1_ref):
+    def path(s):
+        return arm.joint_motion(*geometry.points(np.asarray(s, dtype=float)), elbow, theta1_ref)
+
+    return path
+
+
+def arc_profile(
+    problem, piece: ArcPiece, theta1_ref: float, speed_cap: float, entry_cap2, exit_cap2
+) -> SpeedProfile:
+    """Fastest speed profile along one arc under (5) and ``v <= speed_cap``.
+
+    Parameters
+    ----------
+    problem : PlanningProblem
+        Arm, elbow and the limits (:attr:`PlanningProblem.limits`).
+    piece : ArcPiece
+        The arc from ``D`` to ``E``.
+    theta1_ref : float
+        ``theta1`` on the arc is unwrapped to within pi of this [rad].
+    speed_cap : float
+        ``v_t`` [m/s] (constraint 6 on the arc).
+    entry_cap2, exit_cap2 : float
+        Largest ``sdot^2`` at ``D`` and ``E`` [m^2/s^2]: what the previous
+        and the next line admit there.
+
+    Returns
+    -------
+    SpeedProfile
+        Along the arc's length; starts at the largest speed from which
+        ``E`` can be reached within ``exit_cap2``, at most ``entry_cap2``.
+
+    Notes
+    -----
+    Section 3.2 with departure: variable speed instead of eq. (9)'s
+    constant ``v_t`` (see the module docstring).
+    """
+    s = grid(piece.length, ARC_GRID)
+    path = _joint_path(problem.arm, problem.elbow, piece, theta1_ref)
+    cap = np.full(s.size, speed_cap**2)
+    profile, _ = plan_profile(path, s, problem.limits, cap, entry_cap2, exit_cap2)
+    return profile
+
+
+def line_end_cap(problem, line: StraightPiece, theta1_ref: float, at_end: bool) -> float:
+    """Largest ``sdot^2`` a line's joint path admits at its start or end [m^2/s^2].
+
+    Parameters
+    ----------
+    problem : PlanningProblem
+        Arm, elbow and the limits.
+    line : StraightPiece
+        The line.
+    theta1_ref : float
+        ``theta1`` on the line is unwrapped to within pi of this [rad].
+    at_end : bool
+        The end (True) or the start (False).
+
+    Returns
+    -------
+    float
+        The feasibility cap of the first (last) 0.25 mm of the line: the
+        largest ``sdot^2`` at which some path acceleration keeps every joint
+        within its limit at both ends of that stretch (speed-dependent
+        limits evaluated at that speed, once refined).
+
+    Notes
+    -----
+    On a line ``q'' = J^-1 (-Jdot q')`` is not zero, so even at constant
+    speed its joints accelerate by ``q'' sdot^2``; an arc must not hand the
+    line a speed that this alone would take past (5).
+    """
+    length = line.length
+    h = min(_END_STRETCH, 0.5 * length)
+    s = np.array([length - h, length]) if at_end else np.array([0.0, h])
+    _, qp, qpp = _joint_path(problem.arm, problem.elbow, line, theta1_ref)(s)
+    ds = np.diff(s)
+    limits: AccelLimits = problem.limits
+    lim = interval_limits(AccelLimits(limits.accel_max, limits.scale), qp, None)
+    xcap = float(interval_constraints(qp, qpp, ds, lim)[2][0])
+    if not limits.constant:
+        x_hat = np.full(2, min(xcap, 1e6))
+        xcap = float(interval_constraints(qp, qpp, ds, interval_limits(limits, qp, x_hat))[2][0])
+        with np.errstate(divide="ignore"):
+            joint = float(np.min((limits.max_joint_speed / np.abs(qp)) ** 2))
+        xcap = min(xcap, joint)
+    return xcap

@@ -1,0 +1,469 @@
+"""Time-optimal speed along a piece of path: discrete TOPP-RA in closed form.
+
+The middle pieces of the lines and the arcs are planned in Cartesian space
+(section 3.2, eq. 15) and mapped to joint space by inverse kinematics, so
+along a piece of Cartesian arc length ``s`` the joint accelerations are
+
+    ``qdd = q'(s) sddot + q''(s) sdot^2``
+
+(eq. 1, 2 differentiated twice).  This module finds the fastest speed
+profile ``sdot(s)`` along such a piece under constraint (5) (joint
+accelerations, :class:`~mk3s_control.planner.limits.AccelLimits`) and (6)
+(a cap on ``sdot``), between given end speeds: reachability analysis
+(TOPP-RA, Pham & Pham 2018) on a grid ``s_0 < ... < s_N``, solved in closed
+form because every constraint is affine.
+
+Discretisation
+--------------
+State ``x_i = sdot^2(s_i)``, control ``u_i = sddot`` constant on
+``[s_i, s_i+1]`` of length ``D_i``, so ``x_i+1 = x_i + 2 D_i u_i`` and
+``sdot^2`` is linear in ``s`` inside an interval.  Each interval imposes the
+limit ``a_j`` at both of its ends (toppra's "interpolation" scheme):
+``|q'_j(s_i) u + q''_j(s_i) x_i| <= a_j`` and
+``|q'_j(s_i+1) u + q''_j(s_i+1) x_i+1| <= a_j`` with ``x_i+1`` substituted.
+Each of these six constraints reads ``u in [beta_k x - w_k, beta_k x + w_k]``
+(:func:`interval_constraints`), so
+
+* an interval is feasible at ``x`` if ``x <= (w_k + w_l) / (beta_k - beta_l)``
+  for every pair with ``beta_k > beta_l``;
+* the backward pass (:func:`backward_pass`) gives the largest controllable
+  ``x``: ``K_i = min(cap_i, min_k (K_i+1 + 2 D w_k) / (1 + 2 D beta_k))``;
+* the forward pass (:func:`forward_pass`) takes the largest admissible
+  ``u`` that stays controllable.
+
+Where the profile rides its cap the passes jump ahead without a loop (the
+cap is self-consistent there), so only the acceleration and deceleration
+stretches cost a Python loop.
+
+Between grid points
+-------------------
+``sdot^2`` is linear in ``s`` between grid points, so its maximum over an
+interval is at an end, where the cap is imposed: (6) holds everywhere.
+Inside an interval the joint acceleration departs from the chord between
+its two ends by a "bulge", measured at the midpoint; :func:`plan_profile`
+plans a second time with each interval's limit lowered by twice its bulge,
+so that (5) holds between grid points too (checked between samples by
+:func:`~mk3s_control.optimal.plan_violations`).  A speed-dependent limit is
+evaluated at the speeds of a first pass at the static limits, which bound
+the final profile's speeds from above (a lower limit only slows it down).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..exceptions import PlanningError
+from .limits import AccelLimits
+
+__all__ = [
+    "SpeedProfile",
+    "interval_constraints",
+    "backward_pass",
+    "forward_pass",
+    "interval_limits",
+    "plan_profile",
+    "grid",
+]
+
+#: |q'_j| below this counts as zero: the constraint bounds ``x`` alone [rad/m].
+_TINY = 1e-12
+#: Relative margin on the limits, for rounding.
+MARGIN = 1e-7
+#: An interval's limit is never lowered below this share of its static value.
+_FLOOR = 1e-3
+
+
+def grid(length: float, spacing: float, minimum: int = 8) -> np.ndarray:
+    """Uniform grid on ``[0, length]`` with at most ``spacing`` between points.
+
+    Parameters
+    ----------
+    length : float
+        Length of the piece [m], > 0.
+    spacing : float
+        Largest grid spacing [m], > 0.
+    minimum : int, default 8
+        Fewest intervals.
+
+    Returns
+    -------
+    ndarray, shape (N + 1,)
+        ``s_0 = 0 < ... < s_N = length`` [m].
+    """
+    n = max(minimum, math.ceil(length / spacing))
+    return np.linspace(0.0, length, n + 1)
+
+
+def interval_constraints(qp, qpp, ds, limit):
+    """Return the six affine constraints of every interval and its feasibility cap.
+
+    Parameters
+    ----------
+    qp, qpp : ndarray, shape (N + 1, 3)
+        ``q'(s_i)`` [rad/m] and ``q''(s_i)`` [rad/m^2] at the grid points.
+    ds : ndarray, shape (N,)
+        Interval lengths ``D_i`` [m].
+    limit : ndarray, shape (N, 3)
+        Acceleration limit of each joint on each interval [rad/s^2], > 0.
+
+    Returns
+    -------
+    beta : ndarray, shape (N, 6)
+        Slopes [1/m]: constraint ``k`` of interval ``i`` is
+        ``beta x - w <= u <= beta x + w``.
+    w : ndarray, shape (N, 6)
+        Half widths [m/s^2] (``inf`` where the constraint bounds ``x`` alone).
+    xcap : ndarray, shape (N,)
+        Largest ``x = sdot^2`` [m^2/s^2] at which interval ``i`` admits some ``u``.
+
+    Notes
+    -----
+    Constraints 0-2 are the joints at ``s_i``, 3-5 at ``s_i+1`` with
+    ``x_i+1 = x_i + 2 D_i u`` substituted: coefficient of ``u``
+    ``c = q'(s_i+1) + 2 D q''(s_i+1)``, of ``x`` ``d = q''(s_i+1)``.
+    """
+    c = np.concatenate([qp[:-1], qp[1:] + 2.0 * ds[:, None] * qpp[1:]], axis=1)
+    d = np.concatenate([qpp[:-1], qpp[1:]], axis=1)
+    aa = np.concatenate([limit, limit], axis=1)
+    tiny = np.abs(c) < _TINY
+    with np.errstate(divide="ignore", invalid="ignore"):
+        beta = np.where(tiny, 0.0, -d / c)
+        w = np.where(tiny, np.inf, aa / np.abs(c))
+        xcap = np.where(tiny & (np.abs(d) > 0), aa / np.abs(d), np.inf).min(axis=1)
+        db = beta[:, :, None] - beta[:, None, :]
+        ws = w[:, :, None] + w[:, None, :]
+        pair = np.where(db > 0, ws / db, np.inf)
+    return beta, w, np.minimum(xcap, pair.reshape(pair.shape[0], -1).min(axis=1))
+
+
+def _backward_terms(beta, w, ds):
+    """``(p, r)`` of ``K_i <= p K_i+1 + r`` per constraint, and the caps from ``x_i+1 >= 0``."""
+    den = 1.0 + 2.0 * ds[:, None] * beta
+    two_dw = 2.0 * ds[:, None] * w
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pos = den > 0
+        p = np.where(pos, 1.0 / np.where(pos, den, 1.0), 0.0)
+        r = np.where(pos, two_dw * p, np.inf)
+        # den <= 0: reaching x_i+1 >= 0 with u <= beta x + w needs x (-den) <= 2 D w
+        neg_cap = np.where(den < 0, two_dw / np.where(den < 0, -den, 1.0), np.inf).min(axis=1)
+    r = np.where(np.isnan(r), np.inf, r)
+    return p, r, neg_cap
+
+
+def backward_pass(beta, w, xcap, ds, cap, x_end):
+    """Largest controllable ``x = sdot^2`` at each grid point, from the end backwards.
+
+    Parameters
+    ----------
+    beta, w, xcap : ndarray
+        From :func:`interval_constraints`, shapes (N, 6), (N, 6), (N,).
+    ds : ndarray, shape (N,)
+        Interval lengths [m].
+    cap : ndarray, shape (N + 1,)
+        Upper bound on ``x`` at each grid point (constraint 6) [m^2/s^2].
+    x_end : float
+        Required ``x`` at ``s_N`` (at most): the end speed squared [m^2/s^2].
+
+    Returns
+    -------
+    ndarray, shape (N + 1,)
+        ``K_i``: from ``x_i <= K_i`` the end is reachable with ``x_N <= x_end``
+        under every constraint.
+    """
+    n = ds.size
+    p, r, neg_cap = _backward_terms(beta, w, ds)
+    top = np.minimum(np.minimum(xcap, neg_cap), cap[:-1])
+    k = np.empty(n + 1)
+    k[:-1] = top
+    k[n] = min(float(x_end), float(cap[-1]))
+    # where K_i+1 sits at its cap and that alone lets K_i sit at its cap, no loop is needed
+    nxt = np.append(top[1:], k[n])
+    free = np.min(p * nxt[:, None] + r, axis=1) >= top
+    idx = np.arange(n)
+    last_bound = np.maximum.accumulate(np.where(~free, idx, -1))
+    pl, rl, tl = p.tolist(), r.tolist(), top.tolist()
+    kk, on_cap, i = k[n], k[n] == nxt[-1], n - 1
+    while i >= 0:
+        if on_cap and free[i]:
+            i = int(last_bound[i])
+            if i < 0:
+                break
+            kk = k[i + 1]
+        pi, ri = pl[i], rl[i]
+        m = tl[i]
+        for j in range(6):
+            val = pi[j] * kk + ri[j]
+            if val < m:
+                m = val
+        on_cap = m >= tl[i]
+        kk = m
+        k[i] = kk
+        i -= 1
+    return k
+
+
+def forward_pass(beta, w, ds, k, x0):
+    """Fastest admissible profile from ``x0``: the largest ``u`` that stays controllable.
+
+    Parameters
+    ----------
+    beta, w : ndarray, shape (N, 6)
+        From :func:`interval_constraints`.
+    ds : ndarray, shape (N,)
+        Interval lengths [m].
+    k : ndarray, shape (N + 1,)
+        The controllable caps of :func:`backward_pass`.
+    x0 : float
+        ``sdot^2`` at ``s_0`` [m^2/s^2]; values above ``k[0]`` are lowered to it.
+
+    Returns
+    -------
+    x : ndarray, shape (N + 1,)
+        ``sdot^2`` at the grid points [m^2/s^2].
+    u : ndarray, shape (N,)
+        ``sddot`` on each interval [m/s^2].
+    """
+    n = ds.size
+    two_d = 2.0 * ds
+    # on the cap, the cap's own step is admissible where the largest u reaches k[i+1]
+    with np.errstate(invalid="ignore"):
+        reach = k[:-1] + two_d * np.min(beta * k[:-1, None] + w, axis=1)
+    stay = reach >= k[1:]
+    idx = np.arange(n)
+    next_bound = np.minimum.accumulate(np.where(~stay, idx, n)[::-1])[::-1]
+    x = np.empty(n + 1)
+    u = np.empty(n)
+    bl, wl, dl, kl = beta.tolist(), w.tolist(), two_d.tolist(), k.tolist()
+    xi = min(float(x0), kl[0])
+    x[0] = xi
+    on_cap, i = xi >= kl[0], 0
+    while i < n:
+        if on_cap and stay[i]:
+            j = int(next_bound[i])
+            x[i + 1 : j + 1] = k[i + 1 : j + 1]
+            u[i:j] = (k[i + 1 : j + 1] - k[i:j]) / two_d[i:j]
+            if j >= n:
+                break
+            i, xi = j, kl[j]
+        d2 = dl[i]
+        ui = (kl[i + 1] - xi) / d2
+        on_cap = True
+        bi, wi = bl[i], wl[i]
+        for jj in range(6):
+            val = bi[jj] * xi + wi[jj]
+            if val < ui:
+                ui, on_cap = val, False
+        if on_cap:
+            xn = kl[i + 1]
+        else:
+            xn = xi + d2 * ui
+            if xn < 0.0:
+                xn, ui = 0.0, -xi / d2
+        u[i] = ui
+        x[i + 1] = xi = xn
+        i += 1
+    return x, u
+
+
+def interval_limits(limits: AccelLimits, qp, x_hat, reserve=None) -> np.ndarray:
+    """Each interval's acceleration limit, for joint speeds at most those of ``x_hat``.
+
+    Parameters
+    ----------
+    limits : AccelLimits
+        The (possibly speed-dependent) limits.
+    qp : ndarray, shape (N + 1, 3)
+        ``q'(s_i)`` [rad/m].
+    x_hat : ndarray, shape (N + 1,) or None
+        An upper bound on the final ``sdot^2`` [m^2/s^2]; ignored (may be
+        None) for a limit that does not depend on speed.
+    reserve : ndarray, shape (N, 3), optional
+        Acceleration kept free on each interval [rad/s^2] (the junction
+        blends of the middle pieces).
+
+    Returns
+    -------
+    ndarray, shape (N, 3)
+        ``min`` over the interval's two ends of the derated limit at the joint
+        speeds ``|q'_j| sqrt(x_hat)``, less ``reserve``, times ``1 - MARGIN``
+        [rad/s^2].
+    """
+    n = qp.shape[0] - 1
+    if limits.constant:
+        lim = np.broadcast_to(limits.static, (n, 3)).copy()
+    else:
+        speed = np.abs(qp) * np.sqrt(np.maximum(x_hat, 0.0))[:, None]
+        lim = limits.at(np.maximum(speed[:-1], speed[1:]))
+    if reserve is not None:
+        lim = lim - reserve
+    return np.maximum(lim, _FLOOR * limits.static) * (1.0 - MARGIN)
+
+
+def _solve(qp, qpp, ds, lim, cap, x0, x_end):
+    beta, w, xcap = interval_constraints(qp, qpp, ds, lim)
+    k = backward_pass(beta, w, xcap, ds, cap, x_end)
+    x, u = forward_pass(beta, w, ds, k, x0)
+    return x, u, k
+
+
+def plan_profile(joint_path, s, limits: AccelLimits, cap, x0, x_end, reserve=None):
+    """Fastest speed profile along a piece, with (5) held between grid points too.
+
+    Parameters
+    ----------
+    joint_path : callable
+        ``joint_path(s) -> (q, q', q'')`` for arc lengths ``s`` of shape (n,)
+        [m]: the piece's joint path, each shape (n, 3) [rad, rad/m, rad/m^2].
+    s : ndarray, shape (N + 1,)
+        Grid [m] (:func:`grid`).
+    limits : AccelLimits
+        Constraint (5), possibly derated with speed.
+    cap : ndarray, shape (N + 1,)
+        Cap on ``sdot^2`` at the grid points (constraint 6) [m^2/s^2].
+    x0 : float
+        ``sdot^2`` at the start [m^2/s^2] (lowered to what is controllable).
+    x_end : float
+        Largest ``sdot^2`` at the end [m^2/s^2].
+    reserve : ndarray, shape (N, 3), optional
+        Acceleration kept free per interval [rad/s^2].
+
+    Returns
+    -------
+    profile : SpeedProfile
+        The profile.
+    k0 : float
+        The largest controllable ``sdot^2`` at the start [m^2/s^2] (the
+        profile starts at ``min(x0, k0)``).
+
+    Notes
+    -----
+    Three passes: at the static limits (an upper bound on the speeds, for a
+    speed-dependent limit), at the limits for those speeds, then with each
+    interval's limit lowered by twice the bulge of the joint acceleration
+    over its chord (see the module docstring).  Joint speeds are capped at
+    :attr:`AccelLimits.max_joint_speed`.
+    """
+    _, qp, qpp = joint_path(s)
+    ds = np.diff(s)
+    with np.errstate(divide="ignore"):
+        joint_cap = np.min((limits.max_joint_speed / np.abs(qp)) ** 2, axis=1)
+    cap = np.minimum(cap, joint_cap)
+    x_hat = None
+    if not limits.constant:
+        lim0 = interval_limits(AccelLimits(limits.accel_max, limits.scale), qp, None, reserve)
+        x_hat, _, _ = _solve(qp, qpp, ds, lim0, cap, x0, x_end)
+    lim = interval_limits(limits, qp, x_hat, reserve)
+    x, u, _ = _solve(qp, qpp, ds, lim, cap, x0, x_end)
+    _, qpm, qppm = joint_path(0.5 * (s[:-1] + s[1:]))
+    f0 = qp[:-1] * u[:, None] + qpp[:-1] * x[:-1, None]
+    f1 = qp[1:] * u[:, None] + qpp[1:] * x[1:, None]
+    fm = qpm * u[:, None] + qppm * (0.5 * (x[:-1] + x[1:]))[:, None]
+    lim = np.maximum(lim - 2.0 * np.abs(fm - 0.5 * (f0 + f1)), _FLOOR * limits.static)
+    x, _, k = _solve(qp, qpp, ds, lim, cap, x0, x_end)
+    return SpeedProfile(s, x), float(k[0])
+
+
+@dataclass(frozen=True, eq=False)
+class SpeedProfile:
+    """A speed profile ``sdot^2`` piecewise linear in arc length, and its motion in time.
+
+    Parameters
+    ----------
+    s : ndarray, shape (N + 1,)
+        Grid [m], increasing from 0.
+    x : ndarray, shape (N + 1,)
+        ``sdot^2`` at the grid points [m^2/s^2], >= 0, never zero at two
+        neighbouring points.
+
+    Attributes
+    ----------
+    speed : ndarray, shape (N + 1,)
+        ``sdot`` at the grid points [m/s].
+    accel : ndarray, shape (N,)
+        ``sddot`` on each interval [m/s^2], ``(x_i+1 - x_i) / (2 D_i)``.
+    times : ndarray, shape (N + 1,)
+        Time at which each grid point is reached [s].
+    duration : float
+        ``times[-1]`` [s].
+
+    Raises
+    ------
+    PlanningError
+        If the speed is zero at both ends of an interval (the piece would
+        never be traversed).
+
+    Notes
+    -----
+    With ``u`` constant per interval, ``s(t)`` is quadratic in each
+    interval: ``s = s_i + sdot_i tau + u_i tau^2 / 2``; an interval takes
+    ``2 D_i / (sdot_i + sdot_i+1)``.
+    """
+
+    s: np.ndarray
+    x: np.ndarray
+
+    def __post_init__(self):
+        x = np.maximum(np.asarray(self.x, dtype=float), 0.0)
+        sd = np.sqrt(x)
+        ds = np.diff(self.s)
+        both = sd[:-1] + sd[1:]
+        if np.any(both <= 0.0):
+            k = int(np.argmax(both <= 0.0))
+            raise PlanningError(f"the speed profile stops at s = {self.s[k]:.6g} m")
+        object.__setattr__(self, "x", x)
+        object.__setattr__(self, "speed", sd)
+        object.__setattr__(self, "accel", (x[1:] - x[:-1]) / (2.0 * ds))
+        times = np.concatenate(([0.0], np.cumsum(2.0 * ds / both)))
+        object.__setattr__(self, "times", times)
+        object.__setattr__(self, "duration", float(times[-1]))
+
+    @property
+    def length(self) -> float:
+        """Length of the piece [m]."""
+        return float(self.s[-1])
+
+    def at(self, t):
+        """Arc length, speed and path acceleration at local times ``t``.
+
+        Parameters
+        ----------
+        t : ndarray, shape (n,)
+            Times [s], clipped to ``[0, duration]``.
+
+        Returns
+        -------
+        s, sdot, sddot : ndarray, shape (n,)
+            [m], [m/s], [m/s^2].
+        """
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        i = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, self.accel.size - 1)
+        tau = t - self.times[i]
+        acc = self.accel[i]
+        s = np.minimum(self.s[i] + self.speed[i] * tau + 0.5 * acc * tau * tau, self.s[i + 1])
+        return s, np.maximum(self.speed[i] + acc * tau, 0.0), acc
+
+    def motion(self, geometry):
+        """Return the Cartesian motion along a piece of path run with this profile.
+
+        Parameters
+        ----------
+        geometry : StraightPiece or ArcPiece
+            The piece (``geometry.points(sigma) -> (x, x', x'')``).
+
+        Returns
+        -------
+        callable
+            ``motion(t) -> (x, xd, xdd)`` for local times ``t`` of shape (n,)
+            [s], each shape (n, 3): ``xd = sdot x'``,
+            ``xdd = sddot x' + sdot^2 x''`` [m, m/s, m/s^2].
+        """
+
+        def motion(t):
+            s, sd, sdd = self.at(t)
+            x, x1, x2 = geometry.points(s)
+            return x, sd[:, None] * x1, sdd[:, None] * x1 + (sd * sd)[:, None] * x2
+
+        return motion

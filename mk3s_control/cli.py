@@ -277,9 +277,7 @@ def _parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_)
         p.add_argument("config", nargs="?", help="TOML configuration (default: the chapter's)")
         p.add_argument("-o", "--output", default="results", help="output directory (results)")
-        p.add_argument(
-            "--method", choices=METHODS, help="override [planner] method"
-        )
+        p.add_argument("--method", choices=METHODS, help="override [planner] method")
         p.add_argument(
             "--overwrite",
             action="store_true",

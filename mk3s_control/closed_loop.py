@@ -15,7 +15,7 @@ import numpy as np
 
 from . import validation as v
 from .choices import COMPENSATOR_KINDS
-from .compensator import compensate, inverse_compensate, zpetc_compensate
+from .compensator import compensate, interval_inverse_compensate, zpetc_compensate
 from .exceptions import ParameterError
 from .kinematics import Arm
 from .params import CompensatorPoles, RobotParams
@@ -77,17 +77,19 @@ def taught_data(q, dt, robot=None, *, kind="goto", poles=None, qd=None, qdd=None
     kind : {"goto", "none", "inverse", "zpetc"}, keyword-only
         ``"goto"``: the compensator of eq. (16) (Tustin, starting at rest);
         ``"none"``: the trajectory itself is sent;
-        ``"inverse"``: the exact inverse of the eq. (4) servo applied to the
-        plan's own derivatives, ``u = q + qd/Kp + qdd/(Kp Kv)``
-        (:func:`~mk3s_control.compensator.inverse_compensate`);
+        ``"inverse"``: the inverse of the eq. (4) servo,
+        ``q + qd/Kp + qdd/(Kp Kv)``, averaged over each held sample from the
+        plan's own samples and velocities
+        (:func:`~mk3s_control.compensator.interval_inverse_compensate`);
         ``"zpetc"``: Tomizuka's zero phase error tracking controller for the
         ZOH servo (:func:`~mk3s_control.compensator.zpetc_compensate`).
     poles : CompensatorPoles, optional
         Poles of the Goto compensator; default the chapter's
         ``(-60, -60, -200)`` rad/s.
     qd, qdd : array_like, shape (n, 3), keyword-only
-        The plan's velocities [rad/s] and accelerations [rad/s^2]; required
-        for ``"inverse"``.
+        The plan's velocities [rad/s] and accelerations [rad/s^2]; ``qd`` is
+        required for ``"inverse"``, ``qdd`` is not used (the held sample's
+        mean acceleration follows from ``qd``).
 
     Returns
     -------
@@ -115,9 +117,9 @@ def taught_data(q, dt, robot=None, *, kind="goto", poles=None, qd=None, qdd=None
     if kind == "none":
         return np.array(v.finite_array("q", q), copy=True)
     if kind == "inverse":
-        if qd is None or qdd is None:
+        if qd is None:
             raise ParameterError('kind="inverse" needs the plan\'s qd and qdd')
-        return inverse_compensate(q, qd, qdd, kp, kv)
+        return interval_inverse_compensate(q, qd, dt, kp, kv)
     if kind == "zpetc":
         return zpetc_compensate(q, dt, kp, kv)
     return compensate(q, dt, kp, kv, poles=poles)
@@ -219,8 +221,12 @@ def evaluate(
 
     Notes
     -----
-    The servos start at rest at the trajectory's first sample.  Eq. (1),
-    (2), (4), (16); the contour error is ``e`` of constraint (7).
+    The servos start in the plan's first state ``(q[0], qd[0])`` (at rest
+    for the planners' trajectories), and the first taught sample starts the
+    motion: the model-based compensators' ``u[0]`` differs from ``q[0]`` by
+    the feedforward ``qdd(0) / (Kp Kv)``, and an arm started at ``u[0]``
+    would have to catch up.  Eq. (1), (2), (4), (16); the contour error is
+    ``e`` of constraint (7).
     """
     from .trajectory import Trajectory
 
@@ -254,7 +260,13 @@ def evaluate(
         qdd=np.vstack([trajectory.qdd, rest]),
     )
     resp = simulate_servos(
-        u, dt, real.position_gain, real.velocity_gain, real.max_joint_accel, engine=engine
+        u,
+        dt,
+        real.position_gain,
+        real.velocity_gain,
+        real.max_joint_accel,
+        initial_state=np.column_stack([trajectory.q[0], trajectory.qd[0]]),
+        engine=engine,
     )
     arm = Arm(robot.link_lengths)
     x = arm.forward(resp.theta)

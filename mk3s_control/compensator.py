@@ -11,6 +11,7 @@ sent to the servo; ``T = G F`` is the compensated tracking system.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import control
 import numpy as np
@@ -28,6 +29,7 @@ __all__ = [
     "compensate",
     "residual_lag",
     "inverse_compensate",
+    "interval_inverse_compensate",
     "zpetc_coefficients",
     "zpetc_compensate",
 ]
@@ -102,6 +104,21 @@ def _discrete_goto(c: GotoCoefficients, dt, method, name):
     if dt is None:
         return sys
     return control.sample_system(sys, dt, method=method, name=name)
+
+
+@lru_cache(maxsize=256)
+def _goto_filter(kp: float, kv: float, poles: CompensatorPoles, dt: float, method: str):
+    """``(b, a)`` of the discretised ``F`` for checked arguments, read-only, cached.
+
+    One ``control.sample_system`` per setting: a sweep or a refinement that
+    compensates the same servo again reuses it.
+    """
+    fd = _discrete_goto(_coefficients(kp, kv, poles), dt, method, None)
+    b = np.asarray(fd.num[0][0], dtype=float)
+    a = np.asarray(fd.den[0][0], dtype=float)
+    b.flags.writeable = False
+    a.flags.writeable = False
+    return b, a
 
 
 def _method(method):
@@ -319,10 +336,7 @@ def compensate(
     _method(method)
     out = np.empty_like(cols)
     for j in range(m):
-        c = _coefficients(float(kp_v[j]), float(kv_v[j]), poles)
-        fd = _discrete_goto(c, dt, method, None)
-        b = np.asarray(fd.num[0][0], dtype=float)
-        a = np.asarray(fd.den[0][0], dtype=float)
+        b, a = _goto_filter(float(kp_v[j]), float(kv_v[j]), poles, dt, method)
         zi = scipy.signal.lfilter_zi(b, a) * cols[0, j]
         out[:, j], _ = scipy.signal.lfilter(b, a, cols[:, j], zi=zi)
     return out.reshape(q.shape)
@@ -381,6 +395,63 @@ def inverse_compensate(q, qd, qdd, kp, kv) -> np.ndarray:
     if q.ndim == 1:
         kp_v, kv_v = kp_v[0], kv_v[0]
     return q + qd / kp_v + qdd / (kp_v * kv_v)
+
+
+def interval_inverse_compensate(q, qd, dt, kp, kv) -> np.ndarray:
+    """Taught data from the servo's inverse averaged over each held sample.
+
+    Parameters
+    ----------
+    q, qd : array_like, shape (n,) or (n, 3)
+        Planned joint positions [rad] and velocities [rad/s] at the samples
+        ``t_k = k dt`` (the planner's own velocities; ``qd`` must be
+        continuous, as the planners' are).
+    dt : float
+        Sample time [s], > 0.
+    kp, kv : float or array_like, shape (3,)
+        Servo gains of the model [1/s].
+
+    Returns
+    -------
+    ndarray, shape like ``q``
+        Taught data ``u`` [rad]; ``u_k`` is held over ``[t_k, t_k+1]``; the
+        last sample, with nothing after it, is ``q[-1]`` (the arm held at rest
+        there).
+
+    Raises
+    ------
+    ParameterError
+        For mismatched shapes, non-finite data, non-positive gains or ``dt``.
+
+    Notes
+    -----
+    ``u_k`` is the mean over the held sample of the continuous inverse
+    ``q + qd/Kp + qdd/(Kp Kv)`` of eq. (4) (:func:`inverse_compensate`),
+    computed exactly from the samples: the mean of ``qdd`` is
+    ``(qd_k+1 - qd_k) / dt``, of ``qd`` ``(q_k+1 - q_k) / dt``, and of ``q``
+    ``(q_k + q_k+1)/2 - (qd_k+1 - qd_k) dt / 12`` (exact for ``q`` cubic in
+    the sample).  Held, it makes the servo's velocity change over each
+    sample, ``Kv Kp int (u_k - u(t)) dt + int qdd dt``, equal the plan's to
+    first order, also where the plan's acceleration switches inside a
+    sample; the point samples ``u(t_k)`` hold the old acceleration for the
+    rest of such a sample, which lifts the speed above the plan's after
+    every switch.
+    """
+    q = _joint_columns("q", q)
+    qd = _joint_columns("qd", qd)
+    if q.shape != qd.shape:
+        raise ParameterError(f"q and qd must have one shape, got {q.shape} and {qd.shape}")
+    dt = v.sample_time("dt", dt)
+    m = 1 if q.ndim == 1 else 3
+    kp_v, kv_v = _per_joint("kp", kp, m), _per_joint("kv", kv, m)
+    if q.ndim == 1:
+        kp_v, kv_v = kp_v[0], kv_v[0]
+    q_next = np.concatenate([q[1:], q[-1:]])
+    qd_next = np.concatenate([qd[1:], qd[-1:]])
+    mean_q = 0.5 * (q + q_next) - (qd_next - qd) * (dt / 12.0)
+    mean_qd = (q_next - q) / dt
+    mean_qdd = (qd_next - qd) / dt
+    return mean_q + mean_qd / kp_v + mean_qdd / (kp_v * kv_v)
 
 
 def zpetc_coefficients(kp, kv, dt) -> np.ndarray:

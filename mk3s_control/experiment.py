@@ -5,44 +5,41 @@ This is what ``mk3s-control simulate`` and the report run; from Python::
     result = run_experiment()                 # the chapter's experiment, proposed method
     result.metrics.max_contour_error_m
 
-Acceleration headroom
----------------------
-The compensated servo ``T = G F`` overshoots a step by about 10.6 % with the
-chapter's gains and poles.  The planner steps a joint's acceleration between
-``+qdd_max`` and ``-qdd_max``, so a servo that follows the plan exactly would
-demand up to about 1.2 ``qdd_max`` at each switch and eq. (4) would saturate
-there, although the plan itself respects constraint (5).  The chapter does
-not address this.  With ``accel_headroom = "auto"`` (the default) the
-proposed planner plans at ``qdd_max / ||h||_1``, with ``||h||_1`` the L1 norm
-of the impulse response of the servo chain (``T`` with the Goto compensator,
-``G`` without); by Young's inequality the servo's linear acceleration then
-never exceeds ``qdd_max`` in continuous time.  The servo is driven by held
-(zero-order-hold) taught data, whose steps add a ripple of about
-``Kp Kv |du|`` to the demanded acceleration in every sample interval (8-13 %
-of the limit with the chapter's values), so "auto" then plans, simulates the
-linear servo and lowers the planning limits by the measured excess until
-the sampled demand stays within the limit at both ends of every interval
-(at most 6 refinements; ``PlanningError`` otherwise).  The same overshoot
-lifts the end effector's speed about 0.8 % above ``v_r`` after each
-acceleration piece; ``speed_headroom = "auto"`` (default) lowers the
-planned rated and corner speeds in the same loop until the simulated
-nominal speed stays within ``v_r`` (and ``v_t`` while the end effector is
-on an arc).  ``"none"`` plans at
-the limit itself, as the chapter's text reads; a number ``k >= 1`` plans at
-``qdd_max / k`` without refinement.
+Closed-loop headroom
+--------------------
+A plan that meets constraint (5) can still saturate eq. (4): the servo that
+executes it demands more than the plan's acceleration (the held taught
+data's ripple, about ``Kp Kv |thetad| t_s / 2``, and with the Goto
+compensator the 10.6 % overshoot of ``T = G F``).  With ``accel_headroom =
+"auto"`` (the default) the proposed planner plans each joint against a
+derated, speed-dependent limit and the plan is checked by simulation: no
+saturation at any instant, contour error within ``rho``, speed within
+``v_r`` and ``v_t``; on a failed check it is re-planned with the limits,
+speeds or tolerance lowered by the measured excess
+(:mod:`mk3s_control.headroom`).  ``"none"`` plans at the limit itself, as
+the chapter's text reads; a number ``k >= 1`` plans at ``qdd_max / k``
+without a check.  ``speed_headroom = "auto"`` (default) checks (6) on the
+simulated robot and lowers the planned speeds if needed.
+
+The default compensator is the model inverse (``compensator.kind =
+"inverse"``, averaged over each held sample): its chain has ``T = 1``, so
+no margin for overshoot is needed and the plan runs within about 1.4 % of
+the time-optimal motion at the true limits.  Goto's eq. (16) (``"goto"``)
+overshoots an acceleration step by 10.6 % and needs ``limit / 1.21``;
+limited-jerk transitions do not remove that (``T``'s zero at -31 rad/s is
+slow), so with it the motion takes about 9 % longer.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
 from .choices import METHODS
 from .closed_loop import ClosedLoopResult, evaluate
 from .config import Config, ConfigError, default_config
-from .exceptions import ParameterError, PlanningError
+from .exceptions import ParameterError
 from .metrics import Metrics, compute_metrics
 from .params import RobotParams
 
@@ -52,21 +49,11 @@ __all__ = [
     "PlanResult",
     "accel_headroom",
     "plan_experiment",
+    "planning_limits",
     "planning_robot",
     "run_experiment",
+    "servo_variants",
 ]
-
-
-@lru_cache(maxsize=256)
-def _chain_l1(kp, kv, kind, mu1, mu2, gamma) -> float:
-    from .analysis import impulse_l1_norm
-    from .compensator import tracking_tf
-    from .servo import servo_tf
-
-    if kind in ("inverse", "zpetc"):
-        return 1.0  # the nominal servo follows the plan itself: T = 1 in continuous time
-    sys = tracking_tf(kp, kv, mu1, mu2, gamma) if kind == "goto" else servo_tf(kp, kv)
-    return impulse_l1_norm(sys)
 
 
 def accel_headroom(config: Config) -> np.ndarray:
@@ -81,24 +68,81 @@ def accel_headroom(config: Config) -> np.ndarray:
     Returns
     -------
     ndarray, shape (3,)
-        ``||h_j||_1`` for ``"auto"``, ones for ``"none"``, the given number
-        otherwise; always ``>= 1``.
+        ``||h_j||_1`` for ``"auto"`` (the servo chain's overshoot factor,
+        :func:`~mk3s_control.headroom.chain_l1_norm`: 1 for the model
+        inverses, 1.212 for Goto's eq. 16 with the chapter's poles), ones for
+        ``"none"``, the given number otherwise; always ``>= 1``.
 
     Notes
     -----
-    See the module docstring; eq. (4), (5) and (16).
+    "auto" derates further for the hold ripple, with the joint speed
+    (:func:`planning_limits`).  See the module docstring; eq. (4), (5), (16).
     """
+    from .headroom import chain_l1_norm
+
     mode = config.planner.accel_headroom
     if mode == "none":
         return np.ones(3)
     if mode != "auto":
         return np.full(3, float(mode))
-    s, p = config.servo, config.poles
-    return np.array(
-        [
-            max(1.0, _chain_l1(kp, kv, config.compensator.kind, p.mu1, p.mu2, p.gamma))
-            for kp, kv in zip(s.position_gain, s.velocity_gain, strict=True)
-        ]
+    model = config.robot_params
+    return chain_l1_norm(model, model, config.compensator.kind, config.poles)
+
+
+def servo_variants(config: Config) -> list:
+    """Return the servos a proposed plan is checked on: the nominal model.
+
+    Parameters
+    ----------
+    config : Config
+        The run configuration.
+
+    Returns
+    -------
+    list of RobotParams
+        ``[config.robot_params]``.  (A gain-uncertainty option would add
+        the servos at the corners of its gain box here; the limits of
+        :func:`planning_limits` and the check then cover them all.)
+    """
+    return [config.robot_params]
+
+
+def planning_limits(config: Config, method: str = "proposed"):
+    """Return the acceleration limits the planner starts from (before any re-plan).
+
+    Parameters
+    ----------
+    config : Config
+        The run configuration.
+    method : {"proposed", "conventional"}, default "proposed"
+        The conventional planner ignores acceleration limits.
+
+    Returns
+    -------
+    AccelLimits
+        ``"auto"``: :func:`~mk3s_control.headroom.headroom_limits` for the
+        compensator and the servos of :func:`servo_variants`; ``"none"``:
+        constraint (5); a number ``k``: ``qdd_max / k``.
+
+    Notes
+    -----
+    Eq. (4), (5), (16); see :mod:`mk3s_control.headroom`.
+    """
+    from .headroom import headroom_limits
+    from .planner import AccelLimits
+
+    robot = config.robot_params
+    mode = config.planner.accel_headroom
+    if method == "conventional" or mode == "none":
+        return AccelLimits.of(robot.max_joint_accel)
+    if mode != "auto":
+        return AccelLimits(robot.max_joint_accel, scale=(1.0 / float(mode),) * 3)
+    return headroom_limits(
+        robot,
+        servo_variants(config),
+        config.compensator.kind,
+        config.poles,
+        config.planner.sample_time,
     )
 
 
@@ -116,12 +160,14 @@ def planning_robot(config: Config, method: str) -> RobotParams:
     Returns
     -------
     RobotParams
+        ``max_joint_accel`` lowered to the static part of
+        :func:`planning_limits` (the limit at rest; "auto" lowers it further
+        with the joint speed).
     """
     robot = config.robot_params
     if method == "conventional":
         return robot
-    limits = np.asarray(robot.max_joint_accel) / accel_headroom(config)
-    return robot.replace(max_joint_accel=tuple(limits))
+    return robot.replace(max_joint_accel=tuple(planning_limits(config, method).static))
 
 
 @dataclass(frozen=True, eq=False)
@@ -203,6 +249,13 @@ class PlanResult:
         speeds after the headroom and budget refinements).
     servo_share : float
         Share of ``rho`` reserved for the servo's error (``error_budget``).
+    accel_limits : AccelLimits or None
+        The acceleration limits planned to (derated, possibly with the joint
+        speed); None for the conventional planner.
+    check : ClosedLoopCheck or None
+        The closed-loop check the plan passed (None where none ran).
+    refinements : int
+        Re-plans the closed-loop check needed.
     """
 
     config: Config
@@ -215,6 +268,9 @@ class PlanResult:
     planning_tolerance: float = float("nan")
     servo_share: float = 0.0
     planner_params: object = None
+    accel_limits: object = None
+    check: object = None
+    refinements: int = 0
 
 
 def plan_experiment(config: Config | None = None, method: str | None = None) -> PlanResult:
@@ -241,7 +297,8 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     -----
     Section 3 (planning) and 3.4 (compensation) of the chapter.
     """
-    from .planner import ObjectivePath, check_constraints
+    from .closed_loop import taught_data
+    from .planner import ObjectivePath, check_constraints, plan_conventional
 
     config = default_config() if config is None else config
     if not isinstance(config, Config):
@@ -250,115 +307,82 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     if method not in METHODS:
         raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
     path = ObjectivePath(config.path.points, config.robot.link_lengths, elbow=config.robot.elbow)
-    budget = config.planner.error_budget
-    rho = config.planner.tolerance
-    if method == "conventional" or budget == "none":
-        share = 0.0
-    elif budget == "auto":
-        share = None
+    if method == "conventional":
+        traj = plan_conventional(path, config.robot_params, config.planner_params)
+        limits, planner, share, check, refinements = None, config.planner_params, 0.0, None, 0
+        constraints = check_constraints(traj, path, config.robot_params, planner)
     else:
-        share = float(budget)
-    if share is not None:
-        planner = config.planner_params.replace(tolerance=rho * (1.0 - share))
-        robot_plan, planner, traj, taught = _plan_with_headroom(config, path, method, planner)
-    else:
-        planner, robot_plan, traj, taught, share = _plan_with_auto_budget(config, path)
+        traj, limits, planner, share, check, refinements = _plan_proposed(config, path)
+        constraints = check_constraints(traj, path, config.robot_params, planner, limits)
+    robot_plan = config.robot_params
+    if limits is not None:
+        robot_plan = robot_plan.replace(max_joint_accel=tuple(limits.static))
+    taught = taught_data(
+        traj.q,
+        traj.sample_time,
+        config.robot_params,
+        kind=config.compensator.kind,
+        poles=config.poles,
+        qd=traj.qd,
+        qdd=traj.qdd,
+    )
     return PlanResult(
         config=config,
         method=method,
         path=path,
         planning_robot=robot_plan,
         trajectory=traj,
-        constraints=check_constraints(traj, path, robot_plan, planner),
+        constraints=constraints,
         taught=taught,
         planning_tolerance=planner.tolerance,
         servo_share=share,
         planner_params=planner,
+        accel_limits=limits,
+        check=check,
+        refinements=refinements,
     )
 
 
-def _plan_with_headroom(config, path, method, planner):
-    """Plan and compensate, refining the planning limits for the nominal closed loop.
+def _plan_proposed(config: Config, path):
+    """Plan with the configured headroom and error budget, checked in closed loop if "auto".
 
-    With ``accel_headroom = "auto"`` the acceleration limits are lowered
-    until the sampled servo demand fits; with ``speed_headroom = "auto"``
-    the rated and corner speeds are lowered until the simulated end
-    effector's speed stays within the nominal ``v_r`` and ``v_t``.
-    Returns ``(robot_plan, planner_plan, trajectory, taught)``.
+    Returns ``(trajectory, limits, planner, servo_share, check, refinements)``.
     """
-    from .closed_loop import nearest_labels, taught_data
-    from .kinematics import end_effector_velocity
-    from .planner import plan_trajectory
+    from .headroom import plan_closed_loop
+    from .planner import plan_proposed
 
-    robot = config.robot_params
-    robot_plan = planning_robot(config, method)
-    plan = planner
-    refine_accel = method == "proposed" and config.planner.accel_headroom == "auto"
-    refine_speed = method == "proposed" and config.planner.speed_headroom == "auto"
-    for _ in range(_MAX_REFINE + 1):
-        traj = plan_trajectory(path, robot_plan, plan, method=method)
-        taught = taught_data(
-            traj.q,
-            traj.sample_time,
-            robot,
-            kind=config.compensator.kind,
-            poles=config.poles,
-            qd=traj.qd,
-            qdd=traj.qdd,
-        )
-        if not (refine_accel or refine_speed):
-            return robot_plan, plan, traj, taught
-        resp = _linear_response(taught, traj.sample_time, robot)
-        done = True
-        if refine_accel:
-            peak = np.maximum(np.abs(resp.demand), np.abs(resp.demand_end)).max(axis=0)
-            excess = peak / np.asarray(robot.max_joint_accel)
-            if np.any(excess > 1.0):
-                done = False
-                limits = np.asarray(robot_plan.max_joint_accel) / np.maximum(
-                    excess * _REFINE_MARGIN, 1.0
-                )
-                robot_plan = robot_plan.replace(max_joint_accel=tuple(limits))
-        if refine_speed:
-            links = robot.link_lengths
-            speed = np.linalg.norm(end_effector_velocity(resp.theta, resp.thetad, links), axis=1)
-            on_arc = np.char.startswith(nearest_labels(traj, _fk(resp.theta, links)), "corner")
-            line_excess = speed.max() / planner.rated_speed
-            arc_excess = (speed[on_arc].max() if on_arc.any() else 0.0) / (
-                planner.corner_speed_limit
-            )
-            changes = {}
-            if line_excess > 1.0:
-                changes["rated_speed"] = plan.rated_speed / (line_excess * _REFINE_MARGIN)
-            if arc_excess > 1.0 and plan.corner_speed != "auto":
-                changes["corner_speed"] = plan.corner_speed / (arc_excess * _REFINE_MARGIN)
-            if changes:
-                done = False
-                rated = changes.get("rated_speed", plan.rated_speed)
-                if plan.corner_speed != "auto":
-                    changes["corner_speed"] = min(
-                        changes.get("corner_speed", plan.corner_speed), rated
-                    )
-                plan = plan.replace(**changes)
-        if done:
-            return robot_plan, plan, traj, taught
-    raise PlanningError(
-        f"the acceleration/speed headroom did not converge in {_MAX_REFINE} refinements"
+    p = config.planner
+    rho = p.tolerance
+    limits = planning_limits(config)
+    auto = p.accel_headroom == "auto"
+    target = rho
+    if p.error_budget == "none":
+        share = 0.0
+    elif p.error_budget == "auto":
+        first = plan_proposed(path, config.robot_params, config.planner_params, limits)
+        estimate = servo_error_estimate(config, first) / rho
+        share = min(estimate + _BUDGET_MARGIN, _MAX_SERVO_SHARE)
+        target = (1.0 - _BUDGET_MARGIN) * rho
+    else:
+        share = float(p.error_budget)
+    res = plan_closed_loop(
+        path,
+        config.robot_params,
+        config.planner_params.replace(tolerance=rho * (1.0 - share)),
+        limits,
+        servo_variants(config),
+        compensator=config.compensator.kind,
+        poles=config.poles,
+        constraints=config.planner_params,
+        refine_accel=auto,
+        refine_speed=p.speed_headroom == "auto",
+        refine_error=auto or p.error_budget == "auto",
+        error_target=target,
+        settle_time=config.simulation.settle_time,
+        engine=config.simulation.engine,
     )
-
-
-def _fk(theta, links):
-    from .kinematics import forward_kinematics
-
-    return forward_kinematics(theta, links)
-
-
-def _linear_response(taught, dt, robot):
-    """Simulate the nominal servo without saturation driven by ``taught`` (and 5 rest samples)."""
-    from .simulate import simulate_servos
-
-    u = np.vstack([taught, np.repeat(taught[-1:], 5, axis=0)])
-    return simulate_servos(u, dt, robot.position_gain, robot.velocity_gain, np.inf)
+    share = 1.0 - res.planner.tolerance / rho
+    return res.trajectory, res.limits, res.planner, share, res.check, res.refinements
 
 
 #: With error_budget = "auto" the simulated max contour error must stay below
@@ -404,46 +428,6 @@ def servo_error_estimate(config: Config, trajectory) -> float:
     )
 
 
-def _plan_with_auto_budget(config, path):
-    from .closed_loop import evaluate
-
-    rho = config.planner.tolerance
-    share = None
-    for _ in range(_MAX_REFINE + 1):
-        if share is None:
-            planner = config.planner_params.replace(tolerance=rho)
-            _, _, traj, _ = _plan_with_headroom(config, path, "proposed", planner)
-            share = min(
-                servo_error_estimate(config, traj) / rho + _BUDGET_MARGIN, _MAX_SERVO_SHARE
-            )
-        planner = config.planner_params.replace(tolerance=rho * (1.0 - share))
-        robot_plan, planner, traj, taught = _plan_with_headroom(config, path, "proposed", planner)
-        loop = evaluate(
-            traj,
-            path,
-            config.robot_params,
-            compensator=config.compensator.kind,
-            poles=config.poles,
-            real_robot=config.real_robot_params,
-            settle_time=config.simulation.settle_time,
-        )
-        error = float(loop.contour_error.max())
-        target = (1.0 - _BUDGET_MARGIN) * rho
-        if error <= target:
-            return planner, robot_plan, traj, taught, share
-        share += 1.1 * (error - target) / rho
-        if share >= _MAX_SERVO_SHARE:
-            raise PlanningError(
-                f"error_budget='auto' leaves no room for the path: the servo alone needs "
-                f"{share:.0%} of the tolerance rho = {rho:g} m (simulated error {error:.3g} m)"
-            )
-    raise PlanningError(f"error_budget='auto' did not converge in {_MAX_REFINE} refinements")
-
-
-_MAX_REFINE = 6
-_REFINE_MARGIN = 1.002
-
-
 def run_experiment(config: Config | None = None, method: str | None = None) -> ExperimentResult:
     """Plan, compensate, simulate and measure one configuration.
 
@@ -470,6 +454,11 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
     """
     plan = plan_experiment(config, method)
     config = plan.config
+    if plan.check is not None and config.real_robot_params is None:
+        # the check ran the nominal servo with these settings: the same run
+        loop = plan.check.runs[0].loop
+        metrics = compute_metrics(loop, plan.path)
+        return ExperimentResult(plan=plan, closed_loop=loop, metrics=metrics)
     loop = evaluate(
         plan.trajectory,
         plan.path,

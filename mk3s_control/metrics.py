@@ -60,8 +60,9 @@ class Metrics:
         ``max |thetadd_j| / thetadd_j^max`` of the response per joint (at
         most 1: the servo saturates).
     max_demand_over_limit : tuple of 3 float
-        ``max |Kv (Kp (u - theta) - thetad)| / thetadd_j^max`` at the start
-        and end of every sample interval: above 1 means the joint saturated.
+        ``max |Kv (Kp (u - theta) - thetad)| / thetadd_j^max`` over every
+        sample interval (both ends and the extremum between): above 1 means
+        the joint saturated.
     saturated_fraction : tuple of 3 float
         Fraction of the motion time each joint is saturated.
     max_line_speed_m_per_s, max_corner_speed_m_per_s : float
@@ -158,10 +159,7 @@ def compute_metrics(result, path) -> Metrics:
         max_contour_error_m=float(err.max()),
         rms_contour_error_m=float(np.sqrt(np.mean(err**2))),
         max_accel_over_limit=tuple(float(x) for x in np.abs(resp.thetadd).max(axis=0) / amax),
-        max_demand_over_limit=tuple(
-            float(x)
-            for x in np.maximum(np.abs(resp.demand), np.abs(resp.demand_end)).max(axis=0) / amax
-        ),
+        max_demand_over_limit=tuple(float(x) for x in resp.peak_demand.max(axis=0) / amax),
         saturated_fraction=tuple(float(x) for x in resp.saturated[:n_plan].mean(axis=0)),
         max_line_speed_m_per_s=_max_or_nan(result.speed[is_line]),
         max_corner_speed_m_per_s=_max_or_nan(result.speed[is_corner]),

@@ -27,6 +27,7 @@ __all__ = [
     "servo_acceleration",
     "sample_nlsys",
     "joint_zoh",
+    "joint_transition",
 ]
 
 
@@ -215,6 +216,49 @@ def _joint_zoh(kp, kv, dt):
     phi.flags.writeable = False
     gam.flags.writeable = False
     return phi, gam
+
+
+def joint_transition(kp: float, kv: float, tau):
+    """State transition of one joint's linear servo over times ``tau``, in closed form.
+
+    Parameters
+    ----------
+    kp, kv : float
+        Gains [1/s], finite and > 0 (not checked).
+    tau : ndarray, shape (n,)
+        Times [s], >= 0.
+
+    Returns
+    -------
+    p00, p01, p10, p11 : ndarray, shape (n,)
+        ``Phi(tau) = expm(A tau)`` with ``A = [[0, 1], [-Kp Kv, -Kv]]``,
+        state ``(theta, omega)``.
+
+    Notes
+    -----
+    With ``sigma = Kv / 2`` and ``w0^2 = Kp Kv``:
+    ``Phi = e^{-sigma tau} [[c + sigma s, s], [-w0^2 s, c - sigma s]]`` where
+    ``c = cos(wd tau)``, ``s = sin(wd tau) / wd`` with
+    ``wd = sqrt(w0^2 - sigma^2)`` (under-damped), ``cosh`` and ``sinh`` of
+    ``sqrt(sigma^2 - w0^2) tau`` (over-damped), ``c = 1``, ``s = tau``
+    (critical).  ``Phi(dt)`` is :func:`joint_zoh`'s ``phi`` (held by a test
+    against python-control); the demand of eq. (4) between samples obeys the
+    same homogeneous equation, so this also gives its extremum
+    (:func:`~mk3s_control.simulate.interval_peak_demand`).
+    """
+    tau = np.asarray(tau, dtype=float)
+    sigma, w2 = 0.5 * kv, kp * kv
+    disc = sigma * sigma - w2
+    if disc < -1e-9 * w2:
+        wd = np.sqrt(-disc)
+        c, s = np.cos(wd * tau), np.sin(wd * tau) / wd
+    elif disc > 1e-9 * w2:
+        r = np.sqrt(disc)
+        c, s = np.cosh(r * tau), np.sinh(r * tau) / r
+    else:
+        c, s = np.ones_like(tau), tau.copy()
+    e = np.exp(-sigma * tau)
+    return e * (c + sigma * s), e * s, -w2 * e * s, e * (c - sigma * s)
 
 
 def _joint_vectors(kp, kv, accel_max=None):

@@ -10,27 +10,39 @@ of eq. (4) with acceleration saturation.  Two engines compute the response:
     adaptive RK45 over each sample, rtol 1e-10), run by
     ``control.input_output_response``.
 ``"fast"``
-    This module's fixed-step engine.  Over each sample the input is
-    constant, so a joint that stays in the linear region moves by the exact
+    This module's engine.  Over each sample the input is constant, so a
+    joint that stays in the linear region moves by the exact
     zero-order-hold step ``x+ = Phi x + Gamma u``
-    (:func:`~mk3s_control.servo.joint_zoh`) and a joint that stays
-    saturated moves on the exact constant-acceleration parabola; only the
-    few samples in which a joint enters or leaves saturation are integrated
-    with fine RK4 sub-steps.  It agrees with the reference to about 1e-9 rad.
+    (:func:`~mk3s_control.servo.joint_zoh`, python-control's
+    ``sample_system``): while a joint stays linear its whole response is
+    that recursion run as one IIR filter (``scipy.signal.lfilter``).  From
+    the first sample in which the joint's demand leaves its limit -- at
+    either end of the sample or at the demand's extremum between
+    (:func:`interval_peak_demand`) -- a scalar engine takes over: linear
+    samples by the same exact step, saturated ones on the exact
+    constant-acceleration parabola, and the samples in which the joint
+    enters or leaves saturation by fine RK4 sub-steps.  It agrees with the
+    reference to about 1e-9 rad.
+
+Both engines start from ``initial_state``; :func:`~mk3s_control.closed_loop.evaluate`
+passes the plan's start ``(q[0], qd[0])``, so a plan that starts at rest
+starts the arm at rest there and the first taught sample starts the motion.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.signal
 
 from . import validation as v
 from .choices import ENGINES
 from .exceptions import ParameterError
-from .servo import joint_zoh
+from .servo import joint_transition, joint_zoh
 
-__all__ = ["ServoResponse", "simulate_servos"]
+__all__ = ["ServoResponse", "interval_peak_demand", "simulate_servos"]
 
 
 @dataclass(frozen=True)
@@ -55,10 +67,13 @@ class ServoResponse:
         The demand at the end of the interval that starts at each sample,
         with that sample's (held) input and the next sample's state; the
         last row repeats ``demand``.
+    peak_demand : ndarray, shape (n, 3)
+        Largest ``|demand|`` over the interval that starts at each sample:
+        its two ends and, where the joint is linear at both, the demand's
+        extremum between them (:func:`interval_peak_demand`) [rad/s^2].
     saturated : ndarray of bool, shape (n, 3)
-        True where ``|demand|`` or ``|demand_end|`` exceeds the joint's
-        limit: the joint saturates at the start or at the end of the
-        sample interval.
+        True where ``peak_demand`` exceeds the joint's limit: the joint
+        saturates at some instant of the sample interval.
     """
 
     t: np.ndarray
@@ -67,6 +82,7 @@ class ServoResponse:
     thetadd: np.ndarray
     demand: np.ndarray
     demand_end: np.ndarray
+    peak_demand: np.ndarray
     saturated: np.ndarray
 
 
@@ -149,6 +165,9 @@ def simulate_servos(
     demand = kv * (kp * (u - theta) - thetad)
     demand_end = demand.copy()
     demand_end[:-1] = kv * (kp * (u[:-1] - theta[1:]) - thetad[1:])
+    peak = np.abs(demand)
+    for j in range(3):
+        peak[:-1, j] = _peak(demand[:-1, j], demand_end[:-1, j], thetad[:-1, j], kp[j], kv[j], dt)
     return ServoResponse(
         t=np.arange(u.shape[0]) * dt,
         theta=theta,
@@ -156,8 +175,81 @@ def simulate_servos(
         thetadd=np.clip(demand, -amax, amax),
         demand=demand,
         demand_end=demand_end,
-        saturated=(np.abs(demand) > amax) | (np.abs(demand_end) > amax),
+        peak_demand=peak,
+        saturated=peak > amax,
     )
+
+
+def interval_peak_demand(demand, demand_end, thetad, kp, kv, dt) -> np.ndarray:
+    """Largest ``|demand|`` of a linear joint over each held sample, ends and between.
+
+    Parameters
+    ----------
+    demand, demand_end : ndarray, shape (n,)
+        Eq. (4)'s unsaturated demand ``z = Kv (Kp (u - theta) - thetad)`` at the
+        start and at the end of each sample interval [rad/s^2].
+    thetad : ndarray, shape (n,)
+        Joint velocity at the start of each interval [rad/s].
+    kp, kv : float
+        Gains [1/s], > 0.
+    dt : float
+        Sample time [s], > 0.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        ``max |z|`` over each closed interval [rad/s^2].
+
+    Raises
+    ------
+    ParameterError
+        For non-positive gains or ``dt``, or arrays of different shapes.
+
+    Notes
+    -----
+    With ``u`` held and the joint linear, ``z' = -Kv (Kp thetad + z)`` and
+    ``z'' = -Kv (z' + Kp z)``: ``z`` obeys the servo's own homogeneous
+    equation, so ``(z, z')`` moves by the closed-form transition of
+    :func:`~mk3s_control.servo.joint_transition`.  The first zero of
+    ``z'`` after the start is found in closed form (under-, over- or
+    critically damped); later extrema of a damped oscillation are smaller.
+    Where the demand at an end is beyond the limit the joint saturates
+    anyway and this bound is not needed; it is then still the linear
+    model's value.  Eq. (4).
+    """
+    demand = v.finite_array("demand", demand)
+    demand_end = v.finite_array("demand_end", demand_end)
+    thetad = v.finite_array("thetad", thetad)
+    if not (demand.shape == demand_end.shape == thetad.shape) or demand.ndim != 1:
+        raise ParameterError(
+            f"demand, demand_end and thetad must have one shape (n,), got {demand.shape}, "
+            f"{demand_end.shape}, {thetad.shape}"
+        )
+    kp, kv = v.positive_scalar("kp", kp), v.positive_scalar("kv", kv)
+    return _peak(demand, demand_end, thetad, kp, kv, v.sample_time("dt", dt))
+
+
+def _peak(z0, z1, w0, kp, kv, dt):
+    """:func:`interval_peak_demand` on checked arrays."""
+    sigma, w2 = 0.5 * kv, kp * kv
+    a = -kv * (kp * w0 + z0)  # z'(0)
+    b = w2 * z0 + sigma * a
+    disc = sigma * sigma - w2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if disc < -1e-9 * w2:  # z' = e^{-sigma t} (a cos(wd t) - b/wd sin(wd t))
+            wd = np.sqrt(-disc)
+            tau = np.mod(np.arctan2(a * wd, b), np.pi) / wd
+        elif disc > 1e-9 * w2:  # a cosh(r t) - b/r sinh(r t)
+            r = np.sqrt(disc)
+            ratio = a * r / b
+            tau = np.where((ratio > 0) & (ratio < 1), np.arctanh(ratio) / r, -1.0)
+        else:  # a - b t
+            tau = np.where(b != 0, a / b, -1.0)
+    inside = np.isfinite(tau) & (tau > 0) & (tau < dt)
+    tau = np.where(inside, tau, 0.0)
+    p00, p01, _, _ = joint_transition(kp, kv, tau)
+    z_ext = np.where(inside, p00 * z0 + p01 * a, 0.0)
+    return np.maximum(np.maximum(np.abs(z0), np.abs(z1)), np.abs(z_ext))
 
 
 def _simulate_control(u, dt, kp, kv, amax, x0):
@@ -174,34 +266,98 @@ def _simulate_control(u, dt, kp, kv, amax, x0):
 
 
 def _simulate_fast(u, dt, kp, kv, amax, x0, substeps):
-    """Scalar per-joint engine: u (n, 3), x0 (3, 2) -> theta, thetad (n, 3).
-
-    The joints are decoupled, so each is integrated on its own in plain
-    Python floats, which is faster than small numpy arrays for this
-    sequential recursion.
-    """
+    """Per-joint engine: u (n, 3), x0 (3, 2) -> theta, thetad (n, 3)."""
     n = u.shape[0]
     theta = np.empty((n, 3))
     thetad = np.empty((n, 3))
     for j in range(3):
         phi, gam = joint_zoh(kp[j], kv[j], dt)
-        theta[:, j], thetad[:, j] = _joint_fast(
-            u[:, j].tolist(),
+        theta[:, j], thetad[:, j] = _linear_joint(u[:, j], phi, gam, x0[j])
+        _saturating_joint(
+            u[:, j],
             dt,
             float(kp[j]),
             float(kv[j]),
             float(amax[j]),
-            float(x0[j, 0]),
-            float(x0[j, 1]),
             phi,
             gam,
             substeps,
+            theta[:, j],
+            thetad[:, j],
         )
     return theta, thetad
 
 
+def _linear_joint(u, phi, gam, x0):
+    """Run the exact ZOH recursion ``x+ = Phi x + Gamma u`` of one joint as two IIR filters.
+
+    Relative to rest at ``theta0 = x0[0]`` the recursion is driven by
+    ``u - theta0``; its initial state ``(0, omega0)`` enters through the
+    filters' initial conditions (the outputs it would have had one and two
+    samples before, ``Phi^-1`` and ``Phi^-2`` of it, with zero input).
+    """
+    p00, p01, p10, p11 = phi.ravel().tolist()
+    g0, g1 = gam.tolist()
+    tr, det = p00 + p11, p00 * p11 - p01 * p10
+    a = np.array([1.0, -tr, det])
+    b_t = np.array([0.0, g0, p01 * g1 - p11 * g0])
+    b_w = np.array([0.0, g1, p10 * g0 - p00 * g1])
+    th0, w0 = float(x0[0]), float(x0[1])
+    drive = u - th0
+    if w0 == 0.0:
+        return th0 + scipy.signal.lfilter(b_t, a, drive), scipy.signal.lfilter(b_w, a, drive)
+    inv = np.array([[p11, -p01], [-p10, p00]]) / det
+    e1 = inv @ np.array([0.0, w0])
+    e2 = inv @ e1
+    zi_t = scipy.signal.lfiltic(b_t, a, [e1[0], e2[0]])
+    zi_w = scipy.signal.lfiltic(b_w, a, [e1[1], e2[1]])
+    theta = th0 + scipy.signal.lfilter(b_t, a, drive, zi=zi_t)[0]
+    return theta, scipy.signal.lfilter(b_w, a, drive, zi=zi_w)[0]
+
+
+def _saturating_joint(u, dt, kp, kv, amax, phi, gam, substeps, theta, thetad):
+    """Redo a joint by the scalar engine from the first sample that leaves the linear region.
+
+    ``theta``, ``thetad`` hold the linear response and are changed in place.
+    """
+    z0 = kv * (kp * (u[:-1] - theta[:-1]) - thetad[:-1])
+    z1 = kv * (kp * (u[:-1] - theta[1:]) - thetad[1:])
+    bad = np.flatnonzero(_peak(z0, z1, thetad[:-1], kp, kv, dt) > amax)
+    if bad.size == 0:
+        return
+    k = int(bad[0])
+    th, om = _joint_fast(
+        u[k:].tolist(), dt, kp, kv, amax, float(theta[k]), float(thetad[k]), phi, gam, substeps
+    )
+    theta[k:], thetad[k:] = th, om
+
+
+def _interior_peak(kp, kv, dt):
+    """Scalar ``(z0, z0') -> |z|`` at the first interior extremum in ``(0, dt)``, or 0."""
+    sigma, w2 = 0.5 * kv, kp * kv
+    disc = sigma * sigma - w2
+    if disc < -1e-9 * w2:
+        wd = math.sqrt(-disc)
+
+        def peak(z0, a):
+            tau = math.fmod(math.atan2(a * wd, w2 * z0 + sigma * a) + math.pi, math.pi) / wd
+            if not 0.0 < tau < dt:
+                return 0.0
+            c, sn = math.cos(wd * tau), math.sin(wd * tau) / wd
+            return abs(math.exp(-sigma * tau) * ((c + sigma * sn) * z0 + sn * a))
+
+        return peak
+
+    def peak(z0, a):  # over- or critically damped: the vectorised closed form
+        z = np.array([z0])
+        return float(_peak(z, z, np.array([-(a / kv + z0) / kp]), kp, kv, dt)[0])
+
+    return peak
+
+
 def _joint_fast(u, dt, kp, kv, amax, th, om, phi, gam, substeps):
     p00, p01, p10, p11 = (float(x) for x in phi.ravel())
+    interior = _interior_peak(kp, kv, dt)
     g0, g1 = float(gam[0]), float(gam[1])
     h = dt / substeps
     half_dt2 = 0.5 * dt * dt
@@ -213,11 +369,11 @@ def _joint_fast(u, dt, kp, kv, amax, th, om, phi, gam, substeps):
         uk = u[k]
         z0 = kv * (kp * (uk - th) - om)
         if -amax <= z0 <= amax:
-            # linear region at the start: exact ZOH step, kept if still linear at the end
+            # linear region at the start: exact ZOH step, kept if linear at the end and between
             th1 = p00 * th + p01 * om + g0 * uk
             om1 = p10 * th + p11 * om + g1 * uk
             z1 = kv * (kp * (uk - th1) - om1)
-            done = -amax <= z1 <= amax
+            done = -amax <= z1 <= amax and interior(z0, -kv * (kp * om + z0)) <= amax
         else:
             # saturated at the start: exact parabola, kept if z stays beyond the limit
             acc = amax if z0 > 0 else -amax

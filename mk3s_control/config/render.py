@@ -177,14 +177,14 @@ def configuration_reference() -> str:
         "",
         "<!-- Generated from the schema in mk3s_control.config; do not edit: run",
         "     python -c 'from mk3s_control.config import configuration_reference as r; "
-        "print(r(), end=\"\")' > docs/configuration.md -->",
+        'print(r(), end="")\' > docs/configuration.md -->',
         "",
         "A configuration is a TOML file of the tables below (`mk3s-control config` prints the",
         "defaults, the chapter's experiment of section 4.1); keys it leaves out keep their",
         "defaults. SI units throughout. From Python, `mk3s_control.load_config(path)` reads one,",
-        "`Config(key=value)` and `cfg.replace_key(\"table.key\", value)` change keys, and",
+        '`Config(key=value)` and `cfg.replace_key("table.key", value)` change keys, and',
         "`cfg.table.key` reads them. Per-joint keys take one number (all three joints) or a list",
-        "of 3. Every key can be varied by `mk3s-control sweep` as `name = \"table.key\"`; numeric",
+        'of 3. Every key can be varied by `mk3s-control sweep` as `name = "table.key"`; numeric',
         "keys also by `linspace`, `uniform`, `normal` and `relative` (see `mk3s_control.sweep`).",
         "*Assumption*: the default is ours, the chapter does not give it.",
     ]

@@ -11,6 +11,7 @@ from ..exceptions import ParameterError
 from ..params import RobotParams
 from ..runs import value_runs
 from ..trajectory import Trajectory
+from .limits import AccelLimits
 from .params import PlannerParams
 from .path import ObjectivePath
 from .problem import PlanningProblem
@@ -58,7 +59,8 @@ class ConstraintReport:
     Attributes
     ----------
     accel_ratio : ndarray, shape (3,)
-        ``max |qdd_j| / qdd_max_j`` per joint (constraint 5: ``<= 1``).
+        ``max |qdd_j| / qdd_max_j`` per joint (constraint 5: ``<= 1``); with
+        derated ``limits``, ``max |qdd_j| / a_j(|qd_j|)``.
     max_line_speed : float
         Largest end-effector speed on samples not labelled ``corner*`` [m/s].
     max_corner_speed : float
@@ -123,7 +125,11 @@ class ConstraintReport:
 
 
 def check_constraints(
-    traj: Trajectory, path: ObjectivePath, robot: RobotParams, planner: PlannerParams
+    traj: Trajectory,
+    path: ObjectivePath,
+    robot: RobotParams,
+    planner: PlannerParams,
+    limits: AccelLimits | None = None,
 ) -> ConstraintReport:
     """Measure a trajectory against constraints (5), (6), (7).
 
@@ -137,6 +143,10 @@ def check_constraints(
         ``max_joint_accel`` of constraint (5).
     planner : PlannerParams
         ``rated_speed``, ``corner_speed``, ``tolerance`` of (6), (7).
+    limits : AccelLimits, optional
+        Limits derated from ``robot.max_joint_accel`` (possibly with the
+        joint speed) to check (5) against instead, sample by sample at each
+        sample's joint speeds.
 
     Returns
     -------
@@ -158,8 +168,9 @@ def check_constraints(
     """
     if not isinstance(traj, Trajectory):
         raise ParameterError(f"traj must be a Trajectory, got {type(traj).__name__}")
-    amax = PlanningProblem(path, robot, planner).accel_max
-    ratio = np.abs(traj.qdd) / amax
+    problem = PlanningProblem(path, robot, planner, limits)
+    amax = problem.limits.static
+    ratio = np.abs(traj.qdd) / problem.limits.at(traj.qd)
     corner = np.char.startswith(traj.labels.astype(str), "corner")
     line_speed = float(traj.speed[~corner].max()) if (~corner).any() else math.nan
     corner_speed = float(traj.speed[corner].max()) if corner.any() else math.nan

@@ -373,19 +373,21 @@ def _bound(joint_path, s, limits, cap2, x_start, forward):
     """
     _, qp, qpp = joint_path(s)
     ds = np.diff(s)
-    cap = np.full(s.size, cap2)
+    with np.errstate(divide="ignore"):
+        joint_cap = np.min((limits.max_joint_speed / np.abs(qp)) ** 2, axis=1)
+    cap = np.minimum(cap2, joint_cap)
 
     def run(lim):
         beta, w, xcap = interval_constraints(qp, qpp, ds, lim)
         if not forward:
             return backward_pass(beta, w, xcap, ds, cap, x_start)
-        k = backward_pass(beta, w, xcap, ds, cap, cap2)
+        k = backward_pass(beta, w, xcap, ds, cap, cap[-1])
         return forward_pass(beta, w, ds, k, x_start)[0]
 
     static = AccelLimits(limits.accel_max, limits.scale)
     x = run(interval_limits(static, qp, None))
     if not limits.constant:
-        x = run(interval_limits(limits, qp, np.minimum(x, cap2)))
+        x = run(interval_limits(limits, qp, x))
     return x
 
 

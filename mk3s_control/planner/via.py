@@ -253,6 +253,8 @@ def _run(q_via, qd0, limits: AccelLimits, arm, stop) -> ViaPointRun:
     its maximum): the step time is found for a guessed limit (the previous
     step's velocity change predicts this step's end velocity), and found
     again for the limit at the resulting end speeds until the step meets it.
+    The run also stops where a joint reaches the derated limit's largest
+    joint speed (:attr:`AccelLimits.max_joint_speed`).
     """
     jac = arm.jacobian(q_via).reshape(-1, 9).tolist()
     qv = q_via.tolist()
@@ -261,6 +263,7 @@ def _run(q_via, qd0, limits: AccelLimits, arm, stop) -> ViaPointRun:
     coef = list(limits.speed_coef)
     floor = [(1.0 - SPEED_SHARE) * a for a in amax]
     constant = limits.constant
+    w_max = limits.max_joint_speed.tolist()
     w = [float(x) for x in qd0]
     pred = [0.0, 0.0, 0.0]
     stop2 = stop * stop
@@ -298,7 +301,7 @@ def _run(q_via, qd0, limits: AccelLimits, arm, stop) -> ViaPointRun:
         vx = m[0] * w[0] + m[1] * w[1] + m[2] * w[2]
         vy = m[3] * w[0] + m[4] * w[1] + m[5] * w[2]
         vz = m[6] * w[0] + m[7] * w[1] + m[8] * w[2]
-        if vx * vx + vy * vy + vz * vz >= stop2:
+        if vx * vx + vy * vy + vz * vz >= stop2 or any(abs(w[j]) >= w_max[j] for j in range(3)):
             reached = True
             break
     durs = np.array(durs)

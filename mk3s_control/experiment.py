@@ -365,12 +365,15 @@ def _plan_proposed(config: Config, path):
         target = (1.0 - _BUDGET_MARGIN) * rho
     else:
         share = float(p.error_budget)
+    servos = servo_variants(config)
+    if p.error_budget == "auto" and config.real_robot_params is not None:
+        servos = servos + [config.real_robot_params]  # the budget is for the servo that runs
     res = plan_closed_loop(
         path,
         config.robot_params,
         config.planner_params.replace(tolerance=rho * (1.0 - share)),
         limits,
-        servo_variants(config),
+        servos,
         compensator=config.compensator.kind,
         poles=config.poles,
         constraints=config.planner_params,

@@ -468,6 +468,9 @@ def plan_closed_loop(
     Returns
     -------
     HeadroomPlan
+        A plan whose check holds for the refined constraints; with
+        ``refine_accel`` off, a plan whose servo saturates is returned as it
+        is (its speed and error cannot be refined).
 
     Raises
     ------
@@ -510,7 +513,9 @@ def plan_closed_loop(
             or (refine_speed and not check.speed_ok)
             or (refine_error and not check.error_ok)
         )
-        if not failed:
+        # a plan that saturates by choice (accel_headroom not "auto") is what was asked
+        # for: a saturated servo's speed and error say nothing about the planned ones
+        if not failed or (not refine_accel and not check.demand_ok):
             return HeadroomPlan(traj, limits, planner, check, n)
         if n == MAX_REFINEMENTS:
             break
@@ -527,9 +532,10 @@ def plan_closed_loop(
             share = 1.0 - planner.tolerance / rho + gain * (check.error_ratio - 1.0) * target / rho
             if share >= MAX_SERVO_SHARE:
                 raise PlanningError(
-                    f"the servo alone needs {share:.0%} of the tolerance rho = {rho:g} m "
-                    f"(simulated error {check.error_ratio * target:.3g} m): raise "
-                    "planner.tolerance, or match the compensator to the servo"
+                    f"the servo's tracking error leaves no room for the path: it needs "
+                    f"{share:.0%} of the tolerance rho = {rho:g} m (simulated error "
+                    f"{check.error_ratio * target:.3g} m); raise planner.tolerance, or bring "
+                    "the [servo] model closer to the servo that runs"
                 )
             planner = planner.replace(tolerance=rho * (1.0 - share))
     raise PlanningError(_refusal(check, limits, model, planner))
@@ -554,15 +560,19 @@ def _slower(planner: PlannerParams, check: ClosedLoopCheck, gain: float) -> Plan
 
 def _refusal(check: ClosedLoopCheck, limits: AccelLimits, model: RobotParams, planner) -> str:
     """One line: what still breaks, and what to change."""
-    what = "; ".join(check.violations())
-    ts = planner.sample_time
-    ripple = np.asarray(limits.speed_coef) / np.asarray(model.max_joint_accel)
-    hint = (
-        "lower planner.sample_time (the hold ripple Kp Kv t_s/2 takes "
-        f"{100 * ripple.max():.3g} % of the limit per rad/s of joint speed at t_s = {ts:g} s), "
-        'set planner.accel_headroom to a number, or planner.speed_headroom = "none"'
-    )
+    hints = []
+    if not check.demand_ok:
+        ripple = np.asarray(limits.speed_coef) / np.asarray(model.max_joint_accel)
+        hints.append(
+            "lower planner.sample_time (the hold ripple Kp Kv t_s/2 takes "
+            f"{100 * ripple.max():.3g} % of the limit per rad/s of joint speed at "
+            f"t_s = {planner.sample_time:g} s) or set planner.accel_headroom to a number"
+        )
+    if not check.speed_ok:
+        hints.append('set planner.speed_headroom = "none"')
+    if not check.error_ok:
+        hints.append("raise planner.tolerance or planner.error_budget")
     return (
-        f"the closed loop still breaks its limits after {MAX_REFINEMENTS} re-plans "
-        f'(accel_headroom = "auto"): {what}: {hint}'
+        f"the closed loop still breaks its limits after {MAX_REFINEMENTS} re-plans: "
+        f"{'; '.join(check.violations())}: {'; '.join(hints)}"
     )

@@ -5,10 +5,14 @@ missing.  Facts the tolerances rest on (measured, see mk3s_control.optimal):
 
 * toppra's discretised time converges at first order in the grid spacing
   (it halves its excess when the grid is doubled), so ``T* = 2 T(2N) - T(N)``
-  (Richardson) estimates the continuous optimum to within ``|T(N) - T(2N)|``.
-* Where the planner keeps ``v_r`` on every middle piece, its only systematic
-  loss is eq. (9): ``N = ceil((pi - beta) / (2 delta))`` rounds each arc's
-  speed down, which lengthens the arc by less than ``2 t_s``.
+  (Richardson) estimates the continuous optimum; the remainder is of the
+  order of ``|T(N) - T(2N)|``, so a feasible motion takes at least
+  ``T* - 2 |T(N) - T(2N)|``.
+* The planner's middle pieces and arcs are themselves time-optimal speed
+  profiles (planner/topp.py); what it loses is the via-point pieces and
+  ``v_r (1 - 1e-5)`` on the lines.  Issue 11's target is 1.02 of the optimum
+  at the true limits (measured 1.0003 on the chapter, at most 1.0017 on 40
+  random polylines).
 """
 
 import math
@@ -18,12 +22,7 @@ import numpy as np
 import pytest
 
 from mk3s_control import RobotParams
-from mk3s_control.exceptions import (
-    MissingDependencyError,
-    Mk3sError,
-    ParameterError,
-    PlanningError,
-)
+from mk3s_control.exceptions import MissingDependencyError, Mk3sError, ParameterError
 from mk3s_control.kinematics import jacobian
 from mk3s_control.planner import ObjectivePath, PlannerParams, check_constraints
 from mk3s_control.planner.constraints import DEVIATION_RTOL, SPEED_RTOL
@@ -32,9 +31,11 @@ CHAPTER = [(0.35, 0, 0.1), (0.41, 0.1, 0.15), (0.28, -0.1, 0.3), (0.35, 0, 0.35)
 ROBOT = RobotParams()
 PLANNER = PlannerParams()
 #: toppra enforces (5) at the grid points only; between them the exact motion exceeds
-#: the limit by O(h^2) (measured 4e-7 on the chapter with 2000 intervals, 2.4e-3 with
-#: v <= v_t alone on the arcs, where the arc speed is not constant).
-TOPPRA_ACCEL_SLACK = 1e-4
+#: the limit by O(h^2): with v <= v_t on the arcs, where the optimal arc speed varies,
+#: 2.4e-3 measured on the chapter and up to 3.6e-3 on random polylines (1000-2000 intervals).
+TOPPRA_ACCEL_SLACK = 1e-2
+#: Issue 11's target for the planner alone at the true limits.
+PLANNER_RATIO = 1.02
 
 
 @pytest.fixture(scope="module")
@@ -103,15 +104,14 @@ def test_joint_path_derivatives_match_finite_differences(chapter, piece):
 
 
 # --------------------------------------------------------------------------- chapter
-def test_chapter_toppra_is_no_slower_than_the_planner(chapter):
+def test_chapter_planner_is_within_two_percent_of_the_optimum(chapter):
     _, cmp, fine = chapter
     t_star, err = _extrapolated(cmp.optimal_time, fine.duration)
     # refining the grid only lowers toppra's (conservative) time, at first order
     assert fine.duration < cmp.optimal_time
-    assert t_star <= cmp.planner_time + err
-    # the planner is within the eq. (9) rounding of its arcs of the optimum
-    n_arcs = len(cmp.plan.corners)
-    assert cmp.planner_time - t_star <= 2 * PLANNER.sample_time * n_arcs + err
+    # the plan is feasible, so it cannot beat the optimum beyond the extrapolation's error
+    assert cmp.planner_time >= t_star - 2 * err
+    assert cmp.planner_time <= PLANNER_RATIO * t_star
     assert cmp.ratio == pytest.approx(cmp.planner_time / cmp.optimal_time)
 
 
@@ -122,17 +122,21 @@ def test_chapter_time_per_piece(chapter):
     # the pieces' arc-length spans tile [0, L] up to FK/IK rounding (~1e-10 m, ~1e-8 s)
     assert sum(to for _, to in times.values()) == pytest.approx(cmp.optimal_time, abs=1e-7)
     for label, (tp, to) in times.items():
-        if label.endswith("/middle"):  # both at v_r the whole way
-            assert tp == pytest.approx(to, abs=1e-4), label
-        elif label.startswith("corner"):  # eq. (9) rounds the planner's arc speed down
-            assert 0 <= tp - to <= 2 * PLANNER.sample_time, label
+        if label.endswith("/middle"):
+            # both time-optimal on the same stretch; the planner at v_r (1 - 1e-5)
+            assert tp == pytest.approx(to, rel=1e-4), label
+        elif label.startswith("corner"):
+            # toppra's time converges from above at first order, and an arc of a few mm
+            # gets only 16 of its 2000 intervals: up to ~1 % slower than the planner's
+            # 0.1 mm grid (measured 0.1 % and 1.1 %); never faster beyond rounding
+            assert to * (1 - 2e-2) <= tp <= to * (1 + 1e-6), label
 
 
 def test_chapter_violations(chapter):
     _, cmp, _ = chapter
     pv, ov = cmp.planner_violations, cmp.optimal.violations
     assert np.all(pv.accel_ratio <= 1 + 1e-9)
-    assert np.max(pv.accel_ratio) >= 1 - 1e-9  # the planner runs at the limit
+    assert np.max(pv.accel_ratio) >= 1 - 1e-6  # the planner runs at the limit
     assert pv.speed_ratio <= 1 + SPEED_RTOL
     assert np.all(ov.accel_ratio <= 1 + TOPPRA_ACCEL_SLACK)
     assert np.max(ov.accel_ratio) >= 1 - 1e-3
@@ -167,16 +171,15 @@ def test_time_at_grid_points(chapter):
     assert np.all(np.diff(opt.time_at(s)) > 0)
 
 
-def test_uncapped_arcs_are_faster(chapter):
-    """With only ``v <= v_t`` on the arcs, the optimum may speed up where the arc is gentler."""
+def test_slower_arcs_make_a_slower_optimum(chapter):
+    """A lower speed bound on the arcs can only lengthen the optimal motion."""
     from mk3s_control.optimal import time_optimal
 
     path, cmp, _ = chapter
-    free = time_optimal(
-        path, ROBOT, PLANNER, gridpoints=2000, corner_speeds=[PLANNER.corner_speed] * 2
-    )
-    assert free.duration < cmp.optimal_time
-    assert np.all(free.violations.accel_ratio <= 1 + 1e-2)  # O(h^2): 2.4e-3 measured
+    slow = time_optimal(path, ROBOT, PLANNER, gridpoints=2000, corner_speeds=[0.01, 0.01])
+    assert slow.duration > cmp.optimal_time
+    assert np.all(slow.violations.accel_ratio <= 1 + TOPPRA_ACCEL_SLACK)
+    assert slow.geometry.pieces[1].speed_bound == 0.01
 
 
 # --------------------------------------------------------------------------- random paths
@@ -197,31 +200,17 @@ def _random_paths(count, seed=1):
 def test_random_polylines(toppra, index):
     from mk3s_control.optimal import compare_with_optimal, time_optimal
 
-    path = _random_paths(6)[index]  # seed 1: three with a middle piece below v_r, three without
-    try:
-        cmp = compare_with_optimal(path, ROBOT, PLANNER, gridpoints=1000)
-    except PlanningError as exc:  # documented: a segment too short for its speed changes
-        assert "line" in str(exc) or "corner" in str(exc)
-        return
+    path = _random_paths(6)[index]
+    cmp = compare_with_optimal(path, ROBOT, PLANNER, gridpoints=1000)
     fine = time_optimal(path, ROBOT, PLANNER, gridpoints=2000, plan=cmp.plan)
     t_star, err = _extrapolated(cmp.optimal_time, fine.duration)
-    assert t_star <= cmp.planner_time + err
+    assert cmp.planner_time >= t_star - 2 * err
+    assert cmp.planner_time <= PLANNER_RATIO * t_star
+    # (5) and (6) exact between the planner's samples (8 points per t_s)
     assert np.all(cmp.planner_violations.accel_ratio <= 1 + 1e-9)
     assert cmp.planner_violations.speed_ratio <= 1 + SPEED_RTOL
     assert np.all(cmp.optimal.violations.accel_ratio <= 1 + TOPPRA_ACCEL_SLACK)
     assert cmp.optimal.violations.speed_ratio <= 1 + 1e-12
-    lowered = [k for k, line in enumerate(cmp.plan.lines) if line.line_speed < 0.999 * 0.15]
-    gap = cmp.planner_time - t_star
-    if not lowered:
-        assert gap <= 2 * PLANNER.sample_time * len(cmp.plan.corners) + err
-    else:
-        # the gap is the middle pieces run below v_r (lines.py departure 2 or 4)
-        mid = sum(
-            tp - to
-            for label, tp, to in cmp.pieces
-            if label.endswith("/middle") and int(label[4:].split("/")[0]) - 1 in lowered
-        )
-        assert mid >= 0.9 * gap - 2 * PLANNER.sample_time * len(cmp.plan.corners) - err
 
 
 # --------------------------------------------------------------------------- errors

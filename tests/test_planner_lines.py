@@ -141,7 +141,10 @@ def test_plan_line_pieces_are_continuous_and_within_limits(p1, p2, v1, v2, short
     plan = plan_line(p1, p2, v1, v2, label="line1", **LINE)
     labels = [p.label for p in plan.pieces]
     assert "line1/middle" in labels
-    assert (plan.line_speed < 0.15) == short
+    # short: the runs are cut below v_r and the middle piece joins them there
+    assert (plan.line_speed < 0.999 * 0.15) == short
+    assert plan.line_speed <= 0.15 * (1 - 1e-5) * (1 + 1e-12)
+    assert plan.middle_profile.speed.max() == plan.line_speed
     samples = _sample(plan)
     u = (p2 - p1) / np.linalg.norm(p2 - p1)
     for p, q, qd, qdd in samples:

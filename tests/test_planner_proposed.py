@@ -108,15 +108,22 @@ def test_chapter_experiment_some_joint_at_its_limit_in_every_forward_and_reverse
 
 def test_chapter_experiment_speeds(chapter):
     path, robot, planner, plan, traj, rep = chapter
-    # middle pieces run at v_r (eq. 15) apart from the junction blends (second order)
+    v_line = planner.rated_speed * (1 - 1e-5)  # lines.py departure 4
+    # the chapter's middle pieces are straight enough to cruise at v_r (eq. 15) apart from
+    # the junction blends (second order in the mismatch they remove)
     for k in (1, 2, 3):
         sp = traj.speed[traj.labels == f"line{k}/middle"]
-        np.testing.assert_allclose(np.median(sp), planner.rated_speed, rtol=1e-9)
-    # arcs at constant speed r delta' / t_s <= v_t (eq. 9), lowered to keep (5)
-    for k, samp in enumerate(plan.samplings, start=1):
+        np.testing.assert_allclose(np.median(sp), v_line, rtol=1e-9)
+        assert plan.lines[k - 1].line_speed == pytest.approx(v_line, rel=1e-12)
+    # each arc's speed is its profile's, within v_t; the sampled trajectory follows it
+    for k, prof in enumerate(plan.arc_profiles, start=1):
         sp = traj.speed[traj.labels == f"corner{k}"]
-        np.testing.assert_allclose(sp, samp.speed, rtol=1e-9)
-        assert samp.speed <= min(planner.corner_speed, plan.corner_speed_caps[k - 1])
+        assert sp.max() <= planner.corner_speed * (1 + 1e-12)
+        assert prof.speed.max() <= planner.corner_speed * (1 + 1e-12)
+        assert prof.length == pytest.approx(plan.corners[k - 1].arc_length, rel=1e-12)
+        # arc length covered in the arc's time: the profile's duration is the piece's
+        piece = next(p for p in plan.pieces if p.label == f"corner{k}")
+        assert piece.duration == prof.duration
 
 
 def test_conventional_on_the_chapter_path():
@@ -186,8 +193,15 @@ def test_sharp_corners_get_small_slow_arcs(deg):
     corner = plan.corners[0]
     s = math.sin(b / 2)
     assert corner.radius == pytest.approx(min(1e-3 / (1 - s), 0.08 * math.tan(b / 2)), rel=1e-12)
-    assert plan.samplings[0].speed <= plan.corner_speed_caps[0]
     traj = plan_proposed(path, robot, planner)
+    # time-optimal on the arc: where it runs below v_t, some joint is at its limit, less the
+    # twice-the-bulge margin that keeps (5) between grid points (topp.py): 0.3 % measured,
+    # 2.4 % on the 7 um arc of the 0.01 deg corner, whose joint path bends sharply
+    on = traj.labels == "corner1"
+    assert traj.speed[on].min() < planner.corner_speed
+    slow = on & (traj.speed < 0.99 * planner.corner_speed)
+    ratio = np.abs(traj.qdd[slow]) / np.asarray(robot.max_joint_accel)
+    assert slow.any() and ratio.max() >= 1 - 5e-2
     assert check_constraints(traj, path, robot, planner).ok
     assert_continuous(traj, np.asarray(robot.max_joint_accel))
 

@@ -258,9 +258,9 @@ def _simulated_arc_error(plan, chains, arm, periods=6):
     the error measured in Cartesian space over the last period.
     """
     worst = 0.0
-    for corner, samp in zip(plan.corners, plan.samplings, strict=True):
+    for corner, prof in zip(plan.corners, plan.arc_profiles, strict=True):
         arc = corner.arc
-        omega = samp.speed / corner.radius
+        omega = prof.length / prof.duration / corner.radius  # the arc's mean speed
         period = 2 * math.pi / omega
         t = np.arange(0.0, periods * period, 5e-4)
         c, s = np.cos(omega * t)[:, None], np.sin(omega * t)[:, None]
@@ -300,8 +300,8 @@ def test_arc_error_estimate_uses_each_joints_gains(kind, kp, kv):
     assert est == pytest.approx(sim, rel=1e-2)
     # joint 1's chain alone is off by more than that for these gains
     joint1 = max(
-        c.radius * abs(1 - chains[0](1j * s.speed / c.radius))
-        for c, s in zip(plan.corners, plan.samplings, strict=True)
+        c.radius * abs(1 - chains[0](1j * p.length / p.duration / c.radius))
+        for c, p in zip(plan.corners, plan.arc_profiles, strict=True)
     )
     assert abs(joint1 / sim - 1) > 1.5e-2
 
@@ -312,13 +312,14 @@ def test_arc_error_estimate_with_equal_joints_is_the_circle_formula(kind):
     traj = plan_proposed(path, robot, planner)
     plan = build_proposed_plan(path, robot, planner)
     h = tracking_tf(15.0, 15.0) if kind == "goto" else servo_tf(15.0, 15.0)
-    # r |1 - H(j v / r)| from the planner's own corner geometry and arc speeds
+    # r |1 - H(j v / r)| from the planner's own corner geometry and mean arc speeds
     expected = max(
-        c.radius * abs(1 - h(1j * s.speed / c.radius))
-        for c, s in zip(plan.corners, plan.samplings, strict=True)
+        c.radius * abs(1 - h(1j * p.length / p.duration / c.radius))
+        for c, p in zip(plan.corners, plan.arc_profiles, strict=True)
     )
-    # the estimate measures r and v on the sampled plan: equal to rounding
-    assert arc_error_estimate(traj, robot, compensator=kind) == pytest.approx(expected, rel=1e-9)
+    # the estimate measures r and the mean speed on the sampled plan (the samples on the arc
+    # against its exact duration: within a sample of ~200 per arc, and |1 - H| ~ w)
+    assert arc_error_estimate(traj, robot, compensator=kind) == pytest.approx(expected, rel=1e-2)
     assert arc_error_estimate(traj, robot, compensator="inverse") == 0.0
     with pytest.raises(ParameterError, match="compensator"):
         arc_error_estimate(traj, robot, compensator="bogus")

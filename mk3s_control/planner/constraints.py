@@ -27,6 +27,10 @@ DEVIATION_RTOL = 1e-9
 SPEED_RTOL = 1e-6
 #: A joint counts as "at its limit" when ``|qdd| >= (1 - AT_LIMIT_RTOL) qdd_max``.
 AT_LIMIT_RTOL = 1e-6
+#: The same against a limit that falls with the joint speed: a via step meets it at its
+#: faster end, so a sample inside the step sits below its own speed's limit by up to
+#: ``speed_coef |delta qd| / qdd_max`` (a few 1e-3 at 20-50 ms per step).
+AT_DERATED_LIMIT_RTOL = 1e-2
 
 
 @dataclass(frozen=True)
@@ -178,7 +182,7 @@ def check_constraints(
 
     worst = ratio.max(axis=1)
     joint = ratio.argmax(axis=1)
-    hit = worst >= 1.0 - AT_LIMIT_RTOL
+    hit = worst >= 1.0 - (AT_LIMIT_RTOL if problem.limits.constant else AT_DERATED_LIMIT_RTOL)
     sign = np.sign(traj.qdd[np.arange(len(traj)), joint]).astype(int)
     # runs within one piece where some joint is at its limit, the same joint with one sign
     at_limit = tuple(

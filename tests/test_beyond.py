@@ -188,7 +188,8 @@ def test_fixed_budget_shrinks_the_planned_tolerance():
 
 
 def test_auto_budget_keeps_the_closed_loop_error_inside_rho_with_margin():
-    cfg = default_config().replace(error_budget="auto")
+    # Goto's chain lags on the arcs (the model inverse's estimate is 0)
+    cfg = default_config().replace(error_budget="auto", kind="goto")
     res = run_experiment(cfg)
     assert res.metrics.max_contour_error_m <= 0.95 * RHO
     assert max(res.metrics.saturated_fraction) == 0.0

@@ -56,8 +56,9 @@ def test_the_continuous_bound_alone_misses_the_sampling_ripple():
     # taught data adds a ripple of about Kp Kv |du| per sample, so the bound alone
     # (a fixed headroom, no refinement) still lets the sampled demand exceed the limit
     # slightly, while staying far below the "none" case.
-    h = float(accel_headroom(default_config())[0])
-    fixed = run_experiment(default_config().replace(accel_headroom=h)).metrics
+    goto = default_config().replace(kind="goto")
+    h = float(accel_headroom(goto)[0])
+    fixed = run_experiment(goto.replace(accel_headroom=h)).metrics
     assert 1.0 < max(fixed.max_demand_over_limit) < 1.15, fixed.max_demand_over_limit
 
 
@@ -102,10 +103,19 @@ def test_headroom_options():
 def test_taught_data_none_is_the_trajectory_and_goto_leads_it(chapter):
     tr = chapter["proposed"].trajectory
     np.testing.assert_array_equal(taught_data(tr.q, tr.sample_time, kind="none"), tr.q)
-    u = chapter["proposed"].closed_loop.u
-    # the taught data starts and ends at the trajectory's rest positions
+    held = np.vstack([tr.q, np.repeat(tr.q[-1:], 500, axis=0)])  # 0.5 s at rest at the end
+    u = taught_data(held, tr.sample_time, kind="goto")
+    # Goto's filter starts in the steady state of q[0]: the taught data starts and ends at
+    # the trajectory's rest positions (its poles at -60 rad/s settle in the 0.5 s)
     np.testing.assert_allclose(u[0], tr.q[0], atol=1e-10)
     np.testing.assert_allclose(u[-1], tr.q[-1], atol=1e-8)
+    # the model inverse's first sample carries the feedforward of the first held sample
+    inv = chapter["proposed"].closed_loop.u
+    r = chapter["proposed"].config.robot_params
+    kpkv = np.asarray(r.position_gain) * np.asarray(r.velocity_gain)
+    lead = (tr.qd[1] - tr.qd[0]) / tr.sample_time / kpkv
+    np.testing.assert_allclose(inv[0] - tr.q[0], lead, rtol=0.05)
+    np.testing.assert_allclose(inv[-1], tr.q[-1], atol=1e-12)
 
 
 def test_settled_at_the_end(chapter):
@@ -194,14 +204,20 @@ def test_one_plan_mark_per_forward_and_reverse_piece(chapter):
 def test_speed_headroom_keeps_the_simulated_speed_within_the_rated_speeds(chapter):
     # constraint (6) on the robot, not only on the plan: the compensated servo's velocity
     # overshoot would lift the speed ~0.8 % above v_r; "auto" plans slower to absorb it
+    # overshoot would lift the speed ~0.8 % above v_r with Goto's compensator; "auto" plans
+    # slower to absorb it.  The model inverse (the default) has none to absorb.
     cfg = chapter["proposed"].config
     m = chapter["proposed"].metrics
     assert m.max_speed_m_per_s <= cfg.planner.rated_speed * (1 + 1e-9), m.max_speed_m_per_s
     assert m.max_corner_speed_m_per_s <= cfg.planner_params.corner_speed_limit * (1 + 1e-9)
-    off = run_experiment(cfg.replace(speed_headroom="none")).metrics
+    assert chapter["proposed"].plan.planner_params.rated_speed == cfg.planner.rated_speed
+    goto = cfg.replace(kind="goto")
+    on = run_experiment(goto)
+    assert on.metrics.max_speed_m_per_s <= cfg.planner.rated_speed * (1 + 1e-6)
+    off = run_experiment(goto.replace(speed_headroom="none")).metrics
     assert off.max_speed_m_per_s > cfg.planner.rated_speed  # what it absorbs
     # the plan's speeds were lowered, not the constraint: the report shows the reduced v_r
-    assert chapter["proposed"].plan.planner_params.rated_speed < cfg.planner.rated_speed
+    assert on.plan.planner_params.rated_speed < cfg.planner.rated_speed
 
 
 def test_speed_headroom_values():

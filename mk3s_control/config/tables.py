@@ -110,11 +110,11 @@ class CompensatorConfig:
     """``[compensator]``: the feedforward compensator and the poles of eq. (16)."""
 
     kind: str = key(
-        "goto",
+        "inverse",
         "choice",
         "",
-        "feedforward compensator (goto: eq. 16; inverse: the servo model's inverse; "
-        "zpetc: Tomizuka's ZPETC)",
+        "feedforward compensator (inverse: the servo model's inverse, averaged over each "
+        "held sample; goto: eq. 16, which overshoots 10.6 %; zpetc: Tomizuka's ZPETC)",
         choices=COMPENSATOR_KINDS,
     )
     regulator_poles: tuple = key(
@@ -151,13 +151,14 @@ class PathConfig:
 class PlannerConfig:
     """``[planner]``: the planner, its constraints (5)-(7) and the closed-loop refinements.
 
-    ``accel_headroom``: the proposed planner plans at ``max_joint_accel /
-    headroom`` so that the compensated servo's overshoot does not saturate
-    eq. (4); ``"auto"`` uses the L1 norm of the servo chain and refines by
-    simulation.  ``speed_headroom = "auto"`` lowers the planned speeds until
-    the simulated speed stays within ``v_r`` and ``v_t``.  ``error_budget``
-    reserves a share of ``rho`` for the servo's error (see
-    :mod:`mk3s_control.experiment`).
+    ``accel_headroom``: ``"auto"`` plans each joint against the limit the
+    servo chain allows (derated for the chain's overshoot and, with the joint
+    speed, for the held taught data's ripple) and checks the plan by
+    simulation (:mod:`mk3s_control.headroom`); a number plans at
+    ``max_joint_accel / headroom``.  ``speed_headroom = "auto"`` lowers the
+    planned speeds until the simulated speed stays within ``v_r`` and
+    ``v_t``.  ``error_budget`` reserves a share of ``rho`` for the servo's
+    error (see :mod:`mk3s_control.experiment`).
     """
 
     method: str = key("proposed", "choice", "", "trajectory planner", choices=METHODS)
@@ -165,7 +166,7 @@ class PlannerConfig:
         "auto",
         "number",
         "-",
-        "acceleration limits divided by this factor when planning",
+        "acceleration limits divided by this factor when planning (auto: the servo chain's)",
         bound=AT_LEAST_ONE,
         choices=HEADROOM_MODES,
     )

@@ -223,11 +223,46 @@ def _build(problem: PlanningProblem) -> ProposedPlan:
         return arc_profile(problem, arcs_geo[k], refs[2 * k + 1], v_arc, entry[k], exit_[k])
 
     profiles = [arc(k) for k in range(len(arcs_geo))]
+    slowdowns = [0] * len(lines_geo)
+    while True:
+        try:
+            lines, pieces = _pieces(problem, lines_geo, arcs_geo, profiles, float(refs[0]))
+        except _LineFailure as fail:
+            k = fail.index
+            if slowdowns[k] == _MAX_SLOWDOWNS or not (0 < k or k < len(arcs_geo)):
+                raise fail.error from None
+            slowdowns[k] += 1
+            # the line cannot join its neighbouring arcs: slow their ends and start again
+            if k > 0:
+                exit_[k - 1] = _SLOWDOWN * profiles[k - 1].x[-1]
+                profiles[k - 1] = arc(k - 1)
+            if k < len(arcs_geo):
+                entry[k] = _SLOWDOWN * profiles[k].x[0]
+                profiles[k] = arc(k)
+            continue
+        return ProposedPlan(pts, corners, profiles, v_arc, lines, pieces, path_pieces, problem)
+
+
+class _LineFailure(Exception):
+    """Line ``index`` could not be planned between its arcs' speeds."""
+
+    def __init__(self, index: int, error: PlanningError):
+        super().__init__(str(error))
+        self.index = index
+        self.error = error
+
+
+def _pieces(problem, lines_geo, arcs_geo, profiles, theta1):
+    """Plan the lines between the arcs' end speeds; all pieces in time order."""
     pieces: list[Piece] = []
     lines: list[LinePlan] = []
-    theta1 = float(refs[0])
     for k, geo in enumerate(lines_geo):
-        line = _line(problem, k, geo, theta1, profiles, arc, entry, exit_)
+        v1 = 0.0 if k == 0 else float(profiles[k - 1].speed[-1])
+        v2 = 0.0 if k == len(arcs_geo) else float(profiles[k].speed[0])
+        try:
+            line = plan_segment(problem, geo, v1, v2, theta1)
+        except PlanningError as exc:
+            raise _LineFailure(k, exc) from None
         lines.append(line)
         pieces.extend(line.pieces)
         theta1 = float(line.pieces[-1].end()[0][0])
@@ -242,27 +277,7 @@ def _build(problem: PlanningProblem) -> ProposedPlan:
             )
             pieces.append(piece)
             theta1 = float(piece.end()[0][0])
-    return ProposedPlan(pts, corners, profiles, v_arc, lines, pieces, path_pieces, problem)
-
-
-def _line(problem, k, geo, theta1, profiles, arc, entry, exit_):
-    """Plan line ``k``; slow its neighbouring arcs' ends if it cannot join them."""
-    n_arcs = len(profiles)
-    for attempt in range(_MAX_SLOWDOWNS + 1):
-        v1 = 0.0 if k == 0 else float(profiles[k - 1].speed[-1])
-        v2 = 0.0 if k == n_arcs else float(profiles[k].speed[0])
-        try:
-            return plan_segment(problem, geo, v1, v2, theta1)
-        except PlanningError:
-            if attempt == _MAX_SLOWDOWNS or (v1 == 0.0 and v2 == 0.0):
-                raise
-        if k > 0:
-            exit_[k - 1] = _SLOWDOWN * v1 * v1
-            profiles[k - 1] = arc(k - 1)
-        if k < n_arcs:
-            entry[k] = _SLOWDOWN * v2 * v2
-            profiles[k] = arc(k)
-    raise AssertionError("unreachable")  # pragma: no cover
+    return lines, pieces
 
 
 def plan_proposed(

@@ -33,6 +33,7 @@ slow), so with it the motion takes about 9 % longer.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -298,7 +299,7 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     Section 3 (planning) and 3.4 (compensation) of the chapter.
     """
     from .closed_loop import taught_data
-    from .planner import ObjectivePath, check_constraints, plan_conventional
+    from .planner import check_constraints, plan_conventional
 
     config = default_config() if config is None else config
     if not isinstance(config, Config):
@@ -306,7 +307,7 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     method = config.planner.method if method is None else method
     if method not in METHODS:
         raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
-    path = ObjectivePath(config.path.points, config.robot.link_lengths, elbow=config.robot.elbow)
+    path = _objective_path(config.path.points, config.robot.link_lengths, config.robot.elbow)
     if method == "conventional":
         traj = plan_conventional(path, config.robot_params, config.planner_params)
         limits, planner, share, check, refinements = None, config.planner_params, 0.0, None, 0
@@ -341,6 +342,18 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
         check=check,
         refinements=refinements,
     )
+
+
+@lru_cache(maxsize=64)
+def _objective_path(points, link_lengths, elbow):
+    """Return the validated objective path of a configuration (cached: a sweep reuses it).
+
+    Its workspace check minimises the distance from the singular sets along
+    every segment, which costs as much as planning a line.
+    """
+    from .planner import ObjectivePath
+
+    return ObjectivePath(points, link_lengths, elbow=elbow)
 
 
 def _plan_proposed(config: Config, path):

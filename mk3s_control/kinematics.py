@@ -125,7 +125,7 @@ class Arm:
         out = np.empty((*shape, 3, 3))
         for i in range(3):
             for j in range(3):
-                out[..., i, j] = np.broadcast_to(funcs[i][j](*args), shape)
+                out[..., i, j] = funcs[i][j](*args)  # the assignment broadcasts constants
         return out
 
     def velocity(self, q, qd) -> np.ndarray:

@@ -160,13 +160,17 @@ def simulate_servos(
         raise ParameterError(f"substeps must be a positive integer, got {substeps!r}")
     if engine == "control":
         theta, thetad = _simulate_control(u, dt, kp, kv, amax, x0)
+        peaks = [None] * 3
     else:
-        theta, thetad = _simulate_fast(u, dt, kp, kv, amax, x0, int(substeps))
+        theta, thetad, peaks = _simulate_fast(u, dt, kp, kv, amax, x0, int(substeps))
     demand = kv * (kp * (u - theta) - thetad)
     demand_end = demand.copy()
     demand_end[:-1] = kv * (kp * (u[:-1] - theta[1:]) - thetad[1:])
     peak = np.abs(demand)
     for j in range(3):
+        if peaks[j] is not None:
+            peak[:-1, j] = peaks[j]  # the fast engine found the joint linear: its own peaks
+            continue
         peak[:-1, j] = _peak(demand[:-1, j], demand_end[:-1, j], thetad[:-1, j], kp[j], kv[j], dt)
     return ServoResponse(
         t=np.arange(u.shape[0]) * dt,
@@ -266,14 +270,19 @@ def _simulate_control(u, dt, kp, kv, amax, x0):
 
 
 def _simulate_fast(u, dt, kp, kv, amax, x0, substeps):
-    """Per-joint engine: u (n, 3), x0 (3, 2) -> theta, thetad (n, 3)."""
+    """Per-joint engine: u (n, 3), x0 (3, 2) -> theta, thetad (n, 3), and each joint's peaks.
+
+    The peak demands of a joint that stayed linear (shape (n - 1,)) come with
+    it; None for a joint the scalar engine redid.
+    """
     n = u.shape[0]
     theta = np.empty((n, 3))
     thetad = np.empty((n, 3))
+    peaks = []
     for j in range(3):
         phi, gam = joint_zoh(kp[j], kv[j], dt)
         theta[:, j], thetad[:, j] = _linear_joint(u[:, j], phi, gam, x0[j])
-        _saturating_joint(
+        peak = _saturating_joint(
             u[:, j],
             dt,
             float(kp[j]),
@@ -285,7 +294,8 @@ def _simulate_fast(u, dt, kp, kv, amax, x0, substeps):
             theta[:, j],
             thetad[:, j],
         )
-    return theta, thetad
+        peaks.append(peak)
+    return theta, thetad, peaks
 
 
 def _linear_joint(u, phi, gam, x0):
@@ -319,17 +329,21 @@ def _saturating_joint(u, dt, kp, kv, amax, phi, gam, substeps, theta, thetad):
     """Redo a joint by the scalar engine from the first sample that leaves the linear region.
 
     ``theta``, ``thetad`` hold the linear response and are changed in place.
+    Returns the linear response's peak demands if it never leaves the
+    linear region, else None.
     """
     z0 = kv * (kp * (u[:-1] - theta[:-1]) - thetad[:-1])
     z1 = kv * (kp * (u[:-1] - theta[1:]) - thetad[1:])
-    bad = np.flatnonzero(_peak(z0, z1, thetad[:-1], kp, kv, dt) > amax)
+    peak = _peak(z0, z1, thetad[:-1], kp, kv, dt)
+    bad = np.flatnonzero(peak > amax)
     if bad.size == 0:
-        return
+        return peak
     k = int(bad[0])
     th, om = _joint_fast(
         u[k:].tolist(), dt, kp, kv, amax, float(theta[k]), float(thetad[k]), phi, gam, substeps
     )
     theta[k:], thetad[k:] = th, om
+    return None
 
 
 def _interior_peak(kp, kv, dt):

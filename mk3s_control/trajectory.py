@@ -114,7 +114,9 @@ class Trajectory:
         if labels.shape != (n,):
             raise ParameterError(f"labels must have shape ({n},), got shape {labels.shape}")
         labels = labels.astype(str)
-        for k, lab in enumerate(labels):
+        # each distinct label once (a plan has a few dozen): the first sample that has it
+        uniq, first = np.unique(labels, return_index=True)
+        for k, lab in sorted(zip(first.tolist(), uniq.tolist(), strict=True)):
             if not lab or any(c in lab for c in ',"\r\n'):
                 raise ParameterError(
                     f"labels[{k}] must be a non-empty string without commas, quotes or "

@@ -346,7 +346,10 @@ def plan_profile(joint_path, s, limits: AccelLimits, cap, x0, x_end, reserve=Non
     over its chord (see the module docstring).  Joint speeds are capped at
     :attr:`AccelLimits.max_joint_speed`.
     """
-    _, qp, qpp = joint_path(s)
+    n = s.size
+    # the grid and the intervals' midpoints (for the bulge) in one evaluation
+    _, qp_all, qpp_all = joint_path(np.concatenate([s, 0.5 * (s[:-1] + s[1:])]))
+    qp, qpp, qpm, qppm = qp_all[:n], qpp_all[:n], qp_all[n:], qpp_all[n:]
     ds = np.diff(s)
     with np.errstate(divide="ignore"):
         joint_cap = np.min((limits.max_joint_speed / np.abs(qp)) ** 2, axis=1)
@@ -357,7 +360,6 @@ def plan_profile(joint_path, s, limits: AccelLimits, cap, x0, x_end, reserve=Non
         x_hat, _, _ = _solve(qp, qpp, ds, lim0, cap, x0, x_end)
     lim = interval_limits(limits, qp, x_hat, reserve)
     x, u, _ = _solve(qp, qpp, ds, lim, cap, x0, x_end)
-    _, qpm, qppm = joint_path(0.5 * (s[:-1] + s[1:]))
     f0 = qp[:-1] * u[:, None] + qpp[:-1] * x[:-1, None]
     f1 = qp[1:] * u[:, None] + qpp[1:] * x[1:, None]
     fm = qpm * u[:, None] + qppm * (0.5 * (x[:-1] + x[1:]))[:, None]

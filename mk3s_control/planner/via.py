@@ -36,18 +36,6 @@ _EPS = float(np.finfo(float).eps)
 _MAX_STEP_ITER = 12
 
 
-def _roots(a, b, c):
-    """Real roots ``r1 <= r2`` of ``a t^2 + b t + c`` (``a > 0``), or None."""
-    disc = b * b - 4.0 * a * c
-    if disc <= 0.0:
-        return None
-    sq = math.sqrt(disc)
-    qq = -0.5 * (b + math.copysign(sq, b))
-    r1 = qq / a
-    r2 = c / qq if qq != 0.0 else -r1
-    return (r1, r2) if r1 <= r2 else (r2, r1)
-
-
 def via_step_time(dq, qd, accel_max) -> float:
     """Shortest time for one via step in which no joint exceeds its limit.
 
@@ -90,19 +78,34 @@ def via_step_time(dq, qd, accel_max) -> float:
 
 
 def _step_time(dq, qd, amax) -> float:
+    """:func:`via_step_time` on lists of floats, the quadratics of each joint inlined.
+
+    Joint ``j`` is infeasible where ``a t^2 + 2 b t + 2 c < 0`` with
+    ``(b, c) = (w, -d)`` (acceleration above ``+a``) or ``(-w, d)`` (below
+    ``-a``); the roots are ``(-b -+ sqrt(b^2 - 2 a c)) / a``, taken in the
+    cancellation-free form.
+    """
     intervals = []
-    for d, w, a in zip(dq, qd, amax, strict=True):
-        for b, c in ((2.0 * w, -2.0 * d), (-2.0 * w, 2.0 * d)):
-            r = _roots(a, b, c)
-            if r is not None and r[1] > 0.0:
-                intervals.append((max(r[0], 0.0), r[1]))
+    for j in range(3):
+        d, w, a = dq[j], qd[j], amax[j]
+        for b, c in ((w, -d), (-w, d)):
+            disc = b * b - 2.0 * a * c
+            if disc <= 0.0:
+                continue
+            qq = -(b + math.copysign(math.sqrt(disc), b))
+            r1 = qq / a
+            r2 = 2.0 * c / qq if qq != 0.0 else -r1
+            if r1 > r2:
+                r1, r2 = r2, r1
+            if r2 > 0.0:
+                intervals.append((r1 if r1 > 0.0 else 0.0, r2))
     intervals.sort()
     t = 0.0
     for lo, hi in intervals:
-        if lo <= t:
-            t = max(t, hi)
-        else:
+        if lo > t:
             break
+        if hi > t:
+            t = hi
     return t
 
 
@@ -270,38 +273,68 @@ def _run(q_via, qd0, limits: AccelLimits, arm, stop) -> ViaPointRun:
     steps_q, steps_qd, steps_qdd, durs = [], [], [], []
     reached = False
 
+    s0, s1, s2 = scale
+    a0, a1, a2 = amax
+    c0, c1, c2 = coef
+    f0, f1, f2 = floor
+    m0, m1, m2 = w_max
+
     def limit(w0, w1):
         return [
-            scale[j] * max(amax[j] - coef[j] * max(abs(w0[j]), abs(w1[j])), floor[j])
-            for j in range(3)
+            s0 * max(a0 - c0 * max(abs(w0[0]), abs(w1[0])), f0),
+            s1 * max(a1 - c1 * max(abs(w0[1]), abs(w1[1])), f1),
+            s2 * max(a2 - c2 * max(abs(w0[2]), abs(w1[2])), f2),
         ]
 
-    static = [scale[j] * amax[j] for j in range(3)]
+    static = [s0 * a0, s1 * a1, s2 * a2]
+    tol = 1.0 + _ACCEL_ROUNDING
     for k in range(len(qv) - 1):
         q0, q1 = qv[k], qv[k + 1]
         dq = [q1[0] - q0[0], q1[1] - q0[1], q1[2] - q0[2]]
-        lim = static if constant else limit(w, [w[j] + pred[j] for j in range(3)])
+        if constant:
+            lim = static
+        else:
+            lim = limit(w, [w[0] + pred[0], w[1] + pred[1], w[2] + pred[2]])
         for _ in range(_MAX_STEP_ITER):
             t = _step_time(dq, w, lim)
-            acc = [2.0 * (dq[j] - w[j] * t) / (t * t) for j in range(3)]
-            end = [w[j] + acc[j] * t for j in range(3)]
+            tt = t * t
+            acc = [
+                2.0 * (dq[0] - w[0] * t) / tt,
+                2.0 * (dq[1] - w[1] * t) / tt,
+                2.0 * (dq[2] - w[2] * t) / tt,
+            ]
+            end = [w[0] + acc[0] * t, w[1] + acc[1] * t, w[2] + acc[2] * t]
             need = lim if constant else limit(w, end)
-            if all(abs(acc[j]) <= need[j] * (1.0 + _ACCEL_ROUNDING) for j in range(3)):
+            if (
+                abs(acc[0]) <= need[0] * tol
+                and abs(acc[1]) <= need[1] * tol
+                and abs(acc[2]) <= need[2] * tol
+            ):
                 break
-            lim = [min(lim[j], need[j]) for j in range(3)]
-        acc = _rounded(k, acc, need, dq, w, t)
-        end = [w[j] + acc[j] * t for j in range(3)]
+            lim = [min(lim[0], need[0]), min(lim[1], need[1]), min(lim[2], need[2])]
+        if (
+            abs(acc[0]) > need[0] * tol
+            or abs(acc[1]) > need[1] * tol
+            or abs(acc[2]) > need[2] * tol
+        ):
+            acc = _rounded(k, acc, need, dq, w, t)
+            end = [w[0] + acc[0] * t, w[1] + acc[1] * t, w[2] + acc[2] * t]
         steps_q.append(q0)
         steps_qd.append(w)
         steps_qdd.append(acc)
         durs.append(t)
-        pred = [end[j] - w[j] for j in range(3)]
+        pred = [end[0] - w[0], end[1] - w[1], end[2] - w[2]]
         w = end
         m = jac[k + 1]
         vx = m[0] * w[0] + m[1] * w[1] + m[2] * w[2]
         vy = m[3] * w[0] + m[4] * w[1] + m[5] * w[2]
         vz = m[6] * w[0] + m[7] * w[1] + m[8] * w[2]
-        if vx * vx + vy * vy + vz * vz >= stop2 or any(abs(w[j]) >= w_max[j] for j in range(3)):
+        if (
+            vx * vx + vy * vy + vz * vz >= stop2
+            or abs(w[0]) >= m0
+            or abs(w[1]) >= m1
+            or abs(w[2]) >= m2
+        ):
             reached = True
             break
     durs = np.array(durs)

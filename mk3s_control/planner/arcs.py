@@ -8,7 +8,7 @@ Here the speed along each arc follows its joint path instead
 curvature needs it.  The arcs are planned before the lines, because their
 end speeds are the lines' ``v1`` and ``v2``: an arc's exit speed is capped
 by what the next line's joint path admits at its start, its entry speed by
-what the previous line admits at its end (:func:`line_end_cap`).  Eq. (9)'s
+what the previous line admits at its end (:func:`line_end_caps`).  Eq. (9)'s
 rounding of ``N`` does not arise: the arc's duration is its profile's.
 """
 
@@ -20,7 +20,7 @@ from .geometry import ArcPiece, StraightPiece
 from .limits import AccelLimits
 from .topp import SpeedProfile, grid, interval_constraints, interval_limits, plan_profile
 
-__all__ = ["ARC_GRID", "arc_profile", "line_end_cap"]
+__all__ = ["ARC_GRID", "arc_profile", "line_end_caps"]
 
 #: Grid spacing of an arc's speed profile [m].
 ARC_GRID = 1e-4
@@ -72,8 +72,8 @@ def arc_profile(
     return profile
 
 
-def line_end_cap(problem, line: StraightPiece, theta1_ref: float, at_end: bool) -> float:
-    """Largest ``sdot^2`` a line's joint path admits at its start or end [m^2/s^2].
+def line_end_caps(problem, line: StraightPiece, theta1_ref: float) -> tuple:
+    """Largest ``sdot^2`` a line's joint path admits at its start and at its end [m^2/s^2].
 
     Parameters
     ----------
@@ -83,16 +83,15 @@ def line_end_cap(problem, line: StraightPiece, theta1_ref: float, at_end: bool) 
         The line.
     theta1_ref : float
         ``theta1`` on the line is unwrapped to within pi of this [rad].
-    at_end : bool
-        The end (True) or the start (False).
 
     Returns
     -------
-    float
-        The feasibility cap of the first (last) 0.25 mm of the line: the
-        largest ``sdot^2`` at which some path acceleration keeps every joint
-        within its limit at both ends of that stretch (speed-dependent
-        limits evaluated at that speed, once refined).
+    tuple of float
+        ``(start, end)``: the feasibility cap of the first and of the last
+        0.25 mm of the line, the largest ``sdot^2`` at which some path
+        acceleration keeps every joint within its limit at both ends of that
+        stretch (speed-dependent limits evaluated at that speed, once
+        refined, and the joint speed cap).
 
     Notes
     -----
@@ -102,16 +101,21 @@ def line_end_cap(problem, line: StraightPiece, theta1_ref: float, at_end: bool) 
     """
     length = line.length
     h = min(_END_STRETCH, 0.5 * length)
-    s = np.array([length - h, length]) if at_end else np.array([0.0, h])
-    _, qp, qpp = _joint_path(problem.arm, problem.elbow, line, theta1_ref)(s)
-    ds = np.diff(s)
+    s = np.array([0.0, h, length - h, length])
+    _, qp4, qpp4 = _joint_path(problem.arm, problem.elbow, line, theta1_ref)(s)
     limits: AccelLimits = problem.limits
-    lim = interval_limits(AccelLimits(limits.accel_max, limits.scale), qp, None)
-    xcap = float(interval_constraints(qp, qpp, ds, lim)[2][0])
-    if not limits.constant:
-        x_hat = np.full(2, min(xcap, 1e6))
-        xcap = float(interval_constraints(qp, qpp, ds, interval_limits(limits, qp, x_hat))[2][0])
-        with np.errstate(divide="ignore"):
-            joint = float(np.min((limits.max_joint_speed / np.abs(qp)) ** 2))
-        xcap = min(xcap, joint)
-    return xcap
+    ds = np.array([h])
+    caps = []
+    for sl in (slice(0, 2), slice(2, 4)):
+        qp, qpp = qp4[sl], qpp4[sl]
+        lim = interval_limits(AccelLimits(limits.accel_max, limits.scale), qp, None)
+        xcap = float(interval_constraints(qp, qpp, ds, lim)[2][0])
+        if not limits.constant:
+            x_hat = np.full(2, min(xcap, 1e6))
+            lim = interval_limits(limits, qp, x_hat)
+            xcap = float(interval_constraints(qp, qpp, ds, lim)[2][0])
+            with np.errstate(divide="ignore"):
+                joint = float(np.min((limits.max_joint_speed / np.abs(qp)) ** 2))
+            xcap = min(xcap, joint)
+        caps.append(xcap)
+    return tuple(caps)

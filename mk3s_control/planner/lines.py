@@ -365,13 +365,13 @@ def _via_runs(seg: _Segment, v_line: float) -> _Runs:
     )
 
 
-def _bound(joint_path, s, limits, cap2, x_start, forward):
+def _bound(qp, qpp, s, limits, cap2, x_start, forward):
     """Largest ``sdot^2`` on grid ``s``: backward from ``x_start`` at the end, or forward from it.
 
-    For the cuts only (departure 2).  A speed-dependent limit is taken at the
-    speeds of a first pass at the static limits.
+    For the cuts only (departure 2); ``qp``, ``qpp`` are the line's joint path
+    on ``s``.  A speed-dependent limit is taken at the speeds of a first pass
+    at the static limits.
     """
-    _, qp, qpp = joint_path(s)
     ds = np.diff(s)
     with np.errstate(divide="ignore"):
         joint_cap = np.min((limits.max_joint_speed / np.abs(qp)) ** 2, axis=1)
@@ -419,11 +419,12 @@ def _plan(seg: _Segment) -> LinePlan:
     v_line = seg.rated_speed * (1.0 - SPEED_MARGIN)
     runs = _via_runs(seg, v_line)
     length = seg.length
-    path = seg.joint_path(seg.p1, seg.p2, seg.theta1_ref)
     sb = grid(length, _BOUND_GRID)
-    b = _bound(path, sb, seg.limits, v_line**2, seg.v2**2, forward=False)
+    # the line's joint path on the bounds' grid, evaluated once for both bounds
+    bounds = (sb, *seg.joint_path(seg.p1, seg.p2, seg.theta1_ref)(sb)[1:])
+    b = _bound(bounds[1], bounds[2], sb, seg.limits, v_line**2, seg.v2**2, forward=False)
     for eps in _CUT_SHARES:
-        plan = _assemble(seg, runs, v_line, sb, b, 1.0 - eps)
+        plan = _assemble(seg, runs, v_line, bounds, b, 1.0 - eps)
         if plan is not None:
             return plan
     raise PlanningError(
@@ -432,9 +433,10 @@ def _plan(seg: _Segment) -> LinePlan:
     )
 
 
-def _assemble(seg: _Segment, runs: _Runs, v_line, sb, b, shrink):
+def _assemble(seg: _Segment, runs: _Runs, v_line, bounds, b, shrink):
     """Cut the runs at ``shrink`` of their bounds and join them by a middle piece, or None."""
     arm, u = seg.arm, seg.direction
+    sb, qp_b, qpp_b = bounds
 
     def cap_f(sq):
         return np.minimum(v_line, shrink * np.sqrt(np.maximum(np.interp(sq, sb, b), 0.0)))
@@ -448,16 +450,16 @@ def _assemble(seg: _Segment, runs: _Runs, v_line, sb, b, shrink):
     v_f = float(np.linalg.norm(arm.velocity(q_f, qd_f)))
     if s_f >= seg.length - 1e-9:
         return None
-    # the largest speed reachable from the forward cut, for the reverse cut
-    sr = s_f + grid(seg.length - s_f, _BOUND_GRID)
-    fr = _bound(
-        seg.joint_path(seg.p1, seg.p2, seg.theta1_ref),
-        sr,
-        seg.limits,
-        v_line**2,
-        v_f**2,
-        forward=True,
-    )
+    # the largest speed reachable from the forward cut, for the reverse cut: on the bounds'
+    # grid from the cut on (the joint path at the cut interpolated: the bound only places
+    # the cut, and the middle piece is planned on the exact path)
+    keep = sb > s_f + 0.1 * (sb[1] - sb[0])
+    keep[-1] = True  # the line's end, beyond the cut (checked above)
+    sr = np.concatenate([[s_f], sb[keep]])
+    at_cut = [[np.interp(s_f, sb, col) for col in arr.T] for arr in (qp_b, qpp_b)]
+    qp_r = np.vstack([at_cut[0], qp_b[keep]])
+    qpp_r = np.vstack([at_cut[1], qpp_b[keep]])
+    fr = _bound(qp_r, qpp_r, sr, seg.limits, v_line**2, v_f**2, forward=True)
 
     def cap_r(sq):
         reach = np.sqrt(np.maximum(np.interp(sq, sr, fr, left=0.0), 0.0))

@@ -42,7 +42,7 @@ import numpy as np
 from ..exceptions import PlanningError
 from ..params import RobotParams
 from ..trajectory import Trajectory
-from .arcs import arc_profile, line_end_cap
+from .arcs import arc_profile, line_end_caps
 from .corners import CornerGeometry
 from .geometry import StraightPiece, angle_at, walk
 from .limits import AccelLimits
@@ -212,10 +212,7 @@ def _build(problem: PlanningProblem) -> ProposedPlan:
     lines_geo, arcs_geo = path_pieces[0::2], path_pieces[1::2]
     v_arc = min(planner.corner_speed_limit, planner.rated_speed * (1.0 - SPEED_MARGIN))
     # what each line admits at its start and end, and the arcs between them
-    caps = [
-        tuple(line_end_cap(problem, ln, refs[2 * k], at_end) for at_end in (False, True))
-        for k, ln in enumerate(lines_geo)
-    ]
+    caps = [line_end_caps(problem, ln, refs[2 * k]) for k, ln in enumerate(lines_geo)]
     entry = [caps[k][1] for k in range(len(arcs_geo))]
     exit_ = [caps[k + 1][0] for k in range(len(arcs_geo))]
 

@@ -108,7 +108,7 @@ def line_end_caps(problem, line: StraightPiece, theta1_ref: float) -> tuple:
     caps = []
     for sl in (slice(0, 2), slice(2, 4)):
         qp, qpp = qp4[sl], qpp4[sl]
-        lim = interval_limits(AccelLimits(limits.accel_max, limits.scale), qp, None)
+        lim = interval_limits(limits.without_speed, qp, None)
         xcap = float(interval_constraints(qp, qpp, ds, lim)[2][0])
         if not limits.constant:
             x_hat = np.full(2, min(xcap, 1e6))

@@ -16,6 +16,7 @@ itself, the chapter's literal reading.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -93,22 +94,31 @@ class AccelLimits:
         """
         return cls(tuple(accel_max))
 
-    @property
+    @cached_property
     def constant(self) -> bool:
         """Whether the limit does not depend on the joint speed."""
         return not any(self.speed_coef)
 
-    @property
+    @cached_property
     def static(self) -> np.ndarray:
-        """The limit at rest, ``scale accel_max`` [rad/s^2], shape (3,)."""
-        return np.asarray(self.scale) * np.asarray(self.accel_max)
+        """The limit at rest, ``scale accel_max`` [rad/s^2], shape (3,), read-only."""
+        out = np.asarray(self.scale) * np.asarray(self.accel_max)
+        out.flags.writeable = False
+        return out
 
-    @property
+    @cached_property
+    def without_speed(self) -> AccelLimits:
+        """The same limits without their speed dependence (``speed_coef = 0``)."""
+        return self if self.constant else AccelLimits(self.accel_max, self.scale)
+
+    @cached_property
     def max_joint_speed(self) -> np.ndarray:
         """Largest planned joint speed [rad/s], shape (3,) (``inf`` where ``speed_coef = 0``)."""
         coef = np.asarray(self.speed_coef)
         with np.errstate(divide="ignore"):
-            return np.where(coef > 0, SPEED_SHARE * np.asarray(self.accel_max) / coef, np.inf)
+            out = np.where(coef > 0, SPEED_SHARE * np.asarray(self.accel_max) / coef, np.inf)
+        out.flags.writeable = False
+        return out
 
     def at(self, speed) -> np.ndarray:
         """Return the limit at joint speeds ``speed`` [rad/s^2].

@@ -384,7 +384,7 @@ def _bound(qp, qpp, s, limits, cap2, x_start, forward):
         k = backward_pass(beta, w, xcap, ds, cap, cap[-1])
         return forward_pass(beta, w, ds, k, x_start)[0]
 
-    static = AccelLimits(limits.accel_max, limits.scale)
+    static = limits.without_speed
     x = run(interval_limits(static, qp, None))
     if not limits.constant:
         x = run(interval_limits(limits, qp, x))

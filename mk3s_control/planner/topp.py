@@ -356,7 +356,7 @@ def plan_profile(joint_path, s, limits: AccelLimits, cap, x0, x_end, reserve=Non
     cap = np.minimum(cap, joint_cap)
     x_hat = None
     if not limits.constant:
-        lim0 = interval_limits(AccelLimits(limits.accel_max, limits.scale), qp, None, reserve)
+        lim0 = interval_limits(limits.without_speed, qp, None, reserve)
         x_hat, _, _ = _solve(qp, qpp, ds, lim0, cap, x0, x_end)
     lim = interval_limits(limits, qp, x_hat, reserve)
     x, u, _ = _solve(qp, qpp, ds, lim, cap, x0, x_end)

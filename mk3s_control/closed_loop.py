@@ -58,7 +58,7 @@ def nearest_labels(trajectory, x) -> np.ndarray:
 def _nearest_labels(trajectory, x):
     from scipy.spatial import cKDTree
 
-    _, idx = cKDTree(trajectory.x, balanced_tree=False, compact_nodes=False).query(x)
+    _, idx = cKDTree(trajectory.x).query(x)
     return trajectory.labels[idx]
 
 

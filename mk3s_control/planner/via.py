@@ -82,9 +82,32 @@ def _step_time(dq, qd, amax) -> float:
 
     Joint ``j`` is infeasible where ``a t^2 + 2 b t + 2 c < 0`` with
     ``(b, c) = (w, -d)`` (acceleration above ``+a``) or ``(-w, d)`` (below
-    ``-a``); the roots are ``(-b -+ sqrt(b^2 - 2 a c)) / a``, taken in the
-    cancellation-free form.
+    ``-a``).  One with ``c <= 0`` has roots of opposite signs (or 0): it rules
+    out ``(0, r)``, and the largest such ``r`` is the answer unless a
+    quadratic of the other kind (a braking joint) is negative there; only
+    then are the intervals merged in general.  Roots in the
+    cancellation-free form ``(-b -+ sqrt(b^2 - 2 a c)) / a``.
     """
+    t = 0.0
+    others = []
+    for j in range(3):
+        d, w, a = dq[j], qd[j], amax[j]
+        for b, c in ((w, -d), (-w, d)):
+            if c > 0.0:
+                others.append((a, b, c))
+                continue
+            root = math.sqrt(b * b - 2.0 * a * c)
+            r = (root - b) / a if b <= 0.0 else -2.0 * c / (b + root)
+            if r > t:
+                t = r
+    for a, b, c in others:
+        if a * t * t + 2.0 * b * t + 2.0 * c < 0.0:
+            return _merged_step_time(dq, qd, amax)
+    return t
+
+
+def _merged_step_time(dq, qd, amax) -> float:
+    """Merge every joint's infeasible intervals: the general case of :func:`_step_time`."""
     intervals = []
     for j in range(3):
         d, w, a = dq[j], qd[j], amax[j]

@@ -35,12 +35,19 @@ def main(repeat=15):
     e, t = min(evals), min(topps)
     print(f"chapter's experiment, best of {repeat}, interleaved")
     print(f"{'':<42} {'best [ms]':>10} {'median [ms]':>12}")
-    print(f"{'run_experiment() (plan + check + metrics)':<42} {1e3 * e:>10.1f} "
-          f"{1e3 * np.median(evals):>12.1f}")
-    print(f"{'toppra, 2000 intervals (setup + solve)':<42} {1e3 * t:>10.1f} "
-          f"{1e3 * np.median(topps):>12.1f}")
-    print(f"evaluation / toppra: best {e / t:.2f}, median {np.median(evals) / np.median(topps):.2f}"
-          f"; motion {res.metrics.motion_time_s:.3f} s, re-plans {res.plan.refinements}")
+    print(
+        f"{'run_experiment() (plan + check + metrics)':<42} {1e3 * e:>10.1f} "
+        f"{1e3 * np.median(evals):>12.1f}"
+    )
+    print(
+        f"{'toppra, 2000 intervals (setup + solve)':<42} {1e3 * t:>10.1f} "
+        f"{1e3 * np.median(topps):>12.1f}"
+    )
+    median = np.median(evals) / np.median(topps)
+    print(
+        f"evaluation / toppra: best {e / t:.2f}, median {median:.2f}; "
+        f"motion {res.metrics.motion_time_s:.3f} s, re-plans {res.plan.refinements}"
+    )
 
 
 if __name__ == "__main__":

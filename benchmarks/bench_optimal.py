@@ -1,30 +1,35 @@
-"""Benchmark the proposed planner against toppra's time optimum (needs the ``bench`` extra).
+"""The proposed planner and its closed loop against toppra's time optimum at the true limits.
 
-Plain script; prints two tables.
+Plain script (needs the ``bench`` extra); prints two tables.
 
-1. The chapter's path (section 4.1) at the chapter's limits (0.72 rad/s^2,
-   RobotParams() directly, i.e. no accel headroom): computation time of the
-   planner and of toppra for growing grids, the motion times, and the
-   violations of each measured on a fine resampling (max |qdd|/limit, max
-   speed/bound; for toppra both the exact motion its velocity profile
-   defines and its cubic-spline output).  toppra's time converges at first
-   order in the grid spacing; the last row is the Richardson extrapolation
-   ``2 T(2N) - T(N)`` of the two finest grids, the reference for "time err".
-2. Random polylines (fixed seed, inside a box of the workspace): the ratio
-   planner time / extrapolated optimum, split by whether the planner lowered
-   some middle piece below v_r (lines.py, departures 2 and 4).
+1. The chapter's path at the chapter's limits (0.72 rad/s^2, v_r on lines,
+   v_t on arcs with the speed free to vary along them): computation time
+   and motion time of the planner and of toppra for growing grids, and the
+   violations of each on a fine resampling.  toppra's time converges at first
+   order in the grid spacing; ``T* = 2 T(4000) - T(2000)`` (Richardson) is
+   the optimum every ratio below is taken against.
+2. The chapter's path and random polylines (seed 1, 3-5 points in a box of
+   the workspace): the planner alone at the true limits, and the closed loop
+   with the default settings (``accel_headroom = "auto"``, the model
+   inverse) and with Goto's compensator, as ratios to ``T*`` (median and
+   worst), with the closed loop's margins: the largest demand over the limit
+   (both ends of every sample and the extremum between), contour error over
+   ``rho``, and speed over ``v_r`` / ``v_t``.
 
 Times are the best of 3 runs; the machine is shared, so compare ratios.
-Run: python benchmarks/bench_optimal.py
+Run: python benchmarks/bench_optimal.py [n_random]
 """
 
+import sys
 import time
 
 import numpy as np
 
 from mk3s_control import RobotParams
+from mk3s_control.config import default_config
 from mk3s_control.exceptions import Mk3sError, PlanningError
-from mk3s_control.optimal import compare_with_optimal, plan_violations, time_optimal
+from mk3s_control.experiment import run_experiment
+from mk3s_control.optimal import plan_violations, time_optimal
 from mk3s_control.planner import ObjectivePath, PlannerParams, build_proposed_plan, plan_proposed
 
 CHAPTER = [(0.35, 0, 0.1), (0.41, 0.1, 0.15), (0.28, -0.1, 0.3), (0.35, 0, 0.35)]
@@ -42,6 +47,13 @@ def timed(fn, repeat=3):
     return best, out
 
 
+def optimum(path, plan, robot, planner):
+    """toppra's optimum at the true limits, extrapolated from 2000 and 4000 intervals [s]."""
+    t2 = time_optimal(path, robot, planner, gridpoints=2000, plan=plan).duration
+    t4 = time_optimal(path, robot, planner, gridpoints=4000, plan=plan).duration
+    return 2 * t4 - t2
+
+
 def chapter_table():
     robot, planner = RobotParams(), PlannerParams()
     path = ObjectivePath(CHAPTER)
@@ -52,14 +64,14 @@ def chapter_table():
     for n in GRIDS:
         res = [time_optimal(path, robot, planner, gridpoints=n, plan=plan) for _ in range(3)]
         rows.append((n, min(r.solve_time for r in res), res[0]))
-    t_star = 2 * rows[-1][2].duration - rows[-2][2].duration
+    t_star = 2 * rows[-2][2].duration - rows[-3][2].duration  # 4000 and 2000 intervals
     pv = plan_violations(plan, rows[0][2].geometry, ts=planner.sample_time)
 
     head = (
         f"{'method':<34} {'compute [ms]':>12} {'/plan':>6} {'motion [s]':>10} {'time err':>9} "
         f"{'plan/this':>9} {'accel':>9} {'speed':>9} {'spline accel':>12}"
     )
-    print("Chapter's path, limits 0.72 rad/s^2 (no headroom), v_r 0.15 m/s, arcs min(v_t, cap)")
+    print("Chapter's path, true limits: 0.72 rad/s^2, v_r 0.15 m/s, v <= v_t = 0.02 m/s on arcs")
     print(head)
     print("-" * len(head))
 
@@ -86,94 +98,110 @@ def chapter_table():
             f"{sv:+.3f}",
         )
     print(
-        f"{'toppra extrapolated (2T(2N)-T(N))':<34} {'':>12} {t_star:>10.4f} {'':>9} "
+        f"{'toppra extrapolated (2T(4000)-T(2000))':<34} {'':>12} {t_star:>10.4f} {'':>9} "
         f"{plan.duration / t_star:>9.5f}"
     )
     print(
         "accel, speed: max |qdd|/limit - 1 and max v/bound - 1 (> 0 is a violation), at 8 points "
         "per grid interval\n(toppra) or per ms (planner); spline accel: the same for toppra's "
         "cubic-spline output.  compute: toppra's\nsetup and solve (its input geometry comes from "
-        "build_proposed_plan, not counted);\n/plan: compute time over build_proposed_plan's."
-    )
-    free = [
-        time_optimal(path, robot, planner, gridpoints=n, plan=plan, corner_speeds=[0.02, 0.02])
-        for n in (4000, 8000)
-    ]
-    t_free = 2 * free[1].duration - free[0].duration
-    print(
-        f"\nWith only v <= v_t = 0.02 m/s on the arcs (no constraint-(5) cap, speed free to vary "
-        f"along the arc):\noptimum {t_free:.4f} s, "
-        f"planner / optimum = {plan.duration / t_free:.4f}, "
-        f"toppra accel violation {free[1].violations.accel_ratio.max() - 1:+.1e} (8000 intervals)"
+        "build_proposed_plan, not counted); /plan: over build_proposed_plan's."
     )
 
 
-def random_table():
-    rng = np.random.default_rng(SEED)
+def random_points(count, seed=SEED):
+    rng = np.random.default_rng(seed)
     lo, hi = np.array([0.25, -0.15, 0.05]), np.array([0.45, 0.15, 0.35])
-    robot, planner = RobotParams(), PlannerParams()
-    capped, free, failures, rejected = [], [], [], 0
-    t_plan, t_opt = [], []
-    while len(capped) + len(free) + len(failures) < N_RANDOM:
+    out, rejected = [], 0
+    while len(out) < count:
         pts = lo + (hi - lo) * rng.random((int(rng.integers(3, 6)), 3))
         try:
-            path = ObjectivePath(pts)
+            ObjectivePath(pts)
         except Mk3sError:
             rejected += 1
             continue
+        out.append(tuple(map(tuple, pts)))
+    return out, rejected
+
+
+def closed_loop(cfg):
+    """Motion time and the margins of one default run [s, -, -, -]."""
+    res = run_experiment(cfg)
+    m, p = res.metrics, cfg.planner
+    speed = max(
+        m.max_line_speed_m_per_s / p.rated_speed,
+        np.nan_to_num(m.max_corner_speed_m_per_s) / cfg.planner_params.corner_speed_limit,
+    )
+    error = m.max_contour_error_m / p.tolerance
+    return m.motion_time_s, max(m.max_demand_over_limit), error, speed
+
+
+def random_table(count):
+    robot, planner = RobotParams(), PlannerParams()
+    points, rejected = random_points(count)
+    base = default_config()
+    rows, failures = [], []
+    for name, pts in [("chapter", CHAPTER)] + [(f"random {k}", p) for k, p in enumerate(points)]:
+        path = ObjectivePath(pts)
         try:
-            t0 = time.perf_counter()
-            cmp = compare_with_optimal(path, robot, planner, gridpoints=2000)
-            fine = time_optimal(path, robot, planner, gridpoints=4000, plan=cmp.plan)
+            plan = build_proposed_plan(path, robot, planner)
+            t_star = optimum(path, plan, robot, planner)
+            pv = plan_violations(
+                plan, time_optimal(path, robot, planner, gridpoints=250, plan=plan).geometry
+            )
+            inv = closed_loop(base.replace(points=pts))
+            goto = closed_loop(base.replace(points=pts, kind="goto"))
         except PlanningError as exc:
-            failures.append(str(exc))
+            failures.append(f"{name}: {exc}")
             continue
-        t_opt.append(cmp.optimal.solve_time)
-        t_plan.append(time.perf_counter() - t0)
-        t_star = 2 * fine.duration - cmp.optimal_time
-        ratio = cmp.planner_time / t_star
-        worst = max(cmp.planner_violations.worst, cmp.optimal.violations.worst)
-        lowered = any(line.line_speed < 0.999 * planner.rated_speed for line in cmp.plan.lines)
-        (capped if lowered else free).append((ratio, worst, cmp.optimal.spline_violations.worst))
+        rows.append((name, plan.duration / t_star, pv.worst, inv, goto, t_star))
 
     print(
-        f"\nRandom polylines: {N_RANDOM} paths of 3-5 points in x 0.25-0.45, y -0.15-0.15, "
-        f"z 0.05-0.35 m (seed {SEED}; {rejected} unreachable/singular draws rejected)"
+        f"\nThe chapter's path and {count} random polylines of 3-5 points in x 0.25-0.45, "
+        f"y -0.15-0.15, z 0.05-0.35 m\n(seed {SEED}; {rejected} unreachable/singular draws "
+        "rejected).  Ratios to toppra's optimum at the true limits."
     )
     head = (
-        f"{'paths':<40} {'n':>3} {'min':>8} {'median':>8} {'90 %':>8} {'max':>8} "
-        f"{'worst viol':>10} {'spline':>7}"
+        f"{'':<34} {'chapter':>9} {'random median':>14} {'random worst':>13} {'worst margin':>13}"
     )
     print(head)
     print("-" * len(head))
-    for name, rows in (
-        ("every middle piece at v_r", free),
-        ("some middle piece below v_r", capped),
-        ("all", free + capped),
-    ):
-        if not rows:
-            print(f"{name:<40} {0:>3}")
-            continue
-        r = np.array([x[0] for x in rows])
-        w = max(x[1] for x in rows) - 1
-        s = max(x[2] for x in rows) - 1
+
+    def row(name, values, margin=""):
+        v = np.array(values)
         print(
-            f"{name:<40} {len(r):>3} {r.min():>8.4f} {np.median(r):>8.4f} "
-            f"{np.quantile(r, 0.9):>8.4f} {r.max():>8.4f} {w:>+10.1e} {s:>+7.3f}"
+            f"{name:<34} {v[0]:>9.4f} {np.median(v[1:]):>14.4f} {np.max(v[1:]):>13.4f} "
+            f"{margin:>13}"
         )
-    print(f"PlanningError: {len(failures)}")
+
+    row("planner alone", [r[1] for r in rows], f"{max(r[2] for r in rows) - 1:+.1e}")
+    for label, k in (("closed loop, default (inverse)", 3), ("closed loop, goto", 4)):
+        row(label, [r[k][0] / r[5] for r in rows])
+        for what, i in (("demand / limit", 1), ("contour error / rho", 2), ("speed / bound", 3)):
+            vals = [r[k][i] for r in rows]
+            print(
+                f"{'  ' + what:<34} {vals[0]:>9.5f} {np.median(vals[1:]):>14.5f} "
+                f"{np.max(vals[1:]):>13.5f}"
+            )
+    ok = sum(r[3][1] <= 1 + 1e-9 and r[3][2] <= 1 + 1e-9 and r[3][3] <= 1 + 1e-6 for r in rows)
+    print(
+        f"default closed loop within (5)-(7) on the robot: {ok} of {len(rows)} paths; "
+        f"PlanningError: {len(failures)}"
+    )
     for msg in failures:
         print(f"  {msg}")
     print(
-        "ratio: planner time / toppra's extrapolated optimum (2000 and 4000 intervals); worst "
-        "viol: largest of max |qdd|/limit - 1\nand max v/bound - 1 over the planner and toppra's "
-        "exact motion; spline: the same for toppra's spline output."
+        "planner alone: build_proposed_plan at the true limits (worst margin: max |qdd|/limit - 1"
+        " or v/bound - 1\nbetween samples, 8 points per ms); closed loop: run_experiment's motion "
+        "time, no saturation at any instant,\ncontour error <= rho and speed <= v_r, v_t "
+        "checked by simulation (margins above: worst over the paths)."
     )
 
 
 def main():
+    count = int(sys.argv[1]) if len(sys.argv) > 1 else N_RANDOM
     chapter_table()
-    random_table()
+    random_table(count)
 
 
 if __name__ == "__main__":

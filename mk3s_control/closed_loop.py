@@ -58,7 +58,15 @@ def nearest_labels(trajectory, x) -> np.ndarray:
 def _nearest_labels(trajectory, x):
     from scipy.spatial import cKDTree
 
-    _, idx = cKDTree(trajectory.x).query(x)
+    tree = cKDTree(trajectory.x)
+    # the robot runs close to its plan: a bounded search (ten sample spacings) prunes most of
+    # the tree; the few points it leaves without a neighbour are searched again unbounded
+    steps = np.diff(trajectory.x, axis=0)
+    bound = 10.0 * float(np.sqrt(np.max(np.einsum("ij,ij->i", steps, steps), initial=0.0)))
+    dist, idx = tree.query(x, distance_upper_bound=bound if bound > 0 else np.inf)
+    far = np.flatnonzero(np.isinf(dist))
+    if far.size:
+        idx[far] = tree.query(x[far])[1]
     return trajectory.labels[idx]
 
 

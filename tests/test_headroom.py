@@ -250,3 +250,16 @@ def test_taught_inverse_is_the_held_mean_of_the_continuous_inverse():
     mean = cont.reshape(len(t), sub).mean(axis=1)
     # midpoint-rule error ~ dt^2 |u''| / 24 / sub^2, and q is quintic (not cubic) per sample
     np.testing.assert_allclose(u[:-1, 0], mean[:-1], atol=1e-9)
+
+
+def test_where_is_the_nearest_planned_label_even_far_from_the_plan():
+    # the bounded search must give the brute-force answer, also where the robot is far off
+    # its plan (the conventional run cuts the corners by 10 mm)
+    res = run_experiment(default_config(), method="conventional")
+    loop, traj = res.closed_loop, res.trajectory
+    pick = np.arange(0, len(loop.x), 13)
+    brute = []
+    for chunk in np.array_split(pick, 10):
+        d2 = ((loop.x[chunk, None, :] - traj.x[None, :, :]) ** 2).sum(axis=2)
+        brute.append(traj.labels[np.argmin(d2, axis=1)])
+    np.testing.assert_array_equal(loop.where[pick], np.concatenate(brute))

@@ -15,7 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from mk3s_control.experiment import _chain_l1
+from mk3s_control.headroom import clear_cache
 from mk3s_control.sweep import load_sweep_spec, run_sweep, sweep_spec
 
 SPEC = Path(__file__).resolve().parents[1] / "examples" / "sweep_poles.toml"
@@ -42,7 +42,7 @@ def main(samples=40):
     print(f"{'mode':<34} {'time [s]':>9} {'settings/s':>11} {'speed-up':>9}")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        _chain_l1.cache_clear()
+        clear_cache()
         t0 = time.perf_counter()
         ref = run_sweep(spec, Path(tmp) / "serial", workers=1, summary=False)
         rows.append(("serial (workers=1)", time.perf_counter() - t0))

@@ -62,6 +62,7 @@ __all__ = [
     "ClosedLoopCheck",
     "HeadroomPlan",
     "chain_l1_norm",
+    "clear_cache",
     "headroom_limits",
     "check_closed_loop",
     "plan_closed_loop",
@@ -101,6 +102,11 @@ def _chain_l1(kp, kv, real_kp, real_kv, kind, poles):
         f = goto_compensator(kp, kv, poles.mu1, poles.mu2, poles.gamma)
         return impulse_l1_norm(servo_tf(real_kp, real_kv) * f)
     return impulse_l1_norm(servo_tf(real_kp, real_kv))
+
+
+def clear_cache() -> None:
+    """Forget the chains' L1 norms computed so far (for timing a cold start)."""
+    _chain_l1.cache_clear()
 
 
 def chain_l1_norm(model: RobotParams, servo: RobotParams, kind: str, poles: CompensatorPoles):

@@ -96,7 +96,10 @@ def _step_time(dq, qd, amax) -> float:
             if c > 0.0:
                 others.append((a, b, c))
                 continue
-            root = math.sqrt(b * b - 2.0 * a * c)
+            disc = b * b - 2.0 * a * c
+            if disc <= 0.0:  # underflow (denormal steps): no interval, as in the general case
+                continue
+            root = math.sqrt(disc)
             r = (root - b) / a if b <= 0.0 else -2.0 * c / (b + root)
             if r > t:
                 t = r

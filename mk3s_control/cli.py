@@ -57,19 +57,6 @@ def _load(args):
     return default_config() if args.config is None else load_config(args.config)
 
 
-def _trajectory_csv(res, taught) -> str:
-    from .fileio import csv_text
-
-    tr = res.trajectory
-    header = ["t"] + [f"{p}{j}" for p in ("q", "qd", "qdd", "u") for j in (1, 2, 3)]
-    header += ["x", "y", "z", "speed", "segment"]
-    cols = [tr.t]
-    for arr in (tr.q, tr.qd, tr.qdd, taught):
-        cols += [arr[:, j] for j in range(3)]
-    cols += [tr.x[:, 0], tr.x[:, 1], tr.x[:, 2], tr.speed]
-    return csv_text(header, cols, text_columns=[tr.labels])
-
-
 def _response_csv(res) -> str:
     from .fileio import csv_text
 
@@ -135,7 +122,7 @@ def _cmd_plan(args) -> int:
     method = _method(args, config)
     res = plan_experiment(config, method=method)
     with output_directory(args.output, overwrite=args.overwrite) as tmp:
-        (tmp / "trajectory.csv").write_text(_trajectory_csv(res, res.taught), encoding="utf-8")
+        res.trajectory.to_csv(tmp / "trajectory.csv", taught=res.taught)
     print(
         f"{method}: {len(res.trajectory)} samples, motion time {res.trajectory.duration:.3f} s, "
         f"max path deviation {1e3 * res.constraints.max_deviation:.4f} mm "
@@ -167,7 +154,7 @@ def _cmd_simulate(args) -> int:
     res = run_experiment(config, method=method)
     with output_directory(args.output, overwrite=args.overwrite) as tmp:
         taught = res.closed_loop.u[: len(res.trajectory)]
-        (tmp / "trajectory.csv").write_text(_trajectory_csv(res, taught), encoding="utf-8")
+        res.trajectory.to_csv(tmp / "trajectory.csv", taught=taught)
         (tmp / "response.csv").write_text(_response_csv(res), encoding="utf-8")
         (tmp / "metrics.json").write_text(_metrics_json(res), encoding="utf-8")
     results = [res]

@@ -4,14 +4,15 @@ A :class:`Trajectory` is the realizable trajectory ``P(s)`` of section 3.1
 (or the conventional baseline of section 4.1) sampled every ``t_s``:
 joint positions, velocities and accelerations, the end-effector position
 and speed they imply (eq. 1, 2), and a label per sample naming the piece
-it belongs to (``"line1/forward"``, ``"corner1"``, ...).  It is written to
-and read from CSV with the units in the column names.
+it belongs to (``"line1/forward"``, ``"corner1"``, ...).  Its CSV file
+(:meth:`Trajectory.to_csv`, :meth:`Trajectory.from_csv`) is the
+``trajectory.csv`` that ``mk3s-control plan`` and ``simulate`` write, with
+the taught data as optional columns (:func:`read_taught_data`).
 """
 
 from __future__ import annotations
 
 import csv
-import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,23 +21,12 @@ import numpy as np
 from . import validation as v
 from .exceptions import ParameterError
 
-__all__ = ["Trajectory"]
+__all__ = ["Trajectory", "read_taught_data"]
 
 #: Relative tolerance on the spacing of ``t`` (uniform sampling).
 _UNIFORM_RTOL = 1e-9
 
 _VEC_FIELDS = ("q", "qd", "qdd", "x")
-_VEC_UNITS = {"q": "rad", "qd": "rad_per_s", "qdd": "rad_per_s2", "x": "m"}
-_X_NAMES = ("x", "y", "z")
-
-
-def _columns() -> list[str]:
-    cols = ["t_s"]
-    for name in ("q", "qd", "qdd"):
-        cols += [f"{name}{j}_{_VEC_UNITS[name]}" for j in (1, 2, 3)]
-    cols += [f"{c}_m" for c in _X_NAMES]
-    cols += ["speed_m_per_s", "label"]
-    return cols
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,13 +140,20 @@ class Trajectory:
         stops = np.concatenate((change, [lab.shape[0]]))
         return [(str(lab[a]), int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
 
-    def to_csv(self, path) -> Path:
-        """Write the trajectory to a CSV file, atomically.
+    def to_csv(self, path, *, taught=None) -> Path:
+        """Write the trajectory (and optionally its taught data) to a CSV file, atomically.
+
+        This is the file ``mk3s-control plan`` and ``mk3s-control simulate``
+        write as ``trajectory.csv``.
 
         Parameters
         ----------
         path : str or os.PathLike
             Destination file.  Its directory must exist.
+        taught : array_like, shape (n, 3), optional, keyword-only
+            Taught data ``u`` [rad] sample by sample (the compensator's
+            output, section 3.4); written as the columns ``u1, u2, u3``.
+            Omitted: the file has no ``u`` columns.
 
         Returns
         -------
@@ -166,35 +163,52 @@ class Trajectory:
         Raises
         ------
         ParameterError
-            If the directory of ``path`` does not exist.
+            If the directory of ``path`` does not exist, or ``taught`` does
+            not have shape ``(n, 3)`` or is not finite.
+
+        See Also
+        --------
+        from_csv, read_taught_data
 
         Notes
         -----
-        The file is written to a temporary file in the same directory and
-        moved into place with :func:`os.replace`, so readers never see a
-        half-written file.  Floats are written with 17 significant digits,
-        so :meth:`from_csv` restores them exactly.  Columns: ``t_s``,
-        ``q1_rad .. q3_rad``, ``qd1_rad_per_s ..``, ``qdd1_rad_per_s2 ..``,
-        ``x_m, y_m, z_m``, ``speed_m_per_s``, ``label``.
+        Columns, SI units: ``t`` [s]; ``q1, q2, q3`` [rad];
+        ``qd1 .. qd3`` [rad/s]; ``qdd1 .. qdd3`` [rad/s^2]; ``u1 .. u3``
+        [rad] (only with ``taught``); ``x, y, z`` [m]; ``speed`` [m/s];
+        ``segment`` (the sample's label).  Floats are written with 17
+        significant digits, enough to single out every IEEE 754 double, so
+        :meth:`from_csv` and :func:`read_taught_data` restore the values
+        exactly.  The file is written to a temporary file in the same
+        directory and moved into place with :func:`os.replace`, so readers
+        never see a half-written file.
         """
-        from .fileio import atomic_write_text
+        from .fileio import atomic_write_text, csv_text
 
         path = Path(path)
         folder = path.parent if str(path.parent) else Path(".")
         if not folder.is_dir():
             raise ParameterError(f"path directory does not exist: {str(folder)!r}")
-        data = np.column_stack((self.t, self.q, self.qd, self.qdd, self.x, self.speed))
-        buf = io.StringIO()
-        writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(_columns())
-        for row, lab in zip(data, self.labels, strict=True):
-            writer.writerow([f"{val:.17g}" for val in row] + [lab])
-        atomic_write_text(path, buf.getvalue())
+        cols = [self.t] + [self.q[:, j] for j in range(3)] + [self.qd[:, j] for j in range(3)]
+        cols += [self.qdd[:, j] for j in range(3)]
+        if taught is not None:
+            u = v.finite_array("taught", taught)
+            if u.shape != (len(self), 3):
+                raise ParameterError(
+                    f"taught must have shape ({len(self)}, 3), got shape {u.shape}"
+                )
+            cols += [u[:, j] for j in range(3)]
+        cols += [self.x[:, j] for j in range(3)] + [self.speed]
+        text = csv_text(_header(taught is not None), cols, text_columns=[self.labels])
+        atomic_write_text(path, text)
         return path
 
     @classmethod
     def from_csv(cls, path) -> Trajectory:
-        """Read a trajectory written by :meth:`to_csv`.
+        """Read a trajectory from the CSV file of :meth:`to_csv`.
+
+        Reads the ``trajectory.csv`` of ``mk3s-control plan`` and
+        ``mk3s-control simulate``, with or without the taught data columns
+        (those are read by :func:`read_taught_data`).
 
         Parameters
         ----------
@@ -208,39 +222,94 @@ class Trajectory:
         Raises
         ------
         ParameterError
-            If the file is missing, its header differs from the expected
-            columns, or a value does not parse or validate.
+            If the file is missing, its header differs from the columns of
+            :meth:`to_csv`, or a value does not parse or validate.
         """
-        path = Path(path)
-        if not path.is_file():
-            raise ParameterError(f"path is not a file: {str(path)!r}")
-        with open(path, newline="") as fh:
-            rows = list(csv.reader(fh))
-        if not rows or rows[0] != _columns():
-            got = rows[0] if rows else []
-            raise ParameterError(f"{str(path)!r} does not have the trajectory header, got {got}")
-        body = rows[1:]
-        ncol = len(_columns())
-        for k, row in enumerate(body):
-            if len(row) != ncol:
-                raise ParameterError(
-                    f"{str(path)!r} line {k + 2} has {len(row)} columns, expected {ncol}"
-                )
-        try:
-            num = np.array([[float(c) for c in row[:-1]] for row in body], dtype=float)
-        except ValueError as exc:
-            raise ParameterError(f"{str(path)!r} has a non-numeric value: {exc}") from None
-        num = num.reshape(len(body), ncol - 1)
-        labels = np.array([row[-1] for row in body], dtype=str)
+        header, num, labels = _read_csv(path)
+        col = {name: k for k, name in enumerate(header[:-1])}
+
+        def block(prefix):
+            return num[:, [col[f"{prefix}{j}"] for j in (1, 2, 3)]]
+
         return cls(
-            t=num[:, 0],
-            q=num[:, 1:4],
-            qd=num[:, 4:7],
-            qdd=num[:, 7:10],
-            x=num[:, 10:13],
-            speed=num[:, 13],
+            t=num[:, col["t"]],
+            q=block("q"),
+            qd=block("qd"),
+            qdd=block("qdd"),
+            x=num[:, [col["x"], col["y"], col["z"]]],
+            speed=num[:, col["speed"]],
             labels=labels,
         )
+
+
+def read_taught_data(path) -> np.ndarray:
+    """Read the taught data ``u`` from a trajectory CSV file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A file written by :meth:`Trajectory.to_csv` with ``taught``, such as
+        the ``trajectory.csv`` of ``mk3s-control plan`` or ``simulate``.
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        Taught data [rad], one row per sample of the trajectory in the file
+        (read it with :meth:`Trajectory.from_csv`); exact to the bit.
+
+    Raises
+    ------
+    ParameterError
+        If the file is not a trajectory CSV file (see
+        :meth:`Trajectory.from_csv`) or has no ``u1, u2, u3`` columns.
+    """
+    header, num, _ = _read_csv(path)
+    if "u1" not in header:
+        raise ParameterError(
+            f"{str(path)!r} has no taught data (columns u1, u2, u3); it was written without "
+            "taught=..."
+        )
+    k = header.index("u1")
+    out = num[:, k : k + 3].copy()
+    if not np.isfinite(out).all():
+        raise ParameterError(f"{str(path)!r} has non-finite taught data")
+    return out
+
+
+def _header(taught: bool) -> list[str]:
+    cols = ["t"] + [f"{p}{j}" for p in ("q", "qd", "qdd") for j in (1, 2, 3)]
+    if taught:
+        cols += ["u1", "u2", "u3"]
+    return cols + ["x", "y", "z", "speed", "segment"]
+
+
+def _read_csv(path):
+    """Return (header, numeric values (n, ncol - 1), labels (n,)) of a trajectory CSV file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ParameterError(f"path is not a file: {str(path)!r}")
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = list(csv.reader(fh))
+    header = rows[0] if rows else []
+    if header not in (_header(False), _header(True)):
+        raise ParameterError(
+            f"{str(path)!r} does not have the trajectory header {','.join(_header(True))} "
+            f"(u1..u3 optional), got {','.join(header)!r}"
+        )
+    body = rows[1:]
+    ncol = len(header)
+    for k, row in enumerate(body):
+        if len(row) != ncol:
+            raise ParameterError(
+                f"{str(path)!r} line {k + 2} has {len(row)} columns, expected {ncol}"
+            )
+    try:
+        num = np.array([[float(c) for c in row[:-1]] for row in body], dtype=float)
+    except ValueError as exc:
+        raise ParameterError(f"{str(path)!r} has a non-numeric value: {exc}") from None
+    num = num.reshape(len(body), ncol - 1)
+    labels = np.array([row[-1] for row in body], dtype=str)
+    return header, num, labels
 
 
 def _frozen(arr: np.ndarray) -> np.ndarray:

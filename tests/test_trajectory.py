@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from mk3s_control import ParameterError
-from mk3s_control.trajectory import Trajectory
+from mk3s_control.trajectory import Trajectory, read_taught_data
 
 RNG = np.random.default_rng(3)
 
@@ -42,19 +42,65 @@ def test_arrays_are_read_only_copies():
         tr.t = np.arange(7)
 
 
-def test_csv_round_trip_is_exact(tmp_path):
-    tr = make(n=11)
-    out = tr.to_csv(tmp_path / "traj.csv")
-    header = out.read_text().splitlines()[0].split(",")
-    assert header[:2] == ["t_s", "q1_rad"]
-    assert "qd3_rad_per_s" in header and "qdd1_rad_per_s2" in header
-    assert header[-2:] == ["speed_m_per_s", "label"]
-    back = Trajectory.from_csv(out)
+# The trajectory.csv of `mk3s-control plan` / `simulate`, spelled out independently of the code
+HEADER = ["t"] + [f"{p}{j}" for p in ("q", "qd", "qdd") for j in (1, 2, 3)]
+HEADER += ["x", "y", "z", "speed", "segment"]
+HEADER_U = HEADER[:10] + ["u1", "u2", "u3"] + HEADER[10:]
+
+
+def _assert_same(back, tr):
+    # 17 significant digits single out every IEEE 754 double (IEEE 754-2008, 5.12.2), so
+    # the printed precision is the full precision: the values come back bit for bit
     for name in ("t", "q", "qd", "qdd", "x", "speed"):
-        np.testing.assert_array_equal(getattr(back, name), getattr(tr, name))  # 17 digits: exact
+        np.testing.assert_array_equal(getattr(back, name), getattr(tr, name), err_msg=name)
     assert list(back.labels) == list(tr.labels)
+
+
+@pytest.mark.parametrize("with_taught", [False, True])
+def test_csv_round_trip_is_exact(tmp_path, with_taught):
+    tr = make(n=11)
+    u = RNG.normal(size=(11, 3)) if with_taught else None
+    out = tr.to_csv(tmp_path / "traj.csv", taught=u)
+    header = out.read_text().splitlines()[0].split(",")
+    assert header == (HEADER_U if with_taught else HEADER)
+    _assert_same(Trajectory.from_csv(out), tr)
+    if with_taught:
+        np.testing.assert_array_equal(read_taught_data(out), u)
+    else:
+        with pytest.raises(ParameterError, match="no taught data"):
+            read_taught_data(out)
     # atomic write leaves no temporary file behind
     assert os.listdir(tmp_path) == ["traj.csv"]
+
+
+def test_extreme_values_round_trip(tmp_path):
+    # subnormal, huge, negative zero and values that need all 17 digits
+    vals = np.array([5e-324, -1.7976931348623157e308, -0.0, 0.1 + 0.2, 1 / 3, np.pi])
+    q = np.resize(vals, (6, 3))
+    tr = make(n=6, q=q, labels=["p"] * 6)
+    back = Trajectory.from_csv(tr.to_csv(tmp_path / "t.csv"))
+    np.testing.assert_array_equal(back.q, q)
+    assert np.signbit(back.q[2, 0]) == np.signbit(q[2, 0])
+
+
+def test_reads_what_the_cli_writes(tmp_path):
+    # plan -> CSV (the CLI) -> from_csv gives back the plan the API computes, bit for bit.
+    # simulate writes the same plan; its taught data over the planned samples is the plan's
+    # (the compensator is causal and runs on the same samples; the settling tail is not
+    # part of the trajectory file)
+    from mk3s_control.cli import main
+    from mk3s_control.experiment import plan_experiment
+
+    res = plan_experiment()
+    for argv in (["plan"], ["simulate", "--no-compare"]):
+        out = tmp_path / argv[0]
+        assert main([*argv, "-o", str(out)]) == 0
+        path = out / "trajectory.csv"
+        assert path.read_text().splitlines()[0].split(",") == HEADER_U
+        back = Trajectory.from_csv(path)
+        _assert_same(back, res.trajectory)
+        np.testing.assert_array_equal(read_taught_data(path), res.taught)
+        assert back.sample_time == pytest.approx(1e-3, rel=1e-9)
 
 
 def test_csv_overwrite_and_bad_files(tmp_path):
@@ -65,11 +111,24 @@ def test_csv_overwrite_and_bad_files(tmp_path):
     with pytest.raises(ParameterError, match="not a file"):
         Trajectory.from_csv(tmp_path / "missing.csv")
     bad = tmp_path / "bad.csv"
-    bad.write_text("a,b\n1,2\n")
-    with pytest.raises(ParameterError, match="header"):
-        Trajectory.from_csv(bad)
+    for text, match in [
+        ("a,b\n1,2\n", "header"),
+        ("", "header"),
+        # the units-in-names header of earlier versions is not this format
+        ("t_s,q1_rad\n0,0\n", "header"),
+        (",".join(HEADER) + "\n" + ",".join(["0"] * 14) + "\n", "line 2 has 14 columns"),
+        (",".join(HEADER) + "\n" + ",".join(["x"] * 14 + ["a"]) + "\n", "non-numeric"),
+        (",".join(HEADER) + "\n" + (",".join(["nan"] * 14 + ["a"]) + "\n") * 2, "finite"),
+    ]:
+        bad.write_text(text)
+        with pytest.raises(ParameterError, match=match):
+            Trajectory.from_csv(bad)
     with pytest.raises(ParameterError, match="directory"):
         make().to_csv(tmp_path / "nope" / "t.csv")
+    with pytest.raises(ParameterError, match=r"taught must have shape \(7, 3\)"):
+        make().to_csv(p, taught=np.zeros((6, 3)))
+    with pytest.raises(ParameterError, match="taught must be finite"):
+        make().to_csv(p, taught=np.full((7, 3), np.inf))
 
 
 @pytest.mark.parametrize(

@@ -16,6 +16,10 @@ from .exceptions import ParameterError
 
 __all__ = ["group_delay", "flat_bandwidth", "impulse_l1_norm"]
 
+# NumPy 2.0 renamed trapz to trapezoid (and deprecated trapz); pyproject allows numpy >= 1.24,
+# which has only trapz.  Same function, same result, on either side of the rename.
+_trapezoid = getattr(np, "trapezoid", None) or np.trapz  # noqa: NPY201 - only on numpy < 2
+
 
 def _siso_polys(sys):
     if not isinstance(sys, control.TransferFunction):
@@ -160,4 +164,4 @@ def impulse_l1_norm(sys, *, points=400_001) -> float:
         raise ParameterError(f"points must be >= 1000, got {points}")
     t = np.linspace(0.0, 40.0 / np.min(np.abs(poles.real)), points)
     h = control.impulse_response(control.tf(num.coeffs, den.coeffs), t).outputs
-    return float(np.trapezoid(np.abs(h), t))
+    return float(_trapezoid(np.abs(h), t))

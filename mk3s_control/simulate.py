@@ -168,7 +168,8 @@ def _simulate_control(u, dt, kp, kv, amax, x0):
     t = np.arange(u.shape[0]) * dt
     sys = sample_nlsys(arm_servo_nlsys(kp, kv, amax), dt)
     # states are ordered joint1_theta, joint1_omega, joint2_theta, ...
-    res = control.input_output_response(sys, t, u.T, initial_state=x0.reshape(-1))
+    # initial state positional: control 0.10.1 names it X0, 0.10.2 initial_state (X0 warns)
+    res = control.input_output_response(sys, t, u.T, x0.reshape(-1))
     out = np.asarray(res.outputs)
     return out[0:3].T.copy(), out[3:6].T.copy()
 

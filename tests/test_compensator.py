@@ -94,8 +94,8 @@ def test_group_delay_two_ways(kp, kv, poles):
         )
         # and against finite differences of python-control's phase, h = 1e-5 rad/s
         h = 1e-5
-        lo = np.unwrap(np.angle(control.frequency_response(sys, BAND - h).complex))
-        hi = np.unwrap(np.angle(control.frequency_response(sys, BAND + h).complex))
+        lo = np.unwrap(np.angle(sys(1j * (BAND - h))))
+        hi = np.unwrap(np.angle(sys(1j * (BAND + h))))
         fd = -(hi - lo) / (2 * h)
         np.testing.assert_allclose(group_delay(sys, BAND), fd, rtol=1e-5)
 
@@ -124,8 +124,8 @@ def test_compensated_lag_is_smaller_by_the_computed_factor(kp, kv, poles):
     assert (factor > 1).all()
     # python-control's responses: group delay and phase lag
     np.testing.assert_allclose(group_delay(g, BAND) / group_delay(t, BAND), factor, rtol=1e-9)
-    lag_g = -np.unwrap(np.angle(control.frequency_response(g, BAND).complex))
-    lag_t = -np.unwrap(np.angle(control.frequency_response(t, BAND).complex))
+    lag_g = -np.unwrap(np.angle(g(1j * BAND)))
+    lag_t = -np.unwrap(np.angle(t(1j * BAND)))
     assert (np.abs(lag_t) < np.abs(lag_g)).all()
     # the phase lag is the integral of the group delay, so its ratio is bounded by the
     # extreme group-delay ratios over [0, w]
@@ -201,7 +201,7 @@ def test_compensate_has_no_startup_transient_and_matches_python_control():
     # same filter through python-control, from the steady state of the constant input q[0]
     fd = control.ss(goto_compensator(15, 15, dt=dt))
     x0 = np.linalg.solve(np.eye(fd.nstates) - fd.A, fd.B[:, 0] * q[0])
-    ref = control.forced_response(fd, t, q, initial_state=x0).outputs
+    ref = control.forced_response(fd, t, q, x0).outputs  # x0 positional: control 0.10.1 and 0.10.2
     np.testing.assert_allclose(u, ref, atol=1e-10)
 
 

@@ -51,7 +51,8 @@ def test_without_saturation_both_equal_the_exact_zoh_servo(engine):
         # ZOH discretisation is exact for held input; start at rest at u[0]
         g = control.ss(servo_tf(15.0, 15.0, DT))
         x0 = np.linalg.solve(np.eye(2) - g.A, g.B[:, 0] * u[0, j])
-        exact = control.forced_response(g, T, u[:, j], initial_state=x0).outputs
+        # initial state positional: control 0.10.1 calls it X0, 0.10.2 initial_state
+        exact = control.forced_response(g, T, u[:, j], x0).outputs
         np.testing.assert_allclose(resp.theta[:, j], exact, atol=1e-9)
     assert not resp.saturated.any()
 

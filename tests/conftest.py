@@ -39,3 +39,55 @@ def poles(request):
 settings.register_profile("ci", derandomize=True, database=None)
 if os.environ.get("CI"):
     settings.load_profile("ci")
+
+
+class BuiltReport:
+    """The chapter's PDF report as the session built it.
+
+    Attributes: ``path`` (the PDF), ``stderr`` (the CLI's progress lines), ``calls``
+    (the results of the numeric steps, in order, as ``(name, args, kwargs, result)``)
+    so a test can render the pages again from the same numbers without recomputing them.
+    """
+
+    def __init__(self, path, stderr, calls):
+        self.path, self.stderr, self.calls = path, stderr, calls
+
+
+@pytest.fixture(scope="session")
+def chapter_report(tmp_path_factory):
+    """Build the chapter's report once per session, through the CLI (``mk3s-control report``).
+
+    The report is the slowest thing the suite builds (two experiments, 32 model-error runs,
+    ten pages); every test that reads it shares this one build.
+    """
+    import contextlib
+    import io
+
+    from mk3s_control import experiment, robustness
+    from mk3s_control.cli import main
+
+    calls = []
+
+    def recording(name, func):
+        def wrapper(*args, **kwargs):
+            out = func(*args, **kwargs)
+            calls.append((name, args, kwargs, out))
+            return out
+
+        return wrapper
+
+    out = tmp_path_factory.mktemp("report") / "sub" / "chapter.pdf"
+    err = io.StringIO()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(
+            experiment, "run_experiment", recording("run_experiment", experiment.run_experiment)
+        )
+        mp.setattr(
+            robustness,
+            "compare_compensators",
+            recording("compare_compensators", robustness.compare_compensators),
+        )
+        with contextlib.redirect_stderr(err):
+            status = main(["report", "-o", str(out)])
+    assert status == 0, err.getvalue()
+    return BuiltReport(out, err.getvalue(), calls)

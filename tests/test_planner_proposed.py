@@ -145,6 +145,7 @@ def test_conventional_on_the_chapter_path():
         assert np.max(np.abs(traj.qdd[k - 1]) / 0.72) > 10
 
 
+@pytest.mark.bitwise
 def test_plan_trajectory_dispatch_and_errors():
     path = ObjectivePath(CHAPTER[:2])
     a = plan_trajectory(path, method="conventional")

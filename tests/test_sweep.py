@@ -243,6 +243,8 @@ def _csv(path):
     return (path / "results.csv").read_text(encoding="utf-8")
 
 
+@pytest.mark.slow
+@pytest.mark.bitwise
 def test_serial_processes_and_dask_give_identical_results(tmp_path):
     distributed = pytest.importorskip("distributed")
     spec = sw.load_sweep_spec(_write_spec(tmp_path))
@@ -260,6 +262,7 @@ def test_serial_processes_and_dask_give_identical_results(tmp_path):
     assert len({r["max_contour_error_m"] for r in serial.rows}) == 4
 
 
+@pytest.mark.bitwise
 def test_resume_after_an_interruption_and_a_torn_line(tmp_path, monkeypatch):
     spec = sweep_spec({"parameter": [CORNER, METHOD]})
     ref = run_sweep(spec, tmp_path / "ref", summary=False)

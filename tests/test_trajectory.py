@@ -83,24 +83,34 @@ def test_extreme_values_round_trip(tmp_path):
     assert np.signbit(back.q[2, 0]) == np.signbit(q[2, 0])
 
 
-def test_reads_what_the_cli_writes(tmp_path):
-    # plan -> CSV (the CLI) -> from_csv gives back the plan the API computes, bit for bit.
-    # simulate writes the same plan; its taught data over the planned samples is the plan's
-    # (the compensator is causal and runs on the same samples; the settling tail is not
-    # part of the trajectory file)
+def test_reads_what_the_cli_writes(tmp_path, monkeypatch):
+    # plan -> CSV (the CLI) -> from_csv gives back the trajectory and taught data the CLI
+    # wrote, bit for bit.  The originals are caught as the CLI hands them to to_csv, so the
+    # check does not rest on two runs of the planner agreeing bitwise.
     from mk3s_control.cli import main
-    from mk3s_control.experiment import plan_experiment
 
-    res = plan_experiment()
+    written = []
+    to_csv = Trajectory.to_csv
+
+    def spy(self, path, **kwargs):
+        written.append((self, kwargs.get("taught")))
+        return to_csv(self, path, **kwargs)
+
+    monkeypatch.setattr(Trajectory, "to_csv", spy)
     for argv in (["plan"], ["simulate", "--no-compare"]):
         out = tmp_path / argv[0]
+        written.clear()
         assert main([*argv, "-o", str(out)]) == 0
+        assert len(written) == 1  # the CLI writes trajectory.csv through Trajectory.to_csv
+        tr, u = written[0]
         path = out / "trajectory.csv"
         assert path.read_text().splitlines()[0].split(",") == HEADER_U
         back = Trajectory.from_csv(path)
-        _assert_same(back, res.trajectory)
-        np.testing.assert_array_equal(read_taught_data(path), res.taught)
+        _assert_same(back, tr)
+        assert u.shape == (len(tr), 3)
+        np.testing.assert_array_equal(read_taught_data(path), u)
         assert back.sample_time == pytest.approx(1e-3, rel=1e-9)
+        assert back.labels[0] == "line1/forward"
 
 
 def test_csv_overwrite_and_bad_files(tmp_path):

@@ -12,6 +12,7 @@ from mk3s_control import (
     run_experiment,
     servo_tf,
 )
+from mk3s_control.choices import COMPENSATOR_KINDS
 from mk3s_control.compensator import inverse_compensate, zpetc_coefficients, zpetc_compensate
 from mk3s_control.config import ConfigError, config_from_dict, default_config
 from mk3s_control.experiment import servo_error_estimate
@@ -203,27 +204,57 @@ def test_auto_budget_refuses_when_the_servo_alone_exceeds_rho():
         plan_experiment(cfg.replace(error_budget="auto", real_robot=real))
 
 
+#: Of the six random polylines (seed 7, all of which plan today), how many may end in the
+#: documented PlanningError (e.g. a segment too short for its speed changes): one, so that
+#: at least five are checked against 0.95 rho.  More means the test has lost its subject.
+MAX_BUDGET_ERRORS = 1
+
+
 def test_auto_budget_on_random_polylines():
     rng = np.random.default_rng(7)
-    done = 0
+    errors = []
     for _ in range(6):
         pts = np.array([0.34, 0.0, 0.2]) + rng.uniform(-0.06, 0.06, size=(4, 3))
         cfg = default_config().replace(points=tuple(map(tuple, pts)), error_budget="auto")
         try:
             res = run_experiment(cfg)
-        except PlanningError:
-            continue  # documented: e.g. a segment too short for its speed changes
+        except PlanningError as exc:  # documented: e.g. a segment too short for its speeds
+            errors.append(str(exc))
+            continue
         assert res.metrics.max_contour_error_m <= 0.95 * RHO, pts
-        done += 1
-    assert done >= 3
+    assert len(errors) <= MAX_BUDGET_ERRORS, errors
 
 
-def test_simulated_saturation_matches_between_engines_for_each_kind():
-    # the new compensators run through the same servos: spot-check the engines agree
-    res = run_experiment(default_config().replace(compensator="zpetc"))
-    r = res.config.robot
-    u = res.closed_loop.u[:1500]
-    args = (u, DT, r.position_gain, r.velocity_gain, r.max_joint_accel)
-    np.testing.assert_allclose(
-        simulate_servos(*args).theta, simulate_servos(*args, engine="control").theta, atol=1e-6
-    )
+@pytest.mark.parametrize("kind", COMPENSATOR_KINDS)
+def test_engines_agree_where_each_kind_saturates(kind):
+    # Planned at the limit itself (no headroom), every compensator's servo saturates.  Both
+    # engines run the 400 samples of the run with the most switches into and out of
+    # saturation (the fast engine's hard case: RK4 across a switch, exact parabolas in it),
+    # from the state the full run reached there.
+    cfg = default_config().replace(compensator=kind, accel_headroom="none", speed_headroom="none")
+    res = run_experiment(cfg)
+    loop, r = res.closed_loop, res.config.robot
+    sat = loop.response.saturated
+    switches = np.concatenate([[0], np.cumsum(np.abs(np.diff(sat.astype(int), axis=0)).sum(1))])
+    n = 400
+    a = int(np.argmax(switches[n:] - switches[:-n]))
+    x0 = np.column_stack([loop.response.theta[a], loop.response.thetad[a]])
+    args = (loop.u[a : a + n], DT, r.position_gain, r.velocity_gain, r.max_joint_accel)
+    ref = simulate_servos(*args, engine="control", initial_state=x0)
+    fast = simulate_servos(*args, engine="fast", initial_state=x0)
+    # the window really saturates: many saturated samples and switches in and out
+    assert ref.saturated.sum() >= 100, ref.saturated.sum(axis=0)
+    assert np.abs(np.diff(ref.saturated.astype(int), axis=0)).sum() >= 2
+    # Agreement where it saturates and everywhere: 1e-6 rad (the bound the engines are held
+    # to; 0.5 um at the arm's 0.5 m reach, 5e-4 of rho).  Observed up to 3e-8 rad and
+    # 4e-7 rad/s: the reference locates each switch within its step control (rtol 1e-10).
+    on = ref.saturated.any(axis=1)
+    np.testing.assert_allclose(fast.theta[on], ref.theta[on], atol=1e-6, rtol=0)
+    np.testing.assert_allclose(fast.thetad[on], ref.thetad[on], atol=1e-6, rtol=0)
+    np.testing.assert_allclose(fast.theta, ref.theta, atol=1e-6, rtol=0)
+    # flags may differ only where the demand is within rounding of the limit
+    differ = fast.saturated != ref.saturated
+    limit = np.broadcast_to(np.asarray(r.max_joint_accel), differ.shape)
+    assert np.all(np.abs(np.abs(ref.demand[differ]) - limit[differ]) < 1e-5)
+    # and the fast engine here is the one the run used: it continues the full response
+    np.testing.assert_allclose(fast.theta, loop.response.theta[a : a + n], atol=1e-12, rtol=0)

@@ -193,16 +193,41 @@ def _random_paths(count, seed=1):
     return out
 
 
-@pytest.mark.parametrize("index", range(6))
-def test_random_polylines(toppra, index):
-    from mk3s_control.optimal import compare_with_optimal, time_optimal
+#: Random polylines compared with the optimum, and how many of them may end in the documented
+#: planning error (a segment too short for its speed changes).  The six paths of seed 1 all
+#: plan today; allowing one keeps at least five compared, among them lines with and without
+#: a lowered middle piece (the two branches below).  More means the test has lost its subject.
+RANDOM_PATHS = 6
+MAX_RANDOM_ERRORS = 1
 
-    path = _random_paths(6)[index]  # seed 1: three with a middle piece below v_r, three without
-    try:
-        cmp = compare_with_optimal(path, ROBOT, PLANNER, gridpoints=1000)
-    except PlanningError as exc:  # documented: a segment too short for its speed changes
-        assert "line" in str(exc) or "corner" in str(exc)
-        return
+
+@pytest.fixture(scope="module")
+def random_comparisons(toppra):
+    from mk3s_control.optimal import compare_with_optimal
+
+    out = []
+    for path in _random_paths(RANDOM_PATHS):
+        try:
+            out.append((path, compare_with_optimal(path, ROBOT, PLANNER, gridpoints=1000)))
+        except PlanningError as exc:  # documented: a segment too short for its speed changes
+            assert "line" in str(exc) or "corner" in str(exc)
+            out.append((path, exc))
+    return out
+
+
+def test_random_polylines_mostly_plan(random_comparisons):
+    errors = [r for _, r in random_comparisons if isinstance(r, PlanningError)]
+    assert len(errors) <= MAX_RANDOM_ERRORS, errors
+
+
+@pytest.mark.parametrize("index", range(RANDOM_PATHS))
+def test_random_polylines(random_comparisons, index):
+    from mk3s_control.optimal import time_optimal
+
+    # seed 1: three with a middle piece below v_r, three without
+    path, cmp = random_comparisons[index]
+    if isinstance(cmp, PlanningError):
+        return  # counted by test_random_polylines_mostly_plan
     fine = time_optimal(path, ROBOT, PLANNER, gridpoints=2000, plan=cmp.plan)
     t_star, err = _extrapolated(cmp.optimal_time, fine.duration)
     assert t_star <= cmp.planner_time + err

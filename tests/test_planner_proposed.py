@@ -268,21 +268,37 @@ def cases(draw):
     return pts, robot, planner
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
-@given(case=cases())
-def test_random_polylines_plan_within_the_constraints_or_raise_a_documented_error(case):
-    pts, robot, planner = case
-    try:
-        path = ObjectivePath(pts)
-        traj = plan_proposed(path, robot, planner)
-    except (UnreachableError, SingularityError, PlanningError):
-        return
-    rep = check_constraints(traj, path, robot, planner)
-    assert rep.ok, rep
-    assert_continuous(traj, np.asarray(robot.max_joint_accel))
-    np.testing.assert_array_equal(traj.qd[0], 0.0)
-    np.testing.assert_array_equal(traj.qd[-1], 0.0)
-    np.testing.assert_allclose(traj.x[-1], pts[-1], atol=1e-12)
-    for label, _, _ in traj.segments():
-        if label.endswith(("/forward", "/reverse")):
-            assert rep.at_limit_coverage(traj, label) == 1.0, label
+#: Largest share of the examples that may end in a documented error.  The drawn polylines
+#: keep to a comfortable part of the workspace, and 3 of 300 random examples raised (a
+#: segment too short for its speed change): at 1 % the chance of more than 5 in 25 is
+#: ~2e-7.  More than that means the property is no longer tested on most paths.
+MAX_ERROR_SHARE = 0.2
+
+
+def test_random_polylines_plan_within_the_constraints_or_raise_a_documented_error():
+    outcomes = []
+
+    @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+    @given(case=cases())
+    def check(case):
+        pts, robot, planner = case
+        try:
+            path = ObjectivePath(pts)
+            traj = plan_proposed(path, robot, planner)
+        except (UnreachableError, SingularityError, PlanningError) as exc:
+            outcomes.append(type(exc).__name__)
+            return
+        outcomes.append("planned")
+        rep = check_constraints(traj, path, robot, planner)
+        assert rep.ok, rep
+        assert_continuous(traj, np.asarray(robot.max_joint_accel))
+        np.testing.assert_array_equal(traj.qd[0], 0.0)
+        np.testing.assert_array_equal(traj.qd[-1], 0.0)
+        np.testing.assert_allclose(traj.x[-1], pts[-1], atol=1e-12)
+        for label, _, _ in traj.segments():
+            if label.endswith(("/forward", "/reverse")):
+                assert rep.at_limit_coverage(traj, label) == 1.0, label
+
+    check()
+    errors = len(outcomes) - outcomes.count("planned")
+    assert outcomes and errors <= MAX_ERROR_SHARE * len(outcomes), outcomes

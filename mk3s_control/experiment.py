@@ -75,7 +75,7 @@ def accel_headroom(config: Config) -> np.ndarray:
     Parameters
     ----------
     config : Config
-        Uses ``planner_headroom``, the servo gains, the compensator kind and
+        Uses ``accel_headroom``, the servo gains, the compensator kind and
         its poles.
 
     Returns

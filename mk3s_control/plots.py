@@ -191,7 +191,7 @@ def plot_corner_zooms(results, path, *, half_width=None):
     path : ObjectivePath
         The objective path.
     half_width : float, optional
-        Half size of each zoom window [m]; default ``12 rho``.
+        Half size of each zoom window [m]; default ``8 rho``.
 
     Returns
     -------

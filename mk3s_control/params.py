@@ -107,7 +107,23 @@ class RobotParams:
         return float(np.min(self.rated_joint_speed) * lever)
 
     def replace(self, **changes) -> RobotParams:
-        """Return a copy with some fields changed (validated again)."""
+        """Return a copy with some fields changed (validated again).
+
+        Parameters
+        ----------
+        **changes
+            New values by field name (``link_lengths``, ``position_gain``, ...,
+            in the units of the class's Parameters).
+
+        Returns
+        -------
+        RobotParams
+
+        Raises
+        ------
+        ParameterError
+            If a name is not a field or a new value is invalid.
+        """
         unknown = set(changes) - {f.name for f in fields(self)}
         if unknown:
             raise ParameterError(f"RobotParams has no field {sorted(unknown)[0]!r}")

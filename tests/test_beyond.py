@@ -118,7 +118,7 @@ def test_bad_robustness_arguments(kwargs, match):
 
 
 def test_unequal_gains_make_the_error_leave_the_path():
-    # NOTES.md: equal gains lag alike and stay on the path, unequal ones do not
+    # docs/chapter.md#dynamics: equal gains lag alike and stay on the path, unequal ones do not
     cfg = default_config()
     real = cfg.robot.replace(position_gain=(12.0, 15.0, 18.0))
     off = run_experiment(cfg.replace(real_robot=real)).metrics

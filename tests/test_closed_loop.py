@@ -62,8 +62,8 @@ def test_the_continuous_bound_alone_misses_the_sampling_ripple():
 
 
 def test_planning_at_the_limit_saturates_at_the_switches():
-    # NOTES.md: T overshoots ~10.6 %, so planning at the limit itself ("none", the chapter's
-    # literal reading) makes the compensated servo demand more than the limit.
+    # docs/chapter.md#dynamics: T overshoots ~10.6 %, so planning at the limit itself ("none",
+    # the chapter's literal reading) makes the compensated servo demand more than the limit.
     res = run_experiment(default_config().replace(accel_headroom="none"))
     assert max(res.metrics.max_demand_over_limit) > 1.05
     assert max(res.metrics.saturated_fraction) > 0

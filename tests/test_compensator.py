@@ -32,7 +32,7 @@ def pole_zero_group_delay(sys, w):
 
 
 def test_chapter_numbers():
-    # hand-checkable from NOTES.md: P = 23025, Q = 720000, zero at -Q/P ~ -31.3 rad/s,
+    # hand-checkable (docs/chapter.md#eq3): P = 23025, Q = 720000, zero at -Q/P ~ -31.3 rad/s,
     # residual lag (c1 - P)/Q = (27600 - 23025)/720000 = 6.35 ms against 1/Kp = 66.7 ms
     c = goto_coefficients(15, 15, -60, -60, -200)
     assert (c.P, c.Q) == (23025.0, 720000.0)
@@ -133,7 +133,7 @@ def test_compensated_lag_is_smaller_by_the_computed_factor(kp, kv, poles):
 
 
 def test_chapter_lag_factor_is_about_ten():
-    # NOTES.md: 6.4 ms against 67 ms
+    # docs/chapter.md#dynamics: 6.35 ms against 66.7 ms
     assert (1 / 15) / residual_lag(15, 15) == pytest.approx(10.49, abs=0.01)
 
 

@@ -35,7 +35,7 @@ def unit(a):
 
 
 @pytest.mark.parametrize("a, b, c, rho", CORNERS, ids=IDS)
-def test_chapter_construction_matches_the_geometry_of_notes(a, b, c, rho):
+def test_chapter_construction_follows_section_3_2(a, b, c, rho):
     a, b, c = map(np.array, (a, b, c))
     g = chapter_corner(a, b, c, rho)
     s = math.sin(g.beta / 2)
@@ -135,7 +135,7 @@ def test_arc_points_match_the_chapters_tangent_construction(a, b, c, rho):
     )
     x, _, _ = arc_points(g, phi[ok])
     np.testing.assert_allclose(x, m, atol=1e-12)
-    # N samples reach the midpoint R (half the arc, NOTES.md)
+    # N samples reach the midpoint R (half the arc, docs/chapter.md#reading)
     np.testing.assert_allclose(
         arc_points(g, [samp.n_half * samp.delta_prime])[0][0], g.R, atol=1e-12
     )

@@ -23,7 +23,7 @@ def eq12(dq, qd, t):
     [
         # one joint dominates and accelerates: eq. (10), printed form for dq > 0
         ([2e-3, 1e-4, -1e-4], [0.05, 0.0, 0.0], 0),
-        # dominant negative step: eq. (10) with the sign corrected per NOTES.md
+        # dominant negative step: eq. (10) with the sign corrected (docs/chapter.md#eq10)
         ([1e-4, -3e-3, 2e-4], [0.0, -0.02, 0.001], 1),
         ([0.0, 0.0, -1e-3], [0.0, 0.0, 0.0], 2),
     ],

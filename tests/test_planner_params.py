@@ -6,7 +6,8 @@ from mk3s_control.planner import PlannerParams
 
 def test_defaults_are_the_chapter_values():
     p = PlannerParams()
-    # section 4.1 (units corrected to m/s per NOTES.md); t_s and via spacing are assumptions
+    # section 4.1 (units corrected to m/s, docs/chapter.md#lost); t_s and via spacing are
+    # assumptions (docs/chapter.md#assumptions)
     assert (p.rated_speed, p.corner_speed, p.tolerance) == (0.15, 0.02, 0.001)
     assert (p.sample_time, p.conventional_speed, p.via_spacing) == (0.001, 0.05, 0.001)
 

@@ -37,7 +37,7 @@ def test_step_overshoot_matches_the_damping_ratio(kp, kv):
 
 
 def test_chapter_servo_overshoots_about_16_percent():
-    # NOTES.md: damping ratio 0.5 for Kp = Kv = 15 -> 16.3 %
+    # docs/chapter.md#dynamics: damping ratio 0.5 for Kp = Kv = 15 -> 16.3 %
     assert np.exp(-np.pi * 0.5 / np.sqrt(0.75)) == pytest.approx(0.163, abs=5e-4)
     assert np.sqrt(15 / 15) / 2 == 0.5
 

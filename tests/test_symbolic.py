@@ -1,4 +1,4 @@
-"""Symbolic proofs of the points NOTES.md settles (exact, no tolerances)."""
+"""Symbolic proofs of the misprints docs/chapter.md settles (exact, no tolerances)."""
 
 import sympy as sp
 
@@ -70,7 +70,7 @@ def test_dc_gain_is_plus_one_with_the_settled_sign_and_minus_one_as_printed():
     assert sp.simplify(sign * printed[0] / den0) == -1
 
 
-def test_tracking_system_has_the_notes_form():
+def test_tracking_system_has_the_settled_form():
     d = S.goto_derivation()
     s, kv = d.symbols["s"], d.symbols["Kv"]
     mu1, mu2, g = d.symbols["mu1"], d.symbols["mu2"], d.symbols["gamma"]

@@ -336,7 +336,7 @@ def corner_sampling(radius, beta, speed, sample_time) -> CornerSampling:
     Notes
     -----
     Eq. (9): ``delta = v_t t_s / r``; ``N = ceil((pi - beta) / (2 delta))``
-    (one half of the arc, see NOTES.md); ``delta' = (pi - beta) / (2 N)``.
+    (one half of the arc, docs/chapter.md#reading); ``delta' = (pi - beta) / (2 N)``.
     Moving ``delta'`` per sample gives the speed ``r delta' / t_s <= v_t``
     and the arc takes exactly ``2 N`` samples.
     """

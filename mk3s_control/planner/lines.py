@@ -12,7 +12,7 @@ A straight segment ``P1 P2`` gets three pieces (Fig. 5):
 Departures from the chapter, and why
 ------------------------------------
 1. *Step time (eq. 10-11).*  The printed eq. (10) is wrong for a negative
-   step (NOTES.md), and eq. (12) forces every joint through its step in the
+   step (docs/chapter.md#eq10), and eq. (12) forces every joint through its step in the
    common time, which can drive a non-limiting joint past its limit (for
    example a joint that must brake).  :func:`via_step_time` instead takes
    the smallest ``t > 0`` at which *every* joint's eq. (12) acceleration
@@ -452,7 +452,7 @@ def plan_line(
     Notes
     -----
     Eqs. (10)-(15) with the departures listed in the module docstring.
-    Eq. (15) as corrected in NOTES.md: ``x(t) = P_F + v_L t u_m`` with
+    Eq. (15) with its lost ``t`` (docs/chapter.md#lost): ``x(t) = P_F + v_L t u_m`` with
     ``u_m`` the unit vector from ``P_F`` to ``P_R`` (``P_F``, ``P_R`` lie
     within the via deviation of the line, so ``u_m`` is the line's
     direction to within that over the segment length).

@@ -146,8 +146,17 @@ class PlanPath:
     def piece_index(self, s, side="right") -> np.ndarray:
         """Index of the piece that contains each ``s`` (shape (n,)).
 
-        At a boundary between two pieces, ``side="right"`` gives the later
-        piece and ``side="left"`` the earlier one.
+        Parameters
+        ----------
+        s : float or array_like, shape (n,)
+            Cartesian arc lengths along the plan [m].
+        side : {"right", "left"}, default "right"
+            At a boundary between two pieces, ``"right"`` gives the later
+            piece and ``"left"`` the earlier one.
+
+        Returns
+        -------
+        ndarray of int, shape (n,)
         """
         s = np.atleast_1d(np.asarray(s, dtype=float))
         idx = np.searchsorted(self.boundaries, s, side=side) - 1
@@ -199,7 +208,20 @@ class PlanPath:
         return tuple(out)
 
     def speed_bound(self, s, side="right") -> np.ndarray:
-        """Speed bound of constraint (6) at arc lengths ``s`` [m/s], shape (n,)."""
+        """Speed bound of constraint (6) at arc lengths ``s`` [m/s], shape (n,).
+
+        Parameters
+        ----------
+        s : float or array_like, shape (n,)
+            Cartesian arc lengths along the plan [m].
+        side : {"right", "left"}, default "right"
+            Which piece's bound applies at a boundary (see :meth:`piece_index`).
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            ``v_r`` on lines, the arc's speed bound on arcs [m/s].
+        """
         bounds = np.array([p.speed_bound for p in self.pieces])
         return bounds[self.piece_index(s, side)]
 

@@ -190,7 +190,19 @@ class TimeOptimalResult:
     plan: ProposedPlan
 
     def time_at(self, s) -> np.ndarray:
-        """Time [s] at which the optimal motion reaches arc lengths ``s`` [m], shape (n,)."""
+        """Time at which the optimal motion reaches given arc lengths.
+
+        Parameters
+        ----------
+        s : float or array_like, shape (n,)
+            Cartesian arc lengths along the path [m], clipped to its length.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            Times [s]; exact for the piecewise-constant path acceleration
+            between grid points.
+        """
         s = np.clip(np.atleast_1d(np.asarray(s, dtype=float)), 0.0, self.geometry.length)
         g, sd = self.gridpoints, self.path_velocity
         i = np.clip(np.searchsorted(g, s, side="right") - 1, 0, g.size - 2)

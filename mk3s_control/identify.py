@@ -42,12 +42,14 @@ Measured on the chapter's taught data with simulated servos
   ``D``: fitted without the lag, a 2-4 ms lag went into the delay (2-4
   samples) and Kp came out about ``Kp tau`` too high (3-7 %).  The fit
   therefore also models the lag (``tau >= 0``), but claims one only on
-  strong evidence (likelihood ratio above 10.83, chi-square(1) at 99.9 %):
+  strong evidence (likelihood ratio above 6.63, chi-square(1) at 99 %):
   a lag and a whole-sample delay differ in the log only through
   fourth-order terms, and a weakly supported lag would shorten a true
-  delay.  A lag the log cannot show (about 2 ms and less on the chapter's
-  data) stays in the delay, which is then at most ``tau / t_s`` samples
-  long, and Kp is then up to ``Kp tau`` (about 3 %) high.
+  delay.  A lag the log cannot show (about 2-3 ms and less on the
+  chapter's data) stays in the delay, which is then at most ``tau / t_s``
+  samples longer, and Kp is then up to ``Kp tau / (1 - Kp tau)`` high:
+  measured on 48 joints (gains +-30 %, lags 0-3 ms), 44 within 3 %, 4 at
+  3.2-3.8 % (2-3 ms lags put into the delay), 1 delay a sample short.
 * **Encoder offset** ``b``: a constant added to the measured angle.
 * Viscous friction ``b_v`` cannot be told from ``Kv``: ``thetadd =
   Kp Kv (u - theta) - (Kv + b_v) thetad``; the fit returns ``Kv + b_v``
@@ -118,10 +120,10 @@ FRICTION_SPEED = 1e-3
 #: Samples where the measured joint moves slower than this [rad/s] are left out of the
 #: residual: there friction sticks and creeps, which no Coulomb model predicts.
 REST_SPEED = 5e-3
-#: chi-square(1) quantiles: 95 % for the delay interval; 99.9 % for the lag and for the
+#: chi-square(1) quantiles: 95 % for the delay interval, 99 % for the lag, 99.9 % for the
 #: saturation: a lag or a limit is claimed only on strong evidence.
 LR_DELAY = 3.841
-LR_LAG = 10.83
+LR_LAG = 6.635
 LR_SATURATION = 10.83
 #: Fewest model samples beyond the limit for the limit to count as active.
 MIN_ACTIVE_SAMPLES = 3
@@ -373,10 +375,6 @@ class _Point:
     sse: float
 
     @property
-    def lag_free(self) -> bool:
-        return _LAG not in self.free
-
-    @property
     def saturating(self) -> bool:
         return _LIMIT in self.free
 
@@ -506,8 +504,10 @@ class _Fit:
             x[_COULOMB] = self.coulomb(best.x, best.delay)
             x[_LIMIT] = level
             start = self.optimise(x, (_KP, _KV, _LIMIT, _COULOMB), best.delay)
-            sat_best, sat_profile, _ = self.passes(
-                start.x, (_LIMIT, _COULOMB), min(d0 + 2, self.max_delay)
+            # around the linear fit's delays: saturation moves them by about a sample
+            low, high = max(0, min(best.delay, d0) - 1), min(d0 + 1, self.max_delay)
+            sat_best, sat_profile, sat_d0 = self.passes(
+                start.x, (_LIMIT, _COULOMB), high, d_min=low
             )
             resp, _ = self.simulate(sat_best.x, sat_best.delay)
             amax = math.exp(sat_best.x[_LIMIT])
@@ -516,7 +516,7 @@ class _Fit:
                 int(over.sum()) >= MIN_ACTIVE_SAMPLES
                 and self.lr(best.sse, sat_best.sse) > LR_SATURATION
             ):
-                best, profile, limit = sat_best, sat_profile, True
+                best, profile, d0, limit = sat_best, sat_profile, sat_d0, True
         ref = min(p.sse for p in profile.values())
         delays = sorted(
             {best.delay} | {d for d, p in profile.items() if self.lr(p.sse, ref) <= LR_DELAY}
@@ -529,24 +529,24 @@ class _Fit:
             )
         return self.result(best, profile, delays, limit)
 
-    def passes(self, x, extra, d_max):
+    def passes(self, x, extra, d_max, d_min=0):
         """Search the delay: eq. (4) alone, then with the lag; return ``(best, profile, d0)``.
 
-        Pass 1 fits the gains (and ``extra``) without lag at every delay up to
-        ``d_max``: the delay ``d0`` absorbs all latency.  Pass 2 frees the lag
+        Pass 1 fits the gains (and ``extra``) without lag at every delay from
+        ``d_min`` to ``d_max``: the delay ``d0`` absorbs all latency.  Pass 2 frees the lag
         and searches the pure delay from ``d0 + 1`` down.  The lag is kept
         only when it fits significantly better than eq. (4) alone.
         """
         x = np.array(x, dtype=float)
         x[_LAG] = 0.0
         free = {}
-        for d in range(d_max + 1):
+        for d in range(d_min, d_max + 1):
             free[d] = self.optimise(x, (_KP, _KV, *extra), d)
             x = free[d].x
         d0 = min(free, key=lambda d: free[d].sse)
         lagged = {}
         prev = None
-        for d in range(min(d0 + 1, d_max), -1, -1):
+        for d in range(min(d0 + 1, d_max), d_min - 1, -1):
             starts = [free[d].x]
             if prev is not None:  # one sample of delay moved into the lag, 1/Kp + D kept
                 s = prev.x.copy()

@@ -375,7 +375,8 @@ class _Joint:
             sgn = self._friction_sign(om) if c > 0.0 else 0.0
             # the affine step of the mode at the start (the Coulomb term frozen at its sign)
             p, g, ph, gh = modes[0 if mode == 0 else 1]
-            w1, w3 = c * (sgn if sgn is not None else (1.0 if om > 0 else -1.0)), mode * amax
+            w1 = c * (sgn if sgn is not None else (1.0 if om > 0 else -1.0))
+            w3 = mode * amax if mode else 0.0  # (0 * inf is nan)
             t1 = p[0] * th + p[1] * om + p[2] * ac + g[0] * uk + g[1] * w1 + g[2] * w3
             o1 = p[3] * th + p[4] * om + p[5] * ac + g[3] * uk + g[4] * w1 + g[5] * w3
             a1 = p[6] * th + p[7] * om + p[8] * ac + g[6] * uk + g[7] * w1 + g[8] * w3

@@ -157,6 +157,35 @@ def test_identify_recovers_gains_within_3_percent_and_the_delay(excitation, serv
         assert jf.input_delay_interval[0] <= jf.input_delay <= jf.input_delay_interval[1]
 
 
+def test_a_lag_of_about_two_samples_is_split_from_the_delay_only_roughly():
+    # the known limit (module docstring): a 2 ms lag and two samples of delay differ in
+    # the log only at fourth order.  What the fit does pin down is the latency: delay +
+    # lag within a sample of the truth, and Kp off by about Kp t_s per sample the split
+    # is off (the first-order moment 1/Kp + D is kept), plus 1 %
+    u = chapter_taught()
+    servo = _servo(13, 0.002)
+    run = simulate_real_servos(
+        u,
+        DT,
+        servo["kp"],
+        servo["kv"],
+        5.0,
+        input_delay=servo["input_delay"],
+        actuator_lag=0.002,
+        seed=6,
+        **EFFECTS,
+    )
+    fit = identify_servos(RunLog.from_samples(u, run.measured, DT))
+    for j, jf in enumerate(fit.joints):
+        latency = jf.input_delay + jf.actuator_lag / DT
+        true = servo["input_delay"][j] + 2.0
+        assert abs(latency - true) <= 1.0, jf
+        off = abs(jf.input_delay - servo["input_delay"][j])
+        kp = servo["kp"][j]
+        assert abs(jf.position_gain / kp - 1) <= off * kp * DT / (1 - off * kp * DT) + 0.01, jf
+        assert jf.velocity_gain == pytest.approx(servo["kv"][j], rel=0.03)
+
+
 def test_a_saturating_joint_gives_its_limit():
     u = chapter_taught()
     kp, kv = np.array([19.0, 12.0, 16.0]), np.array([16.0, 13.0, 17.5])

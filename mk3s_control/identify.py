@@ -84,20 +84,18 @@ the log says nothing about the limit and ``max_joint_accel`` is None.
 
 Intervals and refusals
 ----------------------
-The covariance of the fitted parameters is the least-squares sandwich
-``(J'J)^-1 J' Omega J (J'J)^-1`` with ``J`` the Jacobian of the residuals at
-the optimum and ``Omega`` the Newey-West (Bartlett) estimate of the
-residuals' covariance, with a bandwidth of the lag at which their
-autocorrelation falls below 0.05: model errors make the residuals
-coloured, and the plain ``sigma^2 (J'J)^-1`` would then be too narrow.  The
-95 % interval of a gain is ``exp(ln K +- 1.96 sd(ln K))``, taken over every
-delay inside the delay interval.  The fit refuses, with
-:class:`IdentificationError`, when a gain's interval reaches further than
-``max_relative_interval`` (default 10 %) from the value, when the scaled
-``J'J`` has a condition number above 1e12, when the best delay lies at the
-end of the search, or when a saturating joint's limit is that uncertain:
-the log then does not hold the excitation the parameter needs, and no
-number is returned.
+The covariance is the least-squares sandwich ``(J'J)^-1 J' Omega J
+(J'J)^-1`` (:func:`mk3s_control.lsq_stats.hac_covariance`: ``J`` the
+Jacobian of the residuals at the optimum, ``Omega`` the Newey-West estimate
+of their covariance, since model errors colour them and ``sigma^2
+(J'J)^-1`` would be too narrow).  A gain's 95 % interval is ``exp(ln K +-
+1.96 sd(ln K))``, over every delay in the delay interval; it is statistical
+and does not cover the biases above.  The fit refuses, with
+:class:`IdentificationError`, when a gain's or a shown limit's interval
+reaches further than ``max_relative_interval`` (10 %) from the value, when
+the scaled ``J'J``'s condition number exceeds 1e12, or when the latency
+reaches the end of the delay search: the log then lacks the excitation, and
+no number is returned.
 """
 
 from __future__ import annotations
@@ -470,8 +468,7 @@ class _Fit:
             x[idx] = z
             return self.residual(x, d)
 
-        # saturation makes the model piecewise: a larger difference step keeps the
-        # finite-difference Jacobian above the sub-step switching noise
+        # a saturating model is piecewise: a larger difference step beats its switching noise
         step = 1e-4 if _LIMIT in free else 1e-6
         sol = least_squares(fun, start, bounds=(lo, hi), diff_step=step)
         x = x0.copy()
@@ -543,6 +540,10 @@ class _Fit:
         for d in range(d_min, d_max + 1):
             free[d] = self.optimise(x, (_KP, _KV, *extra), d)
             x = free[d].x
+            # the residual rises on both sides of the latency: stop 3 delays past it
+            top = min(free, key=lambda k: free[k].sse)
+            if d >= top + 3 and self.lr(free[d].sse, free[top].sse) > 100.0:
+                break
         d0 = min(free, key=lambda d: free[d].sse)
         lagged = {}
         prev = None

@@ -196,12 +196,26 @@ def _random_paths(count, seed=1):
     return out
 
 
-@pytest.mark.parametrize("index", range(6))
-def test_random_polylines(toppra, index):
-    from mk3s_control.optimal import compare_with_optimal, time_optimal
+#: Random polylines compared with the optimum.  Every one must plan: issue 13 asks that every
+#: valid path plans, and the planner slows an arc's ends rather than refuse a short line.
+RANDOM_PATHS = 6
 
-    path = _random_paths(6)[index]
-    cmp = compare_with_optimal(path, ROBOT, PLANNER, gridpoints=1000)
+
+@pytest.fixture(scope="module")
+def random_comparisons(toppra):
+    from mk3s_control.optimal import compare_with_optimal
+
+    return [
+        (path, compare_with_optimal(path, ROBOT, PLANNER, gridpoints=1000))
+        for path in _random_paths(RANDOM_PATHS)
+    ]
+
+
+@pytest.mark.parametrize("index", range(RANDOM_PATHS))
+def test_random_polylines(random_comparisons, index):
+    from mk3s_control.optimal import time_optimal
+
+    path, cmp = random_comparisons[index]
     fine = time_optimal(path, ROBOT, PLANNER, gridpoints=2000, plan=cmp.plan)
     t_star, err = _extrapolated(cmp.optimal_time, fine.duration)
     assert cmp.planner_time >= t_star - 2 * err

@@ -117,7 +117,20 @@ class ConstraintReport:
         return self.accel_ok and self.speed_ok and self.deviation_ok
 
     def at_limit_coverage(self, traj: Trajectory, label: str) -> float:
-        """Share of the samples labelled ``label`` at which some joint is at its limit."""
+        """Share of the samples labelled ``label`` at which some joint is at its limit.
+
+        Parameters
+        ----------
+        traj : Trajectory
+            The trajectory this report was made for.
+        label : str
+            A piece label of ``traj`` (e.g. ``"line1/forward"``).
+
+        Returns
+        -------
+        float
+            In ``[0, 1]``.
+        """
         n = int(np.sum(traj.labels == label))
         if n == 0:
             raise ParameterError(f"label {label!r} does not occur in the trajectory")

@@ -13,10 +13,11 @@ A straight segment ``P1 P2`` gets three pieces (Fig. 5):
 Departures from the chapter, and why
 ------------------------------------
 1. *Step time (eq. 10-11).*  The printed eq. (10) is wrong for a negative
-   step, and eq. (12) forces every joint through its step in the common
-   time, which can drive a non-limiting joint past its limit (for example
-   a joint that must brake).  :func:`via_step_time` instead takes the
-   smallest ``t > 0`` at which *every* joint's eq. (12) acceleration
+   step (docs/chapter.md#eq10), and eq. (12) forces every joint through its
+   step in the common time, which can drive a non-limiting joint past its
+   limit (for example a joint that must brake).  :func:`via_step_time`
+   instead takes the smallest ``t > 0`` at which *every* joint's eq. (12)
+   acceleration
    ``|2 (dq - qd t) / t^2| <= qdd_max``.  For each joint that set is
    ``(0, inf)`` minus the open intervals where
    ``a t^2 + 2 qd t - 2 dq < 0`` or ``a t^2 - 2 qd t + 2 dq < 0``; the
@@ -235,7 +236,8 @@ def plan_line(
     Notes
     -----
     Eqs. (10)-(15) with the departures listed in the module docstring.
-    Eq. (15) with its lost ``t`` restored: ``x(t) = P_F + s(t) u_m`` with
+    Eq. (15) with its lost ``t`` restored (docs/chapter.md#lost):
+    ``x(t) = P_F + s(t) u_m`` with
     ``u_m`` the unit vector from ``P_F`` to ``P_R`` (``P_F``, ``P_R`` lie
     within the via deviation of the line) and ``s(t)`` the middle piece's
     speed profile.

@@ -91,7 +91,20 @@ class JointCorrection:
     at_end: bool = False
 
     def evaluate(self, t, duration):
-        """Return ``(c, c', c'')`` at local times ``t`` of a piece of length ``duration``."""
+        """Return the correction and its two time derivatives.
+
+        Parameters
+        ----------
+        t : ndarray, shape (n,)
+            Local times of the piece [s].
+        duration : float
+            The piece's duration [s].
+
+        Returns
+        -------
+        c, cd, cdd : ndarray, shape (n, 3)
+            Correction [rad], its velocity [rad/s] and acceleration [rad/s^2].
+        """
         s = (duration - t) if self.at_end else t
         inside = (s >= 0) & (s <= self.tau)
         w = np.where(inside, s / self.tau, 1.0)

@@ -95,7 +95,17 @@ class PlannerParams:
         return self.rated_speed if self.corner_speed == "auto" else self.corner_speed
 
     def replace(self, **changes) -> PlannerParams:
-        """Return a copy with some fields changed (validated again)."""
+        """Return a copy with some fields changed (validated again).
+
+        Parameters
+        ----------
+        **changes
+            New values by field name.
+
+        Returns
+        -------
+        PlannerParams
+        """
         unknown = set(changes) - {f.name for f in fields(self)}
         if unknown:
             raise ParameterError(f"PlannerParams has no field {sorted(unknown)[0]!r}")

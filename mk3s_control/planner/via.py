@@ -195,7 +195,18 @@ class ViaPointRun:
         return _run(q_via, qd0, limits, arm, stop_speed)
 
     def evaluate(self, t):
-        """Return ``(q, qd, qdd)`` at times ``t`` (shape (n,)) by eqs. (13), (14)."""
+        """Return ``(q, qd, qdd)`` at given times by eqs. (13), (14).
+
+        Parameters
+        ----------
+        t : float or array_like, shape (n,)
+            Times from the run's start [s], clipped to ``[0, duration]``.
+
+        Returns
+        -------
+        q, qd, qdd : ndarray, shape (n, 3)
+            Joint positions [rad], velocities [rad/s], accelerations [rad/s^2].
+        """
         t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
         k = np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, self.starts.size - 1)
         dt = (t - self.starts[k])[:, None]
@@ -203,7 +214,18 @@ class ViaPointRun:
         return q, self.qd[k] + self.qdd[k] * dt, self.qdd[k].copy()
 
     def substeps(self, n=_SUBSTEPS) -> np.ndarray:
-        """Return times [s] with ``n`` points per step, ``0`` and ``duration`` included."""
+        """Return times with ``n`` points per step, ``0`` and ``duration`` included.
+
+        Parameters
+        ----------
+        n : int, default 8
+            Points per via step.
+
+        Returns
+        -------
+        ndarray, shape (m,)
+            Increasing times [s].
+        """
         ends = self.starts + self.step_durations
         frac = np.linspace(0.0, 1.0, n + 1)[:-1]
         t = (self.starts[:, None] + frac[None, :] * self.step_durations[:, None]).ravel()
@@ -211,7 +233,17 @@ class ViaPointRun:
         return np.unique(np.clip(t, 0.0, self.duration))
 
     def truncated(self, duration) -> ViaPointRun:
-        """Return the run cut at ``duration`` [s] (``0 <= duration <= self.duration``)."""
+        """Return the run cut at a given time.
+
+        Parameters
+        ----------
+        duration : float
+            Where to cut [s], clipped to ``[0, self.duration]``.
+
+        Returns
+        -------
+        ViaPointRun
+        """
         duration = float(min(max(duration, 0.0), self.duration))
         m = max(1, int(np.searchsorted(self.starts, duration, side="left")))
         return ViaPointRun(

@@ -39,7 +39,7 @@ _SUMMARY = "summary.pdf"
 class SweepInterrupted(KeyboardInterrupt):
     """Ctrl-C during a sweep; ``results.csv`` holds every setting finished so far.
 
-    Attributes
+    Parameters
     ----------
     done, total : int
         Settings in ``results.csv`` and settings of the sweep.

@@ -34,9 +34,12 @@ EFFECTS = dict(
 @functools.lru_cache(maxsize=1)
 def chapter_taught():
     """The chapter's plan's taught data (goto compensator), with 0.5 s of settling."""
+    from mk3s_control.config import default_config
     from mk3s_control.experiment import plan_experiment
 
-    taught = plan_experiment().taught
+    # Goto's compensator at a fixed limit / 1.25, close to the plan this file was written for
+    # (the default is now the model inverse, planned at the nominal servo's limit)
+    taught = plan_experiment(default_config().replace(kind="goto", accel_headroom=1.25)).taught
     return np.vstack([taught, np.repeat(taught[-1:], 500, axis=0)])
 
 

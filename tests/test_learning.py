@@ -33,9 +33,13 @@ EFFECTS = dict(coulomb_friction=0.02, viscous_friction=0.05, quantization=1e-5, 
 
 @functools.lru_cache(maxsize=1)
 def chapter():
+    from mk3s_control.config import default_config
     from mk3s_control.experiment import plan_experiment
 
-    plan = plan_experiment()
+    # Goto's compensator, as these tests were written for (the default is now the model
+    # inverse, planned at the nominal servo's limit), with 5 % of rho left for the learned
+    # trials' residual error: the plan's arcs touch rho at R (docs/chapter.md#dynamics)
+    plan = plan_experiment(default_config().replace(kind="goto", error_budget=0.05))
     return plan.trajectory, plan.path, plan.taught
 
 

@@ -119,13 +119,10 @@ class Arm:
         ndarray, shape (3, 3) or (n, 3, 3)
             ``d x_i / d theta_j`` [m/rad].
         """
-        funcs = _jacobian_function()
-        args = (q[..., 0], q[..., 1], q[..., 2], *self.link_lengths)
-        shape = q.shape[:-1]
-        out = np.empty((*shape, 3, 3))
-        for i in range(3):
-            for j in range(3):
-                out[..., i, j] = funcs[i][j](*args)  # the assignment broadcasts constants
+        entries = _jacobian_function()(q[..., 0], q[..., 1], q[..., 2], *self.link_lengths)
+        out = np.empty((*q.shape[:-1], 3, 3))
+        for k, val in enumerate(entries):
+            out[..., k // 3, k % 3] = val  # the assignment broadcasts constant entries
         return out
 
     def velocity(self, q, qd) -> np.ndarray:
@@ -322,17 +319,18 @@ def forward_kinematics(q, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarray:
 
 @cache
 def _jacobian_function():
-    """Lambdify the symbolic Jacobian once; each entry broadcast separately."""
+    """Lambdify the symbolic Jacobian once: its nine entries, row by row, in one function.
+
+    ``cse=True`` evaluates the sines and cosines they share once per call.
+    """
     import sympy as sp
 
     from .symbolic import jacobian_expr, joint_symbols
 
     theta, lengths = joint_symbols()
     expr = jacobian_expr()
-    return [
-        [sp.lambdify((*theta, *lengths), expr[i, j], modules="numpy") for j in range(3)]
-        for i in range(3)
-    ]
+    entries = [expr[i, j] for i in range(3) for j in range(3)]
+    return sp.lambdify((*theta, *lengths), entries, modules="numpy", cse=True)
 
 
 def jacobian(q, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarray:

@@ -371,8 +371,9 @@ def _bound(qp, qpp, s, limits, cap2, x_start, forward):
     """Largest ``sdot^2`` on grid ``s``: backward from ``x_start`` at the end, or forward from it.
 
     For the cuts only (departure 2); ``qp``, ``qpp`` are the line's joint path
-    on ``s``.  A speed-dependent limit is taken at the speeds of a first pass
-    at the static limits.
+    on ``s``.  A speed-dependent limit is taken at the speed cap, which the
+    bound does not exceed (conservative: the cut may come a little early,
+    and the middle piece, planned exactly, takes over from there).
     """
     ds = np.diff(s)
     with np.errstate(divide="ignore"):
@@ -386,11 +387,8 @@ def _bound(qp, qpp, s, limits, cap2, x_start, forward):
         k = backward_pass(beta, w, xcap, ds, cap, cap[-1])
         return forward_pass(beta, w, ds, k, x_start)[0]
 
-    static = limits.without_speed
-    x = run(interval_limits(static, qp, None))
-    if not limits.constant:
-        x = run(interval_limits(limits, qp, x))
-    return x
+    # a speed-dependent limit at the cap's speeds: a bound for the cuts only, one pass
+    return run(interval_limits(limits, qp, cap))
 
 
 def _cut(run, prof, cap_fn, seg: _Segment):

@@ -338,10 +338,16 @@ def _run(q_via, qd0, limits: AccelLimits, arm, stop) -> ViaPointRun:
     m0, m1, m2 = w_max
 
     def limit(w0, w1):
+        # AccelLimits.at at the larger end speed of each joint, written out (the hot loop)
+        x0, x1, x2 = abs(w0[0]), abs(w0[1]), abs(w0[2])
+        y0, y1, y2 = abs(w1[0]), abs(w1[1]), abs(w1[2])
+        d0 = a0 - c0 * (x0 if x0 > y0 else y0)
+        d1 = a1 - c1 * (x1 if x1 > y1 else y1)
+        d2 = a2 - c2 * (x2 if x2 > y2 else y2)
         return [
-            s0 * max(a0 - c0 * max(abs(w0[0]), abs(w1[0])), f0),
-            s1 * max(a1 - c1 * max(abs(w0[1]), abs(w1[1])), f1),
-            s2 * max(a2 - c2 * max(abs(w0[2]), abs(w1[2])), f2),
+            s0 * (d0 if d0 > f0 else f0),
+            s1 * (d1 if d1 > f1 else f1),
+            s2 * (d2 if d2 > f2 else f2),
         ]
 
     static = [s0 * a0, s1 * a1, s2 * a2]

@@ -278,7 +278,7 @@ def evaluate(
     )
     arm = Arm(robot.link_lengths)
     x = arm.forward(resp.theta)
-    speed = np.linalg.norm(arm.velocity(resp.theta, resp.thetad), axis=1)
+    speed = arm.speed(resp.theta, resp.thetad)
     return ClosedLoopResult(
         t=trajectory.t[0] + np.arange(n_plan + n_extra) * dt,
         planned_samples=n_plan,
@@ -400,3 +400,4 @@ def _circle(p0, p1, p2):
     e1 = (p0 - centre) / np.linalg.norm(p0 - centre)
     e2 = u - (u @ e1) * e1
     return float(radius), e1, e2 / np.linalg.norm(e2)
+

@@ -318,15 +318,20 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     robot_plan = config.robot_params
     if limits is not None:
         robot_plan = robot_plan.replace(max_joint_accel=tuple(limits.static))
-    taught = taught_data(
-        traj.q,
-        traj.sample_time,
-        config.robot_params,
-        kind=config.compensator.kind,
-        poles=config.poles,
-        qd=traj.qd,
-        qdd=traj.qdd,
-    )
+    if check is not None:
+        # the nominal check's run computed it (with the settling samples after it: the plan
+        # ends at rest, so its own samples' taught data are the same)
+        taught = check.runs[0].loop.u[: len(traj)]
+    else:
+        taught = taught_data(
+            traj.q,
+            traj.sample_time,
+            config.robot_params,
+            kind=config.compensator.kind,
+            poles=config.poles,
+            qd=traj.qd,
+            qdd=traj.qdd,
+        )
     return PlanResult(
         config=config,
         method=method,

@@ -140,6 +140,22 @@ class Arm:
         """
         return np.einsum("...ij,...j->...i", self.jacobian(q), qd)
 
+    def speed(self, q, qd) -> np.ndarray:
+        """End-effector speed ``|J(q) qd|`` of eq. (2).
+
+        Parameters
+        ----------
+        q, qd : ndarray, shape (n, 3)
+            Joint angles [rad] and velocities [rad/s].
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            Speed [m/s].
+        """
+        v = self.velocity(q, qd)
+        return np.sqrt(np.einsum("ij,ij->i", v, v))
+
     def singularity_measure(self, q) -> np.ndarray:
         """Normalised ``|det J|`` in [0, 1] (see :func:`singularity_measure`).
 

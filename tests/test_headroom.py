@@ -263,3 +263,17 @@ def test_where_is_the_nearest_planned_label_even_far_from_the_plan():
         d2 = ((loop.x[chunk, None, :] - traj.x[None, :, :]) ** 2).sum(axis=2)
         brute.append(traj.labels[np.argmin(d2, axis=1)])
     np.testing.assert_array_equal(loop.where[pick], np.concatenate(brute))
+
+
+@pytest.mark.parametrize("kind", ["inverse", "zpetc"])
+def test_the_plans_taught_data_is_its_own(kind):
+    # plan_experiment reuses the taught data of its closed-loop check (computed with the
+    # settling samples after the plan): the same numbers as computed on the plan alone
+    from mk3s_control.experiment import plan_experiment
+
+    cfg = default_config().replace(kind=kind)
+    plan = plan_experiment(cfg)
+    t = plan.trajectory
+    u = taught_data(t.q, t.sample_time, cfg.robot_params, kind=kind, poles=cfg.poles,
+                    qd=t.qd, qdd=t.qdd)
+    np.testing.assert_array_equal(plan.taught, u)

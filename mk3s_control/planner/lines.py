@@ -336,8 +336,9 @@ def _profile(run, arm, p1, u):
     x = arm.forward(q)
     rel = x - p1
     s = rel @ u
-    dev = np.linalg.norm(rel - s[:, None] * u, axis=1)
-    return t, s, np.linalg.norm(arm.velocity(q, qd), axis=1), dev
+    off = rel - s[:, None] * u
+    dev = np.sqrt(np.einsum("ij,ij->i", off, off))
+    return t, s, arm.speed(q, qd), dev
 
 
 def _via_runs(seg: _Segment, v_line: float) -> _Runs:
@@ -404,7 +405,7 @@ def _cut(run, prof, cap_fn, seg: _Segment):
     # the last of 64 points of the crossing sub-step still below the cap
     tt = np.linspace(t[i - 1], t[i], _CUT_POINTS + 1)
     q, qd, _ = run.evaluate(tt)
-    speed = np.linalg.norm(seg.arm.velocity(q, qd), axis=1)
+    speed = seg.arm.speed(q, qd)
     below = np.flatnonzero(speed < cap_fn((seg.arm.forward(q) - seg.p1) @ seg.direction))
     return run.truncated(tt[below[-1]] if below.size else t[i - 1])
 
@@ -533,3 +534,4 @@ def _middle(seg, x_f, x_r, q_f, qd_f, q_r, qd_r, v_f, v_r, v_line):
         chord.label, t_mid, profile.motion(chord), arm, seg.elbow, float(q_f[0]), corrections
     )
     return piece, profile, blend_dev
+

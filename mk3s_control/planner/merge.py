@@ -241,5 +241,6 @@ def merge_pieces(pieces: Sequence[Piece], sample_time, link_lengths) -> Trajecto
         q[after], qd[after], qdd[after] = q_end, 0.0, 0.0
         labels[after] = REST_LABEL
     x = arm.forward(q)
-    speed = np.linalg.norm(arm.velocity(q, qd), axis=1)
+    speed = arm.speed(q, qd)
     return Trajectory(t=t, q=q, qd=qd, qdd=qdd, x=x, speed=speed, labels=labels.astype(str))
+

@@ -170,8 +170,9 @@ class ObjectivePath:
         for k in range(a.shape[0]):
             w = x - a[k]
             lam = np.clip(w @ d[k] / dd[k], 0.0, 1.0)
-            out = np.minimum(out, np.linalg.norm(w - lam[:, None] * d[k], axis=1))
-        return out
+            r = w - lam[:, None] * d[k]
+            np.minimum(out, np.einsum("ij,ij->i", r, r), out=out)
+        return np.sqrt(out)
 
     # ------------------------------------------------------------------ checks
     def _reach(self, x):

@@ -272,9 +272,30 @@ class Arm:
         """
         q = unwrap_theta1(np.atleast_2d(self.inverse(x, elbow)).copy(), theta1_ref)
         jac = self.jacobian(q)
-        qd = np.linalg.solve(jac, xd[..., None])[..., 0]
-        qdd = np.linalg.solve(jac, (xdd - self.velocity_product(q, qd))[..., None])[..., 0]
+        qd = _solve3(jac, xd)
+        qdd = _solve3(jac, xdd - self.velocity_product(q, qd))
         return q, qd, qdd
+
+
+#: From this many points on, the 3x3 systems are solved by the adjugate (vectorised), which
+#: beats LAPACK's per-matrix calls; below, LAPACK's pivoting is as fast.
+_ADJUGATE_FROM = 256
+
+
+def _solve3(a, b):
+    """Solve ``a x = b`` for stacks of 3x3 ``a`` (n, 3, 3) and ``b`` (n, 3)."""
+    if a.shape[0] < _ADJUGATE_FROM:
+        return np.linalg.solve(a, b[..., None])[..., 0]
+    a00, a01, a02 = a[:, 0, 0], a[:, 0, 1], a[:, 0, 2]
+    a10, a11, a12 = a[:, 1, 0], a[:, 1, 1], a[:, 1, 2]
+    a20, a21, a22 = a[:, 2, 0], a[:, 2, 1], a[:, 2, 2]
+    c00, c01, c02 = a11 * a22 - a12 * a21, a12 * a20 - a10 * a22, a10 * a21 - a11 * a20
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    x0 = c00 * b0 + (a02 * a21 - a01 * a22) * b1 + (a01 * a12 - a02 * a11) * b2
+    x1 = c01 * b0 + (a00 * a22 - a02 * a20) * b1 + (a02 * a10 - a00 * a12) * b2
+    x2 = c02 * b0 + (a01 * a20 - a00 * a21) * b1 + (a00 * a11 - a01 * a10) * b2
+    return np.stack([x0, x1, x2], axis=-1) / det[:, None]
 
 
 def unwrap_theta1(q, theta1_ref) -> np.ndarray:

@@ -106,12 +106,12 @@ def _title_page(config, results):
         (
             "Notes",
             [
-                "The compensated servo T = G F overshoots a step by ~10.6 %: planned at the "
-                "limit itself, the servo would",
-                "saturate at every switch of the planned acceleration. With accel_headroom = "
-                "'auto' the proposed planner plans",
-                "at limit / ||h_T||_1 (L1 norm of T's impulse response), which keeps eq. (4) "
-                "linear; 'none' is the chapter's literal reading.",
+                "Held taught data make the servo demand ~Kp Kv |qd| t_s / 2 more than the "
+                "plan's acceleration (Goto's T = G F",
+                "adds a 10.6 % overshoot). With accel_headroom = 'auto' each joint is planned "
+                "against its limit less that",
+                "(and / ||h||_1 of the chain), and the plan is checked by simulation; 'none' "
+                "is the chapter's literal reading.",
                 "The corner arcs are tangent to the objective lines (radius "
                 "rho / (1 - sin(beta/2)), half of eq. (8)); see mk3s_control.planner.",
             ],

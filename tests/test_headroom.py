@@ -277,3 +277,20 @@ def test_the_plans_taught_data_is_its_own(kind):
     u = taught_data(t.q, t.sample_time, cfg.robot_params, kind=kind, poles=cfg.poles,
                     qd=t.qd, qdd=t.qdd)
     np.testing.assert_array_equal(plan.taught, u)
+
+
+@pytest.mark.parametrize("kind", ["inverse", "goto"])
+@pytest.mark.parametrize("deg", [5.0, 1.0])
+def test_sharp_slow_corners_plan_and_hold_5_to_7_in_closed_loop(kind, deg):
+    # issue 13: paths with slow corners ended in "the headroom did not converge"; the corner
+    # speed follows from (5) there, so lowering v_t could not help.  Now they plan at once.
+    import math
+
+    b = math.radians(deg)
+    a, c = np.array([0.25, 0, 0.2]), np.array([0.40, 0, 0.2])
+    pts = (tuple(a), tuple(c), tuple(c + 0.1 * np.array([-math.cos(b), math.sin(b), 0])))
+    res = run_experiment(default_config().replace(points=pts, kind=kind))
+    m = res.metrics
+    assert max(m.max_demand_over_limit) <= 1 + 1e-9
+    assert m.max_contour_error_m <= 1e-3 * (1 + 1e-9)
+    assert m.max_corner_speed_m_per_s <= 0.02 * (1 + 1e-6)

@@ -29,13 +29,15 @@ def main():
             r.velocity_gain,
             r.max_joint_accel,
         )
+        # the arm at rest at the plan's start, as closed_loop.evaluate starts it
+        x0 = np.column_stack([plan.trajectory.q[0], plan.trajectory.qd[0]])
         t0 = time.perf_counter()
-        ref = simulate_servos(*args, engine="control")
+        ref = simulate_servos(*args, engine="control", initial_state=x0)
         t_ref = time.perf_counter() - t0
         t_fast = np.inf
         for _ in range(5):
             t0 = time.perf_counter()
-            fast = simulate_servos(*args, engine="fast")
+            fast = simulate_servos(*args, engine="fast", initial_state=x0)
             t_fast = min(t_fast, time.perf_counter() - t0)
         err = np.abs(fast.theta - ref.theta).max()
         print(

@@ -119,13 +119,10 @@ class Arm:
         ndarray, shape (3, 3) or (n, 3, 3)
             ``d x_i / d theta_j`` [m/rad].
         """
-        funcs = _jacobian_function()
-        args = (q[..., 0], q[..., 1], q[..., 2], *self.link_lengths)
-        shape = q.shape[:-1]
-        out = np.empty((*shape, 3, 3))
-        for i in range(3):
-            for j in range(3):
-                out[..., i, j] = np.broadcast_to(funcs[i][j](*args), shape)
+        entries = _jacobian_function()(q[..., 0], q[..., 1], q[..., 2], *self.link_lengths)
+        out = np.empty((*q.shape[:-1], 3, 3))
+        for k, val in enumerate(entries):
+            out[..., k // 3, k % 3] = val  # the assignment broadcasts constant entries
         return out
 
     def velocity(self, q, qd) -> np.ndarray:
@@ -142,6 +139,22 @@ class Arm:
             Velocity [m/s].
         """
         return np.einsum("...ij,...j->...i", self.jacobian(q), qd)
+
+    def speed(self, q, qd) -> np.ndarray:
+        """End-effector speed ``|J(q) qd|`` of eq. (2).
+
+        Parameters
+        ----------
+        q, qd : ndarray, shape (n, 3)
+            Joint angles [rad] and velocities [rad/s].
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            Speed [m/s].
+        """
+        v = self.velocity(q, qd)
+        return np.sqrt(np.einsum("ij,ij->i", v, v))
 
     def singularity_measure(self, q) -> np.ndarray:
         """Normalised ``|det J|`` in [0, 1] (see :func:`singularity_measure`).
@@ -259,9 +272,30 @@ class Arm:
         """
         q = unwrap_theta1(np.atleast_2d(self.inverse(x, elbow)).copy(), theta1_ref)
         jac = self.jacobian(q)
-        qd = np.linalg.solve(jac, xd[..., None])[..., 0]
-        qdd = np.linalg.solve(jac, (xdd - self.velocity_product(q, qd))[..., None])[..., 0]
+        qd = _solve3(jac, xd)
+        qdd = _solve3(jac, xdd - self.velocity_product(q, qd))
         return q, qd, qdd
+
+
+#: From this many points on, the 3x3 systems are solved by the adjugate (vectorised), which
+#: beats LAPACK's per-matrix calls; below, LAPACK's pivoting is as fast.
+_ADJUGATE_FROM = 256
+
+
+def _solve3(a, b):
+    """Solve ``a x = b`` for stacks of 3x3 ``a`` (n, 3, 3) and ``b`` (n, 3)."""
+    if a.shape[0] < _ADJUGATE_FROM:
+        return np.linalg.solve(a, b[..., None])[..., 0]
+    a00, a01, a02 = a[:, 0, 0], a[:, 0, 1], a[:, 0, 2]
+    a10, a11, a12 = a[:, 1, 0], a[:, 1, 1], a[:, 1, 2]
+    a20, a21, a22 = a[:, 2, 0], a[:, 2, 1], a[:, 2, 2]
+    c00, c01, c02 = a11 * a22 - a12 * a21, a12 * a20 - a10 * a22, a10 * a21 - a11 * a20
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    x0 = c00 * b0 + (a02 * a21 - a01 * a22) * b1 + (a01 * a12 - a02 * a11) * b2
+    x1 = c01 * b0 + (a00 * a22 - a02 * a20) * b1 + (a02 * a10 - a00 * a12) * b2
+    x2 = c02 * b0 + (a01 * a20 - a00 * a21) * b1 + (a00 * a11 - a01 * a10) * b2
+    return np.stack([x0, x1, x2], axis=-1) / det[:, None]
 
 
 def unwrap_theta1(q, theta1_ref) -> np.ndarray:
@@ -322,17 +356,18 @@ def forward_kinematics(q, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarray:
 
 @cache
 def _jacobian_function():
-    """Lambdify the symbolic Jacobian once; each entry broadcast separately."""
+    """Lambdify the symbolic Jacobian once: its nine entries, row by row, in one function.
+
+    ``cse=True`` evaluates the sines and cosines they share once per call.
+    """
     import sympy as sp
 
     from .symbolic import jacobian_expr, joint_symbols
 
     theta, lengths = joint_symbols()
     expr = jacobian_expr()
-    return [
-        [sp.lambdify((*theta, *lengths), expr[i, j], modules="numpy") for j in range(3)]
-        for i in range(3)
-    ]
+    entries = [expr[i, j] for i in range(3) for j in range(3)]
+    return sp.lambdify((*theta, *lengths), entries, modules="numpy", cse=True)
 
 
 def jacobian(q, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarray:

@@ -11,6 +11,7 @@ from ..exceptions import ParameterError
 from ..params import RobotParams
 from ..runs import value_runs
 from ..trajectory import Trajectory
+from .limits import AccelLimits
 from .params import PlannerParams
 from .path import ObjectivePath
 from .problem import PlanningProblem
@@ -26,6 +27,10 @@ DEVIATION_RTOL = 1e-9
 SPEED_RTOL = 1e-6
 #: A joint counts as "at its limit" when ``|qdd| >= (1 - AT_LIMIT_RTOL) qdd_max``.
 AT_LIMIT_RTOL = 1e-6
+#: The same against a limit that falls with the joint speed: a via step meets it at its
+#: faster end, so a sample inside the step sits below its own speed's limit by up to
+#: ``speed_coef |delta qd| / qdd_max`` (a few 1e-3 at 20-50 ms per step).
+AT_DERATED_LIMIT_RTOL = 1e-2
 
 
 @dataclass(frozen=True)
@@ -58,7 +63,8 @@ class ConstraintReport:
     Attributes
     ----------
     accel_ratio : ndarray, shape (3,)
-        ``max |qdd_j| / qdd_max_j`` per joint (constraint 5: ``<= 1``).
+        ``max |qdd_j| / qdd_max_j`` per joint (constraint 5: ``<= 1``); with
+        derated ``limits``, ``max |qdd_j| / a_j(|qd_j|)``.
     max_line_speed : float
         Largest end-effector speed on samples not labelled ``corner*`` [m/s].
     max_corner_speed : float
@@ -136,7 +142,11 @@ class ConstraintReport:
 
 
 def check_constraints(
-    traj: Trajectory, path: ObjectivePath, robot: RobotParams, planner: PlannerParams
+    traj: Trajectory,
+    path: ObjectivePath,
+    robot: RobotParams,
+    planner: PlannerParams,
+    limits: AccelLimits | None = None,
 ) -> ConstraintReport:
     """Measure a trajectory against constraints (5), (6), (7).
 
@@ -150,6 +160,10 @@ def check_constraints(
         ``max_joint_accel`` of constraint (5).
     planner : PlannerParams
         ``rated_speed``, ``corner_speed``, ``tolerance`` of (6), (7).
+    limits : AccelLimits, optional
+        Limits derated from ``robot.max_joint_accel`` (possibly with the
+        joint speed) to check (5) against instead, sample by sample at each
+        sample's joint speeds.
 
     Returns
     -------
@@ -171,8 +185,9 @@ def check_constraints(
     """
     if not isinstance(traj, Trajectory):
         raise ParameterError(f"traj must be a Trajectory, got {type(traj).__name__}")
-    amax = PlanningProblem(path, robot, planner).accel_max
-    ratio = np.abs(traj.qdd) / amax
+    problem = PlanningProblem(path, robot, planner, limits)
+    amax = problem.limits.static
+    ratio = np.abs(traj.qdd) / problem.limits.at(traj.qd)
     corner = np.char.startswith(traj.labels.astype(str), "corner")
     line_speed = float(traj.speed[~corner].max()) if (~corner).any() else math.nan
     corner_speed = float(traj.speed[corner].max()) if corner.any() else math.nan
@@ -180,7 +195,7 @@ def check_constraints(
 
     worst = ratio.max(axis=1)
     joint = ratio.argmax(axis=1)
-    hit = worst >= 1.0 - AT_LIMIT_RTOL
+    hit = worst >= 1.0 - (AT_LIMIT_RTOL if problem.limits.constant else AT_DERATED_LIMIT_RTOL)
     sign = np.sign(traj.qdd[np.arange(len(traj)), joint]).astype(int)
     # runs within one piece where some joint is at its limit, the same joint with one sign
     at_limit = tuple(

@@ -20,6 +20,7 @@ import numpy as np
 from .. import validation as v
 from ..exceptions import ParameterError, PlanningError
 from ..kinematics import Arm
+from .limits import SPEED_SHARE, AccelLimits
 from .merge import Piece
 
 __all__ = ["via_step_time", "ViaPointRun", "via_point_run", "ViaPiece"]
@@ -28,18 +29,11 @@ __all__ = ["via_step_time", "ViaPointRun", "via_point_run", "ViaPiece"]
 _SUBSTEPS = 8
 #: Relative slack on the joint acceleration limit allowed for rounding in eq. (12).
 _ACCEL_ROUNDING = 1e-12
-
-
-def _roots(a, b, c):
-    """Real roots ``r1 <= r2`` of ``a t^2 + b t + c`` (``a > 0``), or None."""
-    disc = b * b - 4.0 * a * c
-    if disc <= 0.0:
-        return None
-    sq = math.sqrt(disc)
-    qq = -0.5 * (b + math.copysign(sq, b))
-    r1 = qq / a
-    r2 = c / qq if qq != 0.0 else -r1
-    return (r1, r2) if r1 <= r2 else (r2, r1)
+#: Rounding of eq. (12) beyond that slack, in units of ``eps (|dq| + |qd| t) / t^2``.
+_ROUNDING_ULPS = 64
+_EPS = float(np.finfo(float).eps)
+#: Step-time iterations for a speed-dependent limit (1-2 are needed).
+_MAX_STEP_ITER = 12
 
 
 def via_step_time(dq, qd, accel_max) -> float:
@@ -84,19 +78,60 @@ def via_step_time(dq, qd, accel_max) -> float:
 
 
 def _step_time(dq, qd, amax) -> float:
+    """:func:`via_step_time` on lists of floats, the quadratics of each joint inlined.
+
+    Joint ``j`` is infeasible where ``a t^2 + 2 b t + 2 c < 0`` with
+    ``(b, c) = (w, -d)`` (acceleration above ``+a``) or ``(-w, d)`` (below
+    ``-a``).  One with ``c <= 0`` has roots of opposite signs (or 0): it rules
+    out ``(0, r)``, and the largest such ``r`` is the answer unless a
+    quadratic of the other kind (a braking joint) is negative there; only
+    then are the intervals merged in general.  Roots in the
+    cancellation-free form ``(-b -+ sqrt(b^2 - 2 a c)) / a``.
+    """
+    t = 0.0
+    others = []
+    for j in range(3):
+        d, w, a = dq[j], qd[j], amax[j]
+        for b, c in ((w, -d), (-w, d)):
+            if c > 0.0:
+                others.append((a, b, c))
+                continue
+            disc = b * b - 2.0 * a * c
+            if disc <= 0.0:  # underflow (denormal steps): no interval, as in the general case
+                continue
+            root = math.sqrt(disc)
+            r = (root - b) / a if b <= 0.0 else -2.0 * c / (b + root)
+            if r > t:
+                t = r
+    for a, b, c in others:
+        if a * t * t + 2.0 * b * t + 2.0 * c < 0.0:
+            return _merged_step_time(dq, qd, amax)
+    return t
+
+
+def _merged_step_time(dq, qd, amax) -> float:
+    """Merge every joint's infeasible intervals: the general case of :func:`_step_time`."""
     intervals = []
-    for d, w, a in zip(dq, qd, amax, strict=True):
-        for b, c in ((2.0 * w, -2.0 * d), (-2.0 * w, 2.0 * d)):
-            r = _roots(a, b, c)
-            if r is not None and r[1] > 0.0:
-                intervals.append((max(r[0], 0.0), r[1]))
+    for j in range(3):
+        d, w, a = dq[j], qd[j], amax[j]
+        for b, c in ((w, -d), (-w, d)):
+            disc = b * b - 2.0 * a * c
+            if disc <= 0.0:
+                continue
+            qq = -(b + math.copysign(math.sqrt(disc), b))
+            r1 = qq / a
+            r2 = 2.0 * c / qq if qq != 0.0 else -r1
+            if r1 > r2:
+                r1, r2 = r2, r1
+            if r2 > 0.0:
+                intervals.append((r1 if r1 > 0.0 else 0.0, r2))
     intervals.sort()
     t = 0.0
     for lo, hi in intervals:
-        if lo <= t:
-            t = max(t, hi)
-        else:
+        if lo > t:
             break
+        if hi > t:
+            t = hi
     return t
 
 
@@ -137,8 +172,10 @@ class ViaPointRun:
             Joint positions of the via points [rad], ``m >= 1``.
         qd0 : ndarray, shape (3,)
             Joint velocity at the first via point [rad/s].
-        accel_max : ndarray, shape (3,)
-            Joint acceleration limits [rad/s^2], > 0.
+        accel_max : ndarray, shape (3,), or AccelLimits
+            Joint acceleration limits [rad/s^2], > 0, or limits derated
+            with the joint speed (each step then meets the limit at the
+            larger of its two end speeds).
         arm : Arm
             The arm, for the end-effector speed (eq. 2).
         stop_speed : float
@@ -154,7 +191,8 @@ class ViaPointRun:
         PlanningError
             If rounding made a joint exceed its limit (a defect).
         """
-        return _run(q_via, qd0, accel_max, arm, stop_speed)
+        limits = accel_max if isinstance(accel_max, AccelLimits) else AccelLimits.of(accel_max)
+        return _run(q_via, qd0, limits, arm, stop_speed)
 
     def evaluate(self, t):
         """Return ``(q, qd, qdd)`` at given times by eqs. (13), (14).
@@ -247,15 +285,17 @@ def via_point_run(q_via, qd0, accel_max, link_lengths, stop_speed=math.inf) -> V
     ParameterError
         For bad shapes or values.
     PlanningError
-        If rounding made a joint exceed its limit by more than 1e-12
-        (relative); this would be a defect.
+        If a joint exceeds its limit by more than rounding (a defect).
 
     Notes
     -----
     Per step ``k``: ``t(k)`` by :func:`via_step_time` (eq. 10-11 corrected),
     ``thetadd_j(k) = 2 (dtheta_j(k) - thetad_j(k) t) / t^2`` (eq. 12),
     ``thetad_j(k+1) = thetad_j(k) + thetadd_j(k) t`` (eq. 13),
-    and the position of eq. (14) reaches ``theta_j(k+1)`` exactly.
+    and the position of eq. (14) reaches ``theta_j(k+1)`` exactly.  Where
+    eq. (12) cancels digits (a cruising joint on a very short step) its
+    rounding can put ``|thetadd_j|`` a few ulps of ``dq / t^2`` over the
+    limit; it is then clipped to the limit.
     """
     q_via = v.finite_array("q_via", q_via, last_dim=3)
     if q_via.ndim != 2 or q_via.shape[0] < 2:
@@ -266,26 +306,99 @@ def via_point_run(q_via, qd0, accel_max, link_lengths, stop_speed=math.inf) -> V
     return ViaPointRun.plan(q_via, qd0, amax, Arm.of(link_lengths), stop)
 
 
-def _run(q_via, qd0, amax, arm, stop) -> ViaPointRun:
-    jac = arm.jacobian(q_via)
+def _run(q_via, qd0, limits: AccelLimits, arm, stop) -> ViaPointRun:
+    """Eqs. (10)-(14) in plain floats (3-vectors in numpy cost more than their arithmetic).
+
+    Each step's limit is the derated limit at the larger of the joint's
+    speeds at the step's two ends (the speed is linear in a step, so that is
+    its maximum): the step time is found for a guessed limit (the previous
+    step's velocity change predicts this step's end velocity), and found
+    again for the limit at the resulting end speeds until the step meets it.
+    The run also stops where a joint reaches the derated limit's largest
+    joint speed (:attr:`AccelLimits.max_joint_speed`).
+    """
+    jac = arm.jacobian(q_via).reshape(-1, 9).tolist()
+    qv = q_via.tolist()
+    amax = list(limits.accel_max)
+    scale = list(limits.scale)
+    coef = list(limits.speed_coef)
+    floor = [(1.0 - SPEED_SHARE) * a for a in amax]
+    constant = limits.constant
+    w_max = limits.max_joint_speed.tolist()
+    w = [float(x) for x in qd0]
+    pred = [0.0, 0.0, 0.0]
+    stop2 = stop * stop
     steps_q, steps_qd, steps_qdd, durs = [], [], [], []
-    w = np.array(qd0, dtype=float)
-    amax_l = amax.tolist()
     reached = False
-    for k in range(q_via.shape[0] - 1):
-        dq = q_via[k + 1] - q_via[k]
-        t = _step_time(dq.tolist(), w.tolist(), amax_l)
-        acc = 2.0 * (dq - w * t) / (t * t)
-        if np.any(np.abs(acc) > amax * (1.0 + _ACCEL_ROUNDING)):
-            raise PlanningError(
-                f"via step {k}: eq. (12) acceleration {acc.tolist()} over the limit"
-            )
-        steps_q.append(q_via[k])
+
+    s0, s1, s2 = scale
+    a0, a1, a2 = amax
+    c0, c1, c2 = coef
+    f0, f1, f2 = floor
+    m0, m1, m2 = w_max
+
+    def limit(w0, w1):
+        # AccelLimits.at at the larger end speed of each joint, written out (the hot loop)
+        x0, x1, x2 = abs(w0[0]), abs(w0[1]), abs(w0[2])
+        y0, y1, y2 = abs(w1[0]), abs(w1[1]), abs(w1[2])
+        d0 = a0 - c0 * (x0 if x0 > y0 else y0)
+        d1 = a1 - c1 * (x1 if x1 > y1 else y1)
+        d2 = a2 - c2 * (x2 if x2 > y2 else y2)
+        return [
+            s0 * (d0 if d0 > f0 else f0),
+            s1 * (d1 if d1 > f1 else f1),
+            s2 * (d2 if d2 > f2 else f2),
+        ]
+
+    static = [s0 * a0, s1 * a1, s2 * a2]
+    tol = 1.0 + _ACCEL_ROUNDING
+    for k in range(len(qv) - 1):
+        q0, q1 = qv[k], qv[k + 1]
+        dq = [q1[0] - q0[0], q1[1] - q0[1], q1[2] - q0[2]]
+        if constant:
+            lim = static
+        else:
+            lim = limit(w, [w[0] + pred[0], w[1] + pred[1], w[2] + pred[2]])
+        for _ in range(_MAX_STEP_ITER):
+            t = _step_time(dq, w, lim)
+            tt = t * t
+            acc = [
+                2.0 * (dq[0] - w[0] * t) / tt,
+                2.0 * (dq[1] - w[1] * t) / tt,
+                2.0 * (dq[2] - w[2] * t) / tt,
+            ]
+            end = [w[0] + acc[0] * t, w[1] + acc[1] * t, w[2] + acc[2] * t]
+            need = lim if constant else limit(w, end)
+            if (
+                abs(acc[0]) <= need[0] * tol
+                and abs(acc[1]) <= need[1] * tol
+                and abs(acc[2]) <= need[2] * tol
+            ):
+                break
+            lim = [min(lim[0], need[0]), min(lim[1], need[1]), min(lim[2], need[2])]
+        if (
+            abs(acc[0]) > need[0] * tol
+            or abs(acc[1]) > need[1] * tol
+            or abs(acc[2]) > need[2] * tol
+        ):
+            acc = _rounded(k, acc, need, dq, w, t)
+            end = [w[0] + acc[0] * t, w[1] + acc[1] * t, w[2] + acc[2] * t]
+        steps_q.append(q0)
         steps_qd.append(w)
         steps_qdd.append(acc)
         durs.append(t)
-        w = w + acc * t
-        if np.linalg.norm(jac[k + 1] @ w) >= stop:
+        pred = [end[0] - w[0], end[1] - w[1], end[2] - w[2]]
+        w = end
+        m = jac[k + 1]
+        vx = m[0] * w[0] + m[1] * w[1] + m[2] * w[2]
+        vy = m[3] * w[0] + m[4] * w[1] + m[5] * w[2]
+        vz = m[6] * w[0] + m[7] * w[1] + m[8] * w[2]
+        if (
+            vx * vx + vy * vy + vz * vz >= stop2
+            or abs(w[0]) >= m0
+            or abs(w[1]) >= m1
+            or abs(w[2]) >= m2
+        ):
             reached = True
             break
     durs = np.array(durs)
@@ -299,6 +412,28 @@ def _run(q_via, qd0, amax, arm, stop) -> ViaPointRun:
         durs,
         reached,
     )
+
+
+def _rounded(k, acc, need, dq, w, t):
+    """Clip eq. (12)'s accelerations to their limit where only rounding put them over it.
+
+    ``2 (dq - w t) / t^2`` cancels digits when a joint cruises (``dq ~ w t``):
+    its rounding error is about ``eps (|dq| + |w| t) / t^2``, which for
+    very short steps (a tiny tolerance halves the via spacing) exceeds any
+    fixed relative slack.  Clipping moves the step's end by a rounding error.
+    """
+    out = list(acc)
+    for j in range(3):
+        if abs(acc[j]) <= need[j] * (1.0 + _ACCEL_ROUNDING):
+            continue
+        slack = _ROUNDING_ULPS * _EPS * (abs(dq[j]) + abs(w[j]) * t) / (t * t)
+        if abs(acc[j]) > need[j] * (1.0 + _ACCEL_ROUNDING) + slack:
+            raise PlanningError(
+                f"via step {k}: eq. (12) acceleration {acc[j]!r} rad/s^2 of joint {j + 1} over "
+                f"its limit {need[j]!r} (a defect; try another planner.via_spacing)"
+            )
+        out[j] = math.copysign(need[j], acc[j])
+    return out
 
 
 class ViaPiece(Piece):

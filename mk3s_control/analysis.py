@@ -14,7 +14,7 @@ import numpy as np
 from . import validation as v
 from .exceptions import ParameterError
 
-__all__ = ["group_delay", "flat_bandwidth", "impulse_l1_norm"]
+__all__ = ["group_delay", "flat_bandwidth", "impulse_l1_norm", "impulse_samples"]
 
 # NumPy 2.0 renamed trapz to trapezoid (and deprecated trapz); pyproject allows numpy >= 1.24,
 # which has only trapz.  Same function, same result, on either side of the rename.
@@ -163,5 +163,65 @@ def impulse_l1_norm(sys, *, points=400_001) -> float:
     if points < 1000:
         raise ParameterError(f"points must be >= 1000, got {points}")
     t = np.linspace(0.0, 40.0 / np.min(np.abs(poles.real)), points)
-    h = control.impulse_response(control.tf(num.coeffs, den.coeffs), t).outputs
-    return float(_trapezoid(np.abs(h), t))
+    return float(_trapezoid(np.abs(impulse_samples(sys, t)), t))
+
+
+def impulse_samples(sys, t) -> np.ndarray:
+    """Impulse response ``h(t) = C e^{A t} B`` of a strictly proper system on a uniform grid.
+
+    Parameters
+    ----------
+    sys : control.TransferFunction or control.StateSpace
+        Continuous, strictly proper SISO system.
+    t : array_like, shape (n,)
+        Uniformly spaced times [s], starting at 0, ``n >= 2``.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        ``h(t_k)``, the values ``control.impulse_response(sys, t).outputs``
+        gives (a test holds them to 1e-9 relative).
+
+    Raises
+    ------
+    ParameterError
+        If ``sys`` is not continuous SISO and strictly proper, or ``t`` is
+        not a uniform grid from 0.
+
+    Notes
+    -----
+    python-control steps ``x_{k+1} = e^{A dt} x_k`` from ``x_0 = B`` one
+    sample at a time in Python; here the same powers of ``e^{A dt}`` are
+    taken in two levels, ``e^{A (b m + j) dt} = e^{A j dt} (e^{A m dt})^b``
+    with ``m ~ sqrt(n)``, so a 400001-point grid costs about 1300 small
+    matrix products instead of 400000 (milliseconds instead of a second).
+    """
+    from scipy.linalg import expm
+    from scipy.signal import tf2ss
+
+    num, den = _siso_polys(sys)
+    num_c, den_c = np.trim_zeros(num.coeffs, "f"), np.trim_zeros(den.coeffs, "f")
+    if num_c.size >= den_c.size:
+        raise ParameterError("sys must be strictly proper (its impulse response has a delta)")
+    t = v.finite_array("t", t)
+    if t.ndim != 1 or t.size < 2 or t[0] != 0.0:
+        raise ParameterError(f"t must have shape (n,) with n >= 2 and start at 0, got {t.shape}")
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    if not dt > 0 or np.abs(np.diff(t) - dt).max() > 1e-9 * dt:
+        raise ParameterError("t must be uniformly increasing")
+    a, b, c, _ = tf2ss(num_c, den_c)
+    n = t.size
+    m = int(np.ceil(np.sqrt(n)))
+    step = expm(a * dt)
+    inner = np.empty((m, *a.shape))  # e^{A j dt}, j = 0..m-1
+    inner[0] = np.eye(a.shape[0])
+    for j in range(1, m):
+        inner[j] = inner[j - 1] @ step
+    jump = inner[-1] @ step  # e^{A m dt}
+    blocks = -(-n // m)
+    outer = np.empty((blocks, a.shape[0]))  # e^{A b m dt} B
+    outer[0] = b[:, 0]
+    for k in range(1, blocks):
+        outer[k] = jump @ outer[k - 1]
+    h = np.einsum("i,jik,bk->bj", c[0], inner, outer)
+    return h.reshape(-1)[:n]

@@ -208,3 +208,25 @@ def test_speed_headroom_values():
         config_from_dict({"planner": {"speed_headroom": "fast"}})
     with pytest.raises(ConfigError, match='planner.speed_headroom must be "auto" or "none"'):
         config_from_dict({"planner": {"speed_headroom": 2}})
+
+
+@pytest.mark.parametrize(
+    "sys",
+    [
+        servo_tf(15, 15),
+        tracking_tf(15, 15),
+        tracking_tf(30, 10, -40, -80, -150),
+        tracking_tf(5, 30, complex(-50, 30), complex(-50, -30), -250),
+    ],
+    ids=["G", "T-chapter", "T-distinct", "T-complex"],
+)
+def test_impulse_samples_agree_with_python_control(sys):
+    # the fast two-level powers of e^{A dt} against python-control's own sample-by-sample
+    # recursion on the same grid; both are exact up to rounding, which grows like k eps
+    # over k steps (1e-9 relative to the peak leaves room for 4e5 steps)
+    from mk3s_control.analysis import impulse_samples
+
+    t = np.linspace(0.0, 0.8, 40_001)
+    ref = control.impulse_response(sys, t).outputs
+    fast = impulse_samples(sys, t)
+    np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-9 * np.abs(ref).max())

@@ -96,9 +96,9 @@ def _coefficients(kp: float, kv: float, poles: CompensatorPoles) -> GotoCoeffici
     )
 
 
-def _discrete_goto(c: GotoCoefficients, dt, method, name):
+def _discrete_goto(c: GotoCoefficients, dt, method, name, inputs="q", outputs="u"):
     """``F(s)`` of coefficients ``c``, or its discretisation for a checked ``dt`` and method."""
-    sys = control.tf(list(c.num), list(c.den), inputs="r", outputs="u", name=name)
+    sys = control.tf(list(c.num), list(c.den), inputs=inputs, outputs=outputs, name=name)
     if dt is None:
         return sys
     return control.sample_system(sys, dt, method=method, name=name)
@@ -143,7 +143,17 @@ def goto_coefficients(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> GotoCoeffic
 
 
 def goto_compensator(
-    kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0, dt=None, *, method="tustin", name=None
+    kp,
+    kv,
+    mu1=-60.0,
+    mu2=-60.0,
+    gamma=-200.0,
+    dt=None,
+    *,
+    method="tustin",
+    name="F",
+    inputs="q",
+    outputs="u",
 ) -> control.TransferFunction:
     """Build the Goto feedforward delay compensator ``F(s)`` of eq. (16).
 
@@ -163,14 +173,20 @@ def goto_compensator(
         frequency response of ``F`` for a smooth, sampled trajectory
         (phase error ``O((w dt)^3)``); ZOH treats the samples as a
         staircase and adds about half a sample of delay.
-    name : str, optional
-        System name.
+    name : str, keyword-only, default "F"
+        System name (python-control's plots and legends use it).
+    inputs : str, keyword-only, default "q"
+        Name of the input signal: the planned joint angle [rad].
+    outputs : str, keyword-only, default "u"
+        Name of the output signal: the taught data [rad].  Per-joint names
+        such as ``inputs="q1", outputs="u1"`` connect it with
+        ``control.interconnect``.
 
     Returns
     -------
     control.TransferFunction
-        Biproper, DC gain 1; input ``"r"`` (realizable joint trajectory
-        [rad]), output ``"u"`` (taught data [rad]).
+        Biproper, DC gain 1; input ``q`` (the planned, realizable joint
+        trajectory [rad]), output ``u`` (taught data [rad]).
 
     Raises
     ------
@@ -192,10 +208,12 @@ def goto_compensator(
     if dt is not None:
         dt = v.sample_time("dt", dt)
         _method(method)
-    return _discrete_goto(c, dt, method, name)
+    return _discrete_goto(c, dt, method, name, inputs, outputs)
 
 
-def tracking_tf(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> control.TransferFunction:
+def tracking_tf(
+    kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0, *, name="T", inputs="q", outputs="theta"
+) -> control.TransferFunction:
     """Compensated tracking system ``T(s) = G(s) F(s)`` after cancellation.
 
     Parameters
@@ -204,12 +222,18 @@ def tracking_tf(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> control.TransferF
         Servo gains [1/s].
     mu1, mu2, gamma : float
         Compensator poles [rad/s] (as :func:`goto_compensator`).
+    name : str, keyword-only, default "T"
+        System name.
+    inputs : str, keyword-only, default "q"
+        Name of the input: the planned joint angle [rad].
+    outputs : str, keyword-only, default "theta"
+        Name of the output: the servo's joint angle [rad].
 
     Returns
     -------
     control.TransferFunction
-        ``(P s + Q) / ((s - mu1)(s - mu2)(s - gamma))``, input ``"r"``,
-        output ``"theta"``; DC gain 1.
+        ``(P s + Q) / ((s - mu1)(s - mu2)(s - gamma))`` from the plan ``q``
+        to the servo's angle ``theta``; DC gain 1.
 
     Raises
     ------
@@ -225,7 +249,7 @@ def tracking_tf(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> control.TransferF
     cancelling it; this function returns the uncancelled form.
     """
     c = goto_coefficients(kp, kv, mu1, mu2, gamma)
-    return control.tf([c.P, c.Q], list(c.den), inputs="r", outputs="theta")
+    return control.tf([c.P, c.Q], list(c.den), inputs=inputs, outputs=outputs, name=name)
 
 
 def residual_lag(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> float:

@@ -34,7 +34,9 @@ def _gains(kp, kv):
     return v.positive_scalar("kp", kp), v.positive_scalar("kv", kv)
 
 
-def servo_tf(kp, kv, dt=None, *, name=None) -> control.TransferFunction:
+def servo_tf(
+    kp, kv, dt=None, *, name="G", inputs="u", outputs="theta"
+) -> control.TransferFunction:
     """Linear joint servo ``Theta(s)/U(s)`` from eq. (4) without saturation.
 
     Parameters
@@ -48,14 +50,18 @@ def servo_tf(kp, kv, dt=None, *, name=None) -> control.TransferFunction:
         a positive number returns its zero-order-hold discretisation
         (``control.sample_system``), the servo driven by a DAC that holds
         each taught sample.
-    name : str, optional
-        System name passed to python-control.
+    name : str, keyword-only, default "G"
+        System name passed to python-control (its plots and legends use it).
+    inputs : str, keyword-only, default "u"
+        Name of the input signal, the taught data [rad] (e.g. ``"u1"``).
+    outputs : str, keyword-only, default "theta"
+        Name of the output signal, the joint angle [rad] (e.g. ``"theta1"``).
 
     Returns
     -------
     control.TransferFunction
-        SISO, input ``"u"`` (taught joint angle [rad]), output ``"theta"``
-        (joint angle [rad]).
+        SISO, input ``u`` (taught joint angle [rad]), output ``theta``
+        (the servo's joint angle [rad]).
 
     Raises
     ------
@@ -76,7 +82,7 @@ def servo_tf(kp, kv, dt=None, *, name=None) -> control.TransferFunction:
     1.0
     """
     kp, kv = _gains(kp, kv)
-    sys = control.tf([kp * kv], [1.0, kv, kp * kv], inputs="u", outputs="theta", name=name)
+    sys = control.tf([kp * kv], [1.0, kv, kp * kv], inputs=inputs, outputs=outputs, name=name)
     if dt is None:
         return sys
     dt = v.sample_time("dt", dt)
@@ -110,7 +116,9 @@ def servo_acceleration(u, theta, omega, kp, kv, accel_max):
     return np.clip(kv * (kp * (u - theta) - omega), -accel_max, accel_max)
 
 
-def servo_nlsys(kp, kv, accel_max, *, name=None) -> control.NonlinearIOSystem:
+def servo_nlsys(
+    kp, kv, accel_max, *, name="servo", inputs="u", outputs=("theta", "thetad", "thetadd")
+) -> control.NonlinearIOSystem:
     """Joint servo with acceleration saturation, eq. (4), as a nonlinear IO system.
 
     Parameters
@@ -122,15 +130,19 @@ def servo_nlsys(kp, kv, accel_max, *, name=None) -> control.NonlinearIOSystem:
     accel_max : float
         Acceleration limit ``thetadd_max`` [rad/s^2], > 0; ``numpy.inf``
         disables the saturation (the model is then linear).
-    name : str, optional
+    name : str, keyword-only, default "servo"
         System name passed to python-control.
+    inputs : str, keyword-only, default "u"
+        Name of the input signal, the taught data [rad].
+    outputs : sequence of 3 str, keyword-only, default ("theta", "thetad", "thetadd")
+        Names of the outputs: angle [rad], velocity [rad/s] and the
+        (saturated) acceleration [rad/s^2].
 
     Returns
     -------
     control.NonlinearIOSystem
-        Continuous time; states ``("theta", "omega")`` [rad, rad/s]; input
-        ``"u"`` [rad]; outputs ``("theta", "omega", "alpha")``: angle [rad],
-        velocity [rad/s] and the (saturated) acceleration [rad/s^2].
+        Continuous time; states ``("theta", "thetad")`` [rad, rad/s]; one
+        input [rad]; three outputs, as named by ``inputs`` and ``outputs``.
 
     Raises
     ------
@@ -166,9 +178,9 @@ def servo_nlsys(kp, kv, accel_max, *, name=None) -> control.NonlinearIOSystem:
     return control.nlsys(
         updfcn,
         outfcn,
-        inputs=["u"],
-        outputs=["theta", "omega", "alpha"],
-        states=["theta", "omega"],
+        inputs=[inputs],
+        outputs=list(outputs),
+        states=["theta", "thetad"],
         name=name,
     )
 
@@ -239,7 +251,7 @@ def arm_servo_ss(kp, kv, dt=None) -> control.StateSpace:
     Returns
     -------
     control.StateSpace
-        Block diagonal, 6 states ``theta_j, omega_j``; inputs
+        Block diagonal, 6 states ``theta1, thetad1, ...``; inputs
         ``u1, u2, u3`` [rad]; outputs ``theta1, theta2, theta3`` [rad].
 
     Raises
@@ -277,7 +289,7 @@ def arm_servo_ss(kp, kv, dt=None) -> control.StateSpace:
         *(() if dt is None else (dt,)),
         inputs=["u1", "u2", "u3"],
         outputs=["theta1", "theta2", "theta3"],
-        states=[f"{n}{j}" for j in (1, 2, 3) for n in ("theta", "omega")],
+        states=[f"{n}{j}" for j in (1, 2, 3) for n in ("theta", "thetad")],
         name="arm_servo" if dt is None else "arm_servo$sampled",
     )
 
@@ -353,8 +365,8 @@ def arm_servo_nlsys(kp, kv, accel_max) -> control.InterconnectedSystem:
     control.InterconnectedSystem
         Built with ``control.interconnect`` from three :func:`servo_nlsys`
         named ``joint1..3``; inputs ``u1..u3`` [rad]; outputs
-        ``theta1..3`` [rad], ``omega1..3`` [rad/s], ``alpha1..3`` [rad/s^2];
-        states ``joint1_theta, joint1_omega, ...``.
+        ``theta1..3`` [rad], ``thetad1..3`` [rad/s], ``thetadd1..3`` [rad/s^2];
+        states ``joint1_theta, joint1_thetad, ...``.
 
     Raises
     ------
@@ -367,8 +379,8 @@ def arm_servo_nlsys(kp, kv, accel_max) -> control.InterconnectedSystem:
     """
     kp, kv, amax = _joint_vectors(kp, kv, accel_max)
     joints = [servo_nlsys(kp[j], kv[j], amax[j], name=f"joint{j + 1}") for j in range(3)]
-    outputs = [f"{sig}{j}" for sig in ("theta", "omega", "alpha") for j in (1, 2, 3)]
-    outlist = [f"joint{j}.{sig}" for sig in ("theta", "omega", "alpha") for j in (1, 2, 3)]
+    outputs = [f"{sig}{j}" for sig in ("theta", "thetad", "thetadd") for j in (1, 2, 3)]
+    outlist = [f"joint{j}.{sig}" for sig in ("theta", "thetad", "thetadd") for j in (1, 2, 3)]
     sys = control.interconnect(
         joints,
         inplist=[f"joint{j}.u" for j in (1, 2, 3)],

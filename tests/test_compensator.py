@@ -263,3 +263,31 @@ def test_bad_compensator_input(call, match):
     with pytest.raises(ParameterError, match=match) as info:
         call()
     assert "\n" not in str(info.value)
+
+
+def test_systems_and_signals_are_named_for_python_control():
+    # a Bode plot of the three systems is legended by their names, not "sys[44]"; the
+    # signals follow one convention: q the plan, u the taught data, theta the servo's angle
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from mk3s_control import servo_tf
+
+    g, f, t = servo_tf(15, 15), goto_compensator(15, 15), tracking_tf(15, 15)
+    assert (g.name, f.name, t.name) == ("G", "F", "T")
+    assert (g.input_labels, g.output_labels) == (["u"], ["theta"])
+    assert (f.input_labels, f.output_labels) == (["q"], ["u"])
+    assert (t.input_labels, t.output_labels) == (["q"], ["theta"])
+    assert goto_compensator(15, 15, dt=1e-3).name == "F"
+    cplt = control.bode_plot([g, f, t])
+    labels = cplt.axes[0, 0].get_legend_handles_labels()[1]
+    assert labels == ["G", "F", "T"]
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+    # per-joint names connect the chain by name: F1 then G1 from q1 to theta1 is T1
+    f1 = goto_compensator(15, 15, name="F1", inputs="q1", outputs="u1")
+    g1 = servo_tf(15, 15, name="G1", inputs="u1", outputs="theta1")
+    chain = control.interconnect([f1, g1], inplist=["q1"], outlist=["theta1"])
+    w = np.array([0.5, 5.0, 50.0])
+    np.testing.assert_allclose(chain(1j * w), t(1j * w), rtol=1e-9)

@@ -160,3 +160,15 @@ def test_arm_nlsys_matches_three_independent_joints():
 def test_bad_servo_input(call, match):
     with pytest.raises(ParameterError, match=match):
         call()
+
+
+def test_nlsys_signals_use_the_package_names():
+    sys = servo_nlsys(15.0, 15.0, 0.72)
+    assert sys.name == "servo"
+    assert sys.input_labels == ["u"]
+    assert sys.output_labels == ["theta", "thetad", "thetadd"]
+    assert sys.state_labels == ["theta", "thetad"]
+    arm = arm_servo_nlsys(15.0, 15.0, 0.72)
+    names = ("theta", "thetad", "thetadd")
+    assert arm.output_labels == [f"{s}{j}" for s in names for j in (1, 2, 3)]
+    assert arm_servo_ss(15.0, 15.0).state_labels[:2] == ["theta1", "thetad1"]

@@ -11,6 +11,7 @@ import sys
 
 from .choices import METHODS
 from .exceptions import Mk3sError
+from .export import EXPORT_FORMATS, SIGNALS
 
 __all__ = ["main"]
 
@@ -23,6 +24,11 @@ def _cmd_models(args) -> int:
     from .servo import servo_tf
 
     kp, kv, mu1, mu2, gamma = args.kp, args.kv, args.mu1, args.mu2, args.gamma
+    if args.json:
+        from .metadata import models_document
+
+        _print_json(models_document(kp, kv, mu1, mu2, gamma))
+        return 0
     c = goto_coefficients(kp, kv, mu1, mu2, gamma)
     g = servo_tf(kp, kv)
     t = tracking_tf(kp, kv, mu1, mu2, gamma)
@@ -57,50 +63,8 @@ def _load(args):
     return default_config() if args.config is None else load_config(args.config)
 
 
-def _response_csv(res) -> str:
-    from .fileio import csv_text
-
-    loop = res.closed_loop
-    r = loop.response
-    header = ["t"] + [f"{p}{j}" for p in ("theta", "thetad", "thetadd", "sat") for j in (1, 2, 3)]
-    header += ["x", "y", "z", "speed", "contour_error"]
-    cols = [loop.t]
-    for arr in (r.theta, r.thetad, r.thetadd, r.saturated.astype(float)):
-        cols += [arr[:, j] for j in range(3)]
-    cols += [loop.x[:, 0], loop.x[:, 1], loop.x[:, 2], loop.speed, loop.contour_error]
-    return csv_text(header, cols)
-
-
-def _metrics_json(res) -> str:
-    import json
-
-    import numpy as np
-
-    rep = res.constraints
-    limits = np.asarray(res.config.servo.max_joint_accel)
-    plan_limits = np.asarray(res.planning_robot.max_joint_accel)
-    from dataclasses import asdict
-
-    from .metrics import plan_marks
-
-    at_limit = [asdict(m) for m in plan_marks(rep)]
-    data = {
-        "method": res.method,
-        "compensator": res.config.compensator.kind,
-        **res.metrics.to_dict(),
-        "plan": {
-            "planning_accel_limit_rad_per_s2": plan_limits.tolist(),
-            "max_accel_over_limit": (rep.accel_ratio * plan_limits / limits).tolist(),
-            "max_line_speed_m_per_s": rep.max_line_speed,
-            "max_corner_speed_m_per_s": None
-            if np.isnan(rep.max_corner_speed)
-            else rep.max_corner_speed,
-            "max_path_deviation_m": rep.max_deviation,
-            "constraints_ok": rep.ok,
-            "at_limit_intervals": at_limit,
-        },
-    }
-    return json.dumps(data, indent=2) + "\n"
+def _print_json(doc) -> None:
+    sys.stdout.write(_json_text(doc))
 
 
 def _method(args, config):
@@ -123,6 +87,7 @@ def _cmd_plan(args) -> int:
     res = plan_experiment(config, method=method)
     with output_directory(args.output, overwrite=args.overwrite) as tmp:
         res.trajectory.to_csv(tmp / "trajectory.csv", taught=res.taught)
+        _write_sidecar(tmp, res)
     print(
         f"{method}: {len(res.trajectory)} samples, motion time {res.trajectory.duration:.3f} s, "
         f"max path deviation {1e3 * res.constraints.max_deviation:.4f} mm "
@@ -131,10 +96,30 @@ def _cmd_plan(args) -> int:
     return 0
 
 
-def _cmd_report(args) -> int:
-    from .report import build_report
+def _write_sidecar(folder, res) -> None:
+    import json
 
-    out = build_report(_load(args), args.output, progress=not args.quiet)
+    from .export import trajectory_sidecar
+
+    doc = trajectory_sidecar(res.trajectory, config=res.config, method=res.method)
+    (folder / "trajectory.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+
+
+def _cmd_report(args) -> int:
+    from pathlib import Path
+
+    from .config import load_config
+    from .report import build_comparison_report, build_report, default_report_path, file_labels
+
+    output = args.output or default_report_path(args.config)
+    if len(args.config) > 1:
+        labels = file_labels(args.config)
+        configs = {k: load_config(p) for k, p in zip(labels, args.config, strict=True)}
+        out = build_comparison_report(configs, output, progress=not args.quiet)
+    else:
+        args.config = args.config[0] if args.config else None
+        label = Path(args.config).name if args.config else None
+        out = build_report(_load(args), output, progress=not args.quiet, label=label)
     print(out)
     return 0
 
@@ -151,22 +136,46 @@ def _cmd_simulate(args) -> int:
 
     config = _load(args)
     method = _method(args, config)
+    from .metadata import metrics_document, response_csv
+
     res = run_experiment(config, method=method)
-    with output_directory(args.output, overwrite=args.overwrite) as tmp:
-        taught = res.closed_loop.u[: len(res.trajectory)]
-        res.trajectory.to_csv(tmp / "trajectory.csv", taught=taught)
-        (tmp / "response.csv").write_text(_response_csv(res), encoding="utf-8")
-        (tmp / "metrics.json").write_text(_metrics_json(res), encoding="utf-8")
     results = [res]
     if not args.no_compare:
         other = "conventional" if method == "proposed" else "proposed"
         results.append(run_experiment(config, method=other))
-        results.sort(key=lambda r: r.method != "proposed")
+    metrics = metrics_document(results)
+    with output_directory(args.output, overwrite=args.overwrite) as tmp:
+        taught = res.closed_loop.u[: len(res.trajectory)]
+        res.trajectory.to_csv(tmp / "trajectory.csv", taught=taught)
+        _write_sidecar(tmp, res)
+        (tmp / "response.csv").write_text(response_csv(res), encoding="utf-8")
+        (tmp / "metrics.json").write_text(_json_text(metrics), encoding="utf-8")
+    if args.json:
+        _print_json(metrics)
+        return 0
+    results.sort(key=lambda r: r.method != "proposed")
     print(
         f"compensator: {config.compensator.kind}, tolerance "
         f"{1e3 * config.planner.tolerance:g} mm; files for {method} in {args.output}/"
     )
     print(_summary_table(results))
+    return 0
+
+
+def _json_text(doc) -> str:
+    import json
+
+    return json.dumps(doc, indent=2) + "\n"
+
+
+def _cmd_export(args) -> int:
+    from .export import export_trajectory
+
+    names = args.joint_names.split(",") if args.joint_names else None
+    out = export_trajectory(
+        args.trajectory, args.output, fmt=args.format, signal=args.signal, joint_names=names
+    )
+    print(out)
     return 0
 
 
@@ -248,6 +257,7 @@ def _parser() -> argparse.ArgumentParser:
     models.add_argument("--mu1", type=float, default=-60.0, help="regulator pole [rad/s] (-60)")
     models.add_argument("--mu2", type=float, default=-60.0, help="regulator pole [rad/s] (-60)")
     models.add_argument("--gamma", type=float, default=-200.0, help="observer pole [rad/s] (-200)")
+    models.add_argument("--json", action="store_true", help="print the models as JSON")
     models.set_defaults(func=_cmd_models)
 
     cfg = sub.add_parser("config", help="print the default configuration (TOML)")
@@ -276,15 +286,22 @@ def _parser() -> argparse.ArgumentParser:
             p.add_argument(
                 "--no-compare", action="store_true", help="do not run the other method too"
             )
+            p.add_argument(
+                "--json", action="store_true", help="print the metrics (metrics.json) on stdout"
+            )
         p.set_defaults(func=func)
 
     rep = sub.add_parser("report", help="write the PDF report (both methods, all figures)")
-    rep.add_argument("config", nargs="?", help="TOML configuration (default: the chapter's)")
+    rep.add_argument(
+        "config",
+        nargs="*",
+        help="TOML configuration (default: the chapter's); several: one PDF comparing them",
+    )
     rep.add_argument(
         "-o",
         "--output",
-        default="reports/seed-experiment.pdf",
-        help="PDF file (reports/seed-experiment.pdf)",
+        help="PDF file (default: CONFIG's name with .pdf beside it; ./mk3s-report.pdf for "
+        "several; reports/seed-experiment.pdf without CONFIG)",
     )
     rep.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
     rep.set_defaults(func=_cmd_report)
@@ -314,6 +331,21 @@ def _parser() -> argparse.ArgumentParser:
     )
     sw.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=_cmd_sweep)
+
+    ex = sub.add_parser(
+        "export", help="convert a trajectory.csv to npz or ROS JointTrajectory JSON"
+    )
+    ex.add_argument("trajectory", help="trajectory CSV file (of plan or simulate)")
+    ex.add_argument("--format", choices=EXPORT_FORMATS, required=True, help="output format")
+    ex.add_argument("-o", "--output", required=True, help="output file")
+    ex.add_argument(
+        "--signal",
+        choices=SIGNALS,
+        help="joint-trajectory: the plan q (default; for a controller with its own servo "
+        "loop) or the taught data u (for the configured servo model)",
+    )
+    ex.add_argument("--joint-names", help="three comma-separated joint names (joint1,...)")
+    ex.set_defaults(func=_cmd_export)
     return parser
 
 

@@ -171,6 +171,56 @@ class ClosedLoopResult:
         """Sampling interval [s]."""
         return float(self.t[1] - self.t[0])
 
+    def __repr__(self) -> str:
+        from .display import short_repr
+
+        return short_repr(
+            "ClosedLoopResult",
+            {
+                "samples": int(self.t.shape[0]),
+                "planned_samples": self.planned_samples,
+                "sample_time": self.sample_time,
+                "max_contour_error_m": float(self.contour_error.max()),
+                "saturated_samples": tuple(int(k) for k in self.response.saturated.sum(axis=0)),
+            },
+        )
+
+    def to_timeresponse(self):
+        """Return the run as python-control's ``TimeResponseData``, signals named.
+
+        Returns
+        -------
+        control.TimeResponseData
+            ``time`` [s]; inputs ``u1..u3``, the taught data [rad] that
+            drive the servos; outputs ``theta1..3`` [rad], ``thetad1..3``
+            [rad/s], ``thetadd1..3`` [rad/s^2], ``demand1..3`` [rad/s^2]
+            (unsaturated), the end effector's ``x, y, z`` [m], ``speed``
+            [m/s] and ``contour_error`` [m]; states ``theta1, thetad1, ...``.
+            The plan's ``q`` is the trajectory's (``ExperimentResult.trajectory``),
+            not a signal of the servos.
+
+        Notes
+        -----
+        Names as in the files: ``q`` the planned joint angle, ``u`` the
+        taught data, ``theta`` the servo's angle (eq. 1, 2, 4).
+        """
+        import control
+
+        servo = self.response.to_timeresponse()
+        extra = np.vstack([self.x.T, self.speed[None, :], self.contour_error[None, :]])
+        return control.TimeResponseData(
+            np.asarray(self.t),
+            np.vstack([np.asarray(servo.y), extra]),
+            np.asarray(servo.x),
+            np.asarray(self.u).T,
+            issiso=False,
+            output_labels=list(servo.output_labels) + ["x", "y", "z", "speed", "contour_error"],
+            state_labels=list(servo.state_labels),
+            input_labels=["u1", "u2", "u3"],
+            sysname="closed_loop",
+            title="Taught data through the saturating servos",
+        )
+
 
 def evaluate(
     trajectory,

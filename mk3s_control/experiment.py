@@ -175,6 +175,48 @@ class ExperimentResult:
         """The plan checked against (5)-(7) with the planning limits (ConstraintReport)."""
         return self.plan.constraints
 
+    def to_timeresponse(self):
+        """Return the closed-loop run as ``control.TimeResponseData`` (signals named).
+
+        Returns
+        -------
+        control.TimeResponseData
+            See :meth:`~mk3s_control.closed_loop.ClosedLoopResult.to_timeresponse`.
+        """
+        return self.closed_loop.to_timeresponse()
+
+    def __repr__(self) -> str:
+        from .display import short_repr
+        from .metadata import config_digest
+
+        m = self.metrics
+        return short_repr(
+            "ExperimentResult",
+            {
+                "method": self.method,
+                "compensator": self.config.compensator.kind,
+                "samples": len(self.trajectory),
+                "motion_time_s": m.motion_time_s,
+                "max_contour_error_m": m.max_contour_error_m,
+                "saturated_fraction": m.saturated_fraction,
+                "config": f"<{config_digest(self.config)}>",
+            },
+        )
+
+    def _repr_html_(self) -> str:
+        from .display import html_table
+        from .metadata import config_digest
+        from .metrics import SUMMARY_ROWS
+
+        rows = [(label, fn(self.metrics)) for label, fn in SUMMARY_ROWS]
+        rho = self.config.planner.tolerance
+        return html_table(
+            ("figure of merit", self.method),
+            rows,
+            caption=f"ExperimentResult: {self.method} planner, {self.config.compensator.kind} "
+            f"compensator, tolerance {1e3 * rho:g} mm, configuration {config_digest(self.config)}",
+        )
+
 
 @dataclass(frozen=True, eq=False)
 class PlanResult:
@@ -215,6 +257,20 @@ class PlanResult:
     planning_tolerance: float = float("nan")
     servo_share: float = 0.0
     planner_params: object = None
+
+    def __repr__(self) -> str:
+        from .display import short_repr
+
+        return short_repr(
+            "PlanResult",
+            {
+                "method": self.method,
+                "samples": len(self.trajectory),
+                "duration": self.trajectory.duration,
+                "constraints_ok": bool(self.constraints.ok),
+                "servo_share": self.servo_share,
+            },
+        )
 
 
 def plan_experiment(config: Config | None = None, method: str | None = None) -> PlanResult:

@@ -89,6 +89,22 @@ class Metrics:
     final_error_m: float
     saturation_intervals: tuple
 
+    def __repr__(self) -> str:
+        from .display import short_repr
+
+        fields = {f: getattr(self, f) for f in self.__dataclass_fields__}
+        fields["saturation_intervals"] = f"<{len(self.saturation_intervals)} intervals>"
+        return short_repr("Metrics", fields)
+
+    def _repr_html_(self) -> str:
+        from .display import html_table
+
+        return html_table(
+            ("figure of merit", "value"),
+            [(label, fn(self)) for label, fn in SUMMARY_ROWS],
+            caption=f"Metrics ({len(self.saturation_intervals)} saturation intervals)",
+        )
+
     def to_dict(self) -> dict:
         """Return the metrics as plain JSON-serialisable Python types."""
         d = asdict(self)

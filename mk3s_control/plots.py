@@ -3,7 +3,11 @@
 Every function takes results computed elsewhere (:mod:`mk3s_control.experiment`)
 and returns a :class:`matplotlib.figure.Figure`; nothing is shown or saved
 here.  Matplotlib is imported on first use, never by ``import mk3s_control``.
-Colours: objective path black, conventional red, proposed blue, plan grey.
+Results come as a dict of label to ExperimentResult: ``{"proposed": ...,
+"conventional": ...}`` as the report has them, or any labels
+(``{"mu=-120": ..., "mu=-60": ...}``); every entry is drawn, none is dropped.
+Colours: objective path black, conventional red, proposed blue, plan grey,
+other labels from :data:`PALETTE` in the order given.
 """
 
 from __future__ import annotations
@@ -14,6 +18,8 @@ from .metrics import plan_marks
 
 __all__ = [
     "COLORS",
+    "PALETTE",
+    "labelled_results",
     "plot_fig6",
     "plot_fig7",
     "plot_corner_zooms",
@@ -23,6 +29,19 @@ __all__ = [
 ]
 
 COLORS = {"objective": "black", "conventional": "tab:red", "proposed": "tab:blue", "plan": "0.55"}
+#: Colours of labels other than the two methods, in order.
+PALETTE = (
+    "tab:green",
+    "tab:purple",
+    "tab:orange",
+    "tab:brown",
+    "tab:pink",
+    "tab:olive",
+    "tab:cyan",
+    "tab:blue",
+    "tab:red",
+    "tab:gray",
+)
 _A4_LANDSCAPE = (11.69, 8.27)
 
 
@@ -32,9 +51,45 @@ def _figure(size=_A4_LANDSCAPE):
     return Figure(figsize=size, layout="constrained")
 
 
-def _ordered(results):
-    order = [m for m in ("conventional", "proposed") if m in results]
-    return [(m, results[m]) for m in order]
+def labelled_results(results) -> list:
+    """Order labelled results for drawing and give each a colour.
+
+    Parameters
+    ----------
+    results : dict of str to ExperimentResult
+        Label to run; any labels, at least one entry.
+
+    Returns
+    -------
+    list of (str, ExperimentResult, str)
+        ``(label, result, colour)`` for every entry: ``"conventional"``
+        before ``"proposed"`` (so the proposed run is drawn on top), other
+        labels in the order given, coloured from :data:`PALETTE`.
+
+    Raises
+    ------
+    ParameterError
+        If ``results`` is empty, not a dict, or holds something that is not
+        a run (no ``closed_loop``).
+    """
+    from .exceptions import ParameterError
+
+    if not isinstance(results, dict) or not results:
+        raise ParameterError("results must be a non-empty dict of label to ExperimentResult")
+    for label, res in results.items():
+        if not hasattr(res, "closed_loop") or not hasattr(res, "trajectory"):
+            raise ParameterError(
+                f"results[{label!r}] must be an ExperimentResult, got {type(res).__name__}"
+            )
+    known = [m for m in ("conventional", "proposed") if m in results]
+    others = [k for k in results if k not in known]
+    out = [(m, results[m], COLORS[m]) for m in known]
+    out += [(k, results[k], PALETTE[i % len(PALETTE)]) for i, k in enumerate(others)]
+    return out
+
+
+def _same_points(a, b) -> bool:
+    return a.points.shape == b.points.shape and bool(np.all(a.points == b.points))
 
 
 def plot_fig6(results):
@@ -43,23 +98,23 @@ def plot_fig6(results):
     Parameters
     ----------
     results : dict of str to ExperimentResult
-        ``{"conventional": ..., "proposed": ...}`` (either may be missing).
+        Label to run, e.g. ``{"conventional": ..., "proposed": ...}``; any
+        labels (see :func:`labelled_results`).
 
     Returns
     -------
     matplotlib.figure.Figure
-        One column per method; rows: speed [m/s], then ``thetadd_1..3``
+        One column per result; rows: speed [m/s], then ``thetadd_1..3``
         [rad/s^2] of the servo response (solid) and of the plan (grey),
         with the limits dotted, saturation shaded and marked S1, S2, ...,
         and the plan's at-limit pieces marked N1, N2, ... with an arrow up
         (accelerating) or down (decelerating), as in the chapter.
     """
     fig = _figure()
-    cols = _ordered(results)
+    cols = labelled_results(results)
     axes = fig.subplots(4, len(cols), sharex="col", squeeze=False)
-    for c, (method, res) in enumerate(cols):
+    for c, (method, res, color) in enumerate(cols):
         loop, traj, cfg = res.closed_loop, res.trajectory, res.config
-        color = COLORS[method]
         ax = axes[0, c]
         ax.plot(loop.t, loop.speed, color=color, lw=1.2, label="robot (simulated)")
         ax.plot(traj.t, traj.speed, color=COLORS["plan"], lw=0.9, ls="--", label="plan")
@@ -70,7 +125,7 @@ def plot_fig6(results):
         ax.legend(loc="lower center", fontsize=8, frameon=False)
         limits = np.asarray(cfg.servo.max_joint_accel)
         sats = res.metrics.saturation_intervals
-        marks = plan_marks(res.constraints) if method == "proposed" else ()
+        marks = plan_marks(res.constraints) if res.method == "proposed" else ()
         for j in range(3):
             ax = axes[j + 1, c]
             ax.plot(traj.t, traj.qdd[:, j], color=COLORS["plan"], lw=0.9, ls="--")
@@ -122,29 +177,34 @@ def _projection_axes(fig, spec):
     )
 
 
-def plot_fig7(results, path):
+def plot_fig7(results, path=None):
     """Reproduce Fig. 7: the end-effector path in 3-D and its plane projections.
 
     Parameters
     ----------
     results : dict of str to ExperimentResult
-        ``{"conventional": ..., "proposed": ...}``.
-    path : ObjectivePath
-        The objective path.
+        Label to run (any labels, see :func:`labelled_results`).
+    path : ObjectivePath, optional
+        The objective path; default the first result's.  A result on
+        another path has its own objective drawn too (dashed).
 
     Returns
     -------
     matplotlib.figure.Figure
         3-D view and X-Y, Y-Z, Z-X projections [mm] of the objective path
-        and the simulated end-effector path of each method.
+        and the simulated end-effector path of each result.
     """
+    entries = labelled_results(results)
+    path = entries[0][1].path if path is None else path
     fig = _figure()
     spec = fig.add_gridspec(2, 2)
     ax3, axy, ayz, azx = _projection_axes(fig, spec)
     pts = 1e3 * path.points
     curves = [("objective", pts, COLORS["objective"], 1.6, "-")]
-    for method, res in _ordered(results):
-        curves.append((method, 1e3 * res.closed_loop.x, COLORS[method], 1.0, "-"))
+    for method, res, color in entries:
+        if not _same_points(res.path, path):
+            curves.append((f"objective ({method})", 1e3 * res.path.points, color, 1.0, "--"))
+        curves.append((method, 1e3 * res.closed_loop.x, color, 1.0, "-"))
     for name, xyz, color, lw, ls in curves:
         ax3.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], color=color, lw=lw, ls=ls, label=name)
         for ax, (i, k) in ((axy, (0, 1)), (ayz, (1, 2)), (azx, (2, 0))):
@@ -181,28 +241,45 @@ def _corner_frame(a, b, c):
     return e1, e2
 
 
-def plot_corner_zooms(results, path, *, half_width=None):
+def plot_corner_zooms(results, path=None, *, half_width=None):
     """Zoom on each corner, in the corner's plane, with the tolerance band.
 
     Parameters
     ----------
     results : dict of str to ExperimentResult
-        ``{"conventional": ..., "proposed": ...}``.
-    path : ObjectivePath
-        The objective path.
-    half_width : float, optional
-        Half size of each zoom window [m]; default ``8 rho``.
+        Label to run (any labels, see :func:`labelled_results`), all on
+        the same objective path.
+    path : ObjectivePath, optional
+        The objective path; default the first result's.
+    half_width : float, optional, keyword-only
+        Half size of each zoom window [m]; default ``8 rho`` (the smallest
+        tolerance of the results).
 
     Returns
     -------
     matplotlib.figure.Figure
         One panel per interior corner: the objective lines, the band of
         width ``rho`` on either side of them (constraint 7, in the corner's
-        plane), the plan (grey), and the simulated end-effector paths
-        projected on the plane; the legend gives each method's largest
-        distance from the path near that corner.
+        plane), the plan of each proposed run (dashed), and the simulated
+        end-effector paths projected on the plane; the title gives each
+        result's largest distance from the path near that corner.
+
+    Raises
+    ------
+    ParameterError
+        If a result's objective path is not ``path``.
     """
-    rho = next(iter(results.values())).config.planner.tolerance
+    from .exceptions import ParameterError
+
+    entries = labelled_results(results)
+    path = entries[0][1].path if path is None else path
+    for method, res, _ in entries:
+        if not _same_points(res.path, path):
+            raise ParameterError(
+                f"results[{method!r}] runs on another objective path; draw each path's "
+                "results in a call of their own"
+            )
+    rho = min(res.config.planner.tolerance for _, res, _ in entries)
     hw = 8 * rho if half_width is None else float(half_width)
     pts = path.points
     n_c = len(pts) - 2
@@ -242,22 +319,23 @@ def plot_corner_zooms(results, path, *, half_width=None):
             )
         near = lambda x, b=b: np.linalg.norm(x - b, axis=1) < 3 * hw  # noqa: E731
         errors = []
-        for method, res in _ordered(results):
+        n_plans = sum(res.method == "proposed" for _, res, _ in entries)
+        for method, res, color in entries:
             sel = near(res.trajectory.x)
-            if method == "proposed":
+            if res.method == "proposed":
                 ax.plot(
                     *proj(res.trajectory.x[sel]),
-                    color=COLORS["plan"],
+                    color=COLORS["plan"] if n_plans == 1 else color,
                     lw=1.0,
                     ls="--",
-                    label="plan (proposed)",
+                    label=f"plan ({method})",
                 )
             x = res.closed_loop.x
             sel = near(x)
             err = 1e3 * res.closed_loop.contour_error[sel].max() if sel.any() else np.nan
             ax.plot(
                 *proj(x[sel]),
-                color=COLORS[method],
+                color=color,
                 lw=1.2,
                 label=method,
             )
@@ -290,28 +368,31 @@ def plot_contour_error(results):
     Parameters
     ----------
     results : dict of str to ExperimentResult
-        ``{"conventional": ..., "proposed": ...}``.
+        Label to run (any labels, see :func:`labelled_results`).
 
     Returns
     -------
     matplotlib.figure.Figure
-        Distance from the objective path [mm] (log scale) against time [s].
+        Distance from the objective path [mm] (log scale) against time [s],
+        one curve per result, and each distinct tolerance ``rho`` dashed.
     """
     fig = _figure((11.69, 5.5))
     ax = fig.subplots()
-    rho = None
-    for method, res in _ordered(results):
+    entries = labelled_results(results)
+    for method, res, color in entries:
         loop = res.closed_loop
-        rho = res.config.planner.tolerance
         ax.semilogy(
             loop.t,
             1e3 * np.maximum(loop.contour_error, 1e-7),
-            color=COLORS[method],
+            color=color,
             lw=1.0,
             label=f"{method}: max {1e3 * res.metrics.max_contour_error_m:.3f} mm, "
             f"RMS {1e3 * res.metrics.rms_contour_error_m:.3f} mm",
         )
-    ax.axhline(1e3 * rho, color="k", ls="--", lw=1.0, label=f"tolerance rho = {1e3 * rho:g} mm")
+    for rho in sorted({res.config.planner.tolerance for _, res, _ in entries}):
+        ax.axhline(
+            1e3 * rho, color="k", ls="--", lw=1.0, label=f"tolerance rho = {1e3 * rho:g} mm"
+        )
     ax.set_ylim(1e-4, None)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("distance from the objective path [mm]")

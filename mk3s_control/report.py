@@ -1,32 +1,54 @@
-"""The PDF report of an experiment: the chapter's figures, the compensator, the symbolic results.
+"""The PDF report of an experiment, or of several configurations side by side.
 
-``mk3s-control report [CONFIG] [-o PATH]`` calls :func:`build_report`.  The
-PDF is made with matplotlib alone (mathtext, no LaTeX), carries fixed
-metadata and no timestamps, so the same configuration gives the same
-bytes, and it is written atomically.
+``mk3s-control report [CONFIG] [-o PATH]`` calls :func:`build_report`,
+``mk3s-control report A.toml B.toml ... -o cmp.pdf`` calls
+:func:`build_comparison_report`.  Every title, note and label is computed
+from the configuration and the results: the title says whether this is the
+chapter's experiment, an assumption is marked only while it keeps its
+default, and the overshoot and headroom are measured.  Every page has a
+footer with the package version, a short hash of the configuration and the
+page number.  The PDF is made with matplotlib alone (mathtext, no LaTeX),
+carries fixed metadata and no timestamps, so the same configuration gives
+the same bytes, and it is written atomically.
 """
 
 from __future__ import annotations
 
 import io
 import sys
+import textwrap
 from pathlib import Path
 
 import numpy as np
 
-from .config import Config, config_lines, default_config
+from .config import Config, all_keys, config_lines, default_config
 from .exceptions import ParameterError
 from .fileio import atomic_write_bytes
+from .report_pages import optimal_lines, robustness_table
 
-__all__ = ["build_report", "DEFAULT_REPORT"]
+__all__ = [
+    "DEFAULT_REPORT",
+    "FALLBACK_REPORT",
+    "build_comparison_report",
+    "build_report",
+    "changed_keys",
+    "default_report_path",
+    "file_labels",
+    "optimal_lines",
+    "report_notes",
+    "robustness_table",
+    "step_overshoot",
+]
 
-#: Where ``mk3s-control report`` writes by default.
+#: Where ``mk3s-control report`` writes the chapter's experiment (and only it) by default.
 DEFAULT_REPORT = Path("reports") / "seed-experiment.pdf"
-_PAGE = (11.69, 8.27)
+#: Where a report without a file to sit beside goes by default.
+FALLBACK_REPORT = Path("mk3s-report.pdf")
 #: The model-error study of the report: real servos per compensator, gain spread, seed.
 ROBUST_SAMPLES = 16
 ROBUST_SPREAD = 0.2
 ROBUST_SEED = 0
+_WIDTH = 118
 _METADATA = {
     "Title": "mk3s_control report",
     "Author": "mk3s_control",
@@ -37,359 +59,392 @@ _METADATA = {
 }
 
 
-def _text_page(title, blocks):
-    """Make a page of monospaced text blocks: [(heading, lines), ...]."""
-    from matplotlib.figure import Figure
+def default_report_path(configs=()) -> Path:
+    """Where ``mk3s-control report CONFIG...`` writes without ``-o``.
 
-    fig = Figure(figsize=_PAGE)
-    fig.text(0.05, 0.95, title, fontsize=15, weight="bold", va="top")
-    y = 0.90
-    for heading, lines in blocks:
-        fig.text(0.05, y, heading, fontsize=11, weight="bold", va="top")
-        y -= 0.032
-        for line in lines:
-            fig.text(0.06, y, line, fontsize=8.5, family="monospace", va="top")
-            y -= 0.0225
-        y -= 0.012
-    return fig
+    Parameters
+    ----------
+    configs : sequence of str or os.PathLike
+        The configuration files given (none: the chapter's experiment).
+
+    Returns
+    -------
+    pathlib.Path
+        :data:`DEFAULT_REPORT` without a configuration; ``my.pdf`` beside
+        ``my.toml`` for one; :data:`FALLBACK_REPORT` (``./mk3s-report.pdf``)
+        for several.
+
+    Raises
+    ------
+    ParameterError
+        If the one configuration file itself ends in ``.pdf`` (the report
+        would replace it).
+    """
+    configs = [Path(c) for c in configs]
+    if not configs:
+        return DEFAULT_REPORT
+    if len(configs) > 1:
+        return FALLBACK_REPORT
+    if configs[0].suffix.lower() == ".pdf":
+        raise ParameterError(f"config {str(configs[0])!r} ends in .pdf; give the report's -o")
+    return configs[0].with_suffix(".pdf")
+
+
+def file_labels(paths) -> list:
+    """Label configuration files by name, as the comparison report shows them.
+
+    Parameters
+    ----------
+    paths : sequence of str or os.PathLike
+        Configuration files.
+
+    Returns
+    -------
+    list of str
+        The file names without ``.toml`` (``"fast"`` for ``cfg/fast.toml``);
+        the whole paths where two names would be equal.
+
+    Raises
+    ------
+    ParameterError
+        If a file is given twice.
+    """
+    paths = [Path(p) for p in paths]
+    if len({str(p) for p in paths}) != len(paths):
+        raise ParameterError("each configuration can be compared once; a file is given twice")
+    stems = [p.stem for p in paths]
+    return stems if len(set(stems)) == len(stems) else [str(p) for p in paths]
+
+
+def changed_keys(config: Config, base: Config | None = None) -> list:
+    """List the keys where a configuration differs from another (default: the chapter's).
+
+    Parameters
+    ----------
+    config : Config
+        The configuration.
+    base : Config, optional
+        What to compare with; default :func:`~mk3s_control.config.default_config`.
+
+    Returns
+    -------
+    list of (str, object, object)
+        ``(table.key, value, base value)`` in schema order.
+    """
+    base = default_config() if base is None else base
+    return [
+        (key, config.get_key(key), base.get_key(key))
+        for key in all_keys()
+        if config.get_key(key) != base.get_key(key)
+    ]
+
+
+def step_overshoot(config: Config) -> np.ndarray:
+    """Measure the step overshoot of each joint's nominal chain from the plan to the servo.
+
+    Parameters
+    ----------
+    config : Config
+        Gains, compensator kind and poles.
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        ``max y - 1`` of the unit step response (0 if it does not overshoot)
+        of ``T = G F`` (``kind = "goto"``), of ``G`` (``"none"``), or 0 for
+        the model inverses (``"inverse"``, ``"zpetc"``: the nominal chain is 1).
+
+    Notes
+    -----
+    Measured on python-control's step response over ``40 / |Re p|`` of the
+    slowest pole, 40001 samples; eq. (4), (16).
+    """
+    import control
+
+    from .compensator import tracking_tf
+    from .servo import servo_tf
+
+    kind, p = config.compensator.kind, config.poles
+    out = np.zeros(3)
+    if kind in ("inverse", "zpetc"):
+        return out
+    for j, (kp, kv) in enumerate(
+        zip(config.servo.position_gain, config.servo.velocity_gain, strict=True)
+    ):
+        sys = tracking_tf(kp, kv, p.mu1, p.mu2, p.gamma) if kind == "goto" else servo_tf(kp, kv)
+        t = np.linspace(0.0, 40.0 / np.abs(np.real(sys.poles())).min(), 40001)
+        out[j] = max(0.0, float(np.max(control.step_response(sys, t).outputs)) - 1.0)
+    return out
+
+
+def _per_joint(values, fmt) -> str:
+    values = [fmt.format(x) for x in values]
+    return values[0] if len(set(values)) == 1 else "/".join(values)
+
+
+def report_notes(config: Config, results) -> list:
+    """Write the title page's notes, computed from the configuration and the runs.
+
+    Parameters
+    ----------
+    config : Config
+        The configuration.
+    results : dict of str to ExperimentResult
+        Its runs by method (``"proposed"`` gives the headroom and outcome notes).
+
+    Returns
+    -------
+    list of str
+        Sentences: the measured overshoot of the servo chain, the headroom
+        the proposed planner planned with, the measured saturation, contour
+        error and speed against their bounds, the corner construction.
+    """
+    from .experiment import accel_headroom
+
+    kind, p = config.compensator.kind, config.poles
+    overshoot = _per_joint(100 * step_overshoot(config), "{:.1f}")
+    notes = []
+    if kind == "goto":
+        notes.append(
+            f"The compensated servo T = G F (mu1 = {p.mu1:g}, mu2 = {p.mu2:g}, gamma = "
+            f"{p.gamma:g} rad/s) overshoots a unit step by {overshoot} % (measured): planned at "
+            "the limit itself, the servo would demand more than the limit at every switch of "
+            "the planned acceleration."
+        )
+    elif kind == "none":
+        notes.append(
+            f"Without a compensator the servo G overshoots a unit step by {overshoot} % "
+            "(measured), so a plan at the acceleration limit would saturate at its switches."
+        )
+    else:
+        notes.append(
+            f"The model inverse ({kind}) makes the nominal chain follow the plan (T = 1): no "
+            "overshoot, the headroom is only that of the sampled (held) taught data."
+        )
+    res = results.get("proposed")
+    if res is not None:
+        mode = config.planner.accel_headroom
+        limits = np.asarray(config.servo.max_joint_accel)
+        factor = limits / np.asarray(res.planning_robot.max_joint_accel)
+        planned = _per_joint(res.planning_robot.max_joint_accel, "{:.4g}")
+        if mode == "auto":
+            l1 = _per_joint(accel_headroom(config), "{:.4f}")
+            notes.append(
+                f"accel_headroom = 'auto': the proposed planner planned at {planned} rad/s^2, "
+                f"the limit / {_per_joint(factor, '{:.4f}')} (||h||_1 = {l1} of the chain, "
+                "then lowered until the simulated, sampled demand fits)."
+            )
+        elif mode == "none":
+            notes.append(
+                "accel_headroom = 'none', the chapter's literal reading: the proposed planner "
+                f"planned at the limit itself ({planned} rad/s^2)."
+            )
+        else:
+            notes.append(f"accel_headroom = {mode:g}: planned at the limit / {mode:g}.")
+        m = res.metrics
+        rho = config.planner.tolerance
+        within = "within" if m.max_contour_error_m <= rho else "EXCEEDS"
+        notes.append(
+            "Measured on the proposed run: demand / limit "
+            f"{_per_joint(m.max_demand_over_limit, '{:.3f}')}, "
+            f"saturated {_per_joint(100 * np.asarray(m.saturated_fraction), '{:.1f}')} % of the "
+            f"motion; max contour error {1e3 * m.max_contour_error_m:.3f} mm, {within} the "
+            f"tolerance rho = {1e3 * rho:g} mm; max speed on lines "
+            f"{m.max_line_speed_m_per_s:.4f} m/s (v_r = {config.planner.rated_speed:g} m/s)."
+        )
+        params = res.plan.planner_params
+        if config.planner.speed_headroom == "auto" and params is not None:
+            notes.append(
+                f"speed_headroom = 'auto': planned v_r = {params.rated_speed:.5g} m/s so that "
+                "the simulated speed stays within the configured v_r and v_t."
+            )
+    if config.real_robot_params is not None:
+        notes.append(
+            "The servos that run ([real_servo]) differ from the model the compensator and the "
+            "planner use; see the configuration above."
+        )
+    notes.append(
+        "The proposed planner's corner arcs are tangent to the objective lines "
+        "(mk3s_control.planner.corners); their radii and speeds are measured in the corner table."
+    )
+    return [line for note in notes for line in textwrap.wrap(note, _WIDTH)]
 
 
 def _metrics_lines(results):
     from .metrics import summary_table
 
-    names = [m for m in ("proposed", "conventional") if m in results]
-    return summary_table({n: results[n].metrics for n in names})
+    return summary_table({n: r.metrics for n, r in results.items()})
 
 
-def _chunks(items, n):
-    return ["   " + ",  ".join(items[i : i + n]) for i in range(0, len(items), n)]
-
-
-def _title_page(config, results):
+def _plan_block(res):
     from .metrics import plan_marks
 
+    rep = res.constraints
+    marks = plan_marks(rep)
+    lims = tuple(round(x, 4) for x in res.planning_robot.max_joint_accel)
+    ratio = np.round(rep.accel_ratio, 6).tolist()
+    items = [f"{m.name} {m.segment} j{m.joint}{'+' if m.sign > 0 else '-'}" for m in marks]
+    corner = "-" if np.isnan(rep.max_corner_speed) else f"{rep.max_corner_speed:.5f} m/s"
+    return (
+        f"The {res.method} plan against constraints (5)-(7)",
+        [
+            f"planning limits {lims} rad/s^2; max |qdd| / planning limit {ratio}",
+            f"max speed on lines {rep.max_line_speed:.6f} m/s (v_r {rep.rated_speed:g}), "
+            f"at corners {corner} (bound {rep.corner_speed:g})",
+            f"max distance from the objective path {1e3 * rep.max_deviation:.4f} mm "
+            f"(rho {1e3 * rep.tolerance:g} mm); all constraints met: {rep.ok}",
+            "pieces with a joint at its planning limit (Fig. 6 arrows; j = joint, "
+            "+ accelerating, - decelerating):",
+            *["   " + ",  ".join(items[i : i + 4]) for i in range(0, len(items), 4)],
+        ],
+    )
+
+
+def _title(config, label):
+    if config == default_config():
+        return "mk3s_control: the chapter's experiment (Munasinghe & Nakamura, sec. 4)"
+    name = f"'{label}'" if label else "a configuration"
+    n = len(changed_keys(config))
+    return f"mk3s_control: {name}, the chapter's experiment with {n} key(s) changed"
+
+
+def _changed_block(config):
+    from .config import toml_value
+
+    rows = []
+    for key, value, base in changed_keys(config):
+        try:
+            now, was = toml_value(value), toml_value(base)
+        except ParameterError:
+            now, was = repr(value), repr(base)
+        rows.append(f"{key} = {now}   (chapter's experiment: {was})")
+    return ("Changed from the chapter's experiment", rows)
+
+
+def _title_pages(config, results, label):
+    from .report_pages import text_pages
+
     blocks = [
-        ("Configuration (SI units; * = assumption, not in the chapter)", config_lines(config)),
+        (
+            "Configuration (SI units; * = an assumption of ours at its default, not in the "
+            "chapter)",
+            config_lines(config),
+        )
+    ]
+    if config != default_config():
+        blocks.append(_changed_block(config))
+    blocks.append(
         (
             "Closed-loop metrics (simulated robot, saturating servos of eq. 4)",
             _metrics_lines(results),
-        ),
-    ]
+        )
+    )
     if "proposed" in results:
-        res = results["proposed"]
-        rep = res.constraints
-        marks = plan_marks(rep)
-        lims = tuple(round(x, 4) for x in res.planning_robot.max_joint_accel)
-        ratio = np.round(rep.accel_ratio, 6).tolist()
-        blocks.append(
-            (
-                "Proposed plan against constraints (5)-(7)",
-                [
-                    f"planning limits {lims} rad/s^2; max |qdd| / planning limit {ratio}",
-                    f"max speed on lines {rep.max_line_speed:.6f} m/s (v_r {rep.rated_speed:g}), "
-                    f"at corners {rep.max_corner_speed:.5f} m/s (bound {rep.corner_speed:g})",
-                    f"max distance from the objective path {1e3 * rep.max_deviation:.4f} mm "
-                    f"(rho {1e3 * rep.tolerance:g} mm); all constraints met: {rep.ok}",
-                    "pieces with a joint at its planning limit (Fig. 6 arrows; j = joint, "
-                    "+ accelerating, - decelerating):",
-                    *_chunks(
-                        [
-                            f"{m.name} {m.segment} j{m.joint}{'+' if m.sign > 0 else '-'}"
-                            for m in marks
-                        ],
-                        4,
-                    ),
-                ],
-            )
-        )
+        blocks.append(_plan_block(results["proposed"]))
     blocks.append(
-        (
-            "Notes",
-            [
-                "The compensated servo T = G F overshoots a step by ~10.6 %: planned at the "
-                "limit itself, the servo would",
-                "saturate at every switch of the planned acceleration. With accel_headroom = "
-                "'auto' the proposed planner plans",
-                "at limit / ||h_T||_1 (L1 norm of T's impulse response), which keeps eq. (4) "
-                "linear; 'none' is the chapter's literal reading.",
-                "The corner arcs are tangent to the objective lines (radius "
-                "rho / (1 - sin(beta/2)), half of eq. (8)); see mk3s_control.planner.",
-            ],
-        )
+        ("Notes (computed from this configuration and its runs)", report_notes(config, results))
     )
-    return _text_page(
-        "mk3s_control: the chapter's experiment (Munasinghe & Nakamura, sec. 4)", blocks
-    )
+    return text_pages(_title(config, label), blocks)
 
 
-def optimal_lines(config, plan_robot, plan_params=None) -> list[str]:
-    """Compare the proposed planner with toppra's time optimum, as text lines for the report.
+def _table_pages(results):
+    from .report_pages import corner_lines, saturation_lines, text_pages
 
-    Parameters
-    ----------
-    config : Config
-        The configuration (path, planner settings).
-    plan_robot : RobotParams
-        The limits the experiment planned with (accel headroom applied).
-    plan_params : PlannerParams, optional
-        The planner settings the experiment used (speed headroom applied);
-        default ``config.planner_params``.
-
-    Returns
-    -------
-    list of str
-        One block per set of limits (the servo's own, and the experiment's
-        planning limits): motion times at two toppra grids, the
-        extrapolated optimum ``2 T(2N) - T(N)``, the ratio, and the measured
-        violations of each motion; or one line saying toppra is missing.
-    """
-    from .exceptions import MissingDependencyError
-    from .optimal import compare_with_optimal
-    from .planner import ObjectivePath
-
-    path = ObjectivePath(config.path.points, config.robot.link_lengths, elbow=config.robot.elbow)
-    lines = []
-    plan_params = config.planner_params if plan_params is None else plan_params
-    for title, robot, params in (
-        (
-            "servo limits (planner called directly, no headroom)",
-            config.robot_params,
-            config.planner_params,
-        ),
-        ("the experiment's planning limits (headroom applied)", plan_robot, plan_params),
-    ):
-        try:
-            coarse = compare_with_optimal(path, robot, params, gridpoints=2000)
-            fine = compare_with_optimal(path, robot, params, gridpoints=4000)
-        except MissingDependencyError as exc:
-            return [str(exc)]
-        best = 2 * fine.optimal_time - coarse.optimal_time
-        pv = fine.planner_violations
-        ov, sv = fine.optimal.violations, fine.optimal.spline_violations
-        lims = ", ".join(f"{a:.4g}" for a in robot.max_joint_accel)
-        lines += [
-            f"{title}: {lims} rad/s^2, v_r {params.rated_speed:.5g} m/s",
-            f"   planner {fine.planner_time:.4f} s;  toppra {coarse.optimal_time:.4f} s (2000 "
-            f"intervals), {fine.optimal_time:.4f} s (4000);  extrapolated optimum {best:.4f} s",
-            f"   planner / optimum = {fine.planner_time / best:.5f}",
-            f"   max |qdd|/limit - 1:  planner {pv.accel_ratio.max() - 1:+.1e},  toppra's motion "
-            f"{ov.accel_ratio.max() - 1:+.1e},  toppra's spline output "
-            f"{sv.accel_ratio.max() - 1:+.1e}",
-            f"   max speed/bound - 1:  planner {pv.speed_ratio - 1:+.1e},  toppra's motion "
-            f"{ov.speed_ratio - 1:+.1e},  toppra's spline output {sv.speed_ratio - 1:+.1e}",
-            "",
-        ]
-    return lines
-
-
-def _optimal_page(config, plan_robot, plan_params=None):
-    return _text_page(
-        "Against the time-optimal planner (toppra, same path and limits)",
+    return text_pages(
+        "Corners and saturation intervals",
         [
             (
-                "The planner's lines and arcs, in Cartesian arc length, through TOPP-RA with the "
-                "same joint acceleration and speed limits",
-                optimal_lines(config, plan_robot, plan_params),
+                "Per corner: interior angle beta, planned arc radius and speed, largest contour "
+                "error near the corner (measured)",
+                corner_lines(results),
             ),
             (
-                "Reading",
-                [
-                    "toppra's time converges from above at first order in its grid, so the "
-                    "optimum is extrapolated from two grids.",
-                    "Both motions are measured on a fine resampling; toppra's own cubic-spline "
-                    "output exceeds the acceleration",
-                    "limit (it cannot follow bang-bang accelerations), the motion its velocity "
-                    "profile defines does not.",
-                    "The remaining gap is mostly eq. (9) rounding each arc's speed down "
-                    "(under 2 t_s per arc); see mk3s_control.optimal.",
-                ],
+                "Saturation intervals S1, S2, ... (eq. 4): peak demand / limit, signed",
+                saturation_lines(results),
             ),
         ],
     )
 
 
-def robustness_table(rows) -> list[str]:
-    """Summarise :func:`~mk3s_control.robustness.compare_compensators` rows, one line a kind."""
-    kinds = list(dict.fromkeys(r.kind for r in rows))
-    head = (
-        f"{'compensator':<12}{'motion [s]':>11}{'nominal [mm]':>14}{'median [mm]':>13}"
-        f"{'worst [mm]':>12}{'saturating':>12}{'worst sat [%]':>15}"
-    )
-    lines = [head]
-    for kind in kinds:
-        rr = [r for r in rows if r.kind == kind]
-        err = np.array([1e3 * r.max_contour_error_m for r in rr])
-        sat = np.array([r.saturated_fraction for r in rr])
-        pert = sat[1:] if len(sat) > 1 else sat
-        lines.append(
-            f"{kind:<12}{rr[0].motion_time_s:>11.3f}{err[0]:>14.3f}"
-            f"{np.median(err[1:] if len(err) > 1 else err):>13.3f}{err.max():>12.3f}"
-            f"{f'{int((pert > 0).sum())}/{len(pert)}':>12}{100 * sat.max():>15.1f}"
-        )
-    return lines
+def _corner_figures(results):
+    from . import plots
+
+    groups: list = []
+    for label, res in results.items():
+        for path, members in groups:
+            if path.points.shape == res.path.points.shape and np.all(
+                path.points == res.path.points
+            ):
+                members[label] = res
+                break
+        else:
+            groups.append((res.path, {label: res}))
+    return [plots.plot_corner_zooms(members, path) for path, members in groups]
 
 
-def _robustness_page(config, rows):
-    n = max(r.sample for r in rows)
-    return _text_page(
-        "Compensators under model error",
-        [
-            (
-                f"Real Kp, Kv = model x U[{1 - ROBUST_SPREAD:g}, {1 + ROBUST_SPREAD:g}] "
-                "per joint, "
-                f"{n} draws (seed {ROBUST_SEED}), the same for every compensator",
-                robustness_table(rows),
-            ),
-            (
-                "Reading",
-                [
-                    "Each compensator gets its own plan (accel_headroom='auto' for the nominal "
-                    "servo), so motion times differ.",
-                    "nominal: max contour error with the model's gains; median/worst: over the "
-                    "perturbed servos; saturating: how many",
-                    "perturbed servos saturate a joint at least once.  Unequal gains make the "
-                    "joints lag differently, so the end effector",
-                    "leaves the path on the straight lines too; a plan at the nominal limit "
-                    "saturates a servo whose gains are higher.",
-                    "inverse: u = q + qd/Kp + qdd/(Kp Kv); zpetc: Tomizuka's zero phase error "
-                    "tracking controller for the ZOH servo.",
-                ],
-            ),
-        ],
-    )
+def _footer(digests) -> str:
+    from . import __version__
+
+    if len(digests) == 1:
+        return f"mk3s_control {__version__}  |  configuration {next(iter(digests.values()))}"
+    inner = ", ".join(f"{label} {d}" for label, d in digests.items())
+    return f"mk3s_control {__version__}  |  configurations {inner}"
 
 
-def _symbolic_page():
-    import sympy as sp
-    from matplotlib.figure import Figure
+def _render(pages, say, first_step, path, footer):
+    """Render ``[(what, make)]`` (make -> Figure or list), number the pages, write the PDF."""
+    from matplotlib.backends.backend_pdf import PdfPages
 
-    from .symbolic import (
-        chapter_goto_coefficients,
-        goto_derivation,
-        jacobian_det_expr,
-        jacobian_expr,
-    )
+    from .report_pages import add_footer
 
-    d = goto_derivation()
-    fig = Figure(figsize=_PAGE)
-    fig.text(
-        0.05,
-        0.95,
-        "Symbolic results (sympy) and the settled misprints",
-        fontsize=15,
-        weight="bold",
-        va="top",
-    )
-    y = 0.89
-    fig.text(
-        0.05,
-        y,
-        "Goto compensator, derived by pole placement with a reduced-order "
-        "observer (mk3s_control.symbolic.goto_derivation):",
-        fontsize=10,
-        va="top",
-    )
-    y -= 0.05
-    fig.text(
-        0.07,
-        y,
-        r"$F(s) = \dfrac{a_3 s^3 + a_2 s^2 + a_1 s + a_0}"
-        r"{(s-\mu_1)(s-\mu_2)(s-\gamma)}, \quad F(0) = +1$",
-        fontsize=12,
-        va="top",
-    )
-    y -= 0.075
-    sym = d.symbols
-    kp, kv, big_b = sym["Kp"], sym["Kv"], sp.Symbol("B")
-    compact = [d.Q, big_b + d.Q / kp, big_b / kp + d.Q / (kp * kv), big_b / (kp * kv)]
-    exact = all(sp.simplify(d.a[k] - compact[k].subs(big_b, d.P)) == 0 for k in range(4))
-    fig.text(
-        0.07,
-        y,
-        f"$B = P = {sp.latex(sp.collect(sp.factor_terms(d.P), kv))}$",
-        fontsize=11,
-        va="top",
-    )
-    y -= 0.05
-    for k in range(4):
-        tex = sp.latex(compact[k]).replace(r"\frac", r"\dfrac")
-        fig.text(0.07, y, f"$a_{k} = {tex}$", fontsize=11, va="top")
-        y -= 0.055
-    fig.text(
-        0.07,
-        y,
-        rf"$T(s) = G(s)F(s) = \dfrac{{P s + Q}}{{(s-\mu_1)(s-\mu_2)(s-\gamma)}},"
-        rf"\quad Q = {sp.latex(d.Q)}$",
-        fontsize=11,
-        va="top",
-    )
-    y -= 0.065
-    fig.text(
-        0.07, y, f"(the derived a0..a3 equal these forms exactly: {exact})", fontsize=9, va="top"
-    )
-    y -= 0.03
-    printed, sign = chapter_goto_coefficients()
-    same = all(sp.simplify(a - b) == 0 for a, b in zip(d.a, printed, strict=True))
-    fig.text(
-        0.07,
-        y,
-        f"equal to the printed a0..a3 term by term: {same}; the printed leading "
-        f"sign ({sign:+d}) would give F(0) = -1 and is a misprint.",
-        fontsize=9,
-        va="top",
-    )
-    y -= 0.045
-    fig.text(
-        0.05,
-        y,
-        r"Jacobian of eq. (1), $J = \partial(x, y, z)/\partial\theta$ "
-        "(equals the chapter's printed matrix; the tests prove it):",
-        fontsize=10,
-        va="top",
-    )
-    y -= 0.045
-    jac = jacobian_expr()
-    for i in range(3):
-        for j in range(3):
-            fig.text(
-                0.06 + 0.31 * j,
-                y,
-                f"$J_{{{i + 1}{j + 1}}} = {sp.latex(jac[i, j])}$",
-                fontsize=8,
-                va="top",
-            )
-        y -= 0.035
-    fig.text(0.07, y, rf"$\det J = {sp.latex(jacobian_det_expr())}$", fontsize=10, va="top")
-    y -= 0.05
-    notes = [
-        "Eq. (3) prints s^2 + 2 Kv s + Kp Kv; eq. (4) gives s^2 + Kv s + Kp Kv, the servo used "
-        "here (F's numerator contains it, not eq. (3)'s).",
-        "Eq. (10) for a negative step: t = (sqrt(qd^2 - 2 a dq) + qd) / a (the printed + under "
-        "the root is wrong).",
-        "Units of section 4.1: v_r = 0.15 m/s and v_t = 0.02 m/s (printed m/s^2). Eq. (15) lost "
-        "its t: x(t) = v_r t + x(P_F).",
-        "Link lengths and sample time are not in the chapter: (0.10, 0.25, 0.25) m and 1 ms are "
-        "assumptions.",
-    ]
-    fig.text(0.05, y, "Settled misprints and assumptions:", fontsize=10, weight="bold", va="top")
-    y -= 0.035
-    for line in notes:
-        fig.text(0.06, y, "- " + line, fontsize=8.5, va="top")
-        y -= 0.025
-    return fig
+    figs = []
+    k = first_step
+    for what, make in pages:
+        if what:
+            k += 1
+            say(k, what)
+        out = make()
+        figs += out if isinstance(out, list) else [out]
+    buf = io.BytesIO()
+    with PdfPages(buf, metadata=_METADATA) as pdf:
+        for i, fig in enumerate(figs, start=1):
+            add_footer(fig, footer, i, len(figs))
+            pdf.savefig(fig)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(path, buf.getvalue())
+    return len(figs)
 
 
-def build_report(config: Config | None = None, path=DEFAULT_REPORT, *, progress=True) -> Path:
+def _check_path(path):
+    path = Path(path)
+    if path.suffix.lower() != ".pdf":
+        raise ParameterError(f"report path must end in .pdf, got {str(path)!r}")
+    return path
+
+
+def _progress(progress, steps):
+    def say(k, what):
+        if progress:
+            print(f"[{k}/{steps}] {what}", file=sys.stderr, flush=True)
+
+    return say
+
+
+def build_report(config: Config | None = None, path=None, *, progress=True, label=None) -> Path:
     """Run both methods on a configuration and write the PDF report.
 
     Parameters
     ----------
     config : Config, optional
         Default: the chapter's experiment.
-    path : str or os.PathLike, default "reports/seed-experiment.pdf"
-        Output file; its folder is created if missing.  Written atomically.
+    path : str or os.PathLike, optional
+        Output file, ``.pdf``; its folder is created if missing.  Written
+        atomically.  Default :data:`DEFAULT_REPORT` for the chapter's
+        experiment and :data:`FALLBACK_REPORT` for any other configuration.
     progress : bool, keyword-only, default True
         Print one line per step to stderr.
+    label : str, optional, keyword-only
+        Name of the configuration in the title (the CLI gives the file name).
 
     Returns
     -------
@@ -403,74 +458,184 @@ def build_report(config: Config | None = None, path=DEFAULT_REPORT, *, progress=
 
     Notes
     -----
-    Pages: title (configuration, metrics of both methods, the plan's
-    constraints), Fig. 6, Fig. 7, the corners with the tolerance band, the
-    contour error, the compensator (Bode, pole-zero map, step and ramp
-    tracking of eq. 4 and eq. 16), and the symbolic results.
+    Pages: title (configuration, what differs from the chapter's
+    experiment, metrics of both methods, the plan's constraints, notes
+    computed from the configuration), Fig. 6, Fig. 7, the corners with the
+    tolerance band, the per-corner and saturation-interval tables, the
+    contour error, joint angles and velocities (plan ``q`` against servo
+    ``theta``), the taught data ``u`` against ``theta``, the compensator
+    (Bode, pole-zero map, step and ramp tracking of eq. 4 and eq. 16), the
+    time-optimal comparison, the model-error study and the symbolic
+    results; a footer on every page.
     """
-    from matplotlib.backends.backend_pdf import PdfPages
-
-    from . import plots
+    from . import joint_plots, plots
     from .experiment import run_experiment
+    from .metadata import config_digest
+    from .report_pages import optimal_page, robustness_page, symbolic_page
     from .robustness import compare_compensators
 
     config = default_config() if config is None else config
-    path = Path(path)
-    if path.suffix.lower() != ".pdf":
-        raise ParameterError(f"report path must end in .pdf, got {str(path)!r}")
-    steps = 12
-
-    def say(k, what):
-        if progress:
-            print(f"[{k}/{steps}] {what}", file=sys.stderr, flush=True)
-
-    results = {}
-    for k, method in enumerate(("proposed", "conventional"), start=1):
-        say(k, f"planning and simulating the {method} method")
-        results[method] = run_experiment(config, method=method)
-    path_obj = results["proposed"].path
-    say(3, f"compensators under model error ({ROBUST_SAMPLES} real servos each)")
-    robust = compare_compensators(
-        config, samples=ROBUST_SAMPLES, spread=ROBUST_SPREAD, seed=ROBUST_SEED
-    )
+    if not isinstance(config, Config):
+        raise ParameterError(f"config must be a Config, got {type(config).__name__}")
+    if path is None:
+        path = DEFAULT_REPORT if config == default_config() else FALLBACK_REPORT
+    path = _check_path(path)
+    s = config.servo
     pages = [
-        ("title page and metrics", lambda: _title_page(config, results)),
+        ("title page and metrics", lambda: _title_pages(config, results, label)),
         ("Fig. 6: speed and joint accelerations", lambda: plots.plot_fig6(results)),
-        ("Fig. 7: end-effector path", lambda: plots.plot_fig7(results, path_obj)),
-        ("corners and tolerance band", lambda: plots.plot_corner_zooms(results, path_obj)),
+        ("Fig. 7: end-effector path", lambda: plots.plot_fig7(results)),
+        ("corners and tolerance band", lambda: _corner_figures(results)),
+        ("corner and saturation tables", lambda: _table_pages(results)),
         ("contour error", lambda: plots.plot_contour_error(results)),
+        ("joint angles and velocities", lambda: joint_plots.plot_joint_motion(results)),
+        ("taught data", lambda: joint_plots.plot_taught_data(results)),
         (
             "compensator",
             lambda: plots.plot_compensator(
-                config.servo.position_gain[0],
-                config.servo.velocity_gain[0],
-                config.poles.mu1,
-                config.poles.mu2,
-                config.poles.gamma,
+                s.position_gain[0], s.velocity_gain[0], *_real_poles(config)
             ),
         ),
         (
             "against the time-optimal planner",
-            lambda: _optimal_page(
+            lambda: optimal_page(
                 config,
                 results["proposed"].planning_robot,
                 results["proposed"].plan.planner_params,
             ),
         ),
-        ("model-error table and figure", lambda: _robustness_page(config, robust)),
+        (
+            "model-error table and figure",
+            lambda: robustness_page(robust, ROBUST_SPREAD, ROBUST_SEED),
+        ),
         ("", lambda: plots.plot_robustness(robust, config.planner.tolerance)),
-        ("symbolic results", _symbolic_page),
+        ("symbolic results", symbolic_page),
     ]
-    buf = io.BytesIO()
-    with PdfPages(buf, metadata=_METADATA) as pdf:
-        k = 3
-        for what, make in pages:
-            if what:
-                k += 1
-                say(k, what)
-            pdf.savefig(make())
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(path, buf.getvalue())
+    steps = 3 + sum(1 for what, _ in pages if what)
+    say = _progress(progress, steps)
+    results = {}
+    for k, method in enumerate(("proposed", "conventional"), start=1):
+        say(k, f"planning and simulating the {method} method")
+        results[method] = run_experiment(config, method=method)
+    say(3, f"compensators under model error ({ROBUST_SAMPLES} real servos each)")
+    robust = compare_compensators(
+        config, samples=ROBUST_SAMPLES, spread=ROBUST_SPREAD, seed=ROBUST_SEED
+    )
+    n = _render(pages, say, 3, path, _footer({"": config_digest(config)}))
     if progress:
-        print(f"wrote {path} ({len(pages)} pages)", file=sys.stderr, flush=True)
+        print(f"wrote {path} ({n} pages)", file=sys.stderr, flush=True)
     return path
+
+
+def _real_poles(config):
+    p = config.poles
+    return p.mu1, p.mu2, p.gamma
+
+
+def build_comparison_report(configs, path=FALLBACK_REPORT, *, progress=True) -> Path:
+    """Run several configurations and write one PDF that compares them.
+
+    Parameters
+    ----------
+    configs : dict of str to Config
+        Label (e.g. the file name, :func:`file_labels`) to configuration, in
+        the order to show; at least two.  Each runs its own
+        ``[planner] method``.
+    path : str or os.PathLike, default "mk3s-report.pdf"
+        Output file, ``.pdf``; written atomically.
+    progress : bool, keyword-only, default True
+        Print one line per step to stderr.
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+
+    Raises
+    ------
+    ParameterError
+        For fewer than two configurations, a bad path, or a run that fails
+        (the message names its label).
+
+    Notes
+    -----
+    Pages: the configurations (their digests and the keys in which they
+    differ), the metrics side by side and each one's notes; Fig. 6 and
+    Fig. 7 with one entry per configuration; the corners (one page per
+    objective path); the per-corner and saturation tables; the contour
+    error; joint angles and velocities; taught data.
+    """
+    from . import joint_plots, plots
+    from .exceptions import Mk3sError
+    from .experiment import run_experiment
+    from .metadata import config_digest
+
+    if not isinstance(configs, dict) or len(configs) < 2:
+        raise ParameterError("a comparison needs a dict of at least two labelled configurations")
+    for label, cfg in configs.items():
+        if not isinstance(cfg, Config):
+            raise ParameterError(f"configs[{label!r}] must be a Config, got {type(cfg).__name__}")
+    path = _check_path(path)
+    pages = [
+        ("comparison title page", lambda: _comparison_title(configs, results)),
+        ("Fig. 6: speed and joint accelerations", lambda: plots.plot_fig6(results)),
+        ("Fig. 7: end-effector path", lambda: plots.plot_fig7(results)),
+        ("corners and tolerance band", lambda: _corner_figures(results)),
+        ("corner and saturation tables", lambda: _table_pages(results)),
+        ("contour error", lambda: plots.plot_contour_error(results)),
+        ("joint angles and velocities", lambda: joint_plots.plot_joint_motion(results)),
+        ("taught data", lambda: joint_plots.plot_taught_data(results)),
+    ]
+    steps = len(configs) + len(pages)
+    say = _progress(progress, steps)
+    results = {}
+    for k, (label, cfg) in enumerate(configs.items(), start=1):
+        say(k, f"planning and simulating {label} ({cfg.planner.method})")
+        try:
+            results[label] = run_experiment(cfg)
+        except Mk3sError as exc:
+            raise type(exc)(f"{label}: {exc}") from None
+    digests = {label: config_digest(cfg) for label, cfg in configs.items()}
+    n = _render(pages, say, len(configs), path, _footer(digests))
+    if progress:
+        print(f"wrote {path} ({n} pages)", file=sys.stderr, flush=True)
+    return path
+
+
+def _comparison_title(configs, results):
+    from .config import toml_value
+    from .metadata import config_digest
+    from .report_pages import text_pages
+
+    labels = list(configs)
+    cfgs = list(configs.values())
+    info = [
+        f"{label}: configuration {config_digest(cfg)}, {cfg.planner.method} planner, "
+        f"{cfg.compensator.kind} compensator"
+        + (" (the chapter's experiment)" if cfg == default_config() else "")
+        for label, cfg in configs.items()
+    ]
+    differ = []
+    for key in all_keys():
+        values = [c.get_key(key) for c in cfgs]
+        if any(v != values[0] for v in values[1:]):
+            shown = []
+            for label, value in zip(labels, values, strict=True):
+                try:
+                    shown.append(f"{label} = {toml_value(value)}")
+                except ParameterError:
+                    shown.append(f"{label} = {value!r}")
+            differ += textwrap.wrap(f"{key}: " + ";  ".join(shown), _WIDTH)
+    blocks = [
+        ("Configurations", info),
+        ("Keys that differ", differ or ["none: the configurations are equal"]),
+        (
+            "Closed-loop metrics (simulated robot, saturating servos of eq. 4)",
+            _metrics_lines(results),
+        ),
+    ]
+    for label, cfg in configs.items():
+        res = results[label]
+        notes = report_notes(cfg, {res.method: res})
+        blocks.append((f"Notes on {label}", notes))
+    return text_pages("mk3s_control: comparison of " + ", ".join(labels), blocks)

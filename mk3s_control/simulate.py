@@ -21,6 +21,7 @@ of eq. (4) with acceleration saturation.  Two engines compute the response:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,6 +69,55 @@ class ServoResponse:
     demand: np.ndarray
     demand_end: np.ndarray
     saturated: np.ndarray
+
+    def __repr__(self) -> str:
+        from .display import short_repr
+
+        return short_repr(
+            "ServoResponse",
+            {
+                "samples": int(self.t.shape[0]),
+                "sample_time": float(self.t[1] - self.t[0]) if self.t.shape[0] > 1 else math.nan,
+                "saturated_samples": tuple(int(k) for k in self.saturated.sum(axis=0)),
+            },
+        )
+
+    def to_timeresponse(self):
+        """Return the response as python-control's ``TimeResponseData``, signals named.
+
+        Returns
+        -------
+        control.TimeResponseData
+            ``time`` [s]; outputs ``theta1..3`` [rad], ``thetad1..3``
+            [rad/s], ``thetadd1..3`` [rad/s^2] and the unsaturated
+            ``demand1..3`` [rad/s^2]; states ``theta1, thetad1, theta2, ...``
+            (the order of :func:`~mk3s_control.servo.arm_servo_ss`); no
+            inputs (the taught data are not part of a ServoResponse: see
+            :meth:`~mk3s_control.closed_loop.ClosedLoopResult.to_timeresponse`).
+            ``response.outputs["theta1"]`` and python-control's ``plot()``
+            and ``to_pandas()`` take the names.
+
+        Notes
+        -----
+        The servos of eq. (4) for the three joints.
+        """
+        import control
+
+        joints = (1, 2, 3)
+        outputs = np.vstack([self.theta.T, self.thetad.T, self.thetadd.T, self.demand.T])
+        states = np.stack([self.theta.T, self.thetad.T], axis=1).reshape(6, -1)
+        return control.TimeResponseData(
+            np.asarray(self.t),
+            outputs,
+            states,
+            issiso=False,
+            output_labels=[
+                f"{s}{j}" for s in ("theta", "thetad", "thetadd", "demand") for j in joints
+            ],
+            state_labels=[f"{s}{j}" for j in joints for s in ("theta", "thetad")],
+            sysname="arm_servo",
+            title="Saturating joint servos, eq. (4)",
+        )
 
 
 def _check_inputs(u, dt, kp, kv, accel_max, initial_state):

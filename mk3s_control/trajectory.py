@@ -125,6 +125,33 @@ class Trajectory:
     def __len__(self) -> int:
         return int(self.t.shape[0])
 
+    def __repr__(self) -> str:
+        from .display import short_repr
+
+        return short_repr(
+            "Trajectory",
+            {
+                "samples": len(self),
+                "sample_time": self.sample_time,
+                "duration": self.duration,
+                "pieces": len(self.segments()),
+            },
+        )
+
+    def _repr_html_(self) -> str:
+        from .display import html_table
+
+        rows = [
+            (lab, float(self.t[a]), float(self.t[b - 1]), b - a, float(self.speed[a:b].max()))
+            for lab, a, b in self.segments()
+        ]
+        return html_table(
+            ("piece", "start [s]", "end [s]", "samples", "max speed [m/s]"),
+            rows,
+            caption=f"Trajectory: {len(self)} samples every {self.sample_time:g} s, "
+            f"{self.duration:.4g} s",
+        )
+
     def segments(self) -> list[tuple[str, int, int]]:
         """Return the runs of equal consecutive labels.
 

@@ -73,6 +73,7 @@ def test_round_trip_config_edit_simulate(tmp_path, capsys):
         "metrics.json",
         "response.csv",
         "trajectory.csv",
+        "trajectory.json",
     ]
     head, rows = _read(out / "trajectory.csv")
     assert head == TRAJ_COLS
@@ -113,7 +114,8 @@ def test_rerun_replaces_own_output_whole(tmp_path):
     assert main(["plan", "-o", str(out)]) == 0
     # the old response and metrics do not linger next to the new trajectory
     assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [
-        "trajectory.csv"
+        "trajectory.csv",
+        "trajectory.json",
     ]
 
 

@@ -130,17 +130,20 @@ def config_lines(config: Config, width: int = 125) -> list:
     list of str
         ``"[table]  key value unit, ..."``; per-joint values that are equal
         for the three joints are printed once, a key left out as its
-        fallback's value, an assumption of ours with a ``*``.
+        fallback's value, an assumption of ours that is still at its
+        default with a ``*`` (a value the user set is not an assumption).
     """
+    default = default_config()
     lines = []
     for name, cls in TABLES.items():
         items = []
         for k in cls.KEYS.values():
             value = config.get_key(k.path)
+            assumed = k.assumption and value == default.get_key(k.path)
             if k.per_joint and len(set(value)) == 1:
                 value = value[0]
             unit = f" {k.unit}" if k.unit not in ("", "-") else ""
-            star = "*" if k.assumption else ""
+            star = "*" if assumed else ""
             items.append(f"{k.name}{star} {_short(value)}{unit}")
         lead = f"{f'[{name}]':<14}"
         line = lead

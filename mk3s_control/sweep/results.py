@@ -241,6 +241,34 @@ class SweepResult:
     def __len__(self) -> int:
         return len(self.rows)
 
+    def __repr__(self) -> str:
+        from ..display import short_repr
+
+        return short_repr(
+            "SweepResult",
+            {
+                "settings": len(self.rows),
+                "ok": len(self.ok()),
+                "failed": len(self.errors()),
+                "feasible": sum(bool(r.get("feasible")) for r in self.rows),
+                "output": str(self.output) if self.output is not None else None,
+            },
+        )
+
+    def _repr_html_(self, max_rows: int = 30) -> str:
+        from ..display import html_table
+
+        params = list(self.spec.parameter_columns)
+        shown = ("motion_time_s", "max_contour_error_m", "feasible", "status")
+        rows = [[r.get(c, "") for c in params + list(shown)] for r in self.rows[:max_rows]]
+        more = len(self.rows) - len(rows)
+        return html_table(
+            params + list(shown),
+            rows,
+            caption=f"SweepResult: {len(self.rows)} settings"
+            + (f" (first {len(rows)} shown, {more} more)" if more > 0 else ""),
+        )
+
     @property
     def columns(self) -> tuple:
         """Column names (as in ``results.csv``)."""

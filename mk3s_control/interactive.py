@@ -1,0 +1,382 @@
+"""Interactive pole analysis: sliders for mu1 = mu2, gamma, Kp and Kv (notebook 02).
+
+:func:`analyse_poles` computes, for one setting, everything the sliders
+show: the frequency and step responses of the servo ``G`` (eq. 4), the
+compensator ``F`` (eq. 16) and ``T = G F``, the overshoot, the L1 norm
+``||h_T||_1`` by which the planner divides the acceleration limits
+(``accel_headroom = "auto"``), the flat bandwidth and residual lag, and a
+full closed-loop run of the configuration (contour error, saturation,
+motion time).  :class:`PoleExplorer` holds a figure and redraws it for a new
+setting (:meth:`PoleExplorer.update`, the sliders' callback, which a test
+drives without a browser); :meth:`PoleExplorer.widgets` wires it to
+ipywidgets sliders (extra ``notebooks``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .exceptions import Mk3sError, ParameterError
+
+__all__ = ["PoleAnalysis", "PoleExplorer", "analyse_poles", "pole_config"]
+
+#: Slider ranges (min, max, step): mu1 = mu2 and gamma [rad/s], Kp and Kv [1/s].
+SLIDER_RANGES = {
+    "mu": (-240.0, -10.0, 5.0),
+    "gamma": (-800.0, -20.0, 10.0),
+    "kp": (2.0, 60.0, 0.5),
+    "kv": (2.0, 60.0, 0.5),
+}
+
+
+@dataclass(frozen=True, eq=False)
+class PoleAnalysis:
+    """What the sliders show for one setting of ``mu1 = mu2``, ``gamma``, ``Kp`` and ``Kv``.
+
+    Attributes
+    ----------
+    mu, gamma : float
+        Regulator poles ``mu1 = mu2`` and observer pole [rad/s].
+    kp, kv : float
+        Servo gains of every joint [1/s].
+    config : Config
+        The configuration run (the base with these four values).
+    frequencies : ndarray, shape (m,)
+        Frequencies [rad/s] of the responses.
+    g_response, f_response, t_response : ndarray of complex, shape (m,)
+        ``G(jw)``, ``F(jw)``, ``T(jw)``.
+    step_time : ndarray, shape (k,)
+        Times [s] of the step responses.
+    g_step, t_step : ndarray, shape (k,)
+        Unit step responses of ``G`` and ``T`` [rad].
+    overshoot : float
+        Step overshoot of ``T``, ``max y - 1`` (0 if monotone).
+    servo_overshoot : float
+        Step overshoot of ``G``.
+    headroom : float
+        The factor ``accel_headroom = "auto"`` divides joint 1's limit by
+        (``||h||_1`` of the configured chain: ``T`` for the Goto compensator).
+    flat_bandwidth : float
+        Largest frequency with ``|T(jw)|`` within 1 % of 1 [rad/s].
+    residual_lag : float
+        Low-frequency lag of ``T`` [s].
+    metrics : Metrics or None
+        The closed-loop run's metrics (``None`` if not run or it failed).
+    error : str or None
+        Why the run failed (e.g. the ``PlanningError``), else ``None``.
+    """
+
+    mu: float
+    gamma: float
+    kp: float
+    kv: float
+    config: object
+    frequencies: np.ndarray
+    g_response: np.ndarray
+    f_response: np.ndarray
+    t_response: np.ndarray
+    step_time: np.ndarray
+    g_step: np.ndarray
+    t_step: np.ndarray
+    overshoot: float
+    servo_overshoot: float
+    headroom: float
+    flat_bandwidth: float
+    residual_lag: float
+    metrics: object = None
+    error: str | None = None
+
+    def lines(self) -> list:
+        """Return the numbers as short text lines (the sliders' text panel).
+
+        Returns
+        -------
+        list of str
+        """
+        out = [
+            f"step overshoot of T  {100 * self.overshoot:7.2f} %",
+            f"step overshoot of G  {100 * self.servo_overshoot:7.2f} %",
+            f"headroom ||h||_1     {self.headroom:7.4f}",
+            f"flat bandwidth of T  {self.flat_bandwidth:7.3f} rad/s",
+            f"residual lag of T    {1e3 * self.residual_lag:7.3f} ms",
+            "",
+            "closed loop (proposed plan, chapter's path):",
+        ]
+        m = self.metrics
+        if m is None:
+            out.append(f"  not run: {self.error}" if self.error else "  not run")
+            return out
+        rho = self.config.planner.tolerance
+        out += [
+            f"  motion time        {m.motion_time_s:8.3f} s",
+            f"  max contour error  {1e3 * m.max_contour_error_m:8.3f} mm (rho {1e3 * rho:g})",
+            "  saturated j1/j2/j3 "
+            + "/".join(f"{100 * x:.1f}" for x in m.saturated_fraction)
+            + " %",
+            "  max demand / limit " + "/".join(f"{x:.2f}" for x in m.max_demand_over_limit),
+        ]
+        return out
+
+
+def pole_config(mu, gamma, kp, kv, config=None):
+    """Return a configuration with ``mu1 = mu2 = mu``, ``gamma`` and the gains of every joint.
+
+    Parameters
+    ----------
+    mu : float
+        Regulator poles ``mu1 = mu2`` [rad/s], negative.
+    gamma : float
+        Observer pole [rad/s], negative.
+    kp, kv : float
+        Servo gains ``Kp``, ``Kv`` of all three joints [1/s], positive.
+    config : Config, optional
+        The base; default the chapter's experiment.
+
+    Returns
+    -------
+    Config
+        Validated (a one-line ``ConfigError`` names a bad key).
+    """
+    from .config import default_config
+
+    cfg = default_config() if config is None else config
+    return (
+        cfg.replace_key("servo.position_gain", float(kp))
+        .replace_key("servo.velocity_gain", float(kv))
+        .replace_key("compensator.regulator_poles", [float(mu), float(mu)])
+        .replace_key("compensator.observer_pole", float(gamma))
+    )
+
+
+def _overshoot(y) -> float:
+    return max(0.0, float(np.max(y)) - 1.0)
+
+
+def analyse_poles(mu, gamma, kp, kv, *, config=None, run=True) -> PoleAnalysis:
+    """Analyse one setting of the poles and gains, and run its closed loop.
+
+    Parameters
+    ----------
+    mu : float
+        Regulator poles ``mu1 = mu2`` [rad/s].
+    gamma : float
+        Observer pole [rad/s].
+    kp, kv : float
+        Servo gains of every joint [1/s].
+    config : Config, optional, keyword-only
+        The base configuration (path, limits, compensator kind, ...);
+        default the chapter's experiment.
+    run : bool, keyword-only, default True
+        Run the whole pipeline (:func:`~mk3s_control.experiment.run_experiment`)
+        for the contour error, saturation and motion time.
+
+    Returns
+    -------
+    PoleAnalysis
+
+    Raises
+    ------
+    ParameterError
+        For invalid gains or poles (a run that cannot be planned is not an
+        error: its reason is in ``PoleAnalysis.error``).
+
+    Notes
+    -----
+    Eq. (4) (``G``), eq. (16) (``F``), ``T = G F``; the headroom is that of
+    :func:`~mk3s_control.experiment.accel_headroom`.
+    """
+    import control
+
+    from .analysis import flat_bandwidth
+    from .compensator import goto_compensator, residual_lag, tracking_tf
+    from .experiment import accel_headroom, run_experiment
+    from .servo import servo_tf
+
+    cfg = pole_config(mu, gamma, kp, kv, config)
+    g = servo_tf(kp, kv)
+    f = goto_compensator(kp, kv, mu, mu, gamma)
+    t = tracking_tf(kp, kv, mu, mu, gamma)
+    w = np.logspace(-1, 4, 500)
+    slowest = min(np.abs(np.real(g.poles())).min(), np.abs(np.real(t.poles())).min())
+    t_step = np.linspace(0.0, min(12.0 / slowest, 5.0), 3001)
+    g_step = np.asarray(control.step_response(g, t_step).outputs)
+    tt_step = np.asarray(control.step_response(t, t_step).outputs)
+    metrics, error = None, None
+    if run:
+        try:
+            metrics = run_experiment(cfg).metrics
+        except Mk3sError as exc:
+            error = str(exc)
+    return PoleAnalysis(
+        mu=float(mu),
+        gamma=float(gamma),
+        kp=float(kp),
+        kv=float(kv),
+        config=cfg,
+        frequencies=w,
+        g_response=g(1j * w),
+        f_response=f(1j * w),
+        t_response=t(1j * w),
+        step_time=t_step,
+        g_step=g_step,
+        t_step=tt_step,
+        overshoot=_overshoot(tt_step),
+        servo_overshoot=_overshoot(g_step),
+        headroom=float(accel_headroom(cfg)[0]),
+        flat_bandwidth=flat_bandwidth(t),
+        residual_lag=residual_lag(kp, kv, mu, mu, gamma),
+        metrics=metrics,
+        error=error,
+    )
+
+
+class PoleExplorer:
+    """A figure that follows sliders for ``mu1 = mu2``, ``gamma``, ``Kp`` and ``Kv``.
+
+    Parameters
+    ----------
+    config : Config, optional
+        The base configuration; default the chapter's experiment.  Its
+        regulator poles must be real.
+    run : bool, keyword-only, default True
+        Run the closed loop on every update (about a second).
+
+    Attributes
+    ----------
+    figure : matplotlib.figure.Figure
+        Redrawn by :meth:`update`.
+    analysis : PoleAnalysis
+        The last setting's analysis.
+    updates : int
+        How many settings were analysed.
+
+    Raises
+    ------
+    ParameterError
+        If the base configuration's regulator poles are complex.
+
+    Examples
+    --------
+    In a notebook: ``PoleExplorer().widgets()`` shows the sliders and the
+    figure; from Python, ``PoleExplorer().update(mu=-120)`` redraws it.
+    """
+
+    def __init__(self, config=None, *, run=True):
+        from matplotlib.figure import Figure
+
+        from .config import default_config
+
+        self.config = default_config() if config is None else config
+        poles = self.config.poles
+        if isinstance(poles.mu1, complex) or isinstance(poles.mu2, complex):
+            raise ParameterError("the sliders need real regulator poles (mu1 = mu2)")
+        self.run = bool(run)
+        self.values = {
+            "mu": float(poles.mu1),
+            "gamma": float(poles.gamma),
+            "kp": float(self.config.servo.position_gain[0]),
+            "kv": float(self.config.servo.velocity_gain[0]),
+        }
+        self.figure = Figure(figsize=(11.69, 6.5), layout="constrained")
+        self.analysis = None
+        self.updates = 0
+        self._output = None
+
+    def update(self, **values) -> PoleAnalysis:
+        """Analyse a new setting and redraw the figure (the sliders' callback).
+
+        Parameters
+        ----------
+        **values : float
+            Any of ``mu``, ``gamma`` [rad/s], ``kp``, ``kv`` [1/s]; the
+            others keep their last values.
+
+        Returns
+        -------
+        PoleAnalysis
+            The new analysis (also :attr:`analysis`).
+
+        Raises
+        ------
+        ParameterError
+            For an unknown name or an invalid value.
+        """
+        from .joint_plots import plot_pole_analysis
+
+        unknown = sorted(set(values) - set(self.values))
+        if unknown:
+            raise ParameterError(f"unknown slider {unknown[0]!r} (sliders: mu, gamma, kp, kv)")
+        self.values.update({k: float(v) for k, v in values.items()})
+        self.analysis = analyse_poles(**self.values, config=self.config, run=self.run)
+        self.updates += 1
+        plot_pole_analysis(self.analysis, self.figure)
+        self._show()
+        return self.analysis
+
+    def _show(self):
+        if self._output is None:
+            return
+        from IPython.display import display
+
+        self._output.clear_output(wait=True)
+        with self._output:
+            display(self.figure)
+
+    def widgets(self):
+        """Return ipywidgets sliders for mu1 = mu2, gamma, Kp, Kv above the figure.
+
+        Returns
+        -------
+        ipywidgets.VBox
+            Four ``FloatSlider`` (``continuous_update=False``: one closed-loop
+            run per release) and an ``Output`` showing the figure; moving
+            a slider calls :meth:`update`.
+
+        Raises
+        ------
+        MissingDependencyError
+            Without ipywidgets (``pip install -e '.[notebooks]'``).
+        """
+        try:
+            import ipywidgets as ipw
+        except ImportError:
+            from .exceptions import MissingDependencyError
+
+            raise MissingDependencyError(
+                "the sliders need ipywidgets: pip install -e '.[notebooks]'"
+            ) from None
+        labels = {
+            "mu": "mu1 = mu2 [rad/s]",
+            "gamma": "gamma [rad/s]",
+            "kp": "Kp [1/s]",
+            "kv": "Kv [1/s]",
+        }
+        sliders = {}
+        for name, (lo, hi, step) in SLIDER_RANGES.items():
+            value = min(max(self.values[name], lo), hi)
+            sliders[name] = ipw.FloatSlider(
+                value=value,
+                min=lo,
+                max=hi,
+                step=step,
+                description=labels[name],
+                continuous_update=False,
+                style={"description_width": "initial"},
+                layout=ipw.Layout(width="45%"),
+            )
+        self.sliders = sliders
+        self._output = ipw.Output()
+
+        def on_change(change, name):
+            self.update(**{name: change["new"]})
+
+        for name, slider in sliders.items():
+            slider.observe(lambda change, name=name: on_change(change, name), names="value")
+        self.update(**{k: s.value for k, s in sliders.items()})
+        rows = [
+            ipw.HBox([sliders["mu"], sliders["gamma"]]),
+            ipw.HBox([sliders["kp"], sliders["kv"]]),
+        ]
+        return ipw.VBox([*rows, self._output])

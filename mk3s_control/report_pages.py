@@ -1,0 +1,479 @@
+"""Pages of the PDF report: text pages, tables, the footer, and the fixed pages.
+
+:mod:`mk3s_control.report` assembles the pages; this module renders them
+(matplotlib, imported on first use).  Every number on a page is computed
+from the results given, none is quoted.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "PAGE_SIZE",
+    "add_footer",
+    "corner_lines",
+    "optimal_lines",
+    "optimal_page",
+    "robustness_page",
+    "robustness_table",
+    "saturation_lines",
+    "symbolic_page",
+    "text_pages",
+]
+
+#: A4 landscape [in].
+PAGE_SIZE = (11.69, 8.27)
+
+
+def text_pages(title, blocks) -> list:
+    """Render blocks of monospaced text on as many pages as they need.
+
+    Parameters
+    ----------
+    title : str
+        Title of every page (``(continued)`` on the later ones).
+    blocks : list of (str, list of str)
+        ``(heading, lines)`` in order; a block longer than a page continues
+        on the next one, its heading repeated.
+
+    Returns
+    -------
+    list of matplotlib.figure.Figure
+        At least one page.
+    """
+    from matplotlib.figure import Figure
+
+    pages = []
+    fig, y = None, 0.0
+    bottom, line_h, head_h, gap = 0.05, 0.0208, 0.03, 0.01
+
+    def new_page():
+        nonlocal fig, y
+        fig = Figure(figsize=PAGE_SIZE)
+        head = title if not pages else f"{title} (continued)"
+        fig.text(0.05, 0.95, head, fontsize=15, weight="bold", va="top")
+        pages.append(fig)
+        y = 0.90
+
+    new_page()
+    for heading, lines in blocks:
+        lines = list(lines)
+        first = True
+        while first or lines:
+            if y - head_h - line_h < bottom:
+                new_page()
+            text = heading if first else f"{heading} (continued)"
+            fig.text(0.05, y, text, fontsize=11, weight="bold", va="top")
+            y -= head_h
+            room = max(1, int((y - bottom) / line_h))
+            chunk, lines = lines[:room], lines[room:]
+            for line in chunk:
+                fig.text(0.06, y, line, fontsize=8.2, family="monospace", va="top")
+                y -= line_h
+            y -= gap
+            first = False
+            if lines:
+                new_page()
+    return pages
+
+
+def add_footer(fig, text: str, page: int, pages: int) -> None:
+    """Write the footer (package version, configuration hash, page number) on a page.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The page; a constrained layout is shrunk to leave room for the footer.
+    text : str
+        Left part of the footer, e.g. ``"mk3s_control 0.1.0 | configuration 1a2b3c4d5e6f"``.
+    page, pages : int
+        This page's number (1-based) and the number of pages.
+    """
+    engine = fig.get_layout_engine()
+    if engine is not None and hasattr(engine, "set"):
+        engine.set(rect=(0.0, 0.03, 1.0, 0.97))
+    fig.text(0.05, 0.012, text, fontsize=7, color="0.35", va="bottom")
+    fig.text(
+        0.95, 0.012, f"page {page} of {pages}", fontsize=7, color="0.35", va="bottom", ha="right"
+    )
+
+
+def corner_lines(results) -> list:
+    """Tabulate every corner of every run: angle, arc radius and speed, largest contour error.
+
+    Parameters
+    ----------
+    results : dict of str to ExperimentResult
+        Label to run.
+
+    Returns
+    -------
+    list of str
+        A header, then one line per run and corner
+        (:func:`~mk3s_control.summaries.corner_rows`).
+    """
+    from .summaries import corner_rows
+
+    width = max(5, *(len(k) for k in results))
+    lines = [
+        f"{'run':<{width}}  corner  {'point B [mm]':<22}{'beta [deg]':>11}{'radius [mm]':>13}"
+        f"{'speed [m/s]':>13}{'max error [mm]':>16}{'/ rho':>8}"
+    ]
+    for label, res in results.items():
+        rho = res.config.planner.tolerance
+        for row in corner_rows(res):
+            pt = ", ".join(f"{1e3 * c:.0f}" for c in row.point)
+            radius = "-" if np.isnan(row.radius_m) else f"{1e3 * row.radius_m:.3f}"
+            lines.append(
+                f"{label:<{width}}  {row.corner:>6}  {'(' + pt + ')':<22}"
+                f"{np.degrees(row.angle_rad):>11.2f}{radius:>13}{row.speed_m_per_s:>13.4f}"
+                f"{1e3 * row.max_error_m:>16.3f}{row.max_error_m / rho:>8.2f}"
+            )
+    return lines
+
+
+def saturation_lines(results) -> list:
+    """Tabulate the saturation intervals S1, S2, ... of every run with their peak demand.
+
+    Parameters
+    ----------
+    results : dict of str to ExperimentResult
+        Label to run.
+
+    Returns
+    -------
+    list of str
+        A header, one line per interval
+        (:func:`~mk3s_control.summaries.saturation_rows`), or one line per
+        run that does not saturate.
+    """
+    from .summaries import saturation_rows
+
+    width = max(5, *(len(k) for k in results))
+    lines = [
+        f"{'run':<{width}}  {'name':<6}{'joint':>6}{'start [s]':>11}{'end [s]':>10}"
+        f"{'length [ms]':>13}{'peak demand / limit':>21}"
+    ]
+    for label, res in results.items():
+        rows = saturation_rows(res)
+        if not rows:
+            lines.append(
+                f"{label:<{width}}  no joint saturates (demand within the limit "
+                "at both ends of every sample interval)"
+            )
+        for r in rows:
+            lines.append(
+                f"{label:<{width}}  {r.name:<6}{r.joint:>6}{r.start_s:>11.3f}{r.end_s:>10.3f}"
+                f"{1e3 * (r.end_s - r.start_s):>13.1f}{r.sign * r.peak_demand_over_limit:>+21.3f}"
+            )
+    return lines
+
+
+def optimal_lines(config, plan_robot, plan_params=None) -> list[str]:
+    """Compare the proposed planner with toppra's time optimum, as text lines for the report.
+
+    Parameters
+    ----------
+    config : Config
+        The configuration (path, planner settings).
+    plan_robot : RobotParams
+        The limits the experiment planned with (accel headroom applied).
+    plan_params : PlannerParams, optional
+        The planner settings the experiment used (speed headroom applied);
+        default ``config.planner_params``.
+
+    Returns
+    -------
+    list of str
+        One block per set of limits (the servo's own, and the experiment's
+        planning limits): motion times at two toppra grids, the
+        extrapolated optimum ``2 T(2N) - T(N)``, the ratio, and the measured
+        violations of each motion; or one line saying toppra is missing.
+    """
+    from .exceptions import MissingDependencyError
+    from .optimal import compare_with_optimal
+    from .planner import ObjectivePath
+
+    path = ObjectivePath(config.path.points, config.robot.link_lengths, elbow=config.robot.elbow)
+    lines = []
+    plan_params = config.planner_params if plan_params is None else plan_params
+    for title, robot, params in (
+        (
+            "servo limits (planner called directly, no headroom)",
+            config.robot_params,
+            config.planner_params,
+        ),
+        ("the experiment's planning limits (headroom applied)", plan_robot, plan_params),
+    ):
+        try:
+            coarse = compare_with_optimal(path, robot, params, gridpoints=2000)
+            fine = compare_with_optimal(path, robot, params, gridpoints=4000)
+        except MissingDependencyError as exc:
+            return [str(exc)]
+        best = 2 * fine.optimal_time - coarse.optimal_time
+        pv = fine.planner_violations
+        ov, sv = fine.optimal.violations, fine.optimal.spline_violations
+        lims = ", ".join(f"{a:.4g}" for a in robot.max_joint_accel)
+        lines += [
+            f"{title}: {lims} rad/s^2, v_r {params.rated_speed:.5g} m/s",
+            f"   planner {fine.planner_time:.4f} s;  toppra {coarse.optimal_time:.4f} s (2000 "
+            f"intervals), {fine.optimal_time:.4f} s (4000);  extrapolated optimum {best:.4f} s",
+            f"   planner / optimum = {fine.planner_time / best:.5f}",
+            f"   max |qdd|/limit - 1:  planner {pv.accel_ratio.max() - 1:+.1e},  toppra's motion "
+            f"{ov.accel_ratio.max() - 1:+.1e},  toppra's spline output "
+            f"{sv.accel_ratio.max() - 1:+.1e}",
+            f"   max speed/bound - 1:  planner {pv.speed_ratio - 1:+.1e},  toppra's motion "
+            f"{ov.speed_ratio - 1:+.1e},  toppra's spline output {sv.speed_ratio - 1:+.1e}",
+            "",
+        ]
+    return lines
+
+
+def optimal_page(config, plan_robot, plan_params=None) -> list:
+    """Render the comparison with toppra's time optimum (:func:`optimal_lines`) as pages.
+
+    Parameters
+    ----------
+    config : Config
+        The configuration.
+    plan_robot : RobotParams
+        The limits the experiment planned with.
+    plan_params : PlannerParams, optional
+        The planner settings the experiment used.
+
+    Returns
+    -------
+    list of matplotlib.figure.Figure
+    """
+    return text_pages(
+        "Against the time-optimal planner (toppra, same path and limits)",
+        [
+            (
+                "The planner's lines and arcs, in Cartesian arc length, through TOPP-RA with the "
+                "same joint acceleration and speed limits",
+                optimal_lines(config, plan_robot, plan_params),
+            ),
+            (
+                "Reading",
+                [
+                    "toppra's time converges from above at first order in its grid, so the "
+                    "optimum is extrapolated from two grids.",
+                    "Both motions are measured on a fine resampling; toppra's own cubic-spline "
+                    "output exceeds the acceleration",
+                    "limit (it cannot follow bang-bang accelerations), the motion its velocity "
+                    "profile defines does not.",
+                    "The remaining gap is mostly eq. (9) rounding each arc's speed down "
+                    "(under 2 t_s per arc); see mk3s_control.optimal.",
+                ],
+            ),
+        ],
+    )
+
+
+def robustness_table(rows) -> list[str]:
+    """Summarise :func:`~mk3s_control.robustness.compare_compensators` rows, one line a kind.
+
+    Parameters
+    ----------
+    rows : list of RobustnessRow
+        The rows, sample 0 of each kind the nominal servo.
+
+    Returns
+    -------
+    list of str
+        A header, then per compensator: motion time [s], nominal, median
+        and worst max contour error [mm], how many perturbed servos
+        saturate, and the worst saturated fraction [%].
+    """
+    kinds = list(dict.fromkeys(r.kind for r in rows))
+    head = (
+        f"{'compensator':<12}{'motion [s]':>11}{'nominal [mm]':>14}{'median [mm]':>13}"
+        f"{'worst [mm]':>12}{'saturating':>12}{'worst sat [%]':>15}"
+    )
+    lines = [head]
+    for kind in kinds:
+        rr = [r for r in rows if r.kind == kind]
+        err = np.array([1e3 * r.max_contour_error_m for r in rr])
+        sat = np.array([r.saturated_fraction for r in rr])
+        pert = sat[1:] if len(sat) > 1 else sat
+        lines.append(
+            f"{kind:<12}{rr[0].motion_time_s:>11.3f}{err[0]:>14.3f}"
+            f"{np.median(err[1:] if len(err) > 1 else err):>13.3f}{err.max():>12.3f}"
+            f"{f'{int((pert > 0).sum())}/{len(pert)}':>12}{100 * sat.max():>15.1f}"
+        )
+    return lines
+
+
+def robustness_page(rows, spread, seed) -> list:
+    """Render the model-error table (:func:`robustness_table`) with its reading as pages.
+
+    Parameters
+    ----------
+    rows : list of RobustnessRow
+        From :func:`~mk3s_control.robustness.compare_compensators`.
+    spread : float
+        The relative spread of the real gains the rows were drawn with.
+    seed : int
+        Their seed.
+
+    Returns
+    -------
+    list of matplotlib.figure.Figure
+    """
+    n = max(r.sample for r in rows)
+    return text_pages(
+        "Compensators under model error",
+        [
+            (
+                f"Real Kp, Kv = model x U[{1 - spread:g}, {1 + spread:g}] "
+                "per joint, "
+                f"{n} draws (seed {seed}), the same for every compensator",
+                robustness_table(rows),
+            ),
+            (
+                "Reading",
+                [
+                    "Each compensator gets its own plan (accel_headroom='auto' for the nominal "
+                    "servo), so motion times differ.",
+                    "nominal: max contour error with the model's gains; median/worst: over the "
+                    "perturbed servos; saturating: how many",
+                    "perturbed servos saturate a joint at least once.  Unequal gains make the "
+                    "joints lag differently, so the end effector",
+                    "leaves the path on the straight lines too; a plan at the nominal limit "
+                    "saturates a servo whose gains are higher.",
+                    "inverse: u = q + qd/Kp + qdd/(Kp Kv); zpetc: Tomizuka's zero phase error "
+                    "tracking controller for the ZOH servo.",
+                ],
+            ),
+        ],
+    )
+
+
+def symbolic_page():
+    """Render the symbolic results (sympy) and the settled misprints.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The Goto compensator derived by pole placement (eq. 16, ``F(0) = +1``),
+        the Jacobian of eq. (1) and its determinant, the misprints of
+        eq. (3), (10), (15) and section 4.1.
+    """
+    import sympy as sp
+    from matplotlib.figure import Figure
+
+    from .symbolic import (
+        chapter_goto_coefficients,
+        goto_derivation,
+        jacobian_det_expr,
+        jacobian_expr,
+    )
+
+    d = goto_derivation()
+    fig = Figure(figsize=PAGE_SIZE)
+    fig.text(
+        0.05,
+        0.95,
+        "Symbolic results (sympy) and the settled misprints",
+        fontsize=15,
+        weight="bold",
+        va="top",
+    )
+    y = 0.89
+    fig.text(
+        0.05,
+        y,
+        "Goto compensator, derived by pole placement with a reduced-order "
+        "observer (mk3s_control.symbolic.goto_derivation):",
+        fontsize=10,
+        va="top",
+    )
+    y -= 0.05
+    fig.text(
+        0.07,
+        y,
+        r"$F(s) = \dfrac{a_3 s^3 + a_2 s^2 + a_1 s + a_0}"
+        r"{(s-\mu_1)(s-\mu_2)(s-\gamma)}, \quad F(0) = +1$",
+        fontsize=12,
+        va="top",
+    )
+    y -= 0.075
+    sym = d.symbols
+    kp, kv, big_b = sym["Kp"], sym["Kv"], sp.Symbol("B")
+    compact = [d.Q, big_b + d.Q / kp, big_b / kp + d.Q / (kp * kv), big_b / (kp * kv)]
+    exact = all(sp.simplify(d.a[k] - compact[k].subs(big_b, d.P)) == 0 for k in range(4))
+    fig.text(
+        0.07,
+        y,
+        f"$B = P = {sp.latex(sp.collect(sp.factor_terms(d.P), kv))}$",
+        fontsize=11,
+        va="top",
+    )
+    y -= 0.05
+    for k in range(4):
+        tex = sp.latex(compact[k]).replace(r"\frac", r"\dfrac")
+        fig.text(0.07, y, f"$a_{k} = {tex}$", fontsize=11, va="top")
+        y -= 0.055
+    fig.text(
+        0.07,
+        y,
+        rf"$T(s) = G(s)F(s) = \dfrac{{P s + Q}}{{(s-\mu_1)(s-\mu_2)(s-\gamma)}},"
+        rf"\quad Q = {sp.latex(d.Q)}$",
+        fontsize=11,
+        va="top",
+    )
+    y -= 0.065
+    fig.text(
+        0.07, y, f"(the derived a0..a3 equal these forms exactly: {exact})", fontsize=9, va="top"
+    )
+    y -= 0.03
+    printed, sign = chapter_goto_coefficients()
+    same = all(sp.simplify(a - b) == 0 for a, b in zip(d.a, printed, strict=True))
+    fig.text(
+        0.07,
+        y,
+        f"equal to the printed a0..a3 term by term: {same}; the printed leading "
+        f"sign ({sign:+d}) would give F(0) = -1 and is a misprint.",
+        fontsize=9,
+        va="top",
+    )
+    y -= 0.045
+    fig.text(
+        0.05,
+        y,
+        r"Jacobian of eq. (1), $J = \partial(x, y, z)/\partial\theta$ "
+        "(equals the chapter's printed matrix; the tests prove it):",
+        fontsize=10,
+        va="top",
+    )
+    y -= 0.045
+    jac = jacobian_expr()
+    for i in range(3):
+        for j in range(3):
+            fig.text(
+                0.06 + 0.31 * j,
+                y,
+                f"$J_{{{i + 1}{j + 1}}} = {sp.latex(jac[i, j])}$",
+                fontsize=8,
+                va="top",
+            )
+        y -= 0.035
+    fig.text(0.07, y, rf"$\det J = {sp.latex(jacobian_det_expr())}$", fontsize=10, va="top")
+    y -= 0.05
+    notes = [
+        "Eq. (3) prints s^2 + 2 Kv s + Kp Kv; eq. (4) gives s^2 + Kv s + Kp Kv, the servo used "
+        "here (F's numerator contains it, not eq. (3)'s).",
+        "Eq. (10) for a negative step: t = (sqrt(qd^2 - 2 a dq) + qd) / a (the printed + under "
+        "the root is wrong).",
+        "Units of section 4.1: v_r = 0.15 m/s and v_t = 0.02 m/s (printed m/s^2). Eq. (15) lost "
+        "its t: x(t) = v_r t + x(P_F).",
+        "Link lengths, rated RPM, gear ratio and sample time are not in the chapter: the "
+        "defaults ((0.10, 0.25, 0.25) m, 1 ms, ...) are assumptions.",
+    ]
+    fig.text(0.05, y, "Settled misprints and assumptions:", fontsize=10, weight="bold", va="top")
+    y -= 0.035
+    for line in notes:
+        fig.text(0.06, y, "- " + line, fontsize=8.5, va="top")
+        y -= 0.025
+    return fig

@@ -2,6 +2,7 @@
 
 import re
 
+import numpy as np
 import pytest
 from pypdf import PdfReader
 
@@ -9,16 +10,27 @@ from mk3s_control.cli import main
 from mk3s_control.config import default_config
 from mk3s_control.report import build_report
 
-pytestmark = pytest.mark.slow
+#: Tests that build a report (the chapter's is built once per session: conftest.py).
+SLOW = pytest.mark.slow
 
 
 def _text(path):
     return "\n".join(page.extract_text() for page in PdfReader(path).pages)
 
 
+@SLOW
 def test_pages_and_metrics_in_the_text(chapter_report):
     reader = PdfReader(chapter_report.path)
-    assert len(reader.pages) == 10
+    n = len(reader.pages)
+    assert n >= 13  # 13 kinds of page; long tables continue on more
+    from mk3s_control import __version__
+    from mk3s_control.metadata import config_digest
+
+    footer = f"mk3s_control {__version__} | configuration {config_digest(default_config())}"
+    for k, page in enumerate(reader.pages, start=1):
+        page_text = " ".join(page.extract_text().split())
+        assert f"page {k} of {n}" in page_text, k
+        assert footer in page_text, k
     text = _text(chapter_report.path)
     from mk3s_control.experiment import run_experiment
 
@@ -36,13 +48,29 @@ def test_pages_and_metrics_in_the_text(chapter_report):
         "Compensators under model error",
         "Against the time-optimal planner",
         "Symbolic results",
+        "Corners and saturation intervals",
+        "Joint angles and velocities",
+        "Taught data u",
     ):
         assert heading in text, heading
+    assert "the chapter's experiment (Munasinghe & Nakamura, sec. 4)" in text
+    assert "Changed from the chapter's experiment" not in text
+    # the overshoot is measured: python-control's own step_info, independently of the report
+    import control
+
+    from mk3s_control import tracking_tf
+
+    overshoot = control.step_info(tracking_tf(15, 15), T=np.linspace(0, 2, 200001))["Overshoot"]
+    assert f"overshoots a unit step by {overshoot:.1f} %" in " ".join(text.split())
 
 
+@SLOW
 def test_cli_progress_and_atomic_output(chapter_report):
     err = chapter_report.stderr
-    assert "[1/12]" in err and "[12/12]" in err
+    steps = re.findall(r"^\[(\d+)/(\d+)\]", err, re.M)
+    total = int(steps[0][1])
+    assert [int(k) for k, _ in steps] == list(range(1, total + 1))
+    assert all(int(n) == total for _, n in steps)
     assert chapter_report.path.read_bytes().startswith(b"%PDF")
     # the missing folder "sub" was created, and only the PDF is in it (atomic write)
     assert [p.name for p in chapter_report.path.parent.iterdir()] == [chapter_report.path.name]
@@ -54,6 +82,7 @@ def test_bad_path_is_refused_before_any_work(tmp_path, capsys):
     assert not (tmp_path / "x.txt").exists()
 
 
+@SLOW
 def test_deterministic_and_without_timestamps(chapter_report, tmp_path, monkeypatch):
     # Render the pages again from the numbers the session's build computed (replayed, not
     # recomputed: the numeric steps are what takes the time) and compare the bytes: the PDF
@@ -79,3 +108,79 @@ def test_deterministic_and_without_timestamps(chapter_report, tmp_path, monkeypa
     monkeypatch.setattr(robustness, "compare_compensators", replay("compare_compensators"))
     again = build_report(default_config(), tmp_path / "again.pdf", progress=False)
     assert again.read_bytes() == chapter_report.path.read_bytes()
+
+
+def _overshoot_text(kp, kv, mu, gamma):
+    import control
+
+    from mk3s_control import tracking_tf
+
+    t = np.linspace(0, 2, 200001)
+    return f"{control.step_info(tracking_tf(kp, kv, mu, mu, gamma), T=t)['Overshoot']:.1f} %"
+
+
+@SLOW
+def test_report_of_my_config_is_its_own_and_leaves_the_chapter_report_alone(tmp_path, monkeypatch):
+    # `report my.toml` without -o: my.pdf beside my.toml; reports/seed-experiment.pdf untouched
+    from mk3s_control.config import config_to_toml
+
+    monkeypatch.chdir(tmp_path)
+    seed = tmp_path / "reports" / "seed-experiment.pdf"
+    seed.parent.mkdir()
+    seed.write_bytes(b"the committed report")
+    text = config_to_toml().replace("-60.0, -60.0", "-120.0, -120.0")
+    text = text.replace("sample_time = 0.001", "sample_time = 0.002")
+    (tmp_path / "cfg").mkdir()
+    (tmp_path / "cfg" / "my.toml").write_text(text)
+    assert main(["report", "-q", "cfg/my.toml"]) == 0
+    assert seed.read_bytes() == b"the committed report"
+    out = tmp_path / "cfg" / "my.pdf"
+    words = " ".join(_text(out).split())
+    assert "'my.toml', the chapter's experiment with 2 key(s) changed" in words
+    assert "the chapter's experiment (Munasinghe" not in words
+    assert f"overshoots a unit step by {_overshoot_text(15, 15, -120, -200)}" in words
+    assert "10.6 %" not in words  # the chapter's overshoot, which this configuration does not have
+    # a key the user set is not an assumption any more; one left at its default still is
+    assert "sample_time 0.002 s" in words and "sample_time*" not in words
+    assert "link_lengths* (0.1, 0.25, 0.25) m" in words
+    assert "compensator.regulator_poles = [-120.0, -120.0]" in words
+
+
+@SLOW
+def test_comparison_report_labels_configurations_by_file_name(tmp_path, monkeypatch):
+    from mk3s_control.config import config_to_toml, load_config
+    from mk3s_control.experiment import run_experiment
+
+    monkeypatch.chdir(tmp_path)
+    base = config_to_toml()
+    (tmp_path / "slow.toml").write_text(base.replace("-60.0, -60.0", "-30.0, -30.0"))
+    (tmp_path / "fast.toml").write_text(base.replace("-60.0, -60.0", "-120.0, -120.0"))
+    assert main(["report", "-q", "slow.toml", "fast.toml", "-o", "cmp.pdf"]) == 0
+    reader = PdfReader(tmp_path / "cmp.pdf")
+    words = " ".join(_text(tmp_path / "cmp.pdf").split())
+    assert "comparison of slow, fast" in words
+    assert "compensator.regulator_poles: slow = [-30.0, -30.0]; fast = [-120.0, -120.0]" in words
+    for name in ("slow", "fast"):
+        m = run_experiment(load_config(tmp_path / f"{name}.toml")).metrics  # recomputed here
+        assert f"{1e3 * m.max_contour_error_m:.3f}" in words
+        assert f"Notes on {name}" in words
+    assert f"overshoots a unit step by {_overshoot_text(15, 15, -30, -200)}" in words
+    assert f"page {len(reader.pages)} of {len(reader.pages)}" in words
+    assert not (tmp_path / "reports").exists()
+
+
+@pytest.mark.parametrize(
+    "configs, expected",
+    [
+        ([], "reports/seed-experiment.pdf"),
+        (["my.toml"], "my.pdf"),
+        (["sub/dir/run.toml"], "sub/dir/run.pdf"),
+        (["a.toml", "b.toml"], "mk3s-report.pdf"),
+    ],
+)
+def test_default_report_path(configs, expected):
+    from pathlib import Path
+
+    from mk3s_control.report import default_report_path
+
+    assert default_report_path(configs) == Path(expected)

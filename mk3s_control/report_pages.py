@@ -92,7 +92,10 @@ def add_footer(fig, text: str, page: int, pages: int) -> None:
     """
     engine = fig.get_layout_engine()
     if engine is not None and hasattr(engine, "set"):
-        engine.set(rect=(0.0, 0.03, 1.0, 0.97))
+        try:
+            engine.set(rect=(0.0, 0.03, 1.0, 0.97))
+        except TypeError:  # a layout engine without a rect: the footer sits in the margin
+            pass
     fig.text(0.05, 0.012, text, fontsize=7, color="0.35", va="bottom")
     fig.text(
         0.95, 0.012, f"page {page} of {pages}", fontsize=7, color="0.35", va="bottom", ha="right"

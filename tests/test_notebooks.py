@@ -1,10 +1,16 @@
 """Execute every notebook in notebooks/ top to bottom, and check they are committed clean.
 
 Each notebook runs in a fresh ``python3`` kernel with ``notebooks/`` as its
-working directory and ``MPLBACKEND=Agg``; any cell error fails its test.
+working directory and ``MPLBACKEND=Agg``; any cell error fails its test.  With
+``MK3S_EXECUTED_NOTEBOOKS`` set to a folder, the executed notebook is saved there
+with the SHA-256 of its source, and the documentation build uses it instead of
+running the notebook again (``docs/conf.py``; ``.ci/run`` sets the variable).
 """
 
+import hashlib
 import os
+import resource
+import time
 from pathlib import Path
 
 import pytest
@@ -16,6 +22,10 @@ NOTEBOOK_DIR = Path(__file__).resolve().parent.parent / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
 #: Seconds allowed for one cell (the slowest cell, a pole sweep, takes well under a minute).
 CELL_TIMEOUT = 600
+#: CPU seconds a notebook may use, its kernel and the kernel's worker processes together.
+#: CPU time, not wall time, so that a loaded machine does not fail the test; on an idle
+#: machine the wall time is at most about the CPU time (issue 14: notebook 02 under 30 s).
+CPU_BUDGET_S = {"02_compensator_pole_choices.ipynb": 30.0}
 
 
 def test_notebooks_found():
@@ -44,10 +54,25 @@ def test_notebook_runs(path, monkeypatch):
         kernel_name="python3",
         resources={"metadata": {"path": str(NOTEBOOK_DIR)}},
     )
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
     try:
         client.execute()
     except nbclient.exceptions.CellExecutionError as exc:
         pytest.fail(f"{path.name} failed:\n{exc}", pytrace=False)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the kernel has exited: counted
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+    assert cpu > 0.5, f"{path.name}: the kernel's CPU time was not counted ({cpu:.2f} s)"
+    print(f"{path.name}: {cpu:.1f} CPU s, {wall:.1f} s wall")
+    budget = CPU_BUDGET_S.get(path.name)
+    if budget is not None:
+        assert cpu < budget, f"{path.name}: {cpu:.1f} CPU s ({wall:.1f} s wall) > {budget} s"
+    executed = os.environ.get("MK3S_EXECUTED_NOTEBOOKS")
+    if executed:
+        nb.metadata["mk3s_source_sha256"] = hashlib.sha256(path.read_bytes()).hexdigest()
+        Path(executed).mkdir(parents=True, exist_ok=True)
+        nbformat.write(nb, Path(executed) / path.name)
     errors = [
         out
         for cell in nb.cells

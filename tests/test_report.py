@@ -184,3 +184,13 @@ def test_default_report_path(configs, expected):
     from mk3s_control.report import default_report_path
 
     assert default_report_path(configs) == Path(expected)
+
+
+def test_an_assumption_the_user_set_is_no_longer_starred():
+    from mk3s_control.config import Config, config_lines
+
+    default = " ".join(config_lines(default_config()))
+    assert "sample_time* 0.001 s" in default and "link_lengths* (0.1, 0.25, 0.25) m" in default
+    mine = " ".join(config_lines(Config(sample_time=0.002)))
+    assert "sample_time 0.002 s" in mine and "sample_time*" not in mine
+    assert "link_lengths* (0.1, 0.25, 0.25) m" in mine

@@ -187,7 +187,16 @@ def servo_nlsys(
 
 def _joint_ss(kp, kv) -> control.StateSpace:
     """One joint's linear servo in the coordinates ``(theta, omega)``, input ``u``."""
-    return control.ss([[0.0, 1.0], [-kp * kv, -kv]], [[0.0], [kp * kv]], [[1.0, 0.0]], [[0.0]])
+    return control.ss(
+        [[0.0, 1.0], [-kp * kv, -kv]],
+        [[0.0], [kp * kv]],
+        [[1.0, 0.0]],
+        [[0.0]],
+        inputs="u",
+        outputs="theta",
+        states=["theta", "thetad"],
+        name="joint",
+    )
 
 
 def joint_zoh(kp: float, kv: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -306,7 +315,8 @@ def sample_nlsys(sys, dt, *, rtol=1e-10, atol=1e-12, name=None) -> control.Nonli
     rtol, atol : float, keyword-only
         Tolerances of the one-sample ``scipy.integrate.solve_ivp`` solve.
     name : str, optional
-        Name of the discrete system.
+        Name of the discrete system; default ``sys.name + "$sampled"``, as
+        ``control.sample_system`` names it.
 
     Returns
     -------
@@ -343,10 +353,10 @@ def sample_nlsys(sys, dt, *, rtol=1e-10, atol=1e-12, name=None) -> control.Nonli
         updfcn,
         outfcn,
         dt=dt,
+        name=f"{sys.name}$sampled" if name is None else name,
         inputs=sys.input_labels,
         outputs=sys.output_labels,
         states=sys.state_labels,
-        name=name,
     )
 
 

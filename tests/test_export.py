@@ -72,9 +72,11 @@ def test_metrics_json_holds_both_methods_and_the_configuration(simulated):
         m = run_experiment(config, method=method).metrics  # recomputed here
         entry = doc["methods"][method]
         assert entry["method"] == method
-        assert entry["motion_time_s"] == m.motion_time_s
-        assert entry["max_contour_error_m"] == m.max_contour_error_m
-        assert entry["saturated_fraction"] == list(m.saturated_fraction)
+        # two runs of one computation agree to ~1e-9 on numpy 1.x, whose AVX-512 loops round
+        # differently by memory layout (see .ci/run); bit for bit on numpy 2
+        assert entry["motion_time_s"] == pytest.approx(m.motion_time_s, rel=1e-6)
+        assert entry["max_contour_error_m"] == pytest.approx(m.max_contour_error_m, rel=1e-6)
+        assert entry["saturated_fraction"] == pytest.approx(m.saturated_fraction, abs=1e-6)
     # the top level is the run whose files were written (the proposed one), as before
     assert doc["method"] == "proposed"
     assert doc["max_contour_error_m"] == doc["methods"]["proposed"]["max_contour_error_m"]

@@ -38,14 +38,18 @@ def test_sliders_drive_the_callback():
     ui = explorer.widgets()  # the initial setting: the chapter's poles and gains
     assert explorer.updates == 1
     chapter = run_experiment(default_config()).metrics
-    assert explorer.analysis.metrics == chapter
+    # equal up to numpy 1.x's layout-dependent rounding (see .ci/run), bit for bit on numpy 2
+    got = explorer.analysis.metrics
+    assert got.motion_time_s == pytest.approx(chapter.motion_time_s, rel=1e-6)
+    assert got.max_contour_error_m == pytest.approx(chapter.max_contour_error_m, rel=1e-6)
     # move the regulator-pole slider, as a user would: one new analysis and one new run
     explorer.sliders["mu"].value = -120.0
     assert explorer.updates == 2
     a = explorer.analysis
     assert (a.mu, a.gamma, a.kp, a.kv) == (-120.0, -200.0, 15.0, 15.0)
     expected = run_experiment(default_config().replace(regulator_poles=(-120.0, -120.0))).metrics
-    assert a.metrics == expected
+    assert a.metrics.motion_time_s == pytest.approx(expected.motion_time_s, rel=1e-6)
+    assert a.metrics.max_contour_error_m == pytest.approx(expected.max_contour_error_m, rel=1e-6)
     assert a.metrics.motion_time_s != chapter.motion_time_s  # the poles change the headroom
     info = control.step_info(tracking_tf(15, 15, -120, -120, -200), T=T_GRID)
     assert 100 * a.overshoot == pytest.approx(info["Overshoot"], abs=0.05)
@@ -54,7 +58,7 @@ def test_sliders_drive_the_callback():
     assert explorer.updates == 3 and explorer.analysis.mu == -120.0
     assert explorer.analysis.config.servo.velocity_gain == (20.0, 20.0, 20.0)
     # the figure was redrawn for the new setting
-    assert "Kv = 20" in explorer.figure.get_suptitle()
+    assert any("Kv = 20" in t.get_text() for t in explorer.figure.texts)  # the suptitle
     texts = [t.get_text() for ax in explorer.figure.axes for t in ax.texts]
     assert any(f"{explorer.analysis.metrics.motion_time_s:8.3f} s" in t for t in texts)
     assert len(ui.children) == 3

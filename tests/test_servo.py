@@ -7,6 +7,7 @@ from mk3s_control import (
     ParameterError,
     arm_servo_nlsys,
     arm_servo_ss,
+    sample_nlsys,
     servo_acceleration,
     servo_nlsys,
     servo_tf,
@@ -168,6 +169,7 @@ def test_nlsys_signals_use_the_package_names():
     assert sys.input_labels == ["u"]
     assert sys.output_labels == ["theta", "thetad", "thetadd"]
     assert sys.state_labels == ["theta", "thetad"]
+    assert sample_nlsys(sys, 1e-3).name == "servo$sampled"  # as control.sample_system names
     arm = arm_servo_nlsys(15.0, 15.0, 0.72)
     names = ("theta", "thetad", "thetadd")
     assert arm.output_labels == [f"{s}{j}" for s in names for j in (1, 2, 3)]

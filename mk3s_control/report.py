@@ -49,6 +49,10 @@ ROBUST_SAMPLES = 16
 ROBUST_SPREAD = 0.2
 ROBUST_SEED = 0
 _WIDTH = 118
+_CORNER_NOTE = (
+    "The proposed planner's corner arcs are tangent to the objective lines "
+    "(mk3s_control.planner.corners); their radii and speeds are measured in the corner table."
+)
 _METADATA = {
     "Title": "mk3s_control report",
     "Author": "mk3s_control",
@@ -182,7 +186,7 @@ def _per_joint(values, fmt) -> str:
     return values[0] if len(set(values)) == 1 else "/".join(values)
 
 
-def report_notes(config: Config, results) -> list:
+def report_notes(config: Config, results, *, general=True) -> list:
     """Write the title page's notes, computed from the configuration and the runs.
 
     Parameters
@@ -191,6 +195,9 @@ def report_notes(config: Config, results) -> list:
         The configuration.
     results : dict of str to ExperimentResult
         Its runs by method (``"proposed"`` gives the headroom and outcome notes).
+    general : bool, keyword-only, default True
+        Add the note that does not depend on the configuration (the corner
+        construction); a comparison gives it once.
 
     Returns
     -------
@@ -263,10 +270,8 @@ def report_notes(config: Config, results) -> list:
             "The servos that run ([real_servo]) differ from the model the compensator and the "
             "planner use; see the configuration above."
         )
-    notes.append(
-        "The proposed planner's corner arcs are tangent to the objective lines "
-        "(mk3s_control.planner.corners); their radii and speeds are measured in the corner table."
-    )
+    if general:
+        notes.append(_CORNER_NOTE)
     return [line for note in notes for line in textwrap.wrap(note, _WIDTH)]
 
 
@@ -424,7 +429,9 @@ def _check_path(path):
 
 def _progress(progress, steps):
     def say(k, what):
-        if progress:
+        if callable(progress):
+            progress(k, steps, what)
+        elif progress:
             print(f"[{k}/{steps}] {what}", file=sys.stderr, flush=True)
 
     return say
@@ -441,8 +448,9 @@ def build_report(config: Config | None = None, path=None, *, progress=True, labe
         Output file, ``.pdf``; its folder is created if missing.  Written
         atomically.  Default :data:`DEFAULT_REPORT` for the chapter's
         experiment and :data:`FALLBACK_REPORT` for any other configuration.
-    progress : bool, keyword-only, default True
-        Print one line per step to stderr.
+    progress : bool or callable, keyword-only, default True
+        Print one line per step to stderr; a callable is called as
+        ``progress(step, steps, what)`` instead (e.g. a progress bar).
     label : str, optional, keyword-only
         Name of the configuration in the title (the CLI gives the file name).
 
@@ -522,7 +530,7 @@ def build_report(config: Config | None = None, path=None, *, progress=True, labe
         config, samples=ROBUST_SAMPLES, spread=ROBUST_SPREAD, seed=ROBUST_SEED
     )
     n = _render(pages, say, 3, path, _footer({"": config_digest(config)}))
-    if progress:
+    if progress and not callable(progress):
         print(f"wrote {path} ({n} pages)", file=sys.stderr, flush=True)
     return path
 
@@ -543,8 +551,9 @@ def build_comparison_report(configs, path=FALLBACK_REPORT, *, progress=True) -> 
         ``[planner] method``.
     path : str or os.PathLike, default "mk3s-report.pdf"
         Output file, ``.pdf``; written atomically.
-    progress : bool, keyword-only, default True
-        Print one line per step to stderr.
+    progress : bool or callable, keyword-only, default True
+        Print one line per step to stderr; a callable is called as
+        ``progress(step, steps, what)`` instead.
 
     Returns
     -------
@@ -597,7 +606,7 @@ def build_comparison_report(configs, path=FALLBACK_REPORT, *, progress=True) -> 
             raise type(exc)(f"{label}: {exc}") from None
     digests = {label: config_digest(cfg) for label, cfg in configs.items()}
     n = _render(pages, say, len(configs), path, _footer(digests))
-    if progress:
+    if progress and not callable(progress):
         print(f"wrote {path} ({n} pages)", file=sys.stderr, flush=True)
     return path
 
@@ -636,6 +645,7 @@ def _comparison_title(configs, results):
     ]
     for label, cfg in configs.items():
         res = results[label]
-        notes = report_notes(cfg, {res.method: res})
+        notes = report_notes(cfg, {res.method: res}, general=False)
         blocks.append((f"Notes on {label}", notes))
+    blocks.append(("Note", textwrap.wrap(_CORNER_NOTE, _WIDTH)))
     return text_pages("mk3s_control: comparison of " + ", ".join(labels), blocks)

@@ -59,6 +59,8 @@ def text_pages(title, blocks) -> list:
     new_page()
     for heading, lines in blocks:
         lines = list(lines)
+        if len(lines) <= 4 and y - head_h - len(lines) * line_h < bottom:
+            new_page()  # a short block moves whole rather than leave a line or two behind
         first = True
         while first or lines:
             if y - head_h - line_h < bottom:

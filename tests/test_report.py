@@ -106,8 +106,15 @@ def test_deterministic_and_without_timestamps(chapter_report, tmp_path, monkeypa
 
     monkeypatch.setattr(experiment, "run_experiment", replay("run_experiment"))
     monkeypatch.setattr(robustness, "compare_compensators", replay("compare_compensators"))
-    again = build_report(default_config(), tmp_path / "again.pdf", progress=False)
+    steps = []
+    again = build_report(
+        default_config(), tmp_path / "again.pdf", progress=lambda *a: steps.append(a)
+    )
     assert again.read_bytes() == chapter_report.path.read_bytes()
+    # a callable progress gets (step, steps, what) for every step, in order
+    total = steps[0][1]
+    assert [k for k, _, _ in steps] == list(range(1, total + 1))
+    assert all(n == total and what for _, n, what in steps)
 
 
 def _overshoot_text(kp, kv, mu, gamma):
@@ -194,3 +201,15 @@ def test_an_assumption_the_user_set_is_no_longer_starred():
     mine = " ".join(config_lines(Config(sample_time=0.002)))
     assert "sample_time 0.002 s" in mine and "sample_time*" not in mine
     assert "link_lengths* (0.1, 0.25, 0.25) m" in mine
+
+
+def test_text_pages_continue_long_blocks_and_lose_no_line():
+    from mk3s_control.report_pages import text_pages
+
+    blocks = [("first", [f"a{i}" for i in range(70)]), ("second", ["b0", "b1"])]
+    pages = text_pages("title", blocks)
+    mono = [t.get_text() for fig in pages for t in fig.texts if t.get_family() == ["monospace"]]
+    assert mono == [f"a{i}" for i in range(70)] + ["b0", "b1"]
+    heads = [t.get_text() for fig in pages for t in fig.texts if t.get_weight() == "bold"]
+    assert heads[0] == "title" and "first (continued)" in heads and "second" in heads
+    assert len(pages) >= 2

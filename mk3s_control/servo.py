@@ -35,7 +35,9 @@ def _gains(kp, kv):
     return v.positive_scalar("kp", kp), v.positive_scalar("kv", kv)
 
 
-def servo_tf(kp, kv, dt=None, *, name=None) -> control.TransferFunction:
+def servo_tf(
+    kp, kv, dt=None, *, name="G", inputs="u", outputs="theta"
+) -> control.TransferFunction:
     """Linear joint servo ``Theta(s)/U(s)`` from eq. (4) without saturation.
 
     Parameters
@@ -49,14 +51,18 @@ def servo_tf(kp, kv, dt=None, *, name=None) -> control.TransferFunction:
         a positive number returns its zero-order-hold discretisation
         (``control.sample_system``), the servo driven by a DAC that holds
         each taught sample.
-    name : str, optional
-        System name passed to python-control.
+    name : str, keyword-only, default "G"
+        System name passed to python-control (its plots and legends use it).
+    inputs : str, keyword-only, default "u"
+        Name of the input signal, the taught data [rad] (e.g. ``"u1"``).
+    outputs : str, keyword-only, default "theta"
+        Name of the output signal, the joint angle [rad] (e.g. ``"theta1"``).
 
     Returns
     -------
     control.TransferFunction
-        SISO, input ``"u"`` (taught joint angle [rad]), output ``"theta"``
-        (joint angle [rad]).
+        SISO, input ``u`` (taught joint angle [rad]), output ``theta``
+        (the servo's joint angle [rad]).
 
     Raises
     ------
@@ -77,7 +83,7 @@ def servo_tf(kp, kv, dt=None, *, name=None) -> control.TransferFunction:
     1.0
     """
     kp, kv = _gains(kp, kv)
-    sys = control.tf([kp * kv], [1.0, kv, kp * kv], inputs="u", outputs="theta", name=name)
+    sys = control.tf([kp * kv], [1.0, kv, kp * kv], inputs=inputs, outputs=outputs, name=name)
     if dt is None:
         return sys
     dt = v.sample_time("dt", dt)
@@ -111,7 +117,9 @@ def servo_acceleration(u, theta, omega, kp, kv, accel_max):
     return np.clip(kv * (kp * (u - theta) - omega), -accel_max, accel_max)
 
 
-def servo_nlsys(kp, kv, accel_max, *, name=None) -> control.NonlinearIOSystem:
+def servo_nlsys(
+    kp, kv, accel_max, *, name="servo", inputs="u", outputs=("theta", "thetad", "thetadd")
+) -> control.NonlinearIOSystem:
     """Joint servo with acceleration saturation, eq. (4), as a nonlinear IO system.
 
     Parameters
@@ -123,15 +131,19 @@ def servo_nlsys(kp, kv, accel_max, *, name=None) -> control.NonlinearIOSystem:
     accel_max : float
         Acceleration limit ``thetadd_max`` [rad/s^2], > 0; ``numpy.inf``
         disables the saturation (the model is then linear).
-    name : str, optional
+    name : str, keyword-only, default "servo"
         System name passed to python-control.
+    inputs : str, keyword-only, default "u"
+        Name of the input signal, the taught data [rad].
+    outputs : sequence of 3 str, keyword-only, default ("theta", "thetad", "thetadd")
+        Names of the outputs: angle [rad], velocity [rad/s] and the
+        (saturated) acceleration [rad/s^2].
 
     Returns
     -------
     control.NonlinearIOSystem
-        Continuous time; states ``("theta", "omega")`` [rad, rad/s]; input
-        ``"u"`` [rad]; outputs ``("theta", "omega", "alpha")``: angle [rad],
-        velocity [rad/s] and the (saturated) acceleration [rad/s^2].
+        Continuous time; states ``("theta", "thetad")`` [rad, rad/s]; one
+        input [rad]; three outputs, as named by ``inputs`` and ``outputs``.
 
     Raises
     ------
@@ -167,16 +179,25 @@ def servo_nlsys(kp, kv, accel_max, *, name=None) -> control.NonlinearIOSystem:
     return control.nlsys(
         updfcn,
         outfcn,
-        inputs=["u"],
-        outputs=["theta", "omega", "alpha"],
-        states=["theta", "omega"],
+        inputs=[inputs],
+        outputs=list(outputs),
+        states=["theta", "thetad"],
         name=name,
     )
 
 
 def _joint_ss(kp, kv) -> control.StateSpace:
     """One joint's linear servo in the coordinates ``(theta, omega)``, input ``u``."""
-    return control.ss([[0.0, 1.0], [-kp * kv, -kv]], [[0.0], [kp * kv]], [[1.0, 0.0]], [[0.0]])
+    return control.ss(
+        [[0.0, 1.0], [-kp * kv, -kv]],
+        [[0.0], [kp * kv]],
+        [[1.0, 0.0]],
+        [[0.0]],
+        inputs="u",
+        outputs="theta",
+        states=["theta", "thetad"],
+        name="joint",
+    )
 
 
 def joint_zoh(kp: float, kv: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -283,7 +304,7 @@ def arm_servo_ss(kp, kv, dt=None) -> control.StateSpace:
     Returns
     -------
     control.StateSpace
-        Block diagonal, 6 states ``theta_j, omega_j``; inputs
+        Block diagonal, 6 states ``theta1, thetad1, ...``; inputs
         ``u1, u2, u3`` [rad]; outputs ``theta1, theta2, theta3`` [rad].
 
     Raises
@@ -321,7 +342,7 @@ def arm_servo_ss(kp, kv, dt=None) -> control.StateSpace:
         *(() if dt is None else (dt,)),
         inputs=["u1", "u2", "u3"],
         outputs=["theta1", "theta2", "theta3"],
-        states=[f"{n}{j}" for j in (1, 2, 3) for n in ("theta", "omega")],
+        states=[f"{n}{j}" for j in (1, 2, 3) for n in ("theta", "thetad")],
         name="arm_servo" if dt is None else "arm_servo$sampled",
     )
 
@@ -338,7 +359,8 @@ def sample_nlsys(sys, dt, *, rtol=1e-10, atol=1e-12, name=None) -> control.Nonli
     rtol, atol : float, keyword-only
         Tolerances of the one-sample ``scipy.integrate.solve_ivp`` solve.
     name : str, optional
-        Name of the discrete system.
+        Name of the discrete system; default ``sys.name + "$sampled"``, as
+        ``control.sample_system`` names it.
 
     Returns
     -------
@@ -375,10 +397,10 @@ def sample_nlsys(sys, dt, *, rtol=1e-10, atol=1e-12, name=None) -> control.Nonli
         updfcn,
         outfcn,
         dt=dt,
+        name=f"{sys.name}$sampled" if name is None else name,
         inputs=sys.input_labels,
         outputs=sys.output_labels,
         states=sys.state_labels,
-        name=name,
     )
 
 
@@ -397,8 +419,8 @@ def arm_servo_nlsys(kp, kv, accel_max) -> control.InterconnectedSystem:
     control.InterconnectedSystem
         Built with ``control.interconnect`` from three :func:`servo_nlsys`
         named ``joint1..3``; inputs ``u1..u3`` [rad]; outputs
-        ``theta1..3`` [rad], ``omega1..3`` [rad/s], ``alpha1..3`` [rad/s^2];
-        states ``joint1_theta, joint1_omega, ...``.
+        ``theta1..3`` [rad], ``thetad1..3`` [rad/s], ``thetadd1..3`` [rad/s^2];
+        states ``joint1_theta, joint1_thetad, ...``.
 
     Raises
     ------
@@ -411,8 +433,8 @@ def arm_servo_nlsys(kp, kv, accel_max) -> control.InterconnectedSystem:
     """
     kp, kv, amax = _joint_vectors(kp, kv, accel_max)
     joints = [servo_nlsys(kp[j], kv[j], amax[j], name=f"joint{j + 1}") for j in range(3)]
-    outputs = [f"{sig}{j}" for sig in ("theta", "omega", "alpha") for j in (1, 2, 3)]
-    outlist = [f"joint{j}.{sig}" for sig in ("theta", "omega", "alpha") for j in (1, 2, 3)]
+    outputs = [f"{sig}{j}" for sig in ("theta", "thetad", "thetadd") for j in (1, 2, 3)]
+    outlist = [f"joint{j}.{sig}" for sig in ("theta", "thetad", "thetadd") for j in (1, 2, 3)]
     sys = control.interconnect(
         joints,
         inplist=[f"joint{j}.u" for j in (1, 2, 3)],

@@ -1,18 +1,39 @@
 """Command line interface ``mk3s-control``.
 
-Errors on bad input are one line on stderr and exit status 2, never a
-traceback.
+Exit status: 0 success; 1 a plan that cannot be made (``PlanningError``,
+the reason on stderr); 2 bad input or usage (a wrong key or value, a run
+over a limit of :mod:`mk3s_control.limits`, an output path that cannot be
+written; also out of memory or a numerical breakdown, naming the input);
+3 an output could not be written at the end (e.g. a full disk); 130 Ctrl-C;
+143 SIGTERM.  Every error is one line on stderr, never a traceback.  Every
+subcommand takes ``-q`` (errors only, no progress) and ``-v`` / ``-vv``
+(info / debug lines, through :mod:`logging`); progress bars show only when
+stderr is a terminal.
 """
 
 from __future__ import annotations
 
 import argparse
+import re
+import signal
 import sys
 
 from .choices import METHODS
-from .exceptions import Mk3sError
+from .console import SIGNAL as _SIGNAL
+from .console import install_signals, log, setup_logging
+from .exceptions import Mk3sError, ParameterError, PlanningError
 
-__all__ = ["main"]
+__all__ = ["EXIT_CODES", "main"]
+
+#: Exit status of ``mk3s-control`` -> meaning.
+EXIT_CODES = {
+    0: "success",
+    1: "a plan that cannot be made (PlanningError)",
+    2: "bad input or usage",
+    3: "an output could not be written (e.g. disk full)",
+    130: "interrupted (Ctrl-C)",
+    143: "terminated (SIGTERM)",
+}
 
 
 def _cmd_models(args) -> int:
@@ -23,11 +44,23 @@ def _cmd_models(args) -> int:
     from .servo import servo_tf
 
     kp, kv, mu1, mu2, gamma = args.kp, args.kv, args.mu1, args.mu2, args.gamma
-    c = goto_coefficients(kp, kv, mu1, mu2, gamma)
-    g = servo_tf(kp, kv)
-    t = tracking_tf(kp, kv, mu1, mu2, gamma)
-    zeta = np.sqrt(kv / kp) / 2
-    lag = residual_lag(kp, kv, mu1, mu2, gamma)
+    given = f"--kp {kp:g} --kv {kv:g} --mu1 {mu1:g} --mu2 {mu2:g} --gamma {gamma:g}"
+    try:
+        with np.errstate(all="raise"):
+            c = goto_coefficients(kp, kv, mu1, mu2, gamma)  # validates the inputs first
+            g = servo_tf(kp, kv)
+            t = tracking_tf(kp, kv, mu1, mu2, gamma)
+            zeta = np.sqrt(kv / kp) / 2
+            lag = residual_lag(kp, kv, mu1, mu2, gamma)
+            bands = flat_bandwidth(t), flat_bandwidth(g)
+            numbers = [kp * kv, c.a0, c.a1, c.a2, c.a3, c.P, c.Q, lag, zeta, *bands]
+    except (OverflowError, FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError) as exc:
+        raise ParameterError(
+            f"the models of {given} cannot be computed in float64 ({exc}); use gains and "
+            "poles of moderate size"
+        ) from None
+    if not all(np.isfinite(x) or np.isinf(x) and x > 0 for x in numbers):
+        raise ParameterError(f"the models of {given} overflow float64; use smaller values")
     lines = [
         f"Joint servo, eq. (4):  G(s) = {kp * kv:g} / (s^2 + {kv:g} s + {kp * kv:g})",
         f"  natural frequency {np.sqrt(kp * kv):.4g} rad/s, damping ratio {zeta:.4g}, "
@@ -37,24 +70,11 @@ def _cmd_models(args) -> int:
         "  F(0) = +1 (the chapter's leading minus is a misprint, see mk3s_control.symbolic)",
         f"Tracking system T = G F = ({c.P:.6g} s + {c.Q:.6g}) / ((s - mu1)(s - mu2)(s - gamma))",
         f"  zero at {-c.Q / c.P:.4g} rad/s, residual lag {1e3 * lag:.4g} ms, "
-        f"|T(jw)| within 1 % of 1 up to {flat_bandwidth(t):.4g} rad/s "
-        f"(servo alone: {flat_bandwidth(g):.4g} rad/s)",
+        f"|T(jw)| within 1 % of 1 up to {bands[0]:.4g} rad/s "
+        f"(servo alone: {bands[1]:.4g} rad/s)",
     ]
     print("\n".join(lines))
     return 0
-
-
-class _OneLineParser(argparse.ArgumentParser):
-    """ArgumentParser whose usage errors are one line on stderr, exit status 2."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
-
-
-def _load(args):
-    from .config import default_config, load_config
-
-    return default_config() if args.config is None else load_config(args.config)
 
 
 def _trajectory_csv(res, taught) -> str:
@@ -84,7 +104,7 @@ def _response_csv(res) -> str:
     return csv_text(header, cols)
 
 
-def _metrics_json(res) -> str:
+def _metrics_json(res, broken=()) -> str:
     import json
 
     import numpy as np
@@ -100,6 +120,8 @@ def _metrics_json(res) -> str:
     data = {
         "method": res.method,
         "compensator": res.config.compensator.kind,
+        "within_constraints": not broken,
+        "constraint_violations": list(broken),
         **res.metrics.to_dict(),
         "plan": {
             "planning_accel_limit_rad_per_s2": plan_limits.tolist(),
@@ -120,6 +142,16 @@ def _method(args, config):
     return args.method if args.method is not None else config.planner.method
 
 
+def _load(args):
+    from .config import default_config, load_config
+
+    config = default_config() if args.config is None else load_config(args.config)
+    if getattr(args, "max_samples", None) is not None:
+        config = config.replace_key("simulation.max_samples", args.max_samples)
+    args.loaded_config = config  # for the messages of main()
+    return config
+
+
 def _cmd_config(args) -> int:
     from .config import config_to_toml
 
@@ -127,14 +159,37 @@ def _cmd_config(args) -> int:
     return 0
 
 
+def _estimate(config, method):
+    from .limits import check_work
+
+    est = check_work(config, method)
+    log.info(
+        "%s: estimated >= %d samples, %d via points, %d path points, >= %.3g MB",
+        method,
+        est.samples,
+        est.via_points,
+        est.path_points,
+        est.memory_bytes / 1e6,
+    )
+    return est
+
+
 def _cmd_plan(args) -> int:
     from .experiment import plan_experiment
-    from .fileio import output_directory
+    from .fileio import prepare_output_folder
 
     config = _load(args)
     method = _method(args, config)
+    out = prepare_output_folder(
+        args.output,
+        ("trajectory.csv",),
+        command="plan",
+        force=args.force,
+        invalidates=("response.csv", "metrics.json"),
+    )
+    _estimate(config, method)
     res = plan_experiment(config, method=method)
-    with output_directory(args.output, overwrite=args.overwrite) as tmp:
+    with out.write() as tmp:
         (tmp / "trajectory.csv").write_text(_trajectory_csv(res, res.taught), encoding="utf-8")
     print(
         f"{method}: {len(res.trajectory)} samples, motion time {res.trajectory.duration:.3f} s, "
@@ -144,10 +199,44 @@ def _cmd_plan(args) -> int:
     return 0
 
 
+def _report_progress(args):
+    """Return a tqdm bar with an ETA over the report's steps (quiet off a terminal)."""
+    if args.quiet:
+        return False, None
+    from tqdm import tqdm
+
+    bar = tqdm(total=1, desc="report", unit="step", file=sys.stderr, disable=None, leave=False)
+
+    def step(k, steps, what):
+        bar.total = steps
+        bar.n = k - 1
+        bar.set_postfix_str(what, refresh=False)
+        bar.refresh()
+        log.info("[%d/%d] %s", k, steps, what)
+
+    return step, bar
+
+
 def _cmd_report(args) -> int:
+    from pathlib import Path
+
+    from .fileio import check_writable, clean_stale_temporaries
     from .report import build_report
 
-    out = build_report(_load(args), args.output, progress=not args.quiet)
+    config = _load(args)
+    path = Path(args.output)
+    if path.suffix.lower() != ".pdf":
+        raise ParameterError(f"report path must end in .pdf, got {args.output!r}")
+    folder = check_writable(path.parent if str(path.parent) else Path("."), what="report folder")
+    clean_stale_temporaries(folder, path.name)
+    _estimate(config, "proposed")
+    _estimate(config, "conventional")
+    step, bar = _report_progress(args)
+    try:
+        out = build_report(config, args.output, progress=step)
+    finally:
+        if bar is not None:
+            bar.close()
     print(out)
     return 0
 
@@ -160,19 +249,25 @@ def _summary_table(results) -> str:
 
 def _cmd_simulate(args) -> int:
     from .experiment import run_experiment
-    from .fileio import output_directory
+    from .fileio import prepare_output_folder
+    from .promises import promise_violations
 
     config = _load(args)
     method = _method(args, config)
+    files = ("trajectory.csv", "response.csv", "metrics.json")
+    out = prepare_output_folder(args.output, files, command="simulate", force=args.force)
+    other = "conventional" if method == "proposed" else "proposed"
+    for m in (method,) if args.no_compare else (method, other):
+        _estimate(config, m)
     res = run_experiment(config, method=method)
-    with output_directory(args.output, overwrite=args.overwrite) as tmp:
+    broken = promise_violations(res)
+    with out.write() as tmp:
         taught = res.closed_loop.u[: len(res.trajectory)]
         (tmp / "trajectory.csv").write_text(_trajectory_csv(res, taught), encoding="utf-8")
         (tmp / "response.csv").write_text(_response_csv(res), encoding="utf-8")
-        (tmp / "metrics.json").write_text(_metrics_json(res), encoding="utf-8")
+        (tmp / "metrics.json").write_text(_metrics_json(res, broken), encoding="utf-8")
     results = [res]
     if not args.no_compare:
-        other = "conventional" if method == "proposed" else "proposed"
         results.append(run_experiment(config, method=other))
         results.sort(key=lambda r: r.method != "proposed")
     print(
@@ -180,6 +275,8 @@ def _cmd_simulate(args) -> int:
         f"{1e3 * config.planner.tolerance:g} mm; files for {method} in {args.output}/"
     )
     print(_summary_table(results))
+    if broken:
+        log.warning("warning: the %s run broke its constraints: %s", method, "; ".join(broken))
     return 0
 
 
@@ -204,12 +301,13 @@ def _positive_float(text):
 
 
 def _cmd_sweep(args) -> int:
-    from .sweep import SweepInterrupted, load_sweep_spec, run_sweep
+    from .fileio import check_writable
+    from .sweep import SweepInterrupted, load_sweep_spec, run_sweep, summary_lines
 
     if args.scheduler is not None and args.workers is not None:
-        print("mk3s-control: error: give --workers or --scheduler, not both", file=sys.stderr)
-        return 2
-    spec = load_sweep_spec(args.spec)
+        raise ParameterError("give --workers or --scheduler, not both")
+    check_writable(args.output)
+    spec = load_sweep_spec(args.spec, max_settings=args.max_settings)
     try:
         res = run_sweep(
             spec,
@@ -219,43 +317,85 @@ def _cmd_sweep(args) -> int:
             force=args.force,
             progress=not args.quiet,
             connect_timeout=args.timeout,
+            max_settings=args.max_settings,
         )
     except SweepInterrupted as exc:
-        print(
-            f"mk3s-control: interrupted; {exc.done} of {exc.total} settings are in "
-            f"{exc.path}; rerun the same command to resume",
-            file=sys.stderr,
+        _SIGNAL.setdefault(
+            "message",
+            (
+                f"interrupted; {exc.done} of {exc.total} settings are in {exc.path}; rerun the "
+                "same command to resume"
+            ),
         )
-        return 130
+        raise
     ok, feasible = len(res.ok()), sum(r["feasible"] for r in res.rows)
     print(
         f"{len(res)} settings ({res.new} run now, {len(res) - res.new} resumed): {ok} ran, "
         f"{len(res) - ok} failed, {feasible} feasible -> {args.output}/results.csv, "
         f"{args.output}/summary.pdf"
     )
-    best = res.best(1)
-    if best:
-        b = best[0]
-        vals = ", ".join(
-            f"{c} = {b[c]:g}" if isinstance(b[c], float) else f"{c} = {b[c]}"
-            for c in spec.parameter_columns
-        )
-        print(
-            f"best: {vals}: motion time {b['motion_time_s']:.3f} s, max contour error "
-            f"{1e3 * b['max_contour_error_m']:.3f} mm"
-        )
-    else:
-        print("best: no setting is feasible (no saturation and contour error <= tolerance)")
+    print("\n".join(summary_lines(res)))
     return 0
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """ArgumentParser whose usage errors are one line on stderr, exit status 2.
+
+    Negative numbers in any notation (``--mu1 -1e3``, ``-.5``, ``-inf``) are
+    values, not options.
+    """
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self._negative_number_matcher = re.compile(
+            r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE
+        )
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _common() -> argparse.ArgumentParser:
+    common = argparse.ArgumentParser(add_help=False)
+    g = common.add_argument_group("output")
+    g.add_argument(
+        "-q", "--quiet", action="store_true", help="errors only: no progress, no warnings"
+    )
+    g.add_argument(
+        "-v", "--verbose", action="count", default=0, help="info lines (-vv: debug) on stderr"
+    )
+    return common
+
+
+def _force(p, help_):
+    p.add_argument("--force", action="store_true", help=help_)
+    # the name of earlier versions, kept working
+    p.add_argument("--overwrite", dest="force", action="store_true", help=argparse.SUPPRESS)
+
+
+def _max_samples(p):
+    p.add_argument(
+        "--max-samples",
+        type=_positive_int,
+        metavar="N",
+        help="limit on a run's samples and via points ([simulation] max_samples, 2000000)",
+    )
+
+
 def _parser() -> argparse.ArgumentParser:
+    from . import __version__
+
     parser = _OneLineParser(
         prog="mk3s-control",
         description="Trajectory planning and Goto delay compensation for the Performer MK-3s.",
+        epilog="exit status: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items()),
     )
-    sub = parser.add_subparsers(dest="command", required=True)
-    models = sub.add_parser("models", help="print the servo, compensator and tracking models")
+    parser.add_argument("--version", action="version", version=f"mk3s-control {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
+    common = _common()
+    models = sub.add_parser(
+        "models", parents=[common], help="print the servo, compensator and tracking models"
+    )
     models.add_argument("--kp", type=float, default=15.0, help="position gain Kp [1/s] (15)")
     models.add_argument("--kv", type=float, default=15.0, help="velocity gain Kv [1/s] (15)")
     models.add_argument("--mu1", type=float, default=-60.0, help="regulator pole [rad/s] (-60)")
@@ -263,7 +403,7 @@ def _parser() -> argparse.ArgumentParser:
     models.add_argument("--gamma", type=float, default=-200.0, help="observer pole [rad/s] (-200)")
     models.set_defaults(func=_cmd_models)
 
-    cfg = sub.add_parser("config", help="print the default configuration (TOML)")
+    cfg = sub.add_parser("config", parents=[common], help="print the default configuration (TOML)")
     cfg.set_defaults(func=_cmd_config)
 
     for name, func, help_ in (
@@ -274,24 +414,34 @@ def _parser() -> argparse.ArgumentParser:
             "plan, compensate and simulate; writes trajectory.csv, response.csv, metrics.json",
         ),
     ):
-        p = sub.add_parser(name, help=help_)
+        p = sub.add_parser(name, parents=[common], help=help_)
         p.add_argument("config", nargs="?", help="TOML configuration (default: the chapter's)")
-        p.add_argument("-o", "--output", default="results", help="output directory (results)")
         p.add_argument(
-            "--method", choices=METHODS, help="override [planner] method"
+            "-o",
+            "--output",
+            default="results",
+            help="output directory (results); only the files this command writes are replaced",
         )
-        p.add_argument(
-            "--overwrite",
-            action="store_true",
-            help="replace an output directory not written by mk3s-control",
+        p.add_argument("--method", choices=METHODS, help="override [planner] method")
+        _force(
+            p,
+            "replace files of the same names not written by mk3s-control"
+            + (
+                "; remove an earlier simulate's response.csv and metrics.json"
+                if name == "plan"
+                else ""
+            ),
         )
+        _max_samples(p)
         if name == "simulate":
             p.add_argument(
                 "--no-compare", action="store_true", help="do not run the other method too"
             )
         p.set_defaults(func=func)
 
-    rep = sub.add_parser("report", help="write the PDF report (both methods, all figures)")
+    rep = sub.add_parser(
+        "report", parents=[common], help="write the PDF report (both methods, all figures)"
+    )
     rep.add_argument("config", nargs="?", help="TOML configuration (default: the chapter's)")
     rep.add_argument(
         "-o",
@@ -299,11 +449,12 @@ def _parser() -> argparse.ArgumentParser:
         default="reports/seed-experiment.pdf",
         help="PDF file (reports/seed-experiment.pdf)",
     )
-    rep.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
+    _max_samples(rep)
     rep.set_defaults(func=_cmd_report)
 
     sw = sub.add_parser(
         "sweep",
+        parents=[common],
         help="run a parameter sweep; writes DIR/results.csv and DIR/summary.pdf (resumable)",
     )
     sw.add_argument("spec", help="sweep specification (TOML; see mk3s_control.sweep)")
@@ -323,11 +474,34 @@ def _parser() -> argparse.ArgumentParser:
         help="seconds to wait for the Dask scheduler (5)",
     )
     sw.add_argument(
-        "--force", action="store_true", help="discard results of a different spec in DIR"
+        "--max-settings",
+        type=_positive_int,
+        metavar="N",
+        help="limit on the settings of the sweep (1000000)",
     )
-    sw.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    _force(sw, "write into a folder that holds no sweep, or discard a different spec's results")
     sw.set_defaults(func=_cmd_sweep)
     return parser
+
+
+def _input_text(args) -> str:
+    """Which input a failure belongs to: the configuration and the run's estimated size."""
+    where = getattr(args, "config", None) or getattr(args, "spec", None) or "the default"
+    text = f"configuration {where!r}" if where != "the default" else "the default configuration"
+    cfg = getattr(args, "loaded_config", None)
+    if cfg is not None:
+        try:
+            from .limits import estimate_work
+
+            est = estimate_work(cfg)
+            text += (
+                f" (estimated >= {est.samples:,} samples at planner.sample_time = "
+                f"{cfg.planner.sample_time:g} s, {est.via_points:,} via points, "
+                f"{len(cfg.path.points)} path points)"
+            )
+        except Exception:  # noqa: BLE001 - only for the message
+            pass
+    return text
 
 
 def main(argv=None) -> int:
@@ -341,21 +515,65 @@ def main(argv=None) -> int:
     Returns
     -------
     int
-        Exit status: 0 on success, 2 on bad input.
+        Exit status (see :data:`EXIT_CODES`): 0 success, 1 a plan that
+        cannot be made, 2 bad input or usage, 3 an output not written,
+        130 Ctrl-C, 143 SIGTERM.
     """
-    parser = _parser()
-    args = parser.parse_args(argv)
+    import numpy as np
+
+    _SIGNAL.clear()
+    previous = install_signals()
+    args = None
+    restore = None
     try:
+        args = _parser().parse_args(argv)
+        restore = setup_logging(args.quiet, args.verbose)
         return args.func(args)
+    except KeyboardInterrupt:
+        for s in (signal.SIGINT, signal.SIGTERM):
+            try:
+                signal.signal(s, signal.SIG_IGN)
+            except ValueError:
+                break
+        signum = _SIGNAL.get("signal", signal.SIGINT)
+        what = "terminated" if signum == signal.SIGTERM else "interrupted"
+        text = _SIGNAL.get("message", f"{what}; finished outputs kept, none half-written")
+        if signum == signal.SIGTERM:
+            text = text.replace("interrupted", "terminated", 1)
+        print(f"mk3s-control: {text}", file=sys.stderr)
+        return 128 + int(signum)
+    except PlanningError as exc:
+        print(f"mk3s-control: error: no plan: {exc}", file=sys.stderr)
+        return 1
     except Mk3sError as exc:
         print(f"mk3s-control: error: {exc}", file=sys.stderr)
         return 2
+    except MemoryError:
+        print(
+            f"mk3s-control: error: out of memory running {_input_text(args)}; lower "
+            "[simulation] max_samples (or the sample count) and rerun",
+            file=sys.stderr,
+        )
+        return 2
+    except (np.linalg.LinAlgError, FloatingPointError, OverflowError) as exc:
+        msg = " ".join(str(exc).split())
+        print(
+            f"mk3s-control: error: numerical breakdown ({type(exc).__name__}: {msg}) running "
+            f"{_input_text(args)}; its values are too extreme to compute",
+            file=sys.stderr,
+        )
+        return 2
+    except BrokenPipeError:
+        return 141  # stdout closed early (e.g. piped into head): not an error of ours
     except OSError as exc:
-        print(f"mk3s-control: error: {exc.strerror or exc}: {exc.filename or ''}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("mk3s-control: interrupted; no output was changed", file=sys.stderr)
-        return 130
+        name = f": {exc.filename}" if exc.filename else ""
+        print(f"mk3s-control: error: {exc.strerror or exc}{name}", file=sys.stderr)
+        return 3
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+        if restore is not None:
+            restore()
 
 
 if __name__ == "__main__":  # pragma: no cover

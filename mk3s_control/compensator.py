@@ -278,8 +278,9 @@ def compensate(
     Raises
     ------
     ParameterError
-        For a non-finite ``q``, a bad shape, gains, poles, ``dt`` or
-        ``method``.
+        For a non-finite, complex or boolean ``q``, a bad shape, gains,
+        poles, ``dt`` or ``method``, or a ``q`` so large that the taught
+        data overflows float64.
 
     Notes
     -----
@@ -294,13 +295,16 @@ def compensate(
     m = cols.shape[1]
     kp_v, kv_v = _per_joint("kp", kp, m), _per_joint("kv", kv, m)
     out = np.empty_like(cols)
-    for j in range(m):
-        fd = goto_compensator(kp_v[j], kv_v[j], mu1, mu2, gamma, dt, method=method)
-        b = np.asarray(fd.num[0][0], dtype=float)
-        a = np.asarray(fd.den[0][0], dtype=float)
-        zi = scipy.signal.lfilter_zi(b, a) * cols[0, j]
-        out[:, j], _ = scipy.signal.lfilter(b, a, cols[:, j], zi=zi)
-    return out.reshape(q.shape)
+    filters = [
+        goto_compensator(kp_v[j], kv_v[j], mu1, mu2, gamma, dt, method=method) for j in range(m)
+    ]
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow is refused just below
+        for j, fd in enumerate(filters):
+            b = np.asarray(fd.num[0][0], dtype=float)
+            a = np.asarray(fd.den[0][0], dtype=float)
+            zi = scipy.signal.lfilter_zi(b, a) * cols[0, j]
+            out[:, j], _ = scipy.signal.lfilter(b, a, cols[:, j], zi=zi)
+    return _finite_output("q", cols, out).reshape(q.shape)
 
 
 def _joint_columns(name, arr):
@@ -308,6 +312,16 @@ def _joint_columns(name, arr):
     if arr.ndim not in (1, 2) or (arr.ndim == 2 and arr.shape[1] != 3) or arr.shape[0] < 1:
         raise ParameterError(f"{name} must have shape (n,) or (n, 3) with n >= 1, got {arr.shape}")
     return arr
+
+
+def _finite_output(name, q, out):
+    """Return the taught data ``out``, refusing it when it overflowed float64 (NaN or inf)."""
+    if not np.isfinite(out).all():
+        raise ParameterError(
+            f"{name} is too large for the compensator: its taught data overflows float64 "
+            f"(max |{name}| = {np.abs(q).max():.3g} rad)"
+        )
+    return out
 
 
 def _per_joint(name, value, m):

@@ -13,6 +13,8 @@ __all__ = [
     "SingularityWarning",
     "PlanningError",
     "MissingDependencyError",
+    "LimitError",
+    "LimitWarning",
 ]
 
 
@@ -47,3 +49,15 @@ class PlanningError(Mk3sError):
 
 class MissingDependencyError(Mk3sError, ImportError):
     """An optional dependency (an extra of the package) is needed but not installed."""
+
+
+class LimitError(ParameterError):
+    """A run's estimated work (samples, via points, path points, settings) exceeds a limit.
+
+    The message names the key that makes the run so large and how to raise
+    the limit (see :mod:`mk3s_control.limits`).
+    """
+
+
+class LimitWarning(UserWarning):
+    """A setting was clamped to a limit (``planner.rated_speed`` to the robot's rated speed)."""

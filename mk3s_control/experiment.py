@@ -43,6 +43,7 @@ from .choices import METHODS
 from .closed_loop import ClosedLoopResult, evaluate
 from .config import Config, ConfigError, default_config
 from .exceptions import ParameterError, PlanningError
+from .limits import check_plan_size, check_work
 from .metrics import Metrics, compute_metrics
 from .params import RobotParams
 
@@ -220,7 +221,9 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     ------
     ParameterError
         For invalid settings; ``UnreachableError`` for points outside the
-        workspace; ``PlanningError`` if no plan exists.
+        workspace; ``PlanningError`` if no plan exists; ``LimitError`` if
+        the run's estimated size exceeds the limits of
+        :mod:`mk3s_control.limits`.
 
     Notes
     -----
@@ -234,6 +237,7 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     method = config.planner.method if method is None else method
     if method not in METHODS:
         raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
+    check_work(config, method)  # refuses a run too large before anything is allocated
     path = ObjectivePath(config.path.points, config.robot.link_lengths, elbow=config.robot.elbow)
     budget = config.planner.error_budget
     rho = config.planner.tolerance
@@ -464,7 +468,9 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
     ------
     ParameterError
         For invalid settings; ``UnreachableError`` for points outside the
-        workspace; ``PlanningError`` if no plan exists.
+        workspace; ``PlanningError`` if no plan exists; ``LimitError`` if
+        the run (estimated before planning, counted before simulating)
+        exceeds the limits of :mod:`mk3s_control.limits`.
 
     Notes
     -----
@@ -472,6 +478,7 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
     """
     plan = plan_experiment(config, method)
     config = plan.config
+    check_plan_size(config, plan.trajectory)
     loop = evaluate(
         plan.trajectory,
         plan.path,

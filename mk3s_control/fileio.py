@@ -1,39 +1,250 @@
 """File output helpers shared by the CLI, the report and the sweeps: atomic files and folders.
 
-Nothing is ever half-written: a file is written to a temporary name in its
-destination folder and moved into place with :func:`os.replace`; an output
-directory is filled in a temporary sibling folder and swapped in whole, so
-old and new files never mix.
+Nothing is ever half-written, and nothing a run did not write is touched:
+
+* a file is written to a temporary sibling (``.NAME.PID.XXXX.tmp``), fsync'd
+  and moved into place with :func:`os.replace`; a symlink is written through
+  to its target;
+* an output folder (:func:`prepare_output_folder`) is checked before any
+  computation (a non-empty path, writable, no file of the same name that
+  mk3s-control did not write), then its files are staged in a hidden
+  folder inside it (``.mk3s-stage.PID.XXXX``), fsync'd, marked complete and
+  moved into place one by one.  Every other file and subfolder in it stays.
+  The folder's manifest (:data:`MARKER`, JSON) lists the files mk3s-control
+  wrote there and which command wrote them.
+
+A run killed at any moment leaves either the old or the new files; its
+temporaries are cleaned by the next run into the same place (a completed
+stage is moved into place, an incomplete one removed), once the process
+that made them is gone.  Errors name the path as the user gave it.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import tempfile
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 from .exceptions import ParameterError
 
-__all__: list[str] = []
+__all__ = [
+    "MARKER",
+    "OutputFolder",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "check_writable",
+    "clean_stale_temporaries",
+    "csv_text",
+    "folder_lock",
+    "pid_alive",
+    "prepare_output_folder",
+]
 
-#: File that marks a directory as written by mk3s-control.
+#: Manifest of an output folder: which files mk3s-control wrote there (JSON).
 MARKER = ".mk3s-control-output"
+_STAGE = ".mk3s-stage."
+_COMMIT = "COMMIT"
+
+
+def pid_alive(pid: int) -> bool:
+    """Return whether a process with this id exists (on this machine).
+
+    Parameters
+    ----------
+    pid : int
+        Process id.
+
+    Returns
+    -------
+    bool
+    """
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # it exists, owned by someone else
+        return True
+    except OSError:  # pragma: no cover - e.g. not supported
+        return True
+    return True
+
+
+@contextmanager
+def folder_lock(folder, *, name: str = ".mk3s-lock", what: str = "output directory"):
+    """Hold an exclusive lock on ``folder`` (a lock file with the holder's pid) while inside.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        An existing folder.
+    name : str, keyword-only
+        The lock file's name in it.  It stays after the run; a lock whose
+        holder is gone (kill -9, a crash) is stale and taken over.
+    what : str, keyword-only
+        What the folder is, for the message.
+
+    Yields
+    ------
+    pathlib.Path
+        The lock file.
+
+    Raises
+    ------
+    ParameterError
+        At once, if a running process holds the lock (its pid named).
+    """
+    path = Path(folder) / name
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+    try:
+        if not _try_lock(fd):
+            try:
+                holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "?"
+            except OSError:  # pragma: no cover
+                holder = "?"
+            raise ParameterError(
+                f"{what} {str(folder)!r} is in use by process {holder} (lock file {name}); "
+                "wait for it to finish or use another -o DIR"
+            )
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
+        os.fsync(fd)
+        yield path
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def _try_lock(fd: int) -> bool:
+    """Take an exclusive lock on ``fd`` without waiting (flock; elsewhere a pid check)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not on POSIX: the pid in the file decides
+        text = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+        return not (text.isdigit() and int(text) != os.getpid() and pid_alive(int(text)))
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return False
+    return True
+
+
+def _real(path: Path) -> Path:
+    """Resolve symlinks (a missing path stays as it is, made absolute)."""
+    return Path(os.path.realpath(path))
+
+
+def _owner_pid(name: str, prefix: str) -> int | None:
+    """Return the pid embedded as ``PREFIX<pid>.`` in a temporary's name, else None."""
+    if not name.startswith(prefix):
+        return None
+    head = name[len(prefix) :].split(".", 1)[0]
+    return int(head) if head.isdigit() else None
+
+
+def clean_stale_temporaries(folder, name: str) -> int:
+    """Remove the temporaries of ``folder/name`` left by processes that are gone.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The folder of the file.
+    name : str
+        The file's name; its temporaries are ``.NAME.PID.XXXX.tmp``, and
+        the folders ``.NAME.XXXX.tmp`` / ``.NAME.XXXX.old`` of earlier
+        versions (removed only when they hold :data:`MARKER`).
+
+    Returns
+    -------
+    int
+        Temporaries removed.
+    """
+    folder = Path(folder)
+    removed = 0
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return 0
+    prefix = f".{name}."
+    for e in entries:
+        if not e.name.startswith(prefix):
+            continue
+        pid = _owner_pid(e.name, prefix)
+        try:
+            if pid is not None and e.name.endswith(".tmp") and e.is_file(follow_symlinks=False):
+                if not pid_alive(pid):
+                    os.unlink(e.path)
+                    removed += 1
+            elif (
+                e.name.endswith((".tmp", ".old"))
+                and e.is_dir(follow_symlinks=False)
+                and (
+                    os.path.exists(os.path.join(e.path, MARKER))
+                    or os.path.exists(os.path.join(e.path, "prev", MARKER))
+                )
+            ):  # the whole-folder swap of earlier versions
+                shutil.rmtree(e.path, ignore_errors=True)
+                removed += 1
+        except OSError:
+            continue
+    return removed
 
 
 def atomic_write_text(path, text: str) -> Path:
-    """Write ``text`` to ``path`` atomically (temp file in the same folder + rename)."""
+    """Write ``text`` (UTF-8) to ``path`` atomically; see :func:`atomic_write_bytes`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file; a symlink is written through to its target.
+    text : str
+        The contents.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def atomic_write_bytes(path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder + rename)."""
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
+    """Write ``data`` to ``path`` atomically (temporary sibling, fsync, rename).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.  A symlink is written through: its target is replaced and
+        the link stays.  Stale temporaries of this file from killed runs are
+        removed first.
+    data : bytes
+        The contents.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path`` as given.
+
+    Raises
+    ------
+    ParameterError
+        If the folder does not exist or the path is a directory.
+    """
+    given = Path(path)
+    if str(path) == "":
+        raise ParameterError("output file must be a non-empty path, got ''")
+    target = _real(given)
+    folder = target.parent
     if not folder.is_dir():
-        raise ParameterError(f"directory does not exist: {str(folder)!r}")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+        raise ParameterError(f"directory does not exist: {str(given.parent)!r}")
+    if target.is_dir():
+        raise ParameterError(f"output path is a directory, not a file: {str(given)!r}")
+    clean_stale_temporaries(folder, target.name)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp", dir=folder)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -41,12 +252,26 @@ def atomic_write_bytes(path, data: bytes) -> Path:
             os.fsync(fh.fileno())
         # mkstemp makes the file private (0600); give it the mode a plain open() would
         os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
+        os.replace(tmp, target)
+        _fsync_dir(folder)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
-    return path
+    return given
+
+
+def _fsync_dir(folder) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # pragma: no cover - e.g. not supported
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
 
 
 def _umask() -> int:
@@ -56,7 +281,22 @@ def _umask() -> int:
 
 
 def csv_text(header, columns, *, text_columns=()) -> str:
-    """Render numeric columns (and trailing text columns) as CSV, 17 significant digits."""
+    """Render numeric columns (and trailing text columns) as CSV, 17 significant digits.
+
+    Parameters
+    ----------
+    header : sequence of str
+        Column names (numeric columns first).
+    columns : sequence of array_like
+        The numeric columns, each of length n.
+    text_columns : sequence of sequence of str, keyword-only
+        Text columns written after the numeric ones.
+
+    Returns
+    -------
+    str
+        The CSV text, one line per row, ending in a newline.
+    """
     rows = [",".join(header)]
     n = len(columns[0]) if columns else len(text_columns[0])
     for i in range(n):
@@ -65,37 +305,238 @@ def csv_text(header, columns, *, text_columns=()) -> str:
     return "\n".join(rows) + "\n"
 
 
-@contextmanager
-def output_directory(path, *, overwrite: bool = False):
-    """Yield a fresh temporary folder; on success it replaces ``path`` as a whole.
+def check_writable(path, *, what: str = "output directory") -> Path:
+    """Check, before any computation, that a directory can be created or written at ``path``.
 
-    ``path`` may be missing, empty, or a previous output of mk3s-control
-    (it holds :data:`MARKER`); any other non-empty directory is refused
-    unless ``overwrite``.  On an exception nothing at ``path`` changes.
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The directory as the user gave it (may be missing, or a symlink).
+    what : str
+        What it is, for messages.
+
+    Returns
+    -------
+    pathlib.Path
+        The directory with symlinks resolved.
+
+    Raises
+    ------
+    ParameterError
+        For an empty path, a path that is a file, or a destination that
+        cannot be written (read-only, no permission); the message names
+        ``path`` as given.
     """
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise ParameterError(f"output path exists and is not a directory: {str(path)!r}")
-    if path.is_dir() and any(path.iterdir()) and not (path / MARKER).exists() and not overwrite:
-        raise ParameterError(
-            f"output directory {str(path)!r} is not empty and was not written by mk3s-control "
-            "(use --overwrite to replace it)"
-        )
-    parent = path.resolve().parent
-    if not parent.is_dir():
-        raise ParameterError(f"parent directory does not exist: {str(parent)!r}")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent))
-    os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; the output is not
+    if str(path).strip() == "":
+        raise ParameterError(f"{what} must be a non-empty path, got {str(path)!r}")
+    given = Path(path)
+    target = _real(given)
+    if target.exists() and not target.is_dir():
+        raise ParameterError(f"{what} exists and is not a directory: {str(given)!r}")
+    probe = target
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ParameterError(f"cannot create {what} {str(given)!r}: {str(probe)!r} is a file")
     try:
-        (tmp / MARKER).write_text("written by mk3s-control\n", encoding="utf-8")
-        yield tmp
-        if path.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=parent))
-            os.replace(path, old / "prev")
-            os.replace(tmp, path)
-            shutil.rmtree(old, ignore_errors=True)
+        fd, tmp = tempfile.mkstemp(prefix=f"{_STAGE}probe.{os.getpid()}.", dir=probe)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise ParameterError(
+            f"cannot write {what} {str(given)!r}: {exc.strerror or exc}"
+        ) from None
+    return target
+
+
+def _read_manifest(folder: Path) -> dict | None:
+    """``{file: command}`` of the manifest; None without one; ``{}`` for an old-style marker."""
+    f = folder / MARKER
+    if not f.is_file():
+        return None
+    try:
+        data = json.loads(f.read_text(encoding="utf-8"))
+        files = data["files"]
+        return {str(k): str(v) for k, v in files.items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return {}  # the plain-text marker of earlier versions: the whole folder was ours
+
+
+def _write_manifest(folder: Path, files: dict) -> None:
+    body = {"written_by": "mk3s-control", "files": dict(sorted(files.items()))}
+    atomic_write_text(folder / MARKER, json.dumps(body, indent=2) + "\n")
+
+
+def _recover_stages(folder: Path) -> None:
+    """Finish (complete) or remove (incomplete) the stages of runs that are gone."""
+    try:
+        entries = [e for e in os.scandir(folder) if e.name.startswith(_STAGE)]
+    except OSError:
+        return
+    for e in entries:
+        pid = _owner_pid(e.name, _STAGE)
+        if pid is not None and pid_alive(pid):
+            continue  # a run in progress
+        stage = Path(e.path)
+        if e.is_dir(follow_symlinks=False) and (stage / _COMMIT).is_file():
+            try:
+                _commit(folder, stage)
+            except (OSError, ValueError):
+                pass
+        if e.is_dir(follow_symlinks=False):
+            shutil.rmtree(stage, ignore_errors=True)
         else:
-            os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+            try:
+                os.unlink(stage)
+            except OSError:
+                pass
+
+
+def _commit(folder: Path, stage: Path) -> None:
+    """Move a completed stage's files into ``folder`` and update the manifest."""
+    plan = json.loads((stage / _COMMIT).read_text(encoding="utf-8"))
+    manifest = _read_manifest(folder) or {}
+    for name in plan["remove"]:
+        manifest.pop(name, None)
+    manifest.update(plan["files"])
+    _write_manifest(folder, manifest)  # before the moves: a file in place is always listed
+    for name in plan["files"]:
+        src = stage / name
+        if not src.exists():
+            continue  # moved already (a commit interrupted and finished by a later run)
+        dst = folder / name
+        if dst.is_symlink():
+            atomic_write_bytes(dst, src.read_bytes())  # written through to the link's target
+            src.unlink()
+        else:
+            os.replace(src, dst)
+    for name in plan["remove"]:
+        dst = folder / name
+        if dst.is_file() or dst.is_symlink():
+            dst.unlink()
+    _fsync_dir(folder)
+    shutil.rmtree(stage, ignore_errors=True)
+
+
+@dataclass(frozen=True)
+class OutputFolder:
+    """An output folder checked by :func:`prepare_output_folder`, ready to be written.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The folder as the user gave it (for messages).
+    target : pathlib.Path
+        The folder written, symlinks resolved.
+    files : tuple of str
+        Names of the files this run writes.
+    remove : tuple of str
+        Earlier outputs of mk3s-control this run removes (with ``force``).
+    command : str
+        The command that writes (recorded in the manifest).
+    """
+
+    path: Path
+    target: Path
+    files: tuple
+    remove: tuple
+    command: str
+
+    @contextmanager
+    def write(self):
+        """Yield a staging folder; write the run's files into it by name.
+
+        On success the staged files replace their namesakes in the output
+        folder (nothing else there changes); on an exception nothing in
+        the output folder changes and the stage is removed.
+
+        Yields
+        ------
+        pathlib.Path
+            The staging folder.
+        """
+        self.target.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=f"{_STAGE}{os.getpid()}.", dir=self.target))
+        try:
+            yield stage
+            missing = [f for f in self.files if not (stage / f).is_file()]
+            if missing:
+                raise ParameterError(f"internal: the run did not write {', '.join(missing)}")
+            for f in self.files:
+                p = stage / f
+                os.chmod(p, 0o666 & ~_umask())
+                with open(p, "rb") as fh:
+                    os.fsync(fh.fileno())
+            plan = {"files": dict.fromkeys(self.files, self.command), "remove": list(self.remove)}
+            (stage / _COMMIT).write_text(json.dumps(plan), encoding="utf-8")
+            _fsync_dir(stage)
+            _commit(self.target, stage)
+        finally:
+            if stage.exists():
+                shutil.rmtree(stage, ignore_errors=True)
+
+
+def prepare_output_folder(
+    path, files, *, command: str, force: bool = False, invalidates=()
+) -> OutputFolder:
+    """Check an output folder before any computation and clean what killed runs left there.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The folder (may be missing, ``"."``, or a symlink to a folder).
+    files : sequence of str
+        The files this run will write into it.
+    command : str
+        The command writing them, e.g. ``"plan"`` (recorded in the manifest).
+    force : bool, keyword-only
+        Replace files of those names that mk3s-control did not write, and
+        remove the earlier outputs in ``invalidates``.
+    invalidates : sequence of str, keyword-only
+        Earlier outputs of mk3s-control that this run's files make
+        inconsistent (``plan`` after ``simulate``: the old response and
+        metrics): refused unless ``force``, which removes them.
+
+    Returns
+    -------
+    OutputFolder
+        Write with ``with folder.write() as stage: ...``.
+
+    Raises
+    ------
+    ParameterError
+        For an empty path, a path that is a file, an unwritable
+        destination, a file of the same name not written by mk3s-control,
+        or earlier outputs this run would leave inconsistent (without
+        ``force``); the message names ``path`` as given.
+    """
+    given = Path(path)
+    target = check_writable(path)
+    files = tuple(files)
+    remove: tuple = ()
+    if target.is_dir():
+        _recover_stages(target)
+        for f in (*files, MARKER):
+            clean_stale_temporaries(target, f)
+        clean_stale_temporaries(target.parent, target.name)
+        manifest = _read_manifest(target)
+        ours = set(files) | set(invalidates) if manifest == {} else set(manifest or ())
+        foreign = [
+            f
+            for f in files
+            if ((target / f).exists() or (target / f).is_symlink()) and f not in ours
+        ]
+        if foreign and not force:
+            raise ParameterError(
+                f"output directory {str(given)!r} holds {', '.join(foreign)} not written by "
+                "mk3s-control; use --force to replace it (other files are never touched)"
+            )
+        stale = tuple(f for f in invalidates if f in ours and (target / f).exists())
+        if stale and not force:
+            raise ParameterError(
+                f"output directory {str(given)!r} holds {', '.join(stale)} of an earlier run "
+                f"that a new {command} would leave inconsistent with its "
+                f"{', '.join(files)}; use another -o DIR, or --force to remove them"
+            )
+        remove = stale
+    return OutputFolder(given, target, files, remove, command)

@@ -388,8 +388,9 @@ def build_report(config: Config | None = None, path=DEFAULT_REPORT, *, progress=
         Default: the chapter's experiment.
     path : str or os.PathLike, default "reports/seed-experiment.pdf"
         Output file; its folder is created if missing.  Written atomically.
-    progress : bool, keyword-only, default True
-        Print one line per step to stderr.
+    progress : bool or callable, keyword-only, default True
+        Print one line per step to stderr; a callable is called as
+        ``progress(step, steps, what)`` instead (the CLI's tqdm bar).
 
     Returns
     -------
@@ -421,7 +422,9 @@ def build_report(config: Config | None = None, path=DEFAULT_REPORT, *, progress=
     steps = 12
 
     def say(k, what):
-        if progress:
+        if callable(progress):
+            progress(k, steps, what)
+        elif progress:
             print(f"[{k}/{steps}] {what}", file=sys.stderr, flush=True)
 
     results = {}
@@ -471,6 +474,6 @@ def build_report(config: Config | None = None, path=DEFAULT_REPORT, *, progress=
             pdf.savefig(make())
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(path, buf.getvalue())
-    if progress:
+    if progress and not callable(progress):
         print(f"wrote {path} ({len(pages)} pages)", file=sys.stderr, flush=True)
     return path

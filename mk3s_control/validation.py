@@ -23,8 +23,18 @@ def _fmt(value) -> str:
     return text.replace("\n", " ")
 
 
+def _not_bool_or_complex(name: str, value, what: str = "a real number"):
+    """Refuse a bool (True is not 1 s) and a complex number (its imaginary part would be lost)."""
+    if isinstance(value, (bool, np.bool_)) or np.iscomplexobj(value):
+        raise ParameterError(f"{name} must be {what}, got {_fmt(value)}")
+    arr = np.asarray(value) if isinstance(value, (list, tuple, np.ndarray)) else None
+    if arr is not None and arr.dtype == bool:
+        raise ParameterError(f"{name} must be {what}, got booleans {_fmt(arr)}")
+
+
 def positive_scalar(name: str, value, *, allow_inf: bool = False) -> float:
     """Return ``value`` as a float, checking it is real, finite (or inf if allowed) and > 0."""
+    _not_bool_or_complex(name, value)
     try:
         x = float(value)
     except (TypeError, ValueError):
@@ -38,6 +48,7 @@ def positive_scalar(name: str, value, *, allow_inf: bool = False) -> float:
 
 def real_scalar(name: str, value) -> float:
     """Return ``value`` as a finite float."""
+    _not_bool_or_complex(name, value)
     try:
         x = float(value)
     except (TypeError, ValueError):
@@ -52,6 +63,7 @@ def positive_vector(name: str, value, n: int = 3, *, allow_inf: bool = False) ->
 
     Every entry must be finite (or inf if allowed) and strictly positive.
     """
+    _not_bool_or_complex(name, value, f"{n} real numbers")
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
@@ -70,6 +82,7 @@ def positive_vector(name: str, value, n: int = 3, *, allow_inf: bool = False) ->
 
 def finite_array(name: str, value, last_dim: int | None = None) -> np.ndarray:
     """Return ``value`` as a finite float array, optionally checking its last dimension."""
+    _not_bool_or_complex(name, value, "an array of real numbers")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):

@@ -107,11 +107,17 @@ def test_plan_conventional_writes_only_the_trajectory(tmp_path, capsys):
     np.testing.assert_allclose(speed[1:-1], 0.05, rtol=1e-9)
 
 
-def test_rerun_replaces_own_output_whole(tmp_path):
+def test_plan_never_deletes_what_simulate_wrote(tmp_path, capsys):
     out = tmp_path / "o"
     assert main(["simulate", "--no-compare", "-o", str(out)]) == 0
-    assert main(["plan", "-o", str(out)]) == 0
-    # the old response and metrics do not linger next to the new trajectory
+    before = {p.name: p.read_bytes() for p in out.iterdir() if not p.name.startswith(".")}
+    # a new plan would leave the old response and metrics inconsistent: refused, nothing changed
+    assert main(["plan", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "response.csv, metrics.json" in err and "--force" in err and err.count("\n") == 1
+    assert {p.name: p.read_bytes() for p in out.iterdir() if not p.name.startswith(".")} == before
+    # --force replaces the set: the stale simulate files go, the new trajectory comes
+    assert main(["plan", "-o", str(out), "--force"]) == 0
     assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [
         "trajectory.csv"
     ]
@@ -140,7 +146,9 @@ def test_bad_config_is_one_line_and_writes_nothing(tmp_path, capsys, text, match
     cfg = tmp_path / "bad.toml"
     cfg.write_text(text)
     out = tmp_path / "out"
-    assert main([command, str(cfg), "-o", str(out)]) == 2
+    # exit 1: a valid configuration that admits no plan; 2: bad input
+    expected = 1 if "reverses" in match else 2
+    assert main([command, str(cfg), "-o", str(out)]) == expected
     err = capsys.readouterr().err
     assert match in err and err.count("\n") == 1, err
     assert not out.exists()
@@ -170,29 +178,52 @@ def test_missing_config_file(tmp_path):
     assert proc.stderr.count("\n") == 1
 
 
-def test_foreign_output_directory_is_refused_unless_overwrite(tmp_path, capsys):
+def test_user_files_in_the_output_folder_survive_every_command(tmp_path, capsys):
+    out = tmp_path / "mine"
+    (out / "figs").mkdir(parents=True)
+    (out / "notes.txt").write_text("keep me")
+    (out / "figs" / "a.png").write_bytes(b"png")
+    assert main(["simulate", "--no-compare", "-o", str(out)]) == 0
+    assert main(["simulate", "--no-compare", "-o", str(out)]) == 0  # a rerun replaces its own
+    assert main(["plan", "-o", str(out), "--force"]) == 0
+    assert (out / "notes.txt").read_text() == "keep me"
+    assert (out / "figs" / "a.png").read_bytes() == b"png"
+    assert (out / "trajectory.csv").exists()
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".mk3s-stage")]
+
+
+def test_a_file_of_the_same_name_not_ours_is_refused_unless_force(tmp_path, capsys):
     out = tmp_path / "mine"
     out.mkdir()
-    (out / "notes.txt").write_text("keep me")
+    (out / "trajectory.csv").write_text("the user's own data")
     assert main(["plan", "-o", str(out)]) == 2
-    assert "not empty and was not written by mk3s-control" in capsys.readouterr().err
-    assert (out / "notes.txt").read_text() == "keep me"
+    assert "trajectory.csv not written by mk3s-control" in capsys.readouterr().err
+    assert (out / "trajectory.csv").read_text() == "the user's own data"
+    assert main(["plan", "-o", str(out), "--force"]) == 0
+    assert (out / "trajectory.csv").read_text().startswith("t,q1")
+
+
+def test_overwrite_is_the_old_name_of_force(tmp_path):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "trajectory.csv").write_text("x")
     assert main(["plan", "-o", str(out), "--overwrite"]) == 0
-    assert not (out / "notes.txt").exists() and (out / "trajectory.csv").exists()
 
 
 def test_failed_run_leaves_previous_output_untouched(tmp_path):
-    from mk3s_control.fileio import output_directory
+    from mk3s_control.fileio import prepare_output_folder
 
     out = tmp_path / "o"
     assert main(["plan", "-o", str(out)]) == 0
     before = (out / "trajectory.csv").read_bytes()
+    folder = prepare_output_folder(out, ["trajectory.csv"], command="plan")
     with pytest.raises(KeyboardInterrupt):
-        with output_directory(out) as tmp:
+        with folder.write() as tmp:
             (tmp / "trajectory.csv").write_text("half")
             raise KeyboardInterrupt
     assert (out / "trajectory.csv").read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
+    assert sorted(p.name for p in out.iterdir()) == [".mk3s-control-output", "trajectory.csv"]
 
 
 def test_outputs_get_ordinary_permissions(tmp_path):

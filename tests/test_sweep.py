@@ -330,10 +330,16 @@ def test_cli_sweep_writes_results_and_summary(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["sweep", str(spec), "-o", str(out), "--workers", "1", "-q"]) == 0
     text = capsys.readouterr().out
-    assert "4 settings (4 run now, 0 resumed)" in text and "best:" in text
+    # random draws: the grid points are ranked over their draws, no draw is called "best"
+    assert "4 settings (4 run now, 0 resumed)" in text and "best:" not in text
+    assert "grid points ranked by feasible share" in text
+    assert "1. planner.corner_speed_m_per_s = " in text and "2. planner.corner_speed" in text
     rows = read_results(out)
     assert len(rows) == 4 and {r["sample"] for r in rows} == {0, 1}
-    assert len(pypdf.PdfReader(out / "summary.pdf").pages) == 2
+    # text page, the distributions per grid point, the metrics against the 1 random column
+    reader = pypdf.PdfReader(out / "summary.pdf")
+    assert len(reader.pages) == 3
+    assert "real_servo.velocity_gain_j2" in reader.pages[2].extract_text()
     assert main(["sweep", str(spec), "-o", str(out), "--workers", "1", "-q"]) == 0
     assert "(0 run now, 4 resumed)" in capsys.readouterr().out
 

@@ -124,6 +124,12 @@ class Config:
     -----
     A ``[real_servo]`` whose given keys all equal ``[servo]``'s is the model
     and is stored as left out, so it follows later changes of ``[servo]``.
+    ``planner.rated_speed`` above the robot's rated speed
+    (:attr:`~mk3s_control.params.RobotParams.rated_speed`, from
+    ``robot.rated_rpm``, ``robot.gear_ratio`` and the links) is clamped to
+    it in :attr:`planner_params` (what the planner plans with), with a
+    warning when a run starts (:func:`~mk3s_control.limits.check_work`);
+    the defaults agree (0.15 m/s).
 
     See Also
     --------
@@ -310,11 +316,25 @@ class Config:
 
     @cached_property
     def planner_params(self):
-        """The planner's numeric settings (``[planner]`` less the modes) as PlannerParams."""
+        """The planner's numeric settings (``[planner]`` less the modes) as PlannerParams.
+
+        ``rated_speed`` (and ``corner_speed``) are clamped to the robot's
+        rated speed, ``robot_params.rated_speed``.
+        """
         from ..planner.params import PlannerParams
 
         names = [f.name for f in dataclasses.fields(PlannerParams)]
-        return PlannerParams(**{n: getattr(self.planner, n) for n in names})
+        values = {n: getattr(self.planner, n) for n in names}
+        v_robot = self.robot_params.rated_speed
+        if values["rated_speed"] > v_robot * (1 + _RATED_SLACK):  # constraint (6): the robot's
+            values["rated_speed"] = v_robot
+            if values["corner_speed"] != "auto" and values["corner_speed"] > v_robot:
+                values["corner_speed"] = v_robot
+        return PlannerParams(**values)
+
+
+#: Relative slack of the rated-speed rule (the defaults agree to rounding: 0.15 m/s both).
+_RATED_SLACK = 1e-9
 
 
 def _plain(value):
@@ -391,7 +411,7 @@ def load_config(path) -> Config:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark is not TOML
     except FileNotFoundError:
         raise ConfigError(f"configuration file not found: {str(path)!r}") from None
     except (OSError, UnicodeDecodeError) as exc:

@@ -17,6 +17,7 @@ from ..choices import (
     METHODS,
 )
 from ..exceptions import ParameterError
+from ..limits import DEFAULT_MAX_SAMPLES
 from ..params import CompensatorPoles, RobotParams
 from ..planner.params import PlannerParams
 from .schema import (
@@ -275,6 +276,14 @@ class SimulationConfig:
         "",
         "simulation engine (fast: exact steps; control: the python-control reference)",
         choices=ENGINES,
+    )
+    max_samples: float = key(
+        float(DEFAULT_MAX_SAMPLES),
+        "number",
+        "-",
+        "limit on a run's samples (motion and settling) and via points, checked before it "
+        "starts (mk3s_control.limits)",
+        bound=AT_LEAST_ONE,
     )
 
 

@@ -100,7 +100,7 @@ Modules: :mod:`~mk3s_control.sweep.spec` (parameters, settings),
 """
 
 from .parse import load_sweep_spec, sweep_spec
-from .results import METRIC_COLUMNS, SweepResult, read_results
+from .results import METRIC_COLUMNS, SweepResult, read_results, summary_lines
 from .runner import SweepInterrupted, evaluate_setting, run_sweep
 from .spec import SWEEPABLE, Parameter, Setting, SweepError, SweepSpec, setting_config
 
@@ -118,5 +118,6 @@ __all__ = [
     "read_results",
     "run_sweep",
     "setting_config",
+    "summary_lines",
     "sweep_spec",
 ]

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..config import Config, ConfigError, config_from_dict, default_config, load_config, tomllib
 from ..config.schema import is_real, normalize
+from ..limits import check_settings
 from .spec import ALIASES, SWEEPABLE, Parameter, SweepError, SweepSpec
 
 __all__ = ["load_sweep_spec", "sweep_spec"]
@@ -27,7 +28,7 @@ def _finite_num(label, x, what="a finite number"):
     return float(x)
 
 
-def _parse_parameter(i: int, body) -> Parameter:
+def _parse_parameter(i: int, body, max_settings=None) -> Parameter:
     where = f"parameter[{i}]"
     if not isinstance(body, dict):
         raise SweepError(f"{where} must be a table with name = ..., got {body!r}")
@@ -89,6 +90,7 @@ def _parse_parameter(i: int, body) -> Parameter:
             raise SweepError(f"{where}: linspace num must be an integer >= 1, got {num!r}")
         if num == 0:
             raise SweepError(f"{where}: linspace num = 0 is an empty grid")
+        check_settings(num, max_settings, f"values in {where}'s linspace")
         if num > 1 and start == stop:
             raise SweepError(f"{where}: linspace start == stop repeats one value {num} times")
         vals = tuple(float(x) for x in np.linspace(start, stop, num))
@@ -122,7 +124,9 @@ def _grid_value(where, k, x, joint, relative):
         raise SweepError(f"{where}: {exc}") from None
 
 
-def sweep_spec(data: dict, *, base: Config | None = None, root=None) -> SweepSpec:
+def sweep_spec(
+    data: dict, *, base: Config | None = None, root=None, max_settings: int | None = None
+) -> SweepSpec:
     """Build a :class:`SweepSpec` from parsed TOML or a plain dict.
 
     Parameters
@@ -137,6 +141,10 @@ def sweep_spec(data: dict, *, base: Config | None = None, root=None) -> SweepSpe
     root : str or os.PathLike, optional
         Folder that a ``base`` file name is relative to (default: the
         current directory).
+    max_settings : int, optional
+        Limit on the settings (default
+        :data:`~mk3s_control.limits.DEFAULT_MAX_SETTINGS`), checked before
+        any grid or draw is made.
 
     Returns
     -------
@@ -149,6 +157,8 @@ def sweep_spec(data: dict, *, base: Config | None = None, root=None) -> SweepSpe
         an empty grid, a random parameter without ``samples >= 1`` and
         ``seed``, ``samples`` without a random parameter, or an invalid
         base; the message names the parameter.
+    LimitError
+        For more settings than ``max_settings``.
 
     Examples
     --------
@@ -163,13 +173,17 @@ def sweep_spec(data: dict, *, base: Config | None = None, root=None) -> SweepSpe
     for key in data:
         if key not in _SPEC_KEYS:
             raise SweepError(f"unknown sweep spec key {key!r} (known: {', '.join(_SPEC_KEYS)})")
+    return _sweep_spec(data, base, root, max_settings)
+
+
+def _sweep_spec(data, base, root, max_settings):
     cfg = _parse_base(data.get("base"), base, root)
     params = data.get("parameter")
     if params is None or (isinstance(params, list) and not params):
         raise SweepError("sweep spec has no [[parameter]] to vary")
     if not isinstance(params, list):
         raise SweepError(f"parameter must be a list of tables ([[parameter]]), got {params!r}")
-    parsed = tuple(_parse_parameter(i, p) for i, p in enumerate(params))
+    parsed = tuple(_parse_parameter(i, p, max_settings) for i, p in enumerate(params))
     seen = {}
     for p in parsed:
         for target in _targets(p):
@@ -201,6 +215,8 @@ def sweep_spec(data: dict, *, base: Config | None = None, root=None) -> SweepSpe
             raise SweepError(f"parameter {first!r} is random: give samples = N (N >= 1)")
         if seed is None:
             raise SweepError(f"parameter {first!r} is random: give seed = an integer >= 0")
+    n_grid = math.prod(len(p.args) for p in parsed if not p.random)
+    check_settings(n_grid * max(samples or 0, 1), max_settings)
     source = "<dict>" if root is None else str(root)
     return SweepSpec(cfg, parsed, samples or 0, seed, source)
 
@@ -247,7 +263,7 @@ def _parse_base(value, base, root) -> Config:
     raise SweepError(f"base must be a file name or a table of configuration tables, got {value!r}")
 
 
-def load_sweep_spec(path) -> SweepSpec:
+def load_sweep_spec(path, *, max_settings: int | None = None) -> SweepSpec:
     """Read a sweep specification from a TOML file.
 
     Parameters
@@ -255,6 +271,8 @@ def load_sweep_spec(path) -> SweepSpec:
     path : str or os.PathLike
         The spec file; a ``base = "..."`` file name in it is relative to the
         spec file's folder.
+    max_settings : int, keyword-only, optional
+        Limit on the settings (see :func:`sweep_spec`).
 
     Returns
     -------
@@ -267,7 +285,7 @@ def load_sweep_spec(path) -> SweepSpec:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark is not TOML
     except FileNotFoundError:
         raise SweepError(f"sweep spec not found: {str(path)!r}") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -276,5 +294,5 @@ def load_sweep_spec(path) -> SweepSpec:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SweepError(f"{str(path)!r} is not valid TOML: {exc}") from None
-    spec = sweep_spec(data, root=path.parent)
+    spec = sweep_spec(data, root=path.parent, max_settings=max_settings)
     return SweepSpec(spec.base, spec.parameters, spec.samples, spec.seed, str(path))

@@ -7,15 +7,23 @@
   metric, the tolerance contour on the contour-error map;
 * otherwise: scatter plots of each metric against the (up to four) most
   influential parameters, influence being the largest absolute Spearman
-  rank correlation with the three metrics.
+  rank correlation with the three metrics;
+* with random draws (model error, say), a draw is not a choice: the grid
+  points are ranked by their feasible share over the draws, then by their
+  worst case (:meth:`~mk3s_control.sweep.SweepResult.ranked_grid_points`),
+  a page of box plots per grid point shows the distributions of the max
+  contour error (the tolerance marked), the largest saturated fraction and
+  the motion time, and further pages plot them against every random
+  parameter, coloured by grid point.  No draw is starred.
 
 The metrics are the maximum contour error [mm], the motion time [s], the
 largest saturated fraction over the joints [%] and the largest acceleration
 demand over the limit.  Feasible settings
 (no saturation, contour error within the tolerance) are drawn filled,
 infeasible ones hollow or hatched, failed settings listed on the first
-page; the best settings (:meth:`~mk3s_control.sweep.SweepResult.best`)
-are marked with a star, the best of all with a larger one.  Matplotlib is
+page; without random draws the best settings
+(:meth:`~mk3s_control.sweep.SweepResult.best`) are marked with a star, the
+best of all with a larger one.  Matplotlib is
 imported on first use.
 """
 
@@ -152,11 +160,12 @@ def _text_page(result):
         )
         extra = (f", joint {p.joint}" if p.joint else "") + (", relative" if p.relative else "")
         lines.append(f"  {p.name}: {what}{extra}")
-    lines += ["", f"best settings (feasible, smallest motion time; up to {_N_BEST}):"]
-    best = result.best(_N_BEST)
+    best = [] if spec.samples else result.best(_N_BEST)
     cols = [c for c in spec.parameter_columns]
-    if not best:
-        lines.append("  none is feasible")
+    if not spec.samples:
+        lines += ["", f"best settings (feasible, smallest motion time; up to {_N_BEST}):"]
+        if not best:
+            lines.append("  none is feasible")
     for r in best:
         vals = ", ".join(f"{c} = {_fmt(r[c])}" for c in cols)
         lines.append(
@@ -164,17 +173,13 @@ def _text_page(result):
             f"error {1e3 * r['max_contour_error_m']:.3f} mm at"
         )
         lines += textwrap.wrap(vals, 150, initial_indent="      ", subsequent_indent="      ")
-    grid_cols = [c for p in spec.parameters if not p.random for c in p.columns]
-    if spec.samples and grid_cols:
-        lines += ["", f"robustness over the {spec.samples} random draws, per grid point:"]
-        for g in result.by_grid_point()[:12]:
-            vals = ", ".join(f"{c} = {_fmt(g[c])}" for c in grid_cols)
-            lines.append(
-                f"  {vals}: feasible {100 * g['feasible_fraction']:.0f} %, max contour error "
-                f"median {1e3 * g['median_max_contour_error_m']:.3f} / worst "
-                f"{1e3 * g['worst_max_contour_error_m']:.3f} mm, worst saturated fraction "
-                f"{100 * g['worst_saturated_fraction']:.2f} %"
-            )
+    if spec.samples:
+        from .results import summary_lines
+
+        lines += ["", *summary_lines(result, 12)]
+        lines.append(
+            "  (a random draw is not a choice: grid points are ranked over all their draws)"
+        )
     errors = result.errors()
     if errors:
         lines += ["", f"failed settings ({len(errors)}; first 8):"]
@@ -286,6 +291,109 @@ def _scatter(result, cols):
     return fig
 
 
+def _grid_groups(result):
+    """Rows of each grid point: (label, boolean mask, rank), in setting order."""
+    cols = result.grid_columns
+    ranks = {g["first_index"]: g["rank"] for g in result.ranked_grid_points()}
+    keys = [tuple(r[c] for c in cols) for r in result.rows]
+    groups = list(dict.fromkeys(keys))
+    out = []
+    index = result.column("index")
+    for k in groups:
+        mask = np.array([kk == k for kk in keys], dtype=bool)
+        label = "\n".join(f"{_short(c)}={_fmt(v)}" for c, v in zip(cols, k, strict=True))
+        out.append((label or "base", mask, ranks.get(int(index[mask][0]), 0)))
+    return out
+
+
+def _short(col: str) -> str:
+    return col.split(".", 1)[-1]
+
+
+#: Metrics of the per-grid-point distributions: (key, label, scale).
+_DISTRIBUTIONS = (
+    ("max_contour_error_m", "max contour error [mm]", 1e3),
+    ("max_saturated_fraction", "max saturated fraction [%]", 100.0),
+    ("motion_time_s", "motion time [s]", 1.0),
+)
+
+
+def _distributions(result):
+    """Box plots per grid point of contour error, saturation and motion time over the draws."""
+    fig = _figure()
+    axes = fig.subplots(len(_DISTRIBUTIONS), 1, sharex=True)
+    groups = _grid_groups(result)
+    ok = result.column("status") == "ok"
+    tol = np.nanmax(result.column("tolerance_m")) if len(result) else np.nan
+    pos = np.arange(1, len(groups) + 1)
+    for ax, (key, label, scale) in zip(axes, _DISTRIBUTIONS, strict=True):
+        y = _metric(result, key) * scale
+        data = [y[m & ok & np.isfinite(y)] for _, m, _ in groups]
+        filled = [d if len(d) else np.array([np.nan]) for d in data]
+        ax.boxplot(filled, positions=pos, widths=0.5, showfliers=True)
+        for p, d in zip(pos, data, strict=True):
+            jitter = np.linspace(-0.15, 0.15, len(d)) if len(d) > 1 else np.zeros(len(d))
+            ax.plot(p + jitter, d, ".", color="tab:blue", ms=2.5, alpha=0.5)
+        if key == "max_contour_error_m" and np.isfinite(tol):
+            ax.axhline(tol * scale, color="r", ls="--", lw=1)
+            ax.text(pos[-1] + 0.4, tol * scale, " tolerance", color="r", va="bottom", fontsize=7)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    labels = [f"#{rank}\n{label}" for label, _, rank in groups]
+    axes[-1].set_xticks(pos, labels, fontsize=7)
+    fig.suptitle(
+        f"Distributions over the {result.spec.samples} random draws per grid point "
+        "(#: rank by feasible share, then worst case; red dashed = tolerance)"
+    )
+    return fig
+
+
+def _random_pages(result):
+    """Each metric against every random parameter (up to 4 per page), coloured by grid point."""
+    cols = [c for p in result.spec.parameters if p.random for c in p.columns]
+    groups = _grid_groups(result)
+    feas = result.column("feasible")
+    ok = result.column("status") == "ok"
+    tol = np.nanmax(result.column("tolerance_m")) if len(result) else np.nan
+    figs = []
+    for start in range(0, len(cols), 4):
+        page = cols[start : start + 4]
+        fig = _figure()
+        axes = fig.subplots(len(_DISTRIBUTIONS), len(page), squeeze=False, sharex="col")
+        for c, col in enumerate(page):
+            x = result.column(col)
+            for r, (key, label, scale) in enumerate(_DISTRIBUTIONS):
+                ax = axes[r, c]
+                y = _metric(result, key) * scale
+                for g, (glabel, m, rank) in enumerate(groups):
+                    color = f"C{g % 10}"
+                    name = f"#{rank} " + glabel.replace("\n", ", ")
+                    ax.scatter(x[m & feas], y[m & feas], s=8, color=color, label=name)
+                    ax.scatter(
+                        x[m & ok & ~feas],
+                        y[m & ok & ~feas],
+                        s=8,
+                        facecolors="none",
+                        edgecolors=color,
+                    )
+                if key == "max_contour_error_m" and np.isfinite(tol):
+                    ax.axhline(tol * scale, color="r", ls="--", lw=1)
+                if c == 0:
+                    ax.set_ylabel(label)
+                if r == len(_DISTRIBUTIONS) - 1:
+                    ax.set_xlabel(_label(result, col))
+                ax.grid(alpha=0.3)
+        if len(groups) > 1:
+            handles, names = axes[0, 0].get_legend_handles_labels()
+            fig.legend(handles[:10], names[:10], loc="outside lower center", ncol=5, fontsize=7)
+        fig.suptitle(
+            "Metrics against the random parameters: colour = grid point, filled = feasible, "
+            "hollow = infeasible, red dashed = tolerance"
+        )
+        figs.append(fig)
+    return figs
+
+
 def plot_sweep(result) -> list:
     """Plot a sweep's metrics against its varied parameters.
 
@@ -297,11 +405,12 @@ def plot_sweep(result) -> list:
     Returns
     -------
     list of matplotlib.figure.Figure
-        A text page (spec, counts, best settings, failures), then the heat
-        maps or scatter plots described in the module docstring (none if no
-        parameter took two values).
+        A text page (spec, counts, best settings or the ranked grid points,
+        failures), then the pictures described in the module docstring.
     """
     figs = [_text_page(result)]
+    if result.spec.samples and len(result):
+        return [*figs, _distributions(result), *_random_pages(result)]
     cols = _varied(result)
     if not cols or not len(result):
         return figs

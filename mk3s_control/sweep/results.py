@@ -26,6 +26,7 @@ __all__ = [
     "parse_lines",
     "read_results",
     "row_line",
+    "summary_lines",
     "write_sorted",
 ]
 
@@ -182,7 +183,10 @@ def read_results(path) -> list:
 
 
 def append_line(fd: int, data: bytes) -> None:
-    """Append ``data`` to the open file ``fd`` completely and fsync it.
+    """Append ``data`` to the open file ``fd`` completely and fsync it, or not at all.
+
+    A write that fails part way (``ENOSPC``, an interrupt) is cut back, so
+    the file never ends in a torn line.
 
     Parameters
     ----------
@@ -191,11 +195,20 @@ def append_line(fd: int, data: bytes) -> None:
     data : bytes
         One or more complete lines.
     """
+    start = os.lseek(fd, 0, os.SEEK_END)
     view = memoryview(data)
-    while view:
-        n = os.write(fd, view)
-        view = view[n:]
-    os.fsync(fd)
+    try:
+        while view:
+            n = os.write(fd, view)
+            view = view[n:]
+        os.fsync(fd)
+    except BaseException:
+        # a full disk (or a signal) mid-line: cut the partial line, so the file holds whole rows
+        try:
+            os.ftruncate(fd, start)
+        except OSError:  # pragma: no cover - the next run drops a torn last line anyway
+            pass
+        raise
 
 
 def write_sorted(path: Path, rows, columns) -> None:
@@ -317,7 +330,8 @@ class SweepResult:
             columns, ``settings``, ``failed``, ``feasible_fraction``,
             ``median_max_contour_error_m``, ``worst_max_contour_error_m``,
             ``worst_saturated_fraction`` (largest over joints and draws),
-            ``max_motion_time_s`` (``nan`` where nothing ran).
+            ``max_motion_time_s`` (``nan`` where nothing ran), ``first_index``
+            (the index of its first setting).
         """
         cols = [c for p in self.spec.parameters if not p.random for c in p.columns]
         groups: dict = {}
@@ -338,9 +352,48 @@ class SweepResult:
                     "worst_max_contour_error_m": float(err.max()) if ok else math.nan,
                     "worst_saturated_fraction": float(max(sat)) if ok else math.nan,
                     "max_motion_time_s": max(r["motion_time_s"] for r in ok) if ok else math.nan,
+                    "first_index": rows[0]["index"],
                 }
             )
         return out
+
+    @property
+    def grid_columns(self) -> list:
+        """Columns of the grid (non-random) parameters."""
+        return [c for p in self.spec.parameters if not p.random for c in p.columns]
+
+    def ranked_grid_points(self) -> list:
+        """Rank the grid points by their share of feasible draws, then by their worst case.
+
+        A random draw (a model error, say) is not a choice the user can
+        make; the grid points are.  With random draws, each grid point is
+        judged over all its draws.
+
+        Returns
+        -------
+        list of dict
+            :meth:`by_grid_point` rows, best first, each with a ``rank``
+            (1 = best): the largest ``feasible_fraction`` first, ties
+            broken by the smaller worst max contour error, then the smaller
+            worst saturated fraction, then the shorter worst motion time
+            (``nan``, nothing ran, last).
+        """
+
+        def key(g):
+            def worst(name):
+                x = g[name]
+                return math.inf if math.isnan(x) else x
+
+            return (
+                -g["feasible_fraction"],
+                worst("worst_max_contour_error_m"),
+                worst("worst_saturated_fraction"),
+                worst("max_motion_time_s"),
+                g["first_index"],
+            )
+
+        ranked = sorted(self.by_grid_point(), key=key)
+        return [{"rank": i, **g} for i, g in enumerate(ranked, 1)]
 
     def plot(self):
         """Plot the metrics against the varied parameters.
@@ -353,3 +406,56 @@ class SweepResult:
         from .plots import plot_sweep
 
         return plot_sweep(self)
+
+
+def _value(v) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def summary_lines(result, n: int = 5) -> list:
+    """Return the sweep's answer in a few lines, as ``mk3s-control sweep`` prints it.
+
+    Parameters
+    ----------
+    result : SweepResult
+        The sweep.
+    n : int, default 5
+        Grid points listed when the spec has random draws.
+
+    Returns
+    -------
+    list of str
+        Without random draws, the best setting (feasible, shortest motion).
+        With random draws, the grid points ranked by their feasible share
+        and worst case over the draws (:meth:`SweepResult.ranked_grid_points`),
+        never an individual draw.
+    """
+    spec = result.spec
+    if not spec.samples:
+        best = result.best(1)
+        if not best:
+            return ["best: no setting is feasible (no saturation and contour error <= tolerance)"]
+        b = best[0]
+        vals = ", ".join(f"{c} = {_value(b[c])}" for c in spec.parameter_columns)
+        return [
+            f"best: {vals}: motion time {b['motion_time_s']:.3f} s, max contour error "
+            f"{1e3 * b['max_contour_error_m']:.3f} mm"
+        ]
+    cols = result.grid_columns
+    ranked = result.ranked_grid_points()
+    lines = [
+        f"grid points ranked by feasible share, then worst case over the {spec.samples} "
+        "random draws:"
+    ]
+    for g in ranked[:n]:
+        where = ", ".join(f"{c} = {_value(g[c])}" for c in cols) or "the base"
+        lines.append(
+            f"  {g['rank']}. {where}: feasible {100 * g['feasible_fraction']:.0f} %, max contour "
+            f"error median {1e3 * g['median_max_contour_error_m']:.3f} / worst "
+            f"{1e3 * g['worst_max_contour_error_m']:.3f} mm, worst saturated "
+            f"{100 * g['worst_saturated_fraction']:.2f} %, worst motion time "
+            f"{g['max_motion_time_s']:.3f} s" + (f", {g['failed']} failed" if g["failed"] else "")
+        )
+    if len(ranked) > n:
+        lines.append(f"  ... {len(ranked) - n} more grid points in summary.pdf")
+    return lines

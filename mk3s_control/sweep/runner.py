@@ -9,13 +9,15 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import sys
 import warnings
 from contextlib import contextmanager
 from pathlib import Path
 
 from ..config.schema import is_real
-from ..fileio import atomic_write_text
+from ..exceptions import Mk3sError
+from ..fileio import atomic_write_text, check_writable, folder_lock
 from .parse import load_sweep_spec, sweep_spec
 from .results import (
     JOINTS,
@@ -34,6 +36,8 @@ __all__ = ["SweepInterrupted", "evaluate_setting", "run_sweep"]
 
 _FINGERPRINT = "sweep.json"
 _SUMMARY = "summary.pdf"
+#: Lock file of a sweep's output directory (holds the running sweep's pid).
+_LOCK = ".mk3s-sweep.lock"
 
 
 class SweepInterrupted(KeyboardInterrupt):
@@ -128,7 +132,7 @@ def _check_output(out: Path, spec: SweepSpec, force: bool):
         return [], False
     fp = out / _FINGERPRINT
     if not fp.exists():
-        if any(out.iterdir()) and not force:
+        if any(p.name != _LOCK for p in out.iterdir()) and not force:
             raise SweepError(
                 f"output directory {str(out)!r} is not empty and holds no sweep "
                 f"({_FINGERPRINT} missing); use --force to write into it"
@@ -180,10 +184,27 @@ def _connect(scheduler, timeout):
         ) from None
 
 
-def _worker_init():  # pragma: no cover - runs in the worker processes
+#: Seconds between a worker's checks that its parent is alive.
+_WATCH_INTERVAL = 0.25
+
+
+def _watch_parent(parent: int) -> None:  # pragma: no cover - runs in the worker processes
+    """End this worker at once when its parent is gone (kill -9, SIGTERM, a crash)."""
+    import time
+
+    while True:
+        time.sleep(_WATCH_INTERVAL)
+        if os.getppid() != parent:  # re-parented: the sweep that started us died
+            os._exit(1)
+
+
+def _worker_init(parent: int):  # pragma: no cover - runs in the worker processes
     import signal
+    import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is handled by the parent
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
 
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -238,6 +259,7 @@ def _iterate(todo, workers, client):
         max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),
         initializer=_worker_init,
+        initargs=(os.getpid(),),
     )
     finished = False
     try:
@@ -287,6 +309,7 @@ def run_sweep(
     progress: bool = False,
     connect_timeout: float = 5.0,
     summary: bool = True,
+    max_settings: int | None = None,
 ) -> SweepResult:
     """Run every setting of a sweep; optionally write (and resume) ``output``.
 
@@ -313,6 +336,9 @@ def run_sweep(
         Seconds to wait for the Dask scheduler.
     summary : bool, default True
         Write ``summary.pdf`` when every setting is done.
+    max_settings : int, optional
+        Limit on the settings of a spec given as a dict or path (default
+        :data:`~mk3s_control.limits.DEFAULT_MAX_SETTINGS`).
 
     Returns
     -------
@@ -324,13 +350,17 @@ def run_sweep(
     SweepError
         For a bad spec or option, an unreachable scheduler, or an output
         directory holding another spec's results (nothing is written then).
+    ParameterError
+        If another running sweep holds ``output`` (its lock file names its
+        pid; a lock left by a dead sweep is taken over), or ``output``
+        cannot be written.
     SweepInterrupted
         On Ctrl-C, after ``results.csv`` was made consistent.
     """
     if isinstance(spec, dict):
-        spec = sweep_spec(spec)
+        spec = sweep_spec(spec, max_settings=max_settings)
     elif isinstance(spec, (str, os.PathLike)):
-        spec = load_sweep_spec(spec)
+        spec = load_sweep_spec(spec, max_settings=max_settings)
     if not isinstance(spec, SweepSpec):
         raise SweepError(f"spec must be a SweepSpec, dict or path, got {type(spec).__name__}")
     if scheduler is not None and client is not None:
@@ -343,12 +373,32 @@ def run_sweep(
         raise SweepError(
             f"connect_timeout must be a positive number of s, got {connect_timeout!r}"
         )
-    settings = spec.settings()
     out = None if output is None else Path(output)
+    if out is None:
+        return _run_locked(
+            spec, None, force, workers, scheduler, client, progress, summary, connect_timeout
+        )
+    check_writable(out)
+    _check_output(out, spec, force)  # refuse a foreign folder before creating anything
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        with folder_lock(out, name=_LOCK, what="sweep output directory"):
+            return _run_locked(
+                spec, out, force, workers, scheduler, client, progress, summary, connect_timeout
+            )
+    except Mk3sError:
+        if created and [p.name for p in out.iterdir()] == [_LOCK]:
+            shutil.rmtree(out, ignore_errors=True)  # refused before any work: leave no trace
+        raise
+
+
+def _run_locked(spec, out, force, workers, scheduler, client, progress, summary, timeout):
+    settings = spec.settings()
     done_rows, rewrite = ([], False) if out is None else _check_output(out, spec, force)
     own_client = False
     if scheduler is not None:
-        client = _connect(scheduler, connect_timeout)
+        client = _connect(scheduler, timeout)
         own_client = True
     try:
         return _run(spec, settings, out, done_rows, rewrite, workers, client, progress, summary)
@@ -363,7 +413,6 @@ def _run(spec, settings, out, done_rows, rewrite, workers, client, progress, sum
     fd = None
     res_path = None
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
         meta = {
             "fingerprint": spec.fingerprint,
             "settings": len(settings),
@@ -386,6 +435,7 @@ def _run(spec, settings, out, done_rows, rewrite, workers, client, progress, sum
             desc="sweep",
             file=sys.stderr,
             dynamic_ncols=True,
+            disable=None,  # quiet when stderr is not a terminal
         )
     n_new = 0
     complete = False
@@ -413,7 +463,12 @@ def _run(spec, settings, out, done_rows, rewrite, workers, client, progress, sum
             bar.close()
         if fd is not None:
             os.close(fd)
-            write_sorted(res_path, done.values(), columns)
+            try:
+                write_sorted(res_path, done.values(), columns)
+            except OSError:
+                if complete:
+                    raise
+                # already failing (e.g. a full disk): results.csv keeps its whole rows
     rows = tuple(sorted(done.values(), key=lambda r: r["index"]))
     result = SweepResult(spec=spec, rows=rows, output=out, new=n_new)
     if complete and out is not None and summary:

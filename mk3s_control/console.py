@@ -1,0 +1,86 @@
+"""The command line's runtime: one-line signals (Ctrl-C, SIGTERM) and logging to stderr.
+
+Ctrl-C or SIGTERM at any moment ends ``mk3s-control`` with one line on
+stderr and exit status 130 (143 for SIGTERM): the first signal raises
+:class:`KeyboardInterrupt` once, later ones are ignored while the run
+cleans up (a sweep makes ``results.csv`` consistent, temporaries are
+removed).  Before the package is imported, the ``mk3s-control`` script's
+launcher (the top-level module ``mk3s_control_launch``) does the same, so
+an interrupt during the first second's imports is one line too.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import sys
+
+__all__ = ["SIGNAL", "install_signals", "log", "setup_logging"]
+
+#: The package's logger; the command line sends it to stderr as ``mk3s-control: ...``.
+log = logging.getLogger("mk3s_control")
+
+#: What the handlers saw: ``{"signal": number, "message": the one line to print}``.
+SIGNAL: dict = {}
+
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _on_signal(signum, frame):
+    """Raise KeyboardInterrupt for the first SIGINT/SIGTERM; ignore later ones."""
+    SIGNAL.setdefault("signal", signum)
+    for s in _SIGNALS:
+        signal.signal(s, signal.SIG_IGN)  # one line, whatever the user presses next
+    raise KeyboardInterrupt
+
+
+def install_signals() -> dict:
+    """Install the one-line handlers for SIGINT and SIGTERM (main thread only).
+
+    Returns
+    -------
+    dict
+        The previous handlers by signal, to restore; empty outside the main
+        thread (nothing installed).
+    """
+    try:
+        return {s: signal.signal(s, _on_signal) for s in _SIGNALS}
+    except ValueError:  # not the main thread
+        return {}
+
+
+def setup_logging(quiet: bool = False, verbose: int = 0):
+    """Send the package's log and Python warnings to stderr, one line each.
+
+    Parameters
+    ----------
+    quiet : bool
+        Errors only (``-q``).
+    verbose : int
+        0 warnings, 1 info (``-v``), 2 debug (``-vv``).
+
+    Returns
+    -------
+    callable
+        Restores the previous ``warnings.showwarning``.
+    """
+    import warnings
+
+    levels = (logging.WARNING, logging.INFO, logging.DEBUG)
+    level = logging.ERROR if quiet else levels[min(int(verbose), 2)]
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("mk3s-control: %(message)s"))
+    log.handlers[:] = [handler]
+    log.setLevel(level)
+    log.propagate = False
+    previous = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        log.warning("warning: %s: %s", category.__name__, " ".join(str(message).split()))
+
+    warnings.showwarning = show
+
+    def restore():
+        warnings.showwarning = previous
+
+    return restore

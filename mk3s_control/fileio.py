@@ -44,6 +44,19 @@ __all__ = [
     "prepare_output_folder",
 ]
 
+#: Fault injection for the tests: ``MK3S_CONTROL_KILL_AT=<point>`` kills this process with
+#: SIGKILL at that point of a write (``file-written``, ``stage-written``, ``stage-marked``,
+#: ``first-moved``), as a crash or kill -9 there would.
+_KILL_AT = "MK3S_CONTROL_KILL_AT"
+
+
+def _fault_point(name: str) -> None:
+    if os.environ.get(_KILL_AT) == name:  # pragma: no cover - the process dies here
+        import signal
+
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
 #: Manifest of an output folder: which files mk3s-control wrote there (JSON).
 MARKER = ".mk3s-control-output"
 _STAGE = ".mk3s-stage."
@@ -252,6 +265,7 @@ def atomic_write_bytes(path, data: bytes) -> Path:
             os.fsync(fh.fileno())
         # mkstemp makes the file private (0600); give it the mode a plain open() would
         os.chmod(tmp, 0o666 & ~_umask())
+        _fault_point("file-written")
         os.replace(tmp, target)
         _fsync_dir(folder)
     except BaseException:
@@ -410,6 +424,7 @@ def _commit(folder: Path, stage: Path) -> None:
             src.unlink()
         else:
             os.replace(src, dst)
+        _fault_point("first-moved")
     for name in plan["remove"]:
         dst = folder / name
         if dst.is_file() or dst.is_symlink():
@@ -468,8 +483,10 @@ class OutputFolder:
                 with open(p, "rb") as fh:
                     os.fsync(fh.fileno())
             plan = {"files": dict.fromkeys(self.files, self.command), "remove": list(self.remove)}
+            _fault_point("stage-written")
             (stage / _COMMIT).write_text(json.dumps(plan), encoding="utf-8")
             _fsync_dir(stage)
+            _fault_point("stage-marked")
             _commit(self.target, stage)
         finally:
             if stage.exists():

@@ -186,6 +186,7 @@ def _check_sampling(config) -> None:
                 f"planner.sample_time = {nyquist:.3g} rad/s: the held taught data would "
                 "saturate the servo at every sample; lower the gains or the sample time"
             )
+    _check_settling(config)
     if config.compensator.kind != "goto":
         return
     c = config.compensator
@@ -199,6 +200,42 @@ def _check_sampling(config) -> None:
                 f"planner.sample_time = {nyquist:.3g} rad/s: the sampled compensator cannot "
                 "realise it; choose slower poles or a shorter sample time"
             )
+
+
+#: The impulse response of a pole ``p`` is taken as settled after ``_SETTLE / |Re p|`` (the
+#: horizon of :func:`~mk3s_control.analysis.impulse_l1_norm`: a tail below e^-40).
+_SETTLE = 40.0
+
+
+def _check_settling(config) -> None:
+    """Refuse servo or compensator poles so slow that the loop cannot settle within the limit."""
+    limit_s = _max_samples(config) * config.planner.sample_time
+    poles = []
+    for table, params in (
+        ("servo", config.robot_params),
+        ("real_servo", config.real_robot_params),
+    ):
+        if params is None:
+            continue
+        for j, (kp, kv) in enumerate(
+            zip(params.position_gain, params.velocity_gain, strict=True), 1
+        ):
+            slow = float(np.min(np.abs(np.roots([1.0, kv, kp * kv]).real)))
+            poles.append((slow, f"{table}.position_gain/velocity_gain of joint {j}"))
+    if config.compensator.kind == "goto":
+        c = config.compensator
+        poles.append(
+            (min(abs(complex(x).real) for x in c.regulator_poles), "compensator.regulator_poles")
+        )
+        poles.append((abs(c.observer_pole), "compensator.observer_pole"))
+    slow, name = min(poles)
+    if _SETTLE / slow > limit_s:
+        raise LimitError(
+            f"{name} put a pole at -{slow:.3g} rad/s, whose response settles only after "
+            f"{_SETTLE / slow:.3g} s (40 / |pole|), longer than simulation.max_samples x "
+            f"planner.sample_time = {limit_s:.3g} s; choose faster poles or raise "
+            "--max-samples"
+        )
 
 
 def check_work(config, method: str | None = None) -> WorkEstimate:

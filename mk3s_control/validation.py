@@ -27,9 +27,13 @@ def _not_bool_or_complex(name: str, value, what: str = "a real number"):
     """Refuse a bool (True is not 1 s) and a complex number (its imaginary part would be lost)."""
     if isinstance(value, (bool, np.bool_)) or np.iscomplexobj(value):
         raise ParameterError(f"{name} must be {what}, got {_fmt(value)}")
-    arr = np.asarray(value) if isinstance(value, (list, tuple, np.ndarray)) else None
-    if arr is not None and arr.dtype == bool:
-        raise ParameterError(f"{name} must be {what}, got booleans {_fmt(arr)}")
+    if isinstance(value, np.ndarray):
+        if value.dtype == bool:
+            raise ParameterError(f"{name} must be {what}, got booleans {_fmt(value)}")
+    elif isinstance(value, (list, tuple)) and any(
+        isinstance(x, (bool, np.bool_)) for x in value
+    ):  # a sequence of numbers with a bool among them (a list of rows is checked by numpy)
+        raise ParameterError(f"{name} must be {what}, got {_fmt(list(value))}")
 
 
 def positive_scalar(name: str, value, *, allow_inf: bool = False) -> float:

@@ -53,7 +53,8 @@ def test_deterministic_and_without_timestamps(report, tmp_path):
 
 def test_cli_report_progress_and_bad_path(tmp_path, capsys):
     out = tmp_path / "sub" / "x.pdf"
-    assert main(["report", "-o", str(out)]) == 0
+    # stderr is not a terminal here: no progress bar, but -v logs each step
+    assert main(["report", "-v", "-o", str(out)]) == 0
     captured = capsys.readouterr()
     assert "[1/12]" in captured.err and "[12/12]" in captured.err
     assert out.exists() and out.read_bytes().startswith(b"%PDF")

@@ -77,17 +77,6 @@ def _cmd_models(args) -> int:
     return 0
 
 
-def _trajectory_csv(res, taught) -> str:
-    from .fileio import csv_text
-
-    tr = res.trajectory
-    header = ["t"] + [f"{p}{j}" for p in ("q", "qd", "qdd", "u") for j in (1, 2, 3)]
-    header += ["x", "y", "z", "speed", "segment"]
-    cols = [tr.t]
-    for arr in (tr.q, tr.qd, tr.qdd, taught):
-        cols += [arr[:, j] for j in range(3)]
-    cols += [tr.x[:, 0], tr.x[:, 1], tr.x[:, 2], tr.speed]
-    return csv_text(header, cols, text_columns=[tr.labels])
 
 
 def _response_csv(res) -> str:
@@ -190,7 +179,7 @@ def _cmd_plan(args) -> int:
     _estimate(config, method)
     res = plan_experiment(config, method=method)
     with out.write() as tmp:
-        (tmp / "trajectory.csv").write_text(_trajectory_csv(res, res.taught), encoding="utf-8")
+        res.trajectory.to_csv(tmp / "trajectory.csv", taught=res.taught)
     print(
         f"{method}: {len(res.trajectory)} samples, motion time {res.trajectory.duration:.3f} s, "
         f"max path deviation {1e3 * res.constraints.max_deviation:.4f} mm "
@@ -263,7 +252,7 @@ def _cmd_simulate(args) -> int:
     broken = promise_violations(res)
     with out.write() as tmp:
         taught = res.closed_loop.u[: len(res.trajectory)]
-        (tmp / "trajectory.csv").write_text(_trajectory_csv(res, taught), encoding="utf-8")
+        res.trajectory.to_csv(tmp / "trajectory.csv", taught=taught)
         (tmp / "response.csv").write_text(_response_csv(res), encoding="utf-8")
         (tmp / "metrics.json").write_text(_metrics_json(res, broken), encoding="utf-8")
     results = [res]

@@ -32,7 +32,7 @@ def pole_zero_group_delay(sys, w):
 
 
 def test_chapter_numbers():
-    # hand-checkable from NOTES.md: P = 23025, Q = 720000, zero at -Q/P ~ -31.3 rad/s,
+    # hand-checkable (docs/chapter.md#eq3): P = 23025, Q = 720000, zero at -Q/P ~ -31.3 rad/s,
     # residual lag (c1 - P)/Q = (27600 - 23025)/720000 = 6.35 ms against 1/Kp = 66.7 ms
     c = goto_coefficients(15, 15, -60, -60, -200)
     assert (c.P, c.Q) == (23025.0, 720000.0)
@@ -94,8 +94,8 @@ def test_group_delay_two_ways(kp, kv, poles):
         )
         # and against finite differences of python-control's phase, h = 1e-5 rad/s
         h = 1e-5
-        lo = np.unwrap(np.angle(control.frequency_response(sys, BAND - h).complex))
-        hi = np.unwrap(np.angle(control.frequency_response(sys, BAND + h).complex))
+        lo = np.unwrap(np.angle(sys(1j * (BAND - h))))
+        hi = np.unwrap(np.angle(sys(1j * (BAND + h))))
         fd = -(hi - lo) / (2 * h)
         np.testing.assert_allclose(group_delay(sys, BAND), fd, rtol=1e-5)
 
@@ -124,8 +124,8 @@ def test_compensated_lag_is_smaller_by_the_computed_factor(kp, kv, poles):
     assert (factor > 1).all()
     # python-control's responses: group delay and phase lag
     np.testing.assert_allclose(group_delay(g, BAND) / group_delay(t, BAND), factor, rtol=1e-9)
-    lag_g = -np.unwrap(np.angle(control.frequency_response(g, BAND).complex))
-    lag_t = -np.unwrap(np.angle(control.frequency_response(t, BAND).complex))
+    lag_g = -np.unwrap(np.angle(g(1j * BAND)))
+    lag_t = -np.unwrap(np.angle(t(1j * BAND)))
     assert (np.abs(lag_t) < np.abs(lag_g)).all()
     # the phase lag is the integral of the group delay, so its ratio is bounded by the
     # extreme group-delay ratios over [0, w]
@@ -133,7 +133,7 @@ def test_compensated_lag_is_smaller_by_the_computed_factor(kp, kv, poles):
 
 
 def test_chapter_lag_factor_is_about_ten():
-    # NOTES.md: 6.4 ms against 67 ms
+    # docs/chapter.md#dynamics: 6.35 ms against 66.7 ms
     assert (1 / 15) / residual_lag(15, 15) == pytest.approx(10.49, abs=0.01)
 
 
@@ -201,7 +201,7 @@ def test_compensate_has_no_startup_transient_and_matches_python_control():
     # same filter through python-control, from the steady state of the constant input q[0]
     fd = control.ss(goto_compensator(15, 15, dt=dt))
     x0 = np.linalg.solve(np.eye(fd.nstates) - fd.A, fd.B[:, 0] * q[0])
-    ref = control.forced_response(fd, t, q, initial_state=x0).outputs
+    ref = control.forced_response(fd, t, q, x0).outputs  # x0 positional: control 0.10.1 and 0.10.2
     np.testing.assert_allclose(u, ref, atol=1e-10)
 
 

@@ -222,6 +222,7 @@ def _alive(pid: int) -> bool:
         return False
 
 
+@pytest.mark.slow  # process pools and the reference engine: about 20 s each
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux /proc")
 @pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM])
 def test_killed_sweep_leaves_no_worker_and_resumes_to_whole_rows(tmp_path, how):

@@ -43,7 +43,7 @@ _LOCK = ".mk3s-sweep.lock"
 class SweepInterrupted(KeyboardInterrupt):
     """Ctrl-C during a sweep; ``results.csv`` holds every setting finished so far.
 
-    Attributes
+    Parameters
     ----------
     done, total : int
         Settings in ``results.csv`` and settings of the sweep.

@@ -107,8 +107,10 @@ def test_extreme_configuration_is_one_line_and_bounded(
         "[planner]\ntolerance = 1e-9\n",
         # slow corners (5 mm/s): "the acceleration/speed headroom did not converge"
         "[planner]\ncorner_speed = 0.005\n",
+        # fast joints: the refinement does not converge (3 s here; 56 s at 247.7 rad/s^2)
+        "[servo]\nmax_joint_accel = 10\n",
     ],
-    ids=["tolerance=1e-9", "slow corner"],
+    ids=["tolerance=1e-9", "slow corner", "max_joint_accel=10"],
 )
 def test_valid_but_hard_plans_succeed(tmp_path, capsys, text):
     cfg = tmp_path / "c.toml"

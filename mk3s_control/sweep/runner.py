@@ -190,12 +190,13 @@ _WATCH_INTERVAL = 0.25
 
 def _watch_parent(parent: int) -> None:  # pragma: no cover - runs in the worker processes
     """End this worker at once when its parent is gone (kill -9, SIGTERM, a crash)."""
+    import signal
     import time
 
     while True:
         time.sleep(_WATCH_INTERVAL)
         if os.getppid() != parent:  # re-parented: the sweep that started us died
-            os._exit(1)
+            os.kill(os.getpid(), signal.SIGKILL)  # at once: no pool or atexit cleanup to wait for
 
 
 def _worker_init(parent: int):  # pragma: no cover - runs in the worker processes

@@ -52,7 +52,7 @@ def measure(n: int):
     """Return (plan s, simulate s, plan MB, simulate MB, samples) for an ``n``-point path."""
     cfg = mk.Config(points=[tuple(p) for p in random_path(n)])
     if n > DEFAULT_MAX_PATH_POINTS:
-        cfg = cfg.replace_key("simulation.max_samples", 1000 * n)
+        cfg = cfg.replace_key("simulation.max_samples", 2000 * n)
     tracemalloc.start()
     t0 = time.perf_counter()
     plan = mk.plan_experiment(cfg)

@@ -149,9 +149,16 @@ def _cmd_config(args) -> int:
 
 
 def _estimate(config, method):
-    from .limits import check_work
+    from .limits import LONG_RUN_SAMPLES, check_work
 
     est = check_work(config, method)
+    if est.samples > LONG_RUN_SAMPLES:
+        log.warning(
+            "note: a long run (%s): >= %s samples, %.0f x the chapter's experiment",
+            method,
+            f"{est.samples:,}",
+            est.samples / 6_800,
+        )
     log.info(
         "%s: estimated >= %d samples, %d via points, %d path points, >= %.3g MB",
         method,
@@ -552,8 +559,14 @@ def main(argv=None) -> int:
             file=sys.stderr,
         )
         return 2
-    except BrokenPipeError:
-        return 141  # stdout closed early (e.g. piped into head): not an error of ours
+    except BrokenPipeError:  # stdout closed early (e.g. piped into head): not an error of ours
+        try:
+            import os
+
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no flush error
+        except (OSError, ValueError):
+            pass
+        return 141
     except OSError as exc:
         name = f": {exc.filename}" if exc.filename else ""
         print(f"mk3s-control: error: {exc.strerror or exc}{name}", file=sys.stderr)

@@ -43,7 +43,7 @@ from .choices import METHODS
 from .closed_loop import ClosedLoopResult, evaluate
 from .config import Config, ConfigError, default_config
 from .exceptions import ParameterError, PlanningError
-from .limits import check_plan_size, check_work
+from .limits import check_finite_response, check_plan_size, check_work
 from .metrics import Metrics, compute_metrics
 from .params import RobotParams
 
@@ -487,4 +487,5 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
         settle_time=config.simulation.settle_time,
         engine=config.simulation.engine,
     )
+    check_finite_response(config, loop)
     return ExperimentResult(plan=plan, closed_loop=loop, metrics=compute_metrics(loop, plan.path))

@@ -536,6 +536,12 @@ def prepare_output_folder(
         for f in (*files, MARKER):
             clean_stale_temporaries(target, f)
         clean_stale_temporaries(target.parent, target.name)
+        dirs = [f for f in files if (target / f).is_dir()]
+        if dirs:
+            raise ParameterError(
+                f"output directory {str(given)!r} holds a folder named {dirs[0]}, where this "
+                f"{command} writes a file; rename it or use another -o DIR"
+            )
         manifest = _read_manifest(target)
         ours = set(files) | set(invalidates) if manifest == {} else set(manifest or ())
         foreign = [

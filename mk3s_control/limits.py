@@ -17,7 +17,7 @@ Limits
     the plan exists, before the simulation.  About
     :data:`BYTES_PER_SAMPLE` bytes of memory per sample.
 :data:`DEFAULT_MAX_PATH_POINTS` corner points of ``[path] points`` (override:
-``max_samples``, which bounds the points too when raised above it).
+``max_samples`` above 2000 times the points).
 :data:`DEFAULT_MAX_SETTINGS` settings of a sweep (CLI ``--max-settings``,
 ``run_sweep(..., max_settings=)``), checked before any draw is made.
 Rated speed
@@ -51,7 +51,9 @@ __all__ = [
     "DEFAULT_MAX_PATH_POINTS",
     "DEFAULT_MAX_SAMPLES",
     "DEFAULT_MAX_SETTINGS",
+    "LONG_RUN_SAMPLES",
     "WorkEstimate",
+    "check_finite_response",
     "check_plan_size",
     "check_settings",
     "check_work",
@@ -62,13 +64,20 @@ __all__ = [
 #: points: 2,000,000 samples at the default 1 ms are 33 min of motion, 300 times the
 #: chapter's experiment, about 3 GB of memory.
 DEFAULT_MAX_SAMPLES = 2_000_000
-#: Default bound on the corner points of a path (see benchmarks/bench_large_paths.py).
-DEFAULT_MAX_PATH_POINTS = 2_000
+#: Default bound on the corner points of a path.  Planning and simulating grow linearly up
+#: to a few hundred points (about 0.4 s and 1000 samples per point of 4 cm segments), then the
+#: distance from the path (constraint 7 and the contour error: every sample against every
+#: segment, ``ObjectivePath.distance``) grows as points squared and dominates
+#: (benchmarks/bench_large_paths.py); 1000 points take about 15 minutes.
+DEFAULT_MAX_PATH_POINTS = 1_000
 #: Default bound on the settings of a sweep.
 DEFAULT_MAX_SETTINGS = 1_000_000
 #: Peak memory per sample of ``mk3s-control simulate`` (measured: trajectory, taught data,
 #: response, contour error and the CSV text), in bytes.
 BYTES_PER_SAMPLE = 1500
+#: Estimated samples above which the command line notes that the run is long (about 15 times
+#: the chapter's experiment).
+LONG_RUN_SAMPLES = 100_000
 #: The lower bound on the motion time is divided by this before it is compared with the
 #: limit, so that its approximations (velocity terms of the end effector's acceleration
 #: left out) never refuse a run that would fit.
@@ -267,12 +276,13 @@ def check_work(config, method: str | None = None) -> WorkEstimate:
     _warn_clamped_speed(config)
     limit = _max_samples(config)
     n_points = len(config.path.points)
-    point_limit = max(DEFAULT_MAX_PATH_POINTS, limit // 1000)
+    point_limit = max(DEFAULT_MAX_PATH_POINTS, limit // 2000)
     if n_points > point_limit:
         raise LimitError(
-            f"path.points has {n_points} points, more than the limit {point_limit:,} "
-            f"(planning time grows faster than linearly in the points); raise "
-            "simulation.max_samples to 1000 x the points to allow it"
+            f"path.points has {n_points} points, more than the limit {point_limit:,} (the "
+            "distance of every sample from every segment grows as points squared: 1000 points "
+            "take about 15 minutes); raise simulation.max_samples to 2000 x the points to "
+            "allow it"
         )
     _check_sampling(config)
     est = estimate_work(config, method)
@@ -354,6 +364,38 @@ def check_plan_size(config, trajectory) -> int:
             f"motion time {trajectory.duration:.4g} s at planner.sample_time = {ts:g} s",
         )
     return n
+
+
+def check_finite_response(config, loop) -> None:
+    """Refuse a simulated run whose response overflowed (NaN or inf), naming the inputs.
+
+    Parameters
+    ----------
+    config : Config
+        The run configuration.
+    loop : ClosedLoopResult
+        The simulated run.
+
+    Raises
+    ------
+    LimitError
+        When the taught data, the joint response or the contour error is
+        not finite: the gains, poles or limits are too extreme for float64.
+    """
+    r = loop.response
+    for name, arr in (
+        ("the taught data", loop.u),
+        ("the joint angles", r.theta),
+        ("the contour error", loop.contour_error),
+    ):
+        if not np.isfinite(arr).all():
+            s, c = config.servo, config.compensator
+            raise LimitError(
+                f"{name} of the simulation overflowed float64 (servo.position_gain "
+                f"{list(s.position_gain)}, servo.velocity_gain {list(s.velocity_gain)}, "
+                f"compensator.regulator_poles {list(c.regulator_poles)}, "
+                f"compensator.observer_pole {c.observer_pole:g}); use less extreme values"
+            )
 
 
 def check_settings(n: int, max_settings: int | None = None, what: str = "settings") -> None:

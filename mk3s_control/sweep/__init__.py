@@ -75,7 +75,11 @@ and its one-line message in ``error``.  ``feasible`` is ``true`` when no
 joint saturates (``max_demand_over_limit`` at most 1 on every joint) and
 ``max_contour_error_m`` is at most that setting's ``planner.tolerance``; the
 **best** settings are the feasible ones with the smallest motion time (ties:
-smaller contour error).  ``DIR/sweep.json`` holds the spec's fingerprint;
+smaller contour error).  With random draws a draw is not a choice the user can make:
+:meth:`SweepResult.ranked_grid_points` ranks the grid points by their share
+of feasible draws, then by their worst case, and the command line prints
+that ranking (:func:`summary_lines`) instead of a best draw.
+``DIR/sweep.json`` holds the spec's fingerprint;
 ``DIR/summary.pdf`` the plots (:mod:`mk3s_control.sweep.plots`).
 
 Resume and atomicity: every setting has a stable id (a hash of the base
@@ -85,13 +89,19 @@ rerun with the same spec and DIR skips the ids already there and drops a
 truncated last line left by a crash.  At the end (or on Ctrl-C) the file
 is rewritten atomically in setting order, so the final file does not depend
 on how the work was scheduled.  A DIR holding a different spec's results is
-refused unless ``force``.
+refused unless ``force``.  A running sweep holds ``DIR/.mk3s-sweep.lock``
+(its pid inside): a second sweep into DIR is refused at once, and the lock
+of a sweep that was killed is taken over.  A row that a full disk cuts short
+is truncated away, so the file always ends in a whole row.  At most
+:data:`~mk3s_control.limits.DEFAULT_MAX_SETTINGS` settings
+(``max_settings`` / ``--max-settings``), checked before any draw is made.
 
 Execution: ``workers=1`` runs in this process, ``workers=N`` in ``N``
 spawned processes (:class:`concurrent.futures.ProcessPoolExecutor`),
 ``scheduler=ADDRESS`` on a Dask distributed cluster (optional extra
 ``dask``).  All three call the same pure function, :func:`evaluate_setting`,
-so the results are identical.
+so the results are identical.  A local worker ends itself within a quarter
+of a second when its parent sweep is gone (kill -9, SIGTERM, a crash).
 
 Modules: :mod:`~mk3s_control.sweep.spec` (parameters, settings),
 :mod:`~mk3s_control.sweep.parse` (reading specs),

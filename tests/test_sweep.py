@@ -548,3 +548,34 @@ def test_relative_values_need_numbers_in_the_base():
         base=default_config().replace(accel_headroom=1.2),
     )
     assert setting_config(spec.settings()[0]).planner.accel_headroom == pytest.approx(1.8)
+
+
+def test_grid_points_are_ranked_by_feasible_share_then_worst_case():
+    from mk3s_control.sweep import SweepResult, summary_lines
+
+    spec = sweep_spec(
+        {"samples": 3, "seed": 0, "parameter": [{"name": "compensator.observer_pole",
+         "values": [-100.0, -200.0, -300.0]}, KP_REL]}
+    )
+    col = "compensator.observer_pole_rad_per_s"
+    # per grid point: (feasible flags of the 3 draws, max contour errors [m])
+    table = {
+        -100.0: ([True, False, False], [0.9e-3, 1.2e-3, 1.1e-3]),
+        -200.0: ([True, True, False], [0.9e-3, 0.95e-3, 2.0e-3]),  # most feasible: first
+        -300.0: ([True, False, False], [0.9e-3, 1.5e-3, 1.05e-3]),  # ties -100, worse worst
+    }
+    rows = []
+    for g, (feas, err) in table.items():
+        for k in range(3):
+            rows.append(
+                {"index": len(rows), col: g, "status": "ok", "feasible": feas[k],
+                 "max_contour_error_m": err[k], "motion_time_s": 6.0,
+                 **{f"saturated_fraction_j{j}": 0.0 for j in (1, 2, 3)}}
+            )
+    ranked = SweepResult(spec=spec, rows=tuple(rows)).ranked_grid_points()
+    assert [g[col] for g in ranked] == [-200.0, -100.0, -300.0]
+    assert [g["rank"] for g in ranked] == [1, 2, 3]
+    assert ranked[0]["feasible_fraction"] == pytest.approx(2 / 3)
+    lines = summary_lines(SweepResult(spec=spec, rows=tuple(rows)))
+    assert lines[1].startswith(f"  1. {col} = -200: feasible 67 %")
+    assert not any(line.startswith("best:") for line in lines)  # no draw is "best"

@@ -2,9 +2,12 @@
 
 The script's entry point imports this module, not the package: it installs
 the one-line signal handlers before numpy, scipy and python-control load,
-then runs :func:`mk3s_control.cli.main`.
+then runs :func:`mk3s_control.cli.main`, which installs its own.  (A signal
+in the few milliseconds before this module runs, while the interpreter
+itself starts, is Python's own.)
 """
 
+import os
 import signal
 import sys
 
@@ -12,13 +15,17 @@ __all__ = ["main"]
 
 
 def _on_signal(signum, frame):
+    """Exit at once with one line: nothing is written while the package imports.
+
+    Raising from here is unsafe: an exception raised while a C extension
+    initialises (numpy importing datetime, say) is turned into an ImportError
+    with its own traceback.
+    """
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, signal.SIG_IGN)
-    sys.stderr.write(
-        f"mk3s-control: {'terminated' if signum == signal.SIGTERM else 'interrupted'}\n"
-    )
-    sys.stderr.flush()
-    raise SystemExit(128 + signum)
+    what = "terminated" if signum == signal.SIGTERM else "interrupted"
+    os.write(2, f"mk3s-control: {what}\n".encode())
+    os._exit(128 + signum)
 
 
 def main() -> int:

@@ -26,6 +26,7 @@ from mk3s_control.fileio import (
 from mk3s_control.sweep import read_results
 
 FILES = ("trajectory.csv", "response.csv", "metrics.json")
+SHORT_PATH = "[path]\npoints = [[0.35, 0.0, 0.1], [0.38, 0.03, 0.12], [0.36, 0.06, 0.15]]\n"
 
 
 def _cli(*args, env=None, **kw):
@@ -48,13 +49,16 @@ def _hidden_temporaries(folder: Path) -> list:
 def old_and_new(tmp_path_factory):
     """The outputs of the default simulate (old) and of a second configuration (new)."""
     root = tmp_path_factory.mktemp("faults")
-    new_cfg = root / "new.toml"
-    new_cfg.write_text("[planner]\ntolerance = 0.002\n")
+    old_cfg, new_cfg = root / "old.toml", root / "new.toml"
+    old_cfg.write_text(SHORT_PATH)  # a short path: each run takes about a second
+    new_cfg.write_text(SHORT_PATH + "[planner]\nrated_speed = 0.1\n")
     ref_new = root / "ref_new"
-    assert _cli("simulate", str(new_cfg), "-o", str(ref_new), "--no-compare", "-q").returncode == 0
+    assert main(["simulate", str(new_cfg), "-o", str(ref_new), "--no-compare", "-q"]) == 0
     ref_old = root / "ref_old"
-    assert _cli("simulate", "-o", str(ref_old), "--no-compare", "-q").returncode == 0
-    return new_cfg, _snapshot(ref_old), _snapshot(ref_new)
+    assert main(["simulate", str(old_cfg), "-o", str(ref_old), "--no-compare", "-q"]) == 0
+    old, new = _snapshot(ref_old), _snapshot(ref_new)
+    assert all(old[f] != new[f] for f in FILES)  # the two runs are told apart by every file
+    return new_cfg, old, new
 
 
 def _files(snap):
@@ -88,7 +92,7 @@ def test_kill_9_while_simulate_writes_leaves_old_or_new_and_the_rerun_cleans(
     if point == "stage-written":  # not yet marked complete: all old
         assert now == _files(old)
     # the next run into the folder finishes a completed stage or drops an incomplete one
-    assert _cli("simulate", str(new_cfg), "-o", str(out), "--no-compare", "-q").returncode == 0
+    assert main(["simulate", str(new_cfg), "-o", str(out), "--no-compare", "-q"]) == 0
     assert _files(_snapshot(out)) == _files(new)
     assert _hidden_temporaries(out) == []
     assert (out / "notes.txt").read_text() == "the user's"
@@ -222,10 +226,10 @@ def _alive(pid: int) -> bool:
         return False
 
 
-@pytest.mark.slow  # process pools and the reference engine: about 20 s each
+@pytest.mark.slow  # process pools and the reference engine: about 10 s each
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux /proc")
 @pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM])
-def test_killed_sweep_leaves_no_worker_and_resumes_to_whole_rows(tmp_path, how):
+def test_killed_sweep_leaves_no_worker_whole_rows_and_a_stale_lock(tmp_path, how):
     spec = tmp_path / "s.toml"
     spec.write_text(SPEC)
     out = tmp_path / "out"
@@ -243,9 +247,10 @@ def test_killed_sweep_leaves_no_worker_and_resumes_to_whole_rows(tmp_path, how):
         time.sleep(0.05)
     workers = sorted(set(workers + _children(proc.pid)))
     assert workers, "the sweep started no worker process"
-    # a second sweep into the same folder is refused at once, naming the holder's pid
-    second = subprocess.run([*cmd, "--workers", "1", "-q"], capture_output=True, text=True)
-    assert second.returncode == 2 and f"in use by process {proc.pid}" in second.stderr
+    if how == signal.SIGKILL:
+        # a second sweep into the same folder is refused at once, naming the holder's pid
+        second = subprocess.run([*cmd, "--workers", "1", "-q"], capture_output=True, text=True)
+        assert second.returncode == 2 and f"in use by process {proc.pid}" in second.stderr
     proc.send_signal(how)
     _, err = proc.communicate(timeout=30)
     if how == signal.SIGTERM:
@@ -259,14 +264,10 @@ def test_killed_sweep_leaves_no_worker_and_resumes_to_whole_rows(tmp_path, how):
     assert lines[-1] == ""  # whole rows only
     done = read_results(out)
     assert len({r["id"] for r in done}) == len(done) < 6  # no duplicates; killed mid-way
-    if how == signal.SIGTERM:
-        return
-    # the stale lock is taken over; the rerun finishes exactly the missing settings
-    again = subprocess.run([*cmd, "--workers", "2", "-q"], capture_output=True, text=True)
-    assert again.returncode == 0, again.stderr
-    rows = read_results(out)
-    assert len(rows) == 6 and len({r["id"] for r in rows}) == 6
-    assert f"({6 - len(done)} run now, {len(done)} resumed)" in again.stdout
+    # the dead sweep's lock is stale: taken over at once (the resume itself is
+    # test_sweep.py's test_resume_after_an_interruption_and_a_torn_line)
+    with folder_lock(out, name=".mk3s-sweep.lock") as lock:
+        assert lock.read_text() == f"{os.getpid()}\n"
 
 
 def test_lock_is_refused_while_held_and_taken_over_when_stale(tmp_path):

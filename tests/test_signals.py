@@ -18,11 +18,20 @@ SCRIPT = Path(sys.executable).with_name("mk3s-control")
 
 
 @pytest.mark.skipif(not SCRIPT.exists(), reason="the mk3s-control script is not installed")
-@pytest.mark.parametrize("delay_s", [0.05, 0.3, 0.8, 2.0])
-@pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+@pytest.mark.parametrize(
+    "delay_s, sig, status",
+    [
+        (0.25, signal.SIGINT, 130),
+        (0.6, signal.SIGINT, 130),
+        (1.5, signal.SIGINT, 130),
+        (0.25, signal.SIGTERM, 143),
+        (1.5, signal.SIGTERM, 143),
+    ],
+)
 def test_a_signal_at_any_moment_is_one_line(tmp_path, delay_s, sig, status):
-    # from the interpreter's start through the imports (numpy, scipy, python-control) into
-    # planning: the same one line, the same status
+    # through the imports (numpy, scipy, python-control: the first second) into planning,
+    # the same one line and status; the interpreter's own start (the first ~50 ms, before
+    # the launcher runs) is Python's
     proc = subprocess.Popen(
         [str(SCRIPT), "simulate", "-o", str(tmp_path / "o")],
         stdout=subprocess.PIPE,

@@ -433,6 +433,11 @@ def _commit(folder: Path, stage: Path) -> None:
     shutil.rmtree(stage, ignore_errors=True)
 
 
+def _named(exc: OSError, path: Path) -> OSError:
+    """Return the same error, naming the user's output folder, not an internal temporary."""
+    return OSError(exc.errno, f"{exc.strerror or exc} (writing into {str(path)!r})")
+
+
 @dataclass(frozen=True)
 class OutputFolder:
     """An output folder checked by :func:`prepare_output_folder`, ready to be written.
@@ -470,8 +475,11 @@ class OutputFolder:
         pathlib.Path
             The staging folder.
         """
-        self.target.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=f"{_STAGE}{os.getpid()}.", dir=self.target))
+        try:
+            self.target.mkdir(parents=True, exist_ok=True)
+            stage = Path(tempfile.mkdtemp(prefix=f"{_STAGE}{os.getpid()}.", dir=self.target))
+        except OSError as exc:
+            raise _named(exc, self.path) from None
         try:
             yield stage
             missing = [f for f in self.files if not (stage / f).is_file()]
@@ -488,6 +496,8 @@ class OutputFolder:
             _fsync_dir(stage)
             _fault_point("stage-marked")
             _commit(self.target, stage)
+        except OSError as exc:  # e.g. a full disk: name the user's folder, not the stage
+            raise _named(exc, self.path) from None
         finally:
             if stage.exists():
                 shutil.rmtree(stage, ignore_errors=True)

@@ -309,3 +309,18 @@ def test_a_full_disk_never_leaves_a_torn_row(tmp_path, monkeypatch):
         results.append_line(fd, b"3,4444444\n")
     os.close(fd)
     assert path.read_text() == "a,b\n1,2\n"
+
+
+def test_a_write_error_names_the_users_folder_not_the_stage(tmp_path, monkeypatch, capsys):
+    from mk3s_control import fileio
+
+    def full(folder, stage):
+        raise OSError(28, "No space left on device", str(stage / "trajectory.csv"))
+
+    monkeypatch.setattr(fileio, "_commit", full)
+    out = tmp_path / "out"
+    assert main(["plan", "-o", str(out), "-q"]) == 3
+    err = capsys.readouterr().err
+    assert "No space left on device" in err and str(out) in err and ".mk3s-stage" not in err
+    assert err.count("\n") == 1
+    assert [p.name for p in out.iterdir()] == []  # the stage is gone, nothing half-written

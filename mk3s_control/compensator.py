@@ -338,8 +338,9 @@ def compensate(
     Raises
     ------
     ParameterError
-        For a non-finite ``q``, a bad shape, gains, poles, ``dt`` or
-        ``method``.
+        For a non-finite, complex or boolean ``q``, a bad shape, gains,
+        poles, ``dt`` or ``method``, or a ``q`` so large that the taught
+        data overflows float64.
 
     Notes
     -----
@@ -359,11 +360,12 @@ def compensate(
         raise ParameterError(f"poles must be a CompensatorPoles, got {type(poles).__name__}")
     _method(method)
     out = np.empty_like(cols)
-    for j in range(m):
-        b, a = _goto_filter(float(kp_v[j]), float(kv_v[j]), poles, dt, method)
-        zi = scipy.signal.lfilter_zi(b, a) * cols[0, j]
-        out[:, j], _ = scipy.signal.lfilter(b, a, cols[:, j], zi=zi)
-    return out.reshape(q.shape)
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow is refused just below
+        for j in range(m):
+            b, a = _goto_filter(float(kp_v[j]), float(kv_v[j]), poles, dt, method)
+            zi = scipy.signal.lfilter_zi(b, a) * cols[0, j]
+            out[:, j], _ = scipy.signal.lfilter(b, a, cols[:, j], zi=zi)
+    return _finite_output("q", cols, out).reshape(q.shape)
 
 
 def _joint_columns(name, arr):
@@ -371,6 +373,16 @@ def _joint_columns(name, arr):
     if arr.ndim not in (1, 2) or (arr.ndim == 2 and arr.shape[1] != 3) or arr.shape[0] < 1:
         raise ParameterError(f"{name} must have shape (n,) or (n, 3) with n >= 1, got {arr.shape}")
     return arr
+
+
+def _finite_output(name, q, out):
+    """Return the taught data ``out``, refusing it when it overflowed float64 (NaN or inf)."""
+    if not np.isfinite(out).all():
+        raise ParameterError(
+            f"{name} is too large for the compensator: its taught data overflows float64 "
+            f"(max |{name}| = {np.abs(q).max():.3g} rad)"
+        )
+    return out
 
 
 def _per_joint(name, value, m):

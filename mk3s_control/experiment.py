@@ -41,6 +41,7 @@ from .choices import METHODS
 from .closed_loop import ClosedLoopResult, evaluate
 from .config import Config, ConfigError, default_config
 from .exceptions import ParameterError
+from .limits import check_finite_response, check_plan_size, check_work
 from .metrics import Metrics, compute_metrics
 from .params import RobotParams
 
@@ -348,7 +349,9 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     ------
     ParameterError
         For invalid settings; ``UnreachableError`` for points outside the
-        workspace; ``PlanningError`` if no plan exists.
+        workspace; ``PlanningError`` if no plan exists; ``LimitError`` if
+        the run's estimated size exceeds the limits of
+        :mod:`mk3s_control.limits`.
 
     Notes
     -----
@@ -363,6 +366,7 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     method = config.planner.method if method is None else method
     if method not in METHODS:
         raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
+    check_work(config, method)  # refuses a run too large before anything is allocated
     path = _objective_path(config.path.points, config.robot.link_lengths, config.robot.elbow)
     if method == "conventional":
         traj = plan_conventional(path, config.robot_params, config.planner_params)
@@ -523,7 +527,9 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
     ------
     ParameterError
         For invalid settings; ``UnreachableError`` for points outside the
-        workspace; ``PlanningError`` if no plan exists.
+        workspace; ``PlanningError`` if no plan exists; ``LimitError`` if
+        the run (estimated before planning, counted before simulating)
+        exceeds the limits of :mod:`mk3s_control.limits`.
 
     Notes
     -----
@@ -531,9 +537,11 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
     """
     plan = plan_experiment(config, method)
     config = plan.config
+    check_plan_size(config, plan.trajectory)
     if plan.check is not None and config.real_robot_params is None:
         # the check ran the nominal servo with these settings: the same run
         loop = plan.check.runs[0].loop
+        check_finite_response(config, loop)
         metrics = compute_metrics(loop, plan.path)
         return ExperimentResult(plan=plan, closed_loop=loop, metrics=metrics)
     loop = evaluate(
@@ -546,4 +554,5 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
         settle_time=config.simulation.settle_time,
         engine=config.simulation.engine,
     )
+    check_finite_response(config, loop)
     return ExperimentResult(plan=plan, closed_loop=loop, metrics=compute_metrics(loop, plan.path))

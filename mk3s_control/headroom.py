@@ -540,8 +540,9 @@ def plan_closed_loop(
                 raise PlanningError(
                     f"the servo's tracking error leaves no room for the path: it needs "
                     f"{share:.0%} of the tolerance rho = {rho:g} m (simulated error "
-                    f"{check.error_ratio * target:.3g} m); raise planner.tolerance, or bring "
-                    "the [servo] model closer to the servo that runs"
+                    f"{check.error_ratio * target:.3g} m); raise planner.tolerance, or use a "
+                    'servo chain that lags less (compensator.kind = "inverse", or faster Goto '
+                    "poles)"
                 )
             planner = planner.replace(tolerance=rho * (1.0 - share))
     raise PlanningError(_refusal(check, limits, model, planner))

@@ -88,6 +88,6 @@ def chapter_report(tmp_path_factory):
             recording("compare_compensators", robustness.compare_compensators),
         )
         with contextlib.redirect_stderr(err):
-            status = main(["report", "-o", str(out)])
+            status = main(["report", "-v", "-o", str(out)])  # -v: a line per step (no tty)
     assert status == 0, err.getvalue()
     return BuiltReport(out, err.getvalue(), calls)

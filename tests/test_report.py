@@ -65,7 +65,7 @@ def test_pages_and_metrics_in_the_text(chapter_report):
 @SLOW
 def test_cli_progress_and_atomic_output(chapter_report):
     err = chapter_report.stderr
-    steps = re.findall(r"^\[(\d+)/(\d+)\]", err, re.M)
+    steps = re.findall(r"^(?:mk3s-control: )?\[(\d+)/(\d+)\]", err, re.M)
     total = int(steps[0][1])
     assert [int(k) for k, _ in steps] == list(range(1, total + 1))
     assert all(int(n) == total for _, n in steps)

@@ -333,10 +333,16 @@ def test_cli_sweep_writes_results_and_summary(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["sweep", str(spec), "-o", str(out), "--workers", "1", "-q"]) == 0
     text = capsys.readouterr().out
-    assert "4 settings (4 run now, 0 resumed)" in text and "best:" in text
+    # random draws: the grid points are ranked over their draws, no draw is called "best"
+    assert "4 settings (4 run now, 0 resumed)" in text and "best:" not in text
+    assert "grid points ranked by feasible share" in text
+    assert "1. planner.corner_speed_m_per_s = " in text and "2. planner.corner_speed" in text
     rows = read_results(out)
     assert len(rows) == 4 and {r["sample"] for r in rows} == {0, 1}
-    assert len(pypdf.PdfReader(out / "summary.pdf").pages) == 2
+    # text page, the distributions per grid point, the metrics against the 1 random column
+    reader = pypdf.PdfReader(out / "summary.pdf")
+    assert len(reader.pages) == 3
+    assert "real_servo.velocity_gain_j2" in reader.pages[2].extract_text()
     assert main(["sweep", str(spec), "-o", str(out), "--workers", "1", "-q"]) == 0
     assert "(0 run now, 4 resumed)" in capsys.readouterr().out
 
@@ -542,3 +548,34 @@ def test_relative_values_need_numbers_in_the_base():
         base=default_config().replace(accel_headroom=1.2),
     )
     assert setting_config(spec.settings()[0]).planner.accel_headroom == pytest.approx(1.8)
+
+
+def test_grid_points_are_ranked_by_feasible_share_then_worst_case():
+    from mk3s_control.sweep import SweepResult, summary_lines
+
+    spec = sweep_spec(
+        {"samples": 3, "seed": 0, "parameter": [{"name": "compensator.observer_pole",
+         "values": [-100.0, -200.0, -300.0]}, KP_REL]}
+    )
+    col = "compensator.observer_pole_rad_per_s"
+    # per grid point: (feasible flags of the 3 draws, max contour errors [m])
+    table = {
+        -100.0: ([True, False, False], [0.9e-3, 1.2e-3, 1.1e-3]),
+        -200.0: ([True, True, False], [0.9e-3, 0.95e-3, 2.0e-3]),  # most feasible: first
+        -300.0: ([True, False, False], [0.9e-3, 1.5e-3, 1.05e-3]),  # ties -100, worse worst
+    }
+    rows = []
+    for g, (feas, err) in table.items():
+        for k in range(3):
+            rows.append(
+                {"index": len(rows), col: g, "status": "ok", "feasible": feas[k],
+                 "max_contour_error_m": err[k], "motion_time_s": 6.0,
+                 **{f"saturated_fraction_j{j}": 0.0 for j in (1, 2, 3)}}
+            )
+    ranked = SweepResult(spec=spec, rows=tuple(rows)).ranked_grid_points()
+    assert [g[col] for g in ranked] == [-200.0, -100.0, -300.0]
+    assert [g["rank"] for g in ranked] == [1, 2, 3]
+    assert ranked[0]["feasible_fraction"] == pytest.approx(2 / 3)
+    lines = summary_lines(SweepResult(spec=spec, rows=tuple(rows)))
+    assert lines[1].startswith(f"  1. {col} = -200: feasible 67 %")
+    assert not any(line.startswith("best:") for line in lines)  # no draw is "best"

@@ -1,0 +1,141 @@
+"""The README's numbers are the code's: its example outputs and tables, recomputed here.
+
+A README that quotes numbers the code no longer prints misleads the user who copies a
+command from it.  Each test below runs what the README says it ran and compares the text
+(the example outputs verbatim; the tables at the precision they are printed with).
+"""
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import mk3s_control as mk
+from mk3s_control.cli import main
+
+README = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+
+
+def _block(command: str) -> str:
+    """The text of the README's example output that starts with ``$ <command>``."""
+    m = re.search(r"```text\n\$ " + re.escape(command) + r"\n(.*?)```", README, re.S)
+    assert m, f"README has no example output of {command!r}"
+    return m.group(1)
+
+
+def _row(first_cell: str) -> list[str]:
+    """The cells of the README table row whose first cell is ``first_cell``."""
+    for line in README.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if line.startswith("|") and cells[0] == first_cell:
+            return cells
+    raise AssertionError(f"README has no table row {first_cell!r}")
+
+
+def test_the_simulate_example_is_what_simulate_prints(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)  # the example writes to ./results
+    assert main(["simulate"]) == 0
+    assert capsys.readouterr().out == _block("mk3s-control simulate")
+
+
+def test_the_models_example_is_what_models_prints(capsys):
+    assert main(["models"]) == 0
+    assert capsys.readouterr().out == _block("mk3s-control models")
+
+
+def test_the_literal_reading_saturates_as_the_readme_says():
+    # "accel_headroom = "none" ... (with the inverse: demand up to 1.48 times the limit,
+    # joint 3 saturated 46 % of the time; with Goto: 5.6 times, 55 %, 2.7 mm)"; the speed
+    # headroom does not change these (the literal reading plans no closed-loop check)
+    text = " ".join(README.split())
+    cases = (("inverse", "1.48", "46", None), ("goto", "5.6", "55", "2.7"))
+    for kind, demand, share, error in cases:
+        for speed in ("auto", "none"):
+            m = mk.run_experiment(
+                mk.Config(kind=kind, accel_headroom="none", speed_headroom=speed)
+            ).metrics
+            digits = len(demand.split(".")[1])
+            assert f"{max(m.max_demand_over_limit):.{digits}f}" == demand
+            assert f"{100 * m.saturated_fraction[2]:.0f}" == share
+            if error is not None:
+                assert f"{1e3 * m.max_contour_error_m:.1f}" == error
+        assert f"demand up to {demand} times the limit" in text or f"{demand} times" in text
+
+
+@pytest.mark.parametrize(
+    "label, budget",
+    [('`"none"` (the chapter)', "none"), ("`0.3`", 0.3), ('`"auto"`', "auto")],
+)
+def test_the_error_budget_table(label, budget):
+    _, share, motion, planned, closed = _row(label)
+    res = mk.run_experiment(mk.Config(error_budget=budget))
+    assert f"{res.plan.servo_share:.2g}" == share or f"{res.plan.servo_share:g}" == share
+    assert f"{res.metrics.motion_time_s:.3f}" == motion
+    assert f"{1e3 * res.plan.constraints.max_deviation:.3f}" == planned
+    assert f"{1e3 * res.metrics.max_contour_error_m:.3f}" == closed
+
+
+def test_the_automatic_corner_speed_paragraph():
+    # "With the chapter's 1 mm tolerance the motion takes 5.726 s instead of 5.748 s; with
+    # rho = 5 mm, 5.484 s instead of 6.945 s"
+    text = " ".join(README.split())
+    times = {}
+    for rho in (1e-3, 5e-3):
+        for corner in ("auto", 0.02):
+            cfg = mk.Config(tolerance=rho, corner_speed=corner)
+            times[rho, corner] = f"{mk.run_experiment(cfg).metrics.motion_time_s:.3f}"
+    assert f"takes {times[1e-3, 'auto']} s instead of {times[1e-3, 0.02]} s" in text
+    assert f"{times[5e-3, 'auto']} s instead of {times[5e-3, 0.02]} s" in text
+
+
+@pytest.mark.slow
+def test_the_compensators_under_model_error_table():
+    from mk3s_control.report import ROBUST_SAMPLES, ROBUST_SEED, ROBUST_SPREAD
+    from mk3s_control.robustness import compare_compensators
+
+    assert (ROBUST_SAMPLES, ROBUST_SPREAD, ROBUST_SEED) == (16, 0.2, 0)  # as the README says
+    rows = compare_compensators(
+        mk.default_config(), samples=ROBUST_SAMPLES, spread=ROBUST_SPREAD, seed=ROBUST_SEED
+    )
+    for kind in mk.choices.COMPENSATOR_KINDS:
+        rr = [r for r in rows if r.kind == kind]
+        nominal = next(r for r in rr if r.sample == 0)
+        perturbed = [r for r in rr if r.sample > 0]
+        assert len(perturbed) == ROBUST_SAMPLES
+        errors = 1e3 * np.array([r.max_contour_error_m for r in perturbed])
+        label = next(
+            line.split("|")[1].strip()
+            for line in README.splitlines()
+            if line.startswith(f"| `{kind}`")
+        )
+        cells = _row(label)
+        assert cells[1] == f"{nominal.motion_time_s:.3f}"
+        assert cells[2] == f"{1e3 * nominal.max_contour_error_m:.3f}"
+        assert cells[3] == f"{np.median(errors):.3f}"
+        assert cells[4] == f"{max(errors.max(), 1e3 * nominal.max_contour_error_m):.3f}"
+        saturating = sum(r.saturated_fraction > 0 for r in perturbed)
+        assert cells[5] == f"{saturating}/{ROBUST_SAMPLES}"
+
+
+def test_the_broken_promise_example(tmp_path, monkeypatch, capsys):
+    block = _block(
+        "mk3s-control simulate unequal.toml --no-compare     "
+        "# [real_servo] position_gain = [12, 15, 18]"
+    )
+    warning = block.splitlines()[-1]
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "unequal.toml").write_text("[real_servo]\nposition_gain = [12, 15, 18]\n")
+    assert main(["simulate", "unequal.toml", "--no-compare"]) == 0
+    assert capsys.readouterr().err == warning + "\n"
+
+
+def test_the_conventional_plans_demand_with_either_compensator():
+    # "Its demand of 345-431 times the limit ... with Goto's compensator, a filter, the same plan
+    # demands 22-28 times the limit"
+    text = " ".join(README.split())
+    inverse = mk.run_experiment(method="conventional").metrics.max_demand_over_limit
+    goto = mk.run_experiment(mk.Config(kind="goto"), method="conventional")
+    demand = goto.metrics.max_demand_over_limit
+    assert f"{min(inverse):.0f}-{max(inverse):.0f} times the limit" in text
+    assert f"{min(demand):.0f}-{max(demand):.0f} times the limit" in text

@@ -6,29 +6,26 @@ otherwise allocate gigabytes or run for hours before failing.  Every run is
 estimated first and refused, in one line naming the key, when the estimate
 exceeds a documented limit; each limit has an explicit override.
 
-Limits
-------
-``[simulation] max_samples`` (default :data:`DEFAULT_MAX_SAMPLES`, CLI
-``--max-samples N``)
-    Samples of one run: the planned motion (``motion time / t_s``) plus the
-    settling (``settle_time / t_s``), and the via points on the lines
-    (``segment length / via_spacing``).  The motion time is estimated from
-    below before planning (:func:`estimate_work`) and counted exactly once
-    the plan exists, before the simulation.  About
-    :data:`BYTES_PER_SAMPLE` bytes of memory per sample.
-:data:`DEFAULT_MAX_PATH_POINTS` corner points of ``[path] points`` (override:
-``max_samples`` above 2000 times the points).
-:data:`DEFAULT_MAX_SETTINGS` settings of a sweep (CLI ``--max-settings``,
-``run_sweep(..., max_settings=)``), checked before any draw is made.
-Rated speed
-    ``planner.rated_speed`` above the robot's rated speed (``robot.rated_rpm``
-    / ``robot.gear_ratio`` times ``L2 + L3``, constraint 6) is clamped to it,
-    with a :class:`~mk3s_control.exceptions.LimitWarning`.
-Sampling
-    The servo's poles (eq. 4) and the compensator's poles (eq. 16) must lie
-    below the Nyquist frequency ``pi / t_s``: faster ones cannot be realised
-    by the sampled compensator, and the held taught data then saturates a
-    servo that stiff at every sample.
+The limits:
+
+* ``[simulation] max_samples`` (default :data:`DEFAULT_MAX_SAMPLES`, CLI
+  ``--max-samples N``): samples of one run, the planned motion
+  (``motion time / t_s``) plus the settling (``settle_time / t_s``), and the
+  via points on the lines (``segment length / via_spacing``).  The motion
+  time is estimated from below before planning (:func:`estimate_work`) and
+  counted exactly once the plan exists, before the simulation.  About
+  :data:`BYTES_PER_SAMPLE` bytes of memory per sample.
+* :data:`DEFAULT_MAX_PATH_POINTS` corner points of ``[path] points``
+  (override: ``max_samples`` above 2000 times the points).
+* :data:`DEFAULT_MAX_SETTINGS` settings of a sweep (CLI ``--max-settings``,
+  ``run_sweep(..., max_settings=)``), checked before any draw is made.
+* Rated speed: ``planner.rated_speed`` above the robot's rated speed
+  (``robot.rated_rpm / robot.gear_ratio`` times ``L2 + L3``, constraint 6) is
+  clamped to it, with a :class:`~mk3s_control.exceptions.LimitWarning`.
+* Sampling: the servo's poles (eq. 4) and the compensator's poles (eq. 16)
+  must lie below the Nyquist frequency ``pi / t_s``: faster ones cannot be
+  realised by the sampled compensator, and the held taught data then
+  saturates a servo that stiff at every sample.
 
 Where no estimate is possible the iterative searches have iteration bounds
 (the headroom refinement, the arc shrinking) and the command line catches

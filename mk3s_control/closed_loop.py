@@ -450,4 +450,3 @@ def _circle(p0, p1, p2):
     e1 = (p0 - centre) / np.linalg.norm(p0 - centre)
     e2 = u - (u @ e1) * e1
     return float(radius), e1, e2 / np.linalg.norm(e2)
-

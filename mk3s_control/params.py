@@ -56,12 +56,17 @@ class RobotParams:
         Gear reductions ``N_G`` [-].  **Assumption**, not in the chapter;
         chosen with ``rated_rpm`` so that :attr:`rated_speed` is the
         chapter's 0.15 m/s.
+    input_delay : int or sequence of 3 int, default 0
+        Pure input delay ``d_j`` of each servo [samples]: the servo acts on
+        the taught data ``d_j`` samples late (the controller's input
+        buffer; not in eq. 4, which is ``d = 0``).  The compensators send
+        the data ``d_j`` samples early (:func:`~mk3s_control.closed_loop.taught_data`).
 
     Raises
     ------
     ParameterError
-        If a value is not finite and positive or has the wrong length; the
-        message names the field.
+        If a value is not finite and positive (a delay: a whole number
+        >= 0) or has the wrong length; the message names the field.
 
     Notes
     -----
@@ -85,9 +90,13 @@ class RobotParams:
     max_joint_accel: tuple = _vec_field((0.72, 0.72, 0.72))
     rated_rpm: tuple = _vec_field((_DEFAULT_RATED_RPM,) * 3)
     gear_ratio: tuple = _vec_field((_DEFAULT_GEAR_RATIO,) * 3)
+    input_delay: tuple = _vec_field((0, 0, 0))
 
     def __post_init__(self):
         for f in fields(self):
+            if f.name == "input_delay":
+                object.__setattr__(self, f.name, v.delay_vector(f.name, self.input_delay, 3))
+                continue
             vec = v.positive_vector(f.name, getattr(self, f.name), 3)
             object.__setattr__(self, f.name, tuple(float(x) for x in vec))
 

@@ -62,10 +62,75 @@ import scipy.linalg
 from . import validation as v
 from .exceptions import ParameterError
 
-__all__ = ["RealServoResponse", "simulate_real_servos"]
+__all__ = ["RealServoResponse", "ServoEffects", "simulate_real_servos"]
 
 #: |thetad| / w_s above which tanh(thetad / w_s) is +-1 in double precision.
 _TANH_SATURATED = 20.0
+
+
+@dataclass(frozen=True)
+class ServoEffects:
+    """The effects of a real servo that eq. (4) lacks (``[real_servo]``), per joint.
+
+    Parameters
+    ----------
+    actuator_lag : float or sequence of 3 float, default 0
+        Time constant ``tau`` of the lag on the saturated demand [s].
+    coulomb_friction : float or sequence of 3 float, default 0
+        Coulomb friction ``c`` as a deceleration [rad/s^2].
+    viscous_friction : float or sequence of 3 float, default 0
+        Viscous friction ``b`` [1/s].
+    quantization : float or sequence of 3 float, default 0
+        Encoder step of the measured angle [rad].
+    noise_std : float or sequence of 3 float, default 0
+        Standard deviation of the measurement noise [rad].
+    seed : int, default 0
+        Seed of the noise.
+
+    Raises
+    ------
+    ParameterError
+        For a negative or non-finite value, or a seed that is not a whole
+        number >= 0.
+
+    Notes
+    -----
+    The model of the module docstring; all zero is eq. (4) exactly.
+    """
+
+    actuator_lag: tuple = (0.0, 0.0, 0.0)
+    coulomb_friction: tuple = (0.0, 0.0, 0.0)
+    viscous_friction: tuple = (0.0, 0.0, 0.0)
+    quantization: tuple = (0.0, 0.0, 0.0)
+    noise_std: tuple = (0.0, 0.0, 0.0)
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in _EFFECTS:
+            value = tuple(float(x) for x in _non_negative(name, getattr(self, name)))
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "seed", v.delay_vector("seed", self.seed, 1)[0])
+
+    @property
+    def is_none(self) -> bool:
+        """Whether every effect is zero (the servo is eq. 4)."""
+        return not any(any(getattr(self, name)) for name in _EFFECTS)
+
+    def simulation_kwargs(self) -> dict:
+        """Return the keyword arguments of :func:`simulate_real_servos` for these effects.
+
+        Returns
+        -------
+        dict
+            ``actuator_lag``, ``coulomb_friction``, ``viscous_friction``,
+            ``quantization``, ``noise_std`` and ``seed``.
+        """
+        out = {name: getattr(self, name) for name in _EFFECTS}
+        out["seed"] = self.seed
+        return out
+
+
+_EFFECTS = ("actuator_lag", "coulomb_friction", "viscous_friction", "quantization", "noise_std")
 
 
 @dataclass(frozen=True, eq=False)

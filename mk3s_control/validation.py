@@ -84,6 +84,22 @@ def positive_vector(name: str, value, n: int = 3, *, allow_inf: bool = False) ->
     return arr
 
 
+def delay_vector(name: str, value, n: int = 3) -> tuple:
+    """Return ``value`` as ``n`` whole numbers >= 0 (delays [samples]); a scalar broadcasts."""
+    _not_bool_or_complex(name, value, f"{n} whole numbers >= 0")
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be {n} whole numbers >= 0, got {value!r}") from None
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ParameterError(f"{name} must have {n} entries, got shape {arr.shape}")
+    if not np.isfinite(arr).all() or (arr < 0).any() or (arr != np.round(arr)).any():
+        raise ParameterError(f"{name} must be whole numbers >= 0 [samples], got {_fmt(arr)}")
+    return tuple(int(x) for x in arr)
+
+
 def finite_array(name: str, value, last_dim: int | None = None) -> np.ndarray:
     """Return ``value`` as a finite float array, optionally checking its last dimension."""
     _not_bool_or_complex(name, value, "an array of real numbers")

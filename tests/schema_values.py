@@ -35,11 +35,17 @@ def valid_values(k):
     default = default_config().get_key(k.path)
     if k.kind == "choice":
         return [(c, c) for c in k.choices]
+    if k.integer:  # whole numbers only, returned as int; a whole float is accepted too
+        x = int(default if k.kind == "number" else default[0])
+        if k.kind == "number":
+            return [(x, x), (x + 3, x + 3), (float(x + 2), x + 2)]
+        return [(x, (x,) * 3), ([x, x + 1, x + 2], (x, x + 1, x + 2)), (2.0, (2, 2, 2))]
     if k.kind == "number":
         return [(m, m) for m in k.choices] + [(x, float(x)) for x in _numbers(k, default)]
     if k.kind == "per_joint":
         x = default[0]
-        vec = [x, 1.25 * x, 1.5 * x]
+        y = x or 0.01  # a default of 0 (an effect that is off) needs another value beside it
+        vec = [x, 1.25 * y, 1.5 * y]
         n = int(2 * x) or 1  # an integer, as a TOML file may give it
         return [(x, (x, x, x)), (vec, tuple(vec)), (n, (float(n),) * 3)]
     if k.kind == "pair":
@@ -59,6 +65,8 @@ def invalid_values(k):
     b = k.bound
     outside = [b.low if not b.closed_low else b.low - 0.5] if math.isfinite(b.low) else []
     outside += [b.high if not b.closed_high else b.high + 0.5] if math.isfinite(b.high) else []
+    if k.integer:
+        outside.append(1.5)  # not whole
     if k.kind == "number":
         return bad + outside + [[outside[0]]]
     if k.kind == "per_joint":

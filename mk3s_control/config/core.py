@@ -86,6 +86,10 @@ def find_key(path: str) -> Key:
     return keys[key]
 
 
+#: The [real_servo] keys that are RobotParams fields (the rest are ServoEffects).
+_REAL_GAINS = ("position_gain", "velocity_gain", "max_joint_accel", "input_delay")
+
+
 @dataclass(frozen=True, init=False)
 class Config:
     """A complete, validated run configuration: one frozen table object per TOML table.
@@ -202,9 +206,10 @@ class Config:
         # [real_servo] equal to [servo] is the model: one representation (equality, repr and
         # the sweep's setting ids do not depend on how it was written), as the loader always had
         real, servo = self.real_servo, self.servo
-        given = [k for k in real.KEYS if getattr(real, k) is not None]
+        given = [k for k in _REAL_GAINS if getattr(real, k) is not None]
         if given and all(getattr(real, k) == getattr(servo, k) for k in given):
-            object.__setattr__(self, "real_servo", RealServoConfig())
+            same = dataclasses.replace(real, **{k: None for k in given})
+            object.__setattr__(self, "real_servo", same)
 
     def replace(self, **changes) -> Config:
         """Return a copy with some tables or (unique) keys changed.
@@ -296,6 +301,7 @@ class Config:
             max_joint_accel=s.max_joint_accel,
             rated_rpm=r.rated_rpm,
             gear_ratio=r.gear_ratio,
+            input_delay=s.input_delay,
         )
 
     @cached_property
@@ -303,10 +309,30 @@ class Config:
         """RobotParams of the servos that run (``[real_servo]``); None when they are the model."""
         given = {
             k: getattr(self.real_servo, k)
-            for k in self.real_servo.KEYS
+            for k in _REAL_GAINS
             if getattr(self.real_servo, k) is not None
         }
         return self.robot_params.replace(**given) if given else None
+
+    @cached_property
+    def real_servo_effects(self):
+        """The effects of ``[real_servo]`` that eq. (4) lacks, as ServoEffects; None when none.
+
+        Actuator lag, friction, encoder quantization and noise
+        (:class:`~mk3s_control.real_servo.ServoEffects`).
+        """
+        from ..real_servo import ServoEffects
+
+        r = self.real_servo
+        effects = ServoEffects(
+            actuator_lag=r.actuator_lag,
+            coulomb_friction=r.coulomb_friction,
+            viscous_friction=r.viscous_friction,
+            quantization=r.quantization,
+            noise_std=r.noise_std,
+            seed=r.noise_seed,
+        )
+        return None if effects.is_none else effects
 
     @cached_property
     def poles(self) -> CompensatorPoles:

@@ -48,6 +48,8 @@ def toml_value(value) -> str:
         raise ConfigError(f"complex value {value!r} cannot be written to TOML")
     if isinstance(value, bool):
         raise ConfigError(f"cannot write {value!r} to a configuration")
+    if isinstance(value, int):
+        return str(value)
     return repr(float(value))
 
 

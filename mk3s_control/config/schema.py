@@ -55,6 +55,8 @@ _UNIT_SUFFIX = {
     "rad/s": "rad_per_s",
     "rad/s^2": "rad_per_s2",
     "rev/min": "rpm",
+    "rad": "rad",
+    "samples": "samples",
 }
 
 
@@ -128,6 +130,9 @@ class Key:
         Whether a sweep may vary it.
     assumption : bool
         The default is ours, not the chapter's.
+    integer : bool
+        The numbers must be whole (kinds number and per_joint); they are
+        returned as ``int``.
     table, name : str
         Filled in by :func:`table`: the TOML table and key.
     """
@@ -140,6 +145,7 @@ class Key:
     fallback: str = ""
     sweepable: bool = True
     assumption: bool = False
+    integer: bool = False
     table: str = ""
     name: str = ""
 
@@ -333,6 +339,8 @@ def describe(k: Key) -> str:
         E.g. ``'"auto", "none" or a number >= 1'``.
     """
     bound = f" {k.bound.text}" if k.bound is not None else ""
+    if k.integer:
+        bound = f" (whole){bound}"
     if k.kind == "choice":
         return _alternatives([f'"{c}"' for c in k.choices])
     if k.kind == "number":
@@ -371,6 +379,13 @@ def _real(x, bound) -> float | None:
     if not math.isfinite(x) or (bound is not None and x not in bound):
         return None
     return x
+
+
+def _whole(x, integer):
+    """``x`` itself, or for an integer key ``int(x)`` if ``x`` is whole (else None)."""
+    if x is None or not integer:
+        return x
+    return int(x) if x.is_integer() else None
 
 
 def _sequence(value, n=None):
@@ -421,13 +436,13 @@ def _normalize(k: Key, value):
     if k.kind == "number":
         if isinstance(value, str):
             return value if value in k.choices else _BAD
-        x = _real(value, k.bound)
+        x = _whole(_real(value, k.bound), k.integer)
         return _BAD if x is None else x
     if k.kind == "per_joint":
         if is_real(value):
             value = [value] * 3
         seq = _sequence(value, 3)
-        vals = None if seq is None else [_real(x, k.bound) for x in seq]
+        vals = None if seq is None else [_whole(_real(x, k.bound), k.integer) for x in seq]
         return _BAD if vals is None or None in vals else tuple(vals)
     if k.kind == "pair":
         seq = _sequence(value, 2)

@@ -88,6 +88,11 @@ _SERVO_DOCS = {
     "position_gain": ("1/s", "position-loop gain Kp per joint, eq. (4)"),
     "velocity_gain": ("1/s", "velocity-loop gain Kv per joint, eq. (4)"),
     "max_joint_accel": ("rad/s^2", "acceleration limit per joint, eq. (4) and constraint (5)"),
+    "input_delay": (
+        "samples",
+        "pure input delay: the servo acts on the taught data this many samples late "
+        "(0 in eq. 4); the compensators send the data this much early",
+    ),
 }
 
 
@@ -103,6 +108,13 @@ class ServoConfig:
     )
     max_joint_accel: tuple = key(
         _ROBOT.max_joint_accel, "per_joint", *_SERVO_DOCS["max_joint_accel"], bound=POSITIVE
+    )
+    input_delay: tuple = key(
+        _ROBOT.input_delay,
+        "per_joint",
+        *_SERVO_DOCS["input_delay"],
+        bound=NON_NEGATIVE,
+        integer=True,
     )
 
 
@@ -261,6 +273,59 @@ class RealServoConfig:
         *_SERVO_DOCS["max_joint_accel"],
         bound=POSITIVE,
         fallback="servo.max_joint_accel",
+    )
+    input_delay: tuple | None = key(
+        None,
+        "per_joint",
+        *_SERVO_DOCS["input_delay"],
+        bound=NON_NEGATIVE,
+        integer=True,
+        fallback="servo.input_delay",
+    )
+    actuator_lag: tuple = key(
+        (0.0, 0.0, 0.0),
+        "per_joint",
+        "s",
+        "time constant of a first-order lag on the saturated demand (the amplifier's; "
+        "not in eq. 4)",
+        bound=NON_NEGATIVE,
+    )
+    coulomb_friction: tuple = key(
+        (0.0, 0.0, 0.0),
+        "per_joint",
+        "rad/s^2",
+        "Coulomb friction as a deceleration, after the amplifier's limit (not in eq. 4)",
+        bound=NON_NEGATIVE,
+    )
+    viscous_friction: tuple = key(
+        (0.0, 0.0, 0.0),
+        "per_joint",
+        "1/s",
+        "viscous friction as a deceleration per joint speed (not in eq. 4)",
+        bound=NON_NEGATIVE,
+    )
+    quantization: tuple = key(
+        (0.0, 0.0, 0.0),
+        "per_joint",
+        "rad",
+        "encoder step of the measured angle (0: not quantized); the servo's loop uses the "
+        "true angle",
+        bound=NON_NEGATIVE,
+    )
+    noise_std: tuple = key(
+        (0.0, 0.0, 0.0),
+        "per_joint",
+        "rad",
+        "standard deviation of white noise on the measured angle",
+        bound=NON_NEGATIVE,
+    )
+    noise_seed: float = key(
+        0,
+        "number",
+        "-",
+        "seed of the measurement noise",
+        bound=NON_NEGATIVE,
+        integer=True,
     )
 
 

@@ -534,4 +534,3 @@ def _middle(seg, x_f, x_r, q_f, qd_f, q_r, qd_r, v_f, v_r, v_line):
         chord.label, t_mid, profile.motion(chord), arm, seg.elbow, float(q_f[0]), corrections
     )
     return piece, profile, blend_dev
-

@@ -243,4 +243,3 @@ def merge_pieces(pieces: Sequence[Piece], sample_time, link_lengths) -> Trajecto
     x = arm.forward(q)
     speed = arm.speed(q, qd)
     return Trajectory(t=t, q=q, qd=qd, qdd=qdd, x=x, speed=speed, labels=labels.astype(str))
-

@@ -7,7 +7,15 @@ command line) takes its options from here, so they cannot disagree.
 
 from __future__ import annotations
 
-__all__ = ["BUDGET_MODES", "COMPENSATOR_KINDS", "ELBOWS", "ENGINES", "HEADROOM_MODES", "METHODS"]
+__all__ = [
+    "BUDGET_MODES",
+    "COMPENSATOR_KINDS",
+    "ELBOWS",
+    "ENGINES",
+    "HEADROOM_MODES",
+    "METHODS",
+    "UNCERTAINTY_MODES",
+]
 
 #: Planners: the proposed method of section 3 and the conventional uniform-speed one.
 METHODS = ("proposed", "conventional")
@@ -21,3 +29,5 @@ ELBOWS = ("up", "down")
 HEADROOM_MODES = ("auto", "none")
 #: Named modes of ``[planner] error_budget`` (besides a share of the tolerance).
 BUDGET_MODES = ("none", "auto")
+#: Named modes of ``[planner] gain_uncertainty`` (besides a relative gain error).
+UNCERTAINTY_MODES = ("none",)

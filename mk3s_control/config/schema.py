@@ -26,6 +26,7 @@ __all__ = [
     "NEGATIVE",
     "NON_NEGATIVE",
     "OPEN_UNIT",
+    "UNIT_FROM_ZERO",
     "POSITIVE",
     "Bound",
     "ConfigError",
@@ -101,6 +102,8 @@ NON_NEGATIVE = Bound(0.0, closed_low=True)
 NEGATIVE = Bound(high=0.0)
 AT_LEAST_ONE = Bound(1.0, closed_low=True)
 OPEN_UNIT = Bound(0.0, 1.0)
+UNIT_FROM_ZERO = Bound(0.0, 1.0, closed_low=True)
+UNIT_FROM_ZERO = Bound(0.0, 1.0, closed_low=True)
 
 
 @dataclass(frozen=True)

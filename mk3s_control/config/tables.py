@@ -15,6 +15,7 @@ from ..choices import (
     ENGINES,
     HEADROOM_MODES,
     METHODS,
+    UNCERTAINTY_MODES,
 )
 from ..exceptions import ParameterError
 from ..limits import DEFAULT_MAX_SAMPLES
@@ -26,6 +27,7 @@ from .schema import (
     NON_NEGATIVE,
     OPEN_UNIT,
     POSITIVE,
+    UNIT_FROM_ZERO,
     ConfigError,
     describe,
     key,
@@ -159,7 +161,9 @@ class PlannerConfig:
     ``max_joint_accel / headroom``.  ``speed_headroom = "auto"`` lowers the
     planned speeds until the simulated speed stays within ``v_r`` and
     ``v_t``.  ``error_budget`` reserves a share of ``rho`` for the servo's
-    error (see :mod:`mk3s_control.experiment`).
+    error (see :mod:`mk3s_control.experiment`).  ``gain_uncertainty = g``
+    makes the plan hold for every servo whose gains lie within ``[1 - g, 1 +
+    g]`` times ``[servo]``'s, joint by joint (:mod:`mk3s_control.robust`).
     """
 
     method: str = key("proposed", "choice", "", "trajectory planner", choices=METHODS)
@@ -185,6 +189,16 @@ class PlannerConfig:
         "share of rho reserved for the servo's tracking error",
         bound=OPEN_UNIT,
         choices=BUDGET_MODES,
+    )
+    gain_uncertainty: object = key(
+        "none",
+        "number",
+        "-",
+        "relative servo gain uncertainty g: the plan must hold for every Kp, Kv "
+        "within [1-g, 1+g] times [servo]'s, joint by joint",
+        bound=UNIT_FROM_ZERO,
+        choices=UNCERTAINTY_MODES,
+        assumption=True,
     )
     rated_speed: float = key(
         _PLANNER.rated_speed, "number", "m/s", "rated speed v_r, constraint (6)", bound=POSITIVE

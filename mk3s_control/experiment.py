@@ -40,7 +40,7 @@ import numpy as np
 from .choices import METHODS
 from .closed_loop import ClosedLoopResult, evaluate
 from .config import Config, ConfigError, default_config
-from .exceptions import ParameterError
+from .exceptions import ParameterError, PlanningError
 from .limits import check_finite_response, check_plan_size, check_work
 from .metrics import Metrics, compute_metrics
 from .params import RobotParams
@@ -92,7 +92,7 @@ def accel_headroom(config: Config) -> np.ndarray:
 
 
 def servo_variants(config: Config) -> list:
-    """Return the servos a proposed plan is checked on: the nominal model.
+    """Return the servos a proposed plan is checked on: the nominal model and its gain box.
 
     Parameters
     ----------
@@ -102,11 +102,20 @@ def servo_variants(config: Config) -> list:
     Returns
     -------
     list of RobotParams
-        ``[config.robot_params]``.  (A gain-uncertainty option would add
-        the servos at the corners of its gain box here; the limits of
-        :func:`planning_limits` and the check then cover them all.)
+        ``[config.robot_params]``, followed with ``[planner]
+        gain_uncertainty = g > 0`` by the box's 64 corner servos
+        (:func:`~mk3s_control.robust.gain_box`); the limits of
+        :func:`planning_limits` and the closed-loop check cover them all,
+        and the search between the corners adds the worst servos it finds
+        (:func:`~mk3s_control.robust.plan_in_box`).
     """
-    return [config.robot_params]
+    from .robust import gain_box, gain_uncertainty
+
+    nominal = config.robot_params
+    g = gain_uncertainty(config)
+    if not g:
+        return [nominal]
+    return [nominal] + gain_box(nominal, g)
 
 
 def planning_limits(config: Config, method: str = "proposed"):
@@ -428,30 +437,39 @@ def _plan_proposed(config: Config, path):
     """
     from .headroom import plan_closed_loop
     from .planner import plan_proposed
+    from .robust import gain_uncertainty, plan_in_box, refusal
 
     p = config.planner
     rho = p.tolerance
-    limits = planning_limits(config)
+    g = gain_uncertainty(config)
     auto = p.accel_headroom == "auto"
+    if g is not None and not auto:
+        raise ConfigError(
+            'planner.gain_uncertainty needs planner.accel_headroom = "auto" (the closed-loop '
+            f"check on the gain box), got accel_headroom = {p.accel_headroom!r}"
+        )
+    limits = planning_limits(config)
     target = rho
+    servos = servo_variants(config)
     if p.error_budget == "none":
         share = 0.0
     elif p.error_budget == "auto":
         first = plan_proposed(path, config.robot_params, config.planner_params, limits)
-        estimate = servo_error_estimate(config, first) / rho
+        estimate = max(_budget_estimate(config, first, s) for s in [None] + servos[1:]) / rho
         share = min(estimate + _BUDGET_MARGIN, _MAX_SERVO_SHARE)
         target = (1.0 - _BUDGET_MARGIN) * rho
     else:
         share = float(p.error_budget)
-    servos = servo_variants(config)
     if p.error_budget == "auto" and config.real_robot_params is not None:
         servos = servos + [config.real_robot_params]  # the budget is for the servo that runs
-    res = plan_closed_loop(
+    args = (
         path,
         config.robot_params,
         config.planner_params.replace(tolerance=rho * (1.0 - share)),
         limits,
         servos,
+    )
+    kwargs = dict(
         compensator=config.compensator.kind,
         poles=config.poles,
         constraints=config.planner_params,
@@ -462,6 +480,13 @@ def _plan_proposed(config: Config, path):
         settle_time=config.simulation.settle_time,
         engine=config.simulation.engine,
     )
+    if g is None:
+        res = plan_closed_loop(*args, **kwargs)
+    else:
+        try:
+            res = plan_in_box(*args, g, **kwargs)
+        except PlanningError as err:
+            raise refusal(config, err) from err
     share = 1.0 - res.planner.tolerance / rho
     return res.trajectory, res.limits, res.planner, share, res.check, res.refinements
 
@@ -471,6 +496,17 @@ def _plan_proposed(config: Config, path):
 _BUDGET_MARGIN = 0.05
 #: Largest share of rho the servo may take before the path has no room left.
 _MAX_SERVO_SHARE = 0.9
+
+
+def _budget_estimate(config: Config, trajectory, servo) -> float:
+    """Return the error estimate for one servo of the box (None: the servo that runs)."""
+    if servo is None:
+        return servo_error_estimate(config, trajectory)
+    from .closed_loop import arc_error_estimate
+
+    kind, poles = config.compensator.kind, config.poles
+    model = config.robot_params
+    return arc_error_estimate(trajectory, model, compensator=kind, poles=poles, real_robot=servo)
 
 
 def servo_error_estimate(config: Config, trajectory) -> float:

@@ -50,7 +50,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .closed_loop import ClosedLoopResult, evaluate
+from .closed_loop import ClosedLoopResult
 from .exceptions import PlanningError
 from .params import CompensatorPoles, RobotParams
 from .planner import AccelLimits, ObjectivePath, PlannerParams, plan_proposed
@@ -375,25 +375,24 @@ def check_closed_loop(
     -----
     Each run starts the arm at the plan's start at rest; the demand is taken
     at both ends of every held sample and at its extremum between
-    (:attr:`~mk3s_control.simulate.ServoResponse.peak_demand`).  Eq. (4),
-    constraints (5)-(7).
+    (:attr:`~mk3s_control.simulate.ServoResponse.peak_demand`).  Each
+    distinct joint servo is simulated once (eq. 4 is decoupled;
+    :func:`~mk3s_control.robust.joint_runs`).  Eq. (4), constraints (5)-(7).
     """
-    runs = tuple(
-        ServoCheck.of(
-            servo,
-            evaluate(
-                trajectory,
-                path,
-                model,
-                compensator=compensator,
-                poles=poles,
-                real_robot=servo,
-                settle_time=settle_time,
-                engine=engine,
-            ),
-        )
-        for servo in servos
+    from .robust import joint_runs
+
+    servos = list(servos)
+    loops = joint_runs(
+        trajectory,
+        path,
+        model,
+        servos,
+        compensator=compensator,
+        poles=poles,
+        settle_time=settle_time,
+        engine=engine,
     )
+    runs = tuple(ServoCheck.of(servo, loop) for servo, loop in zip(servos, loops, strict=True))
     return ClosedLoopCheck(runs, float(rated_speed), float(corner_speed), float(tolerance))
 
 
@@ -414,6 +413,9 @@ class HeadroomPlan:
         The check it passed; None where nothing was to be checked.
     refinements : int
         Re-plans that were needed.
+    search : BoxSearch or None
+        The search between a gain box's corners
+        (:func:`~mk3s_control.robust.plan_in_box`); None without one.
     """
 
     trajectory: object
@@ -421,6 +423,7 @@ class HeadroomPlan:
     planner: PlannerParams
     check: ClosedLoopCheck | None
     refinements: int
+    search: object = None
 
 
 def plan_closed_loop(

@@ -1,0 +1,247 @@
+"""Planning for a stated gain uncertainty ([planner] gain_uncertainty, mk3s_control.robust).
+
+The guarantees are checked on servos the planner never saw (random draws inside
+the box), with the ordinary closed-loop evaluation, and the joint-column reuse
+of the check against a direct simulation of each servo.
+"""
+
+import math
+import re
+
+import numpy as np
+import pytest
+
+from mk3s_control.closed_loop import evaluate
+from mk3s_control.config import ConfigError, default_config
+from mk3s_control.exceptions import ParameterError, PlanningError
+from mk3s_control.experiment import plan_experiment, servo_variants
+from mk3s_control.robust import (
+    box_servo,
+    gain_box,
+    joint_runs,
+    largest_gain_uncertainty,
+    price_table,
+    search_box,
+)
+from mk3s_control.robustness import gain_errors
+
+RHO_RTOL = 1e-9  # the check's own rounding slack (headroom.ERROR_RTOL, DEMAND_RTOL)
+SPEED_RTOL = 1e-6  # the planner's speed slack (headroom.SPEED_RTOL)
+
+
+def _with_g(g):
+    return default_config().replace_key("planner.gain_uncertainty", g)
+
+
+@pytest.fixture(scope="module")
+def nominal_plan():
+    return plan_experiment(default_config())
+
+
+@pytest.fixture(scope="module")
+def robust_plan():
+    return plan_experiment(_with_g(0.1))
+
+
+def _run(plan, servo):
+    c = plan.config
+    return evaluate(
+        plan.trajectory,
+        plan.path,
+        c.robot_params,
+        compensator=c.compensator.kind,
+        poles=c.poles,
+        real_robot=servo,
+        settle_time=c.simulation.settle_time,
+    )
+
+
+def _violations(plan, loop):
+    """What a run breaks, measured directly from the run (not through the check's code)."""
+    c = plan.config.planner
+    out = []
+    ratio = loop.response.peak_demand.max(axis=0) / loop.accel_max
+    if np.any(ratio > 1 + RHO_RTOL):
+        out.append(f"demand {ratio.max():.4f}")
+    if loop.contour_error.max() > c.tolerance * (1 + RHO_RTOL):
+        out.append(f"error {loop.contour_error.max() / c.tolerance:.4f} rho")
+    on_arc = np.char.startswith(loop.where.astype(str), "corner")
+    if loop.speed[~on_arc].max() > c.rated_speed * (1 + SPEED_RTOL):
+        out.append("line speed")
+    if on_arc.any() and loop.speed[on_arc].max() > c.corner_speed * (1 + SPEED_RTOL):
+        out.append("arc speed")
+    return out
+
+
+@pytest.mark.parametrize("bad", [True, -0.1, 1.0, 1.5, math.nan, math.inf, "auto", "0.1"])
+def test_bad_values_refused_naming_the_key(bad):
+    with pytest.raises(ConfigError, match=r"planner\.gain_uncertainty") as info:
+        _with_g(bad)
+    assert "\n" not in str(info.value)
+
+
+def test_good_values_accepted():
+    assert default_config().planner.gain_uncertainty == "none"
+    assert _with_g(0).planner.gain_uncertainty == 0.0
+    assert _with_g(0.25).planner.gain_uncertainty == 0.25
+
+
+def test_needs_the_auto_headroom():
+    c = _with_g(0.1).replace_key("planner.accel_headroom", 1.5)
+    with pytest.raises(ConfigError, match=r"planner\.gain_uncertainty.*accel_headroom"):
+        plan_experiment(c)
+
+
+def test_gain_box_is_every_joint_corner_combination():
+    robot = default_config().robot_params
+    g = 0.1
+    box = gain_box(robot, g)
+    combos = {(s.position_gain, s.velocity_gain) for s in box}
+    assert len(combos) == 64  # 4 corners per joint, independently
+    for s in box:
+        for gains, nominal in (
+            (s.position_gain, robot.position_gain),
+            (s.velocity_gain, robot.velocity_gain),
+        ):
+            f = np.asarray(gains) / np.asarray(nominal)
+            assert np.all(np.isclose(f, 1 - g) | np.isclose(f, 1 + g))
+    assert gain_box(robot, 0.0) == [robot]
+    variants = servo_variants(_with_g(g))
+    assert variants[0] == robot and len(variants) == 65
+    assert servo_variants(default_config()) == [robot]
+
+
+@pytest.mark.parametrize("g", [-0.1, 1.0, math.nan, True])
+def test_gain_box_refuses_bad_g(g):
+    with pytest.raises(ParameterError, match="g"):
+        gain_box(default_config().robot_params, g)
+
+
+def test_box_servo_refuses_bad_factors():
+    robot = default_config().robot_params
+    with pytest.raises(ParameterError, match="factors"):
+        box_servo(robot, [[1.0, 1.0]] * 2)
+    with pytest.raises(ParameterError, match="factors"):
+        box_servo(robot, [[1.0, -1.0]] * 3)
+
+
+def test_largest_gain_uncertainty_refuses_bad_resolution():
+    for bad in (0.0, 1.0, -0.1, math.nan):
+        with pytest.raises(ParameterError, match="resolution"):
+            largest_gain_uncertainty(default_config(), resolution=bad)
+
+
+def test_joint_runs_equal_separate_simulations(nominal_plan):
+    """Assembled runs (one simulation per distinct joint servo) equal direct ones."""
+    c = nominal_plan.config
+    robot = c.robot_params
+    servos = [
+        robot,
+        box_servo(robot, [(0.9, 0.9), (0.9, 0.9), (1.1, 1.1)]),
+        box_servo(robot, [(1.1, 0.9), (0.95, 1.05), (0.9, 0.9)]),
+    ]
+    runs = joint_runs(
+        nominal_plan.trajectory,
+        nominal_plan.path,
+        robot,
+        servos,
+        compensator=c.compensator.kind,
+        poles=c.poles,
+        settle_time=c.simulation.settle_time,
+    )
+    for servo, got in zip(servos, runs, strict=True):
+        want = _run(nominal_plan, servo)
+        np.testing.assert_allclose(got.response.theta, want.response.theta, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got.response.peak_demand, want.response.peak_demand, atol=1e-9)
+        np.testing.assert_allclose(got.contour_error, want.contour_error, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got.speed, want.speed, rtol=0, atol=1e-12)
+        assert (got.where == want.where).all()
+
+
+@pytest.mark.slow
+def test_nominal_plan_breaks_on_a_box_corner(nominal_plan):
+    """Without the option the plan fails on the box: the robust test below can fail."""
+    broken = [
+        _violations(nominal_plan, _run(nominal_plan, s))
+        for s in gain_box(nominal_plan.config.robot_params, 0.1)
+    ]
+    assert any(broken)
+
+
+@pytest.mark.slow
+def test_robust_plan_holds_on_random_servos_inside_the_box(robust_plan):
+    c = robust_plan.config
+    robot = c.robot_params
+    factors = gain_errors(12, 0.1, seed=20261221)[1:]
+    for fkp, fkv in factors:
+        servo = box_servo(robot, np.column_stack([fkp, fkv]))
+        assert _violations(robust_plan, _run(robust_plan, servo)) == [], (fkp, fkv)
+    # and on the corners and the worst points the search found
+    for servo in gain_box(robot, 0.1)[::9] + list(robust_plan_search(robust_plan)):
+        assert _violations(robust_plan, _run(robust_plan, servo)) == []
+
+
+def robust_plan_search(plan):
+    c = plan.config
+    s = search_box(
+        plan.trajectory,
+        plan.path,
+        c.robot_params,
+        0.1,
+        compensator=c.compensator.kind,
+        poles=c.poles,
+        settle_time=c.simulation.settle_time,
+        levels=3,
+    )
+    return s.servos
+
+
+@pytest.mark.slow
+def test_search_between_corners_is_consistent(nominal_plan):
+    """The search starts at the corners, and its worst point re-simulated gives its error."""
+    c = nominal_plan.config
+    s = search_box(
+        nominal_plan.trajectory,
+        nominal_plan.path,
+        c.robot_params,
+        0.1,
+        compensator=c.compensator.kind,
+        poles=c.poles,
+        settle_time=c.simulation.settle_time,
+    )
+    assert s.worst_error >= s.corner_error
+    assert np.all(s.worst_demand >= s.corner_demand)
+    err = _run(nominal_plan, box_servo(c.robot_params, s.error_factors)).contour_error.max()
+    assert err == pytest.approx(s.worst_error, rel=1e-9)
+    demand_servo = box_servo(c.robot_params, s.demand_factors)
+    loop = _run(nominal_plan, demand_servo)
+    ratio = loop.response.peak_demand.max(axis=0) / loop.accel_max
+    np.testing.assert_allclose(ratio, s.worst_demand, rtol=1e-9)
+    # the mixed corner (joints lagging differently) is worse than any uniform corner
+    uniform = [box_servo(c.robot_params, [(a, b)] * 3) for a in (0.9, 1.1) for b in (0.9, 1.1)]
+    assert s.corner_error > max(_run(nominal_plan, u).contour_error.max() for u in uniform)
+
+
+@pytest.mark.slow
+def test_motion_time_non_decreasing_in_g():
+    rows = price_table(default_config(), gains=(0.0, 0.05, 0.1))
+    assert all(r.covered for r in rows)
+    times = [r.motion_time_s for r in rows]
+    assert times == sorted(times)
+    assert times[0] == plan_experiment(default_config()).trajectory.duration  # g = 0 is "none"
+    for r in rows:
+        assert r.worst_contour_error_m <= 1e-3 * (1 + RHO_RTOL)
+        assert r.worst_demand_ratio <= 1 + RHO_RTOL
+
+
+@pytest.mark.slow
+def test_uncoverable_g_names_a_coverable_one():
+    with pytest.raises(PlanningError, match=r"gain_uncertainty = 0\.9") as info:
+        plan_experiment(_with_g(0.9))
+    found = re.search(r"the largest that can be covered is ([0-9.]+)", str(info.value))
+    assert found, str(info.value)
+    best = float(found.group(1))
+    assert 0.0 < best < 0.9
+    plan = plan_experiment(_with_g(best))
+    assert plan.check.ok
+    assert len(plan.check.runs) == 65

@@ -104,12 +104,13 @@ def servo_variants(config: Config) -> list:
     list of RobotParams
         ``[config.robot_params]``, followed with ``[planner]
         gain_uncertainty = g > 0`` by the box's 64 corner servos
-        (:func:`~mk3s_control.robust.gain_box`); the limits of
+        (:func:`~mk3s_control.gain_box.gain_box`); the limits of
         :func:`planning_limits` and the closed-loop check cover them all,
         and the search between the corners adds the worst servos it finds
         (:func:`~mk3s_control.robust.plan_in_box`).
     """
-    from .robust import gain_box, gain_uncertainty
+    from .gain_box import gain_box
+    from .robust import gain_uncertainty
 
     nominal = config.robot_params
     g = gain_uncertainty(config)

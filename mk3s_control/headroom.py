@@ -377,9 +377,9 @@ def check_closed_loop(
     at both ends of every held sample and at its extremum between
     (:attr:`~mk3s_control.simulate.ServoResponse.peak_demand`).  Each
     distinct joint servo is simulated once (eq. 4 is decoupled;
-    :func:`~mk3s_control.robust.joint_runs`).  Eq. (4), constraints (5)-(7).
+    :func:`~mk3s_control.gain_box.joint_runs`).  Eq. (4), constraints (5)-(7).
     """
-    from .robust import joint_runs
+    from .gain_box import joint_runs
 
     servos = list(servos)
     loops = joint_runs(

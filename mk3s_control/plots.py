@@ -26,6 +26,7 @@ __all__ = [
     "plot_contour_error",
     "plot_compensator",
     "plot_robustness",
+    "plot_price",
 ]
 
 COLORS = {"objective": "black", "conventional": "tab:red", "proposed": "tab:blue", "plan": "0.55"}
@@ -577,4 +578,33 @@ def plot_robustness(rows, tolerance):
         "drawn uniformly around the model",
         fontsize=11,
     )
+    return fig
+
+
+def plot_price(rows):
+    """Motion time of the robust plan against the gain uncertainty ``g``.
+
+    Parameters
+    ----------
+    rows : list of PriceRow
+        From :func:`~mk3s_control.robust.price_table`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Motion time [s] against ``g`` for the rows a plan covers.
+    """
+    fig = _figure((8.0, 4.8))
+    ax = fig.subplots()
+    covered = [r for r in rows if r.covered]
+    ax.plot(
+        [r.gain_uncertainty for r in covered],
+        [r.motion_time_s for r in covered],
+        "o-",
+        color="tab:blue",
+    )
+    ax.set_xlabel("gain uncertainty g (Kp, Kv within [1-g, 1+g] x nominal)")
+    ax.set_ylabel("motion time [s]")
+    ax.set_title("The price of a stated gain uncertainty")
+    ax.grid(alpha=0.3)
     return fig

@@ -476,13 +476,16 @@ def build_report(config: Config | None = None, path=None, *, progress=True, labe
     contour error, joint angles and velocities (plan ``q`` against servo
     ``theta``), the taught data ``u`` against ``theta``, the compensator
     (Bode, pole-zero map, step and ramp tracking of eq. 4 and eq. 16), the
-    time-optimal comparison, the model-error study and the symbolic
-    results; a footer on every page.
+    time-optimal comparison, the model-error study, with ``[planner]
+    gain_uncertainty = g`` set the price of the box (motion time for 0,
+    ``g/2`` and ``g``, :func:`~mk3s_control.robust.price_table`), and the
+    symbolic results; a footer on every page.
     """
     from . import joint_plots, plots
     from .experiment import run_experiment
     from .metadata import config_digest
-    from .report_pages import optimal_page, robustness_page, symbolic_page
+    from .report_pages import optimal_page, price_page, robustness_page, symbolic_page
+    from .robust import price_table
     from .robustness import compare_compensators
 
     config = default_config() if config is None else config
@@ -522,6 +525,12 @@ def build_report(config: Config | None = None, path=None, *, progress=True, labe
         ("", lambda: plots.plot_robustness(robust, config.planner.tolerance)),
         ("symbolic results", symbolic_page),
     ]
+    g = config.planner.gain_uncertainty
+    if g != "none":  # the price of the stated box: plans for 0, g/2 and g
+        pages[-1:-1] = [
+            ("price of the gain uncertainty", lambda: price_page(price)),
+            ("", lambda: plots.plot_price(price)),
+        ]
     steps = 3 + sum(1 for what, _ in pages if what)
     say = _progress(progress, steps)
     results = {}
@@ -532,6 +541,7 @@ def build_report(config: Config | None = None, path=None, *, progress=True, labe
     robust = compare_compensators(
         config, samples=ROBUST_SAMPLES, spread=ROBUST_SPREAD, seed=ROBUST_SEED
     )
+    price = [] if g == "none" else price_table(config, gains=(0.0, g / 2, g))
     n = _render(pages, say, 3, path, _footer({"": config_digest(config)}))
     if progress and not callable(progress):
         print(f"wrote {path} ({n} pages)", file=sys.stderr, flush=True)

@@ -15,6 +15,8 @@ __all__ = [
     "corner_lines",
     "optimal_lines",
     "optimal_page",
+    "price_lines",
+    "price_page",
     "robustness_page",
     "robustness_table",
     "saturation_lines",
@@ -349,6 +351,74 @@ def robustness_page(rows, spread, seed) -> list:
                     "saturates a servo whose gains are higher.",
                     "inverse: u = q + qd/Kp + qdd/(Kp Kv); zpetc: Tomizuka's zero phase error "
                     "tracking controller for the ZOH servo.",
+                ],
+            ),
+        ],
+    )
+
+
+def price_lines(rows) -> list[str]:
+    """Tabulate :func:`~mk3s_control.robust.price_table` rows, one line a gain uncertainty.
+
+    Parameters
+    ----------
+    rows : list of PriceRow
+        The rows.
+
+    Returns
+    -------
+    list of str
+        A header, then per ``g``: motion time [s], slowdown against
+        ``g = 0``, the worst contour error [mm] and demand over limit over
+        the servos checked, and how many were checked; ``not covered``
+        where no plan covers the box.
+    """
+    lines = [
+        f"{'g':>6}{'motion [s]':>12}{'x nominal':>11}{'worst error [mm]':>18}"
+        f"{'worst demand':>14}{'servos':>8}"
+    ]
+    for r in rows:
+        if not r.covered:
+            lines.append(f"{r.gain_uncertainty:>6.3g}{'not covered':>12}")
+            continue
+        lines.append(
+            f"{r.gain_uncertainty:>6.3g}{r.motion_time_s:>12.3f}{r.slowdown:>11.3f}"
+            f"{1e3 * r.worst_contour_error_m:>18.4f}{r.worst_demand_ratio:>14.4f}"
+            f"{r.servos_checked:>8d}"
+        )
+    return lines
+
+
+def price_page(rows) -> list:
+    """Render the price of a gain uncertainty (:func:`price_lines`) with its reading as pages.
+
+    Parameters
+    ----------
+    rows : list of PriceRow
+        From :func:`~mk3s_control.robust.price_table`.
+
+    Returns
+    -------
+    list of matplotlib.figure.Figure
+    """
+    return text_pages(
+        "The price of a stated gain uncertainty",
+        [
+            (
+                "Motion time of the robust plan against g ([planner] gain_uncertainty)",
+                price_lines(rows),
+            ),
+            (
+                "Reading",
+                [
+                    "Each row is one plan that must hold on every servo with Kp, Kv within "
+                    "[1-g, 1+g] times [servo]'s, joint by joint:",
+                    "no saturation at any instant, contour error <= rho, speeds within v_r "
+                    "and v_t, checked on the 64 joint-corner",
+                    "combinations (plus the nominal) and the worst points a search between "
+                    "the corners found.  The joints lag",
+                    "differently, bending the lines, so the plan slows down; see "
+                    "mk3s_control.robust.",
                 ],
             ),
         ],

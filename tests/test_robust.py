@@ -15,14 +15,8 @@ from mk3s_control.closed_loop import evaluate
 from mk3s_control.config import ConfigError, default_config
 from mk3s_control.exceptions import ParameterError, PlanningError
 from mk3s_control.experiment import plan_experiment, servo_variants
-from mk3s_control.robust import (
-    box_servo,
-    gain_box,
-    joint_runs,
-    largest_gain_uncertainty,
-    price_table,
-    search_box,
-)
+from mk3s_control.gain_box import box_servo, gain_box, joint_runs, search_box
+from mk3s_control.robust import largest_gain_uncertainty, price_table
 from mk3s_control.robustness import gain_errors
 
 RHO_RTOL = 1e-9  # the check's own rounding slack (headroom.ERROR_RTOL, DEMAND_RTOL)
@@ -235,13 +229,20 @@ def test_motion_time_non_decreasing_in_g():
 
 
 @pytest.mark.slow
-def test_uncoverable_g_names_a_coverable_one():
-    with pytest.raises(PlanningError, match=r"gain_uncertainty = 0\.9") as info:
-        plan_experiment(_with_g(0.9))
-    found = re.search(r"the largest that can be covered is ([0-9.]+)", str(info.value))
-    assert found, str(info.value)
+def test_uncoverable_g_names_a_coverable_one(monkeypatch):
+    import mk3s_control.robust as robust
+
+    monkeypatch.setattr(robust, "RESOLUTION", 0.05)  # fewer probes: the test stays ~1 min
+    with pytest.raises(PlanningError, match=r"gain_uncertainty = 0\.4\b") as info:
+        plan_experiment(_with_g(0.4))
+    message = str(info.value)
+    assert "\n" not in message
+    found = re.search(r"the largest that can be covered is ([0-9.]+)", message)
+    assert found, message
     best = float(found.group(1))
-    assert 0.0 < best < 0.9
-    plan = plan_experiment(_with_g(best))
+    assert 0.0 < best < 0.4
+    plan = plan_experiment(_with_g(best))  # it plans, and its check covers the box
     assert plan.check.ok
     assert len(plan.check.runs) == 65
+    with pytest.raises(PlanningError):
+        plan_experiment(_with_g(best + 0.05))  # and the bracket's upper end does not

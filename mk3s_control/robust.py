@@ -13,25 +13,29 @@ How the box is covered:
   effector's contour error and speed combine all three: a joint that lags
   and one that leads can bend the path more than all lagging alike.  So the
   check runs every combination of the per-joint corners, ``4^3 = 64``
-  servos (:func:`~mk3s_control.gain_box.gain_box`).  It simulates only the 4 distinct joint
-  servos and assembles the 64 runs from their joint columns
-  (:func:`~mk3s_control.gain_box.joint_runs`), exactly as if each had been simulated.
+  servos (:func:`~mk3s_control.gain_box.gain_box`).  It simulates only the
+  4 distinct joint servos and assembles the 64 runs from their joint
+  columns (:func:`~mk3s_control.gain_box.joint_runs`), exactly as if each
+  had been simulated.
 - **Between the corners.**  After a plan passes on the corners,
-  :func:`~mk3s_control.gain_box.search_box` runs the plan on a grid of ``levels x levels`` gain
-  pairs per joint (edges and interior), takes each joint's largest peak
-  demand, and climbs joint by joint from the worst corner combination to the
-  largest contour error over the grid's combinations.  A point that breaks
-  the check is added to the servos and the plan is re-planned
-  (:func:`plan_in_box`).
+  :func:`~mk3s_control.gain_box.search_box` runs the plan on a grid of
+  ``levels x levels`` gain pairs per joint (edges and interior), takes each
+  joint's largest peak demand, and climbs joint by joint from the worst
+  corner combination to the largest contour error over the grid's
+  combinations.  A point that breaks the check is added to the servos and
+  the plan is re-planned (:func:`plan_in_box`).
 
-Measured on the chapter's experiment (inverse compensator, ``g = 0.1``):
-the nominal plan's worst contour error on the box is 1.96 ``rho`` at the
-mixed corner (joints 1, 2 at ``(0.9, 0.9)``, joint 3 at ``(1.1, 1.1)``),
-against 1.04 ``rho`` with the same corner on all joints; the largest demand
-and contour error between the corners stayed at or below the corners' (the
-demand grows with ``Kp Kv`` and with ``Kv``, the lag with ``1 / Kp``, all
-monotone on the box), so the search confirms the corners rather than adding
-servos, but it is run on every robust plan.
+Measured on the chapter's experiment (inverse compensator, ``g = 0.1``,
+a 5 x 5 grid per joint): the nominal plan's worst contour error on the box
+is 1.962 mm (1.96 ``rho``) at the mixed corner (joints 1, 2 at ``(Kp, Kv)
+= (0.9, 0.9)``, joint 3 at ``(1.1, 1.1)``), against 1.04 ``rho`` with one
+corner on all joints, so the 64 combinations are needed, not 4.  The
+largest demand was at a corner, ``(1.1, 1.1)``, on every joint and plan
+(it grows with ``Kp Kv`` and ``Kv``).  The contour error can peak off the
+corners: on the robust ``g = 0.1`` plan the climb found 0.9956 mm with
+joint 2 on an edge, ``(1.1, 1.05)``, against 0.9948 mm at the worst corner
+(within ``rho``, so no re-plan); on the ``g = 0.2`` plan the corners were
+the worst.  The search is therefore run on every robust plan.
 
 When no plan covers ``g`` (the refinements of
 :func:`~mk3s_control.headroom.plan_closed_loop` run out),

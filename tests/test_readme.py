@@ -139,3 +139,21 @@ def test_the_conventional_plans_demand_with_either_compensator():
     demand = goto.metrics.max_demand_over_limit
     assert f"{min(inverse):.0f}-{max(inverse):.0f} times the limit" in text
     assert f"{min(demand):.0f}-{max(demand):.0f} times the limit" in text
+
+
+@pytest.mark.slow
+def test_the_gain_uncertainty_price_table():
+    from mk3s_control.robust import price_table
+
+    gains = (0.0, 0.05, 0.1, 0.15, 0.2)
+    rows = price_table(mk.default_config(), gains=gains)
+    for g, r in zip(gains, rows, strict=True):
+        label = 'g = 0 (`"none"`)' if g == 0 else f"g = {g:g}"
+        cells = _row(label)
+        assert r.covered
+        assert cells[1] == f"{r.motion_time_s:.3f}"
+        assert cells[2] == f"{r.slowdown:.3f}"
+        assert cells[3] == f"{1e3 * r.worst_contour_error_m:.4f}"
+        assert cells[4] == f"{r.worst_demand_ratio:.4f}"
+    text = " ".join(README.split())
+    assert f"makes the motion {rows[2].motion_time_s:.3f} s" in text

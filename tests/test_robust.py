@@ -246,3 +246,18 @@ def test_uncoverable_g_names_a_coverable_one(monkeypatch):
     assert len(plan.check.runs) == 65
     with pytest.raises(PlanningError):
         plan_experiment(_with_g(best + 0.05))  # and the bracket's upper end does not
+
+
+def test_price_lines_one_line_per_row():
+    from mk3s_control.report_pages import price_lines
+    from mk3s_control.robust import PriceRow
+
+    rows = [
+        PriceRow(0.0, True, 5.0, 1.0, 0.9e-3, 0.99, 1),
+        PriceRow(0.1, True, 7.5, 1.5, 0.95e-3, 0.9, 65),
+        PriceRow(0.5, False, math.nan, math.nan, math.nan, math.nan, 0),
+    ]
+    lines = price_lines(rows)
+    assert len(lines) == 1 + len(rows)
+    assert "7.500" in lines[2] and "1.500" in lines[2] and "0.9500" in lines[2]
+    assert "not covered" in lines[3]

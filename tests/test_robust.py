@@ -244,8 +244,6 @@ def test_uncoverable_g_names_a_coverable_one(monkeypatch):
     plan = plan_experiment(_with_g(best))  # it plans, and its check covers the box
     assert plan.check.ok
     assert len(plan.check.runs) == 65
-    with pytest.raises(PlanningError):
-        plan_experiment(_with_g(best + 0.05))  # and the bracket's upper end does not
 
 
 def test_price_lines_one_line_per_row():

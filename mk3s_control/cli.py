@@ -1,7 +1,8 @@
 """Command line interface ``mk3s-control``.
 
 Exit status: 0 success; 1 a plan that cannot be made (``PlanningError``,
-the reason on stderr); 2 bad input or usage (a wrong key or value, a run
+the reason on stderr) or learning trials that broke their promise
+(``learn --trials``); 2 bad input or usage (a wrong key or value, a run
 over a limit of :mod:`mk3s_control.limits`, an output path that cannot be
 written; also out of memory or a numerical breakdown, naming the input);
 3 an output could not be written at the end (e.g. a full disk); 130 Ctrl-C;
@@ -18,6 +19,7 @@ import re
 import signal
 import sys
 
+from . import learn_cli
 from .choices import METHODS
 from .console import SIGNAL as _SIGNAL
 from .console import install_signals, log, setup_logging
@@ -29,7 +31,7 @@ __all__ = ["EXIT_CODES", "main"]
 #: Exit status of ``mk3s-control`` -> meaning.
 EXIT_CODES = {
     0: "success",
-    1: "a plan that cannot be made (PlanningError)",
+    1: "a plan that cannot be made (PlanningError), or learning trials that broke a promise",
     2: "bad input or usage",
     3: "an output could not be written (e.g. disk full)",
     130: "interrupted (Ctrl-C)",
@@ -490,6 +492,15 @@ def _parser() -> argparse.ArgumentParser:
     )
     _force(sw, "write into a folder that holds no sweep, or discard a different spec's results")
     sw.set_defaults(func=_cmd_sweep)
+
+    learn = sub.add_parser(
+        "learn",
+        parents=[common],
+        help="learning over trials: the next taught data from a run log, or N simulated trials",
+    )
+    learn_cli.add_arguments(learn)
+    _force(learn, "replace files of the same names not written by mk3s-control")
+    learn.set_defaults(func=learn_cli.cmd_learn)
 
     ex = sub.add_parser(
         "export",

@@ -138,7 +138,8 @@ def _broken(records, rho) -> list:
     out = []
     sat = [r.trial for r in records if r.metrics.saturated]
     if sat:
-        out.append(f"trials {', '.join(map(str, sat))} saturated a joint")
+        which = "trial" if len(sat) == 1 else "trials"
+        out.append(f"{which} {', '.join(map(str, sat))} saturated a joint")
     last = records[-1].metrics.max_contour_error_m
     if last > rho:
         out.append(

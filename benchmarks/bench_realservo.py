@@ -6,15 +6,18 @@ Run: python benchmarks/bench_realservo.py
 """
 
 import time
+from pathlib import Path
 
 import numpy as np
 
+from mk3s_control.config import default_config, load_config
 from mk3s_control.experiment import plan_experiment
 from mk3s_control.identify import identify_servos
 from mk3s_control.learning import next_taught_data
 from mk3s_control.params import RobotParams
 from mk3s_control.real_servo import simulate_real_servos
 from mk3s_control.runlog import RunLog
+from mk3s_control.trials import run_trials
 
 SETTLE = 500
 EFFECTS = dict(coulomb_friction=0.02, viscous_friction=0.05, quantization=1e-5, noise_std=1e-5)
@@ -38,7 +41,9 @@ def best_of(fn, repeat):
 
 
 def main():
-    plan = plan_experiment()
+    # Goto's compensator, as tests/test_learning.py (the default model inverse starts its data
+    # off the arm's rest, u[0] != q[0], and its plan at the limit leaves the learning no room)
+    plan = plan_experiment(default_config().replace(kind="goto", error_budget=0.05))
     traj, base = plan.trajectory, plan.taught
     dt = traj.sample_time
     u0 = np.vstack([base, np.repeat(base[-1:], SETTLE, axis=0)])
@@ -70,6 +75,14 @@ def main():
         sat = "".join("x" if s else "-" for s in run.saturated.any(axis=0))
         print(f"{name:<34} {t_sim:>13.3f} {t_fit:>13.2f} {t_learn:>15.3f} {sat:>17}")
     print("one learning trial = sim trial (the arm) + learn step (the new taught data)")
+    # the whole trial as `mk3s-control learn --trials` runs it (simulated arm, learning step)
+    config = load_config(Path(__file__).resolve().parents[1] / "examples" / "real_servo.toml")
+    records = run_trials(config, 6)
+    seconds = np.array([r.seconds for r in records[1:]])
+    print(
+        f"learn --trials 6 on examples/real_servo.toml ({len(records[0].log)} rows a trial): "
+        f"{np.median(seconds):.3f} s per learning trial (median of 5; best {seconds.min():.3f} s)"
+    )
 
 
 if __name__ == "__main__":

@@ -156,7 +156,7 @@ def _line(record, trials, rho) -> str:
         f"{1e3 * m.max_path_deviation_m:.4f} mm "
         f"({m.max_path_deviation_m / rho:.3f} rho), contour error "
         f"{1e3 * m.max_contour_error_m:.4f} mm, tracking error "
-        f"{max(m.max_tracking_error_rad):.3g} rad, {sat} ({record.seconds:.2f} s)"
+        f"{max(m.max_tracking_error_rad):.3g} rad, {sat}"
     )
 
 

@@ -48,6 +48,8 @@ FALLBACK_REPORT = Path("mk3s-report.pdf")
 ROBUST_SAMPLES = 16
 ROBUST_SPREAD = 0.2
 ROBUST_SEED = 0
+#: Learning trials the report runs when ``[real_servo]`` differs from the model.
+LEARNING_TRIALS = 6
 _WIDTH = 118
 _CORNER_NOTE = (
     "The proposed planner's corner arcs are tangent to the objective lines "
@@ -476,7 +478,9 @@ def build_report(config: Config | None = None, path=None, *, progress=True, labe
     contour error, joint angles and velocities (plan ``q`` against servo
     ``theta``), the taught data ``u`` against ``theta``, the compensator
     (Bode, pole-zero map, step and ramp tracking of eq. 4 and eq. 16), the
-    time-optimal comparison, the model-error study and the symbolic
+    time-optimal comparison, the model-error study, when ``[real_servo]``
+    differs from the model the learning over :data:`LEARNING_TRIALS`
+    trials (:func:`~mk3s_control.trials.run_trials`), and the symbolic
     results; a footer on every page.
     """
     from . import joint_plots, plots
@@ -484,6 +488,7 @@ def build_report(config: Config | None = None, path=None, *, progress=True, labe
     from .metadata import config_digest
     from .report_pages import optimal_page, robustness_page, symbolic_page
     from .robustness import compare_compensators
+    from .trials import real_servo_differs
 
     config = default_config() if config is None else config
     if not isinstance(config, Config):
@@ -522,6 +527,8 @@ def build_report(config: Config | None = None, path=None, *, progress=True, labe
         ("", lambda: plots.plot_robustness(robust, config.planner.tolerance)),
         ("symbolic results", symbolic_page),
     ]
+    if real_servo_differs(config):
+        pages.insert(-1, (f"learning over {LEARNING_TRIALS} trials", lambda: _learning(config)))
     steps = 3 + sum(1 for what, _ in pages if what)
     say = _progress(progress, steps)
     results = {}
@@ -536,6 +543,15 @@ def build_report(config: Config | None = None, path=None, *, progress=True, labe
     if progress and not callable(progress):
         print(f"wrote {path} ({n} pages)", file=sys.stderr, flush=True)
     return path
+
+
+def _learning(config):
+    from .learning_plots import plot_learning
+    from .trials import run_trials, trial_setup
+
+    setup = trial_setup(config)
+    records = run_trials(config, LEARNING_TRIALS, setup=setup)
+    return plot_learning(records, setup.plan.trajectory, config.planner.tolerance)
 
 
 def _real_poles(config):

@@ -45,6 +45,7 @@ __all__ = [
     "TrialRecord",
     "TrialSetup",
     "learning_step",
+    "real_servo_differs",
     "run_trials",
     "trial_setup",
 ]
@@ -268,7 +269,30 @@ def learning_step(config, log, *, setup=None):
     return step, log.t[0] + np.arange(step.u.shape[0]) * setup.sample_time
 
 
-def run_trials(config, trials, *, progress=None) -> list:
+def real_servo_differs(config) -> bool:
+    """Whether the servo that runs (``[real_servo]``) differs from the model (``[servo]``).
+
+    Parameters
+    ----------
+    config : Config
+        The configuration.
+
+    Returns
+    -------
+    bool
+        True when ``[real_servo]`` gives other gains, limits or delays than
+        ``[servo]``, or any effect eq. (4) lacks (lag, friction, encoder,
+        noise): then there is something to learn.
+
+    Notes
+    -----
+    The model is eq. (4); the effects are those of
+    :mod:`mk3s_control.real_servo`.
+    """
+    return config.real_robot_params is not None or config.real_servo_effects is not None
+
+
+def run_trials(config, trials, *, progress=None, setup=None) -> list:
     """Run learning trials against the simulated real servos of a configuration.
 
     Parameters
@@ -282,6 +306,8 @@ def run_trials(config, trials, *, progress=None) -> list:
         data, each later one the learned data of the one before.
     progress : callable, optional, keyword-only
         Called as ``progress(record, trials)`` after each trial.
+    setup : TrialSetup, optional, keyword-only
+        :func:`trial_setup` of ``config``, if already made.
 
     Returns
     -------
@@ -310,7 +336,7 @@ def run_trials(config, trials, *, progress=None) -> list:
 
     if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < 1:
         raise ParameterError(f"trials must be a whole number >= 1, got {trials!r}")
-    setup = trial_setup(config)
+    setup = trial_setup(config) if setup is None else setup
     real = config.real_robot_params or config.robot_params
     effects = config.real_servo_effects
     kwargs = effects.simulation_kwargs() if effects is not None else {}

@@ -64,11 +64,20 @@ def _cli(*argv):
 # ------------------------------------------------------------------- the done criterion
 @pytest.mark.slow
 def test_six_trials_of_the_example_keep_the_promise(tmp_path):
-    out = tmp_path / "learn"
-    proc = _cli("learn", EXAMPLE, "--trials", 6, "-o", out)
+    # as the README runs it (from the repository, -o learned): its output verbatim
+    proc = subprocess.run(
+        [sys.executable, "-m", "mk3s_control", "learn", str(EXAMPLE), "--trials", "6"]
+        + ["-o", "learned"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr
-    # a progress line per trial on stderr
-    assert proc.stderr.count("trial ") == 6 and "(6/6)" in proc.stderr
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    command = "$ mk3s-control learn examples/real_servo.toml --trials 6 -o learned\n"
+    block = readme.split(command, 1)[1].split("```", 1)[0]
+    assert proc.stderr + proc.stdout == block  # a progress line per trial, then the summary
+    out = tmp_path / "learned"
     header, rows = _rows(out / "learning.csv")
     assert header[:3] == ["trial", "max_path_deviation_m", "max_contour_error_m"]
     assert rows.shape[0] == 6 and rows[:, 0].tolist() == list(range(6))
@@ -304,3 +313,31 @@ def test_a_saturating_trial_exits_1_and_still_writes(tmp_path, capsys):
     _, rows = _rows(out / "learning.csv")
     assert rows.shape[0] == 1 and rows[0, 6] == 1
     assert json.loads((out / "learning.json").read_text())["kept_promises"] is False
+
+
+# ------------------------------------------------------------------- the report's page
+def test_the_learning_figure_draws_the_records():
+    from mk3s_control.learning_plots import plot_learning
+
+    config = example()
+    setup = trial_setup(config)
+    records = run_trials(config, 2, setup=setup)
+    fig = plot_learning(records, setup.plan.trajectory, config.planner.tolerance)
+    ax_d, ax_c, ax_t, ax_s = fig.axes
+    np.testing.assert_allclose(
+        ax_d.lines[0].get_ydata(), [1e3 * r.metrics.max_path_deviation_m for r in records]
+    )
+    np.testing.assert_allclose(
+        ax_c.lines[0].get_ydata(), [1e3 * r.metrics.max_contour_error_m for r in records]
+    )
+    for j in range(3):
+        np.testing.assert_allclose(
+            ax_t.lines[j].get_ydata(), [r.metrics.max_tracking_error_rad[j] for r in records]
+        )
+    # along the path: the first and the last trial, the plan's arc length on the x axis
+    first, last = ax_s.lines[0], ax_s.lines[1]
+    assert np.max(first.get_ydata()) == pytest.approx(1e3 * records[0].contour_error.max())
+    length = np.sum(np.linalg.norm(np.diff(setup.plan.trajectory.x, axis=0), axis=1))
+    assert np.max(last.get_xdata()) == pytest.approx(length)
+    with pytest.raises(ParameterError, match="at least one trial"):
+        plot_learning([], setup.plan.trajectory, 1e-3)

@@ -212,3 +212,24 @@ def test_text_pages_continue_long_blocks_and_lose_no_line():
     heads = [t.get_text() for fig in pages for t in fig.texts if t.get_weight() == "bold"]
     assert heads[0] == "title" and "first (continued)" in heads and "second" in heads
     assert len(pages) >= 2
+
+
+@SLOW
+def test_the_learning_page_appears_only_when_the_real_servo_differs(chapter_report, tmp_path):
+    from mk3s_control.config import load_config
+    from mk3s_control.report import LEARNING_TRIALS
+
+    # the chapter's servo is its model: nothing to learn, no page
+    assert "Learning over trials" not in _text(chapter_report.path)
+    example = load_config(
+        __import__("pathlib").Path(__file__).parents[1] / "examples" / "real_servo.toml"
+    )
+    out = build_report(example, tmp_path / "real.pdf", progress=False)
+    pages = [" ".join(p.extract_text().split()) for p in PdfReader(out).pages]
+    chapter_pages = len(PdfReader(chapter_report.path).pages)
+    hits = [k for k, text in enumerate(pages) if "Learning over trials" in text]
+    assert len(hits) == 1 and f"{LEARNING_TRIALS} trials on the real servo" in pages[hits[0]]
+    # just before the symbolic results, one page more than the chapter's report (whose
+    # tables continue on as many pages: the same path and the same number of corners)
+    assert "Symbolic results" in pages[hits[0] + 1]
+    assert len(pages) == chapter_pages + 1

@@ -243,8 +243,9 @@ def _from_log(args, config, out) -> int:
 
 
 def _run_trials(args, config, out) -> int:
+    from .learning import DEMAND_MARGIN
     from .runlog import write_run_log
-    from .trials import run_trials
+    from .trials import learning_room, run_trials, trial_setup
 
     rho = config.planner.tolerance
 
@@ -252,7 +253,19 @@ def _run_trials(args, config, out) -> int:
         if not args.quiet:
             print(_line(record, trials, rho), file=sys.stderr, flush=True)
 
-    records = run_trials(config, args.trials, progress=progress)
+    setup = trial_setup(config)
+    room = learning_room(config, setup=setup)
+    if room.max() > DEMAND_MARGIN:
+        j = int(np.argmax(room))
+        log.warning(
+            "warning: the plan leaves the learning no room below the acceleration limit: its "
+            "taught data demands %.3g of joint %d's limit on the model, the learning keeps "
+            "%.3g; raise [planner] accel_headroom",
+            room[j],
+            j + 1,
+            DEMAND_MARGIN,
+        )
+    records = run_trials(config, args.trials, progress=progress, setup=setup)
     broken = _broken(records, rho)
     doc = _document(
         config,
@@ -261,6 +274,7 @@ def _run_trials(args, config, out) -> int:
                 dict(trial=r.trial, seconds=r.seconds, **r.metrics.to_dict()) for r in records
             ],
             "real_servo_is_model": config.real_robot_params is None,
+            "plan_demand_share_of_limit": room.tolist(),
             "kept_promises": not broken,
             "broken_promises": broken,
         },

@@ -44,6 +44,7 @@ __all__ = [
     "PREROLL_MARGIN",
     "TrialRecord",
     "TrialSetup",
+    "learning_room",
     "learning_step",
     "real_servo_differs",
     "run_trials",
@@ -267,6 +268,47 @@ def learning_step(config, log, *, setup=None):
         q, base, log.u, log.theta, setup.sample_time, model, input_delay=model.input_delay
     )
     return step, log.t[0] + np.arange(step.u.shape[0]) * setup.sample_time
+
+
+def learning_room(config, *, setup=None) -> np.ndarray:
+    """Peak demand of the compensator's taught data on the model servo, per joint limit.
+
+    Parameters
+    ----------
+    config : Config
+        The configuration.
+    setup : TrialSetup, optional, keyword-only
+        :func:`trial_setup` of ``config``, if already made.
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        ``max |Kv (Kp (u - theta) - thetad)| / accel_max`` per joint over
+        trial 0's data on the model ``[servo]`` (no limit, its input delay;
+        both ends of every sample).  Learned data that follows the plan
+        demands about as much; above the learning law's margin
+        (:data:`~mk3s_control.learning.DEMAND_MARGIN`, 0.95) it has no room
+        to correct the real servo's error, and the learning does not
+        converge.
+
+    Notes
+    -----
+    The demand of eq. (4), against constraint (5)'s limit.
+    """
+    from .real_servo import simulate_real_servos
+
+    setup = trial_setup(config) if setup is None else setup
+    model = config.robot_params
+    run = simulate_real_servos(
+        setup.held(setup.base),
+        setup.sample_time,
+        model.position_gain,
+        model.velocity_gain,
+        np.inf,
+        input_delay=model.input_delay,
+    )
+    peak = np.maximum(np.abs(run.demand), np.abs(run.demand_end)).max(axis=0)
+    return peak / np.asarray(model.max_joint_accel)
 
 
 def real_servo_differs(config) -> bool:

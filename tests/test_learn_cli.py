@@ -341,3 +341,29 @@ def test_the_learning_figure_draws_the_records():
     assert np.max(last.get_xdata()) == pytest.approx(length)
     with pytest.raises(ParameterError, match="at least one trial"):
         plot_learning([], setup.plan.trajectory, 1e-3)
+
+
+# ------------------------------------------------------------------- room below the limit
+def test_the_room_is_the_demand_of_the_plan_followed_on_the_model():
+    from mk3s_control.trials import learning_room
+
+    config = example()
+    plan = plan_experiment(config)
+    # the model inverse's data makes the model follow the plan, so it demands (at least) the
+    # plan's own acceleration, which the example plans at 1/1.3 of the limit
+    qdd = np.abs(plan.trajectory.qdd).max(axis=0) / 0.72
+    room = learning_room(config)
+    assert np.all(room >= 0.99 * qdd) and np.all(room < 0.95)
+    assert np.all(qdd <= 1 / 1.3 + 1e-9)
+
+
+def test_a_plan_at_the_limit_is_warned_about(tmp_path, capsys):
+    # the example without its [planner] table: the plan rides the limit (accel_headroom auto)
+    text = EXAMPLE.read_text()
+    start, end = text.index("[planner]"), text.index("[real_servo]")
+    cfg = tmp_path / "tight.toml"
+    cfg.write_text(text[:start] + text[end:])
+    code, err = _in_process(capsys, "learn", cfg, "--trials", 1, "-o", tmp_path / "o")
+    assert "no room below the acceleration limit" in err and "accel_headroom" in err
+    doc = json.loads((tmp_path / "o" / "learning.json").read_text())
+    assert max(doc["plan_demand_share_of_limit"]) > 0.95

@@ -6,8 +6,6 @@ against the simulated real servos of a configuration's ``[real_servo]``
 encoder and noise), so that users without an arm can watch it converge;
 :func:`learning_step` makes one step from a recorded run log, for an arm.
 
-The time base of a trial
-------------------------
 A trial's data has three parts, one row a sample of the plan's time base
 (``t = 0`` at the plan's first sample):
 
@@ -22,9 +20,10 @@ A trial's data has three parts, one row a sample of the plan's time base
 * ``settle`` rows after it (``[simulation] settle_time``), the last datum
   held while the arm settles.
 
-Trial 0 sends the compensator's taught data (``plan_experiment(config).
-taught``); trial ``k + 1`` sends :func:`~mk3s_control.learning.
-next_taught_data` of trial ``k``'s data and measured angles.  The learning
+Trial 0 sends the compensator's taught data (the ``taught`` of
+:func:`~mk3s_control.experiment.plan_experiment`); trial ``k + 1`` sends
+:func:`~mk3s_control.learning.next_taught_data` of trial ``k``'s data and
+measured angles.  The learning
 law uses the *model* (``[servo]``: ``Kp``, ``Kv``, ``input_delay`` and the
 acceleration limit, what :mod:`mk3s_control.identify` fits), never the
 real servo's values.

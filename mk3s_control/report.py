@@ -48,6 +48,8 @@ FALLBACK_REPORT = Path("mk3s-report.pdf")
 ROBUST_SAMPLES = 16
 ROBUST_SPREAD = 0.2
 ROBUST_SEED = 0
+#: Learning trials the report runs when ``[real_servo]`` differs from the model.
+LEARNING_TRIALS = 6
 _WIDTH = 118
 _CORNER_NOTE = (
     "The proposed planner's corner arcs are tangent to the objective lines "
@@ -478,8 +480,10 @@ def build_report(config: Config | None = None, path=None, *, progress=True, labe
     (Bode, pole-zero map, step and ramp tracking of eq. 4 and eq. 16), the
     time-optimal comparison, the model-error study, with ``[planner]
     gain_uncertainty = g`` set the price of the box (motion time for 0,
-    ``g/2`` and ``g``, :func:`~mk3s_control.robust.price_table`), and the
-    symbolic results; a footer on every page.
+    ``g/2`` and ``g``, :func:`~mk3s_control.robust.price_table`), when
+    ``[real_servo]`` differs from the model the learning over
+    :data:`LEARNING_TRIALS` trials (:func:`~mk3s_control.trials.run_trials`),
+    and the symbolic results; a footer on every page.
     """
     from . import joint_plots, plots
     from .experiment import run_experiment
@@ -487,6 +491,7 @@ def build_report(config: Config | None = None, path=None, *, progress=True, labe
     from .report_pages import optimal_page, price_page, robustness_page, symbolic_page
     from .robust import price_table
     from .robustness import compare_compensators
+    from .trials import real_servo_differs
 
     config = default_config() if config is None else config
     if not isinstance(config, Config):
@@ -531,6 +536,8 @@ def build_report(config: Config | None = None, path=None, *, progress=True, labe
             ("price of the gain uncertainty", lambda: price_page(price)),
             ("", lambda: plots.plot_price(price)),
         ]
+    if real_servo_differs(config):
+        pages.insert(-1, (f"learning over {LEARNING_TRIALS} trials", lambda: _learning(config)))
     steps = 3 + sum(1 for what, _ in pages if what)
     say = _progress(progress, steps)
     results = {}
@@ -546,6 +553,15 @@ def build_report(config: Config | None = None, path=None, *, progress=True, labe
     if progress and not callable(progress):
         print(f"wrote {path} ({n} pages)", file=sys.stderr, flush=True)
     return path
+
+
+def _learning(config):
+    from .learning_plots import plot_learning
+    from .trials import run_trials, trial_setup
+
+    setup = trial_setup(config)
+    records = run_trials(config, LEARNING_TRIALS, setup=setup)
+    return plot_learning(records, setup.plan.trajectory, config.planner.tolerance)
 
 
 def _real_poles(config):

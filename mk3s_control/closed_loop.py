@@ -19,6 +19,7 @@ from .compensator import compensate, interval_inverse_compensate, zpetc_compensa
 from .exceptions import ParameterError
 from .kinematics import Arm
 from .params import CompensatorPoles, RobotParams
+from .real_servo import ServoEffects, simulate_real_servos
 from .simulate import ServoResponse, simulate_servos
 
 __all__ = [
@@ -102,7 +103,9 @@ def taught_data(q, dt, robot=None, *, kind="goto", poles=None, qd=None, qdd=None
     Returns
     -------
     ndarray, shape (n, 3)
-        Taught data ``u`` [rad].
+        Taught data ``u`` [rad], as sent: with ``robot.input_delay = d``
+        joint ``j``'s data are sent ``d_j`` samples early,
+        ``u_sent[k] = u[k + d_j]``, the last sample held at the end.
 
     Raises
     ------
@@ -111,14 +114,31 @@ def taught_data(q, dt, robot=None, *, kind="goto", poles=None, qd=None, qdd=None
 
     Notes
     -----
-    Section 3.4 and eq. (16).
+    Section 3.4 and eq. (16).  A servo that acts on its input ``d_j``
+    samples late (``[servo] input_delay``, not in eq. 4) then acts on
+    ``u[k]`` at sample ``k``, as eq. (4) without delay does.
     """
     robot = RobotParams() if robot is None else robot
+    if not isinstance(robot, RobotParams):
+        raise ParameterError(f"robot must be a RobotParams, got {type(robot).__name__}")
+    u = _compensated(q, dt, robot, kind, poles, qd)
+    return _early(u, robot.input_delay)
+
+
+def _early(u, delay):
+    """``u[min(k + d_j, n - 1), j]``: each column sent ``d_j`` samples early, the end held."""
+    if not any(delay):
+        return u
+    idx = np.arange(u.shape[0])
+    last = u.shape[0] - 1
+    return np.column_stack([u[np.minimum(idx + d, last), j] for j, d in enumerate(delay)])
+
+
+def _compensated(q, dt, robot, kind, poles, qd):
+    """Return the compensator's output, not yet shifted for the servo's delay."""
     poles = CompensatorPoles() if poles is None else poles
     if kind not in COMPENSATORS:
         raise ParameterError(f"kind must be one of {COMPENSATORS}, got {kind!r}")
-    if not isinstance(robot, RobotParams):
-        raise ParameterError(f"robot must be a RobotParams, got {type(robot).__name__}")
     if not isinstance(poles, CompensatorPoles):
         raise ParameterError(f"poles must be a CompensatorPoles, got {type(poles).__name__}")
     kp, kv = robot.position_gain, robot.velocity_gain
@@ -151,9 +171,10 @@ class ClosedLoopResult:
     q : ndarray, shape (n, 3)
         Planned joint trajectory [rad], held at its end while settling.
     u : ndarray, shape (n, 3)
-        Taught data [rad].
+        Taught data as sent [rad] (sent early by the model's input delay,
+        :func:`taught_data`).
     response : ServoResponse
-        Joint response of the (real) servos.
+        Joint response of the (real) servos: the true angles.
     x : ndarray, shape (n, 3)
         End-effector position [m].
     speed : ndarray, shape (n,)
@@ -162,6 +183,9 @@ class ClosedLoopResult:
         Shortest distance from the objective path [m].
     accel_max : ndarray, shape (3,)
         The real servos' acceleration limits [rad/s^2].
+    measured : ndarray, shape (n, 3), optional
+        The measured joint angles [rad] (an encoder's quantization and
+        noise on top of ``response.theta``); None: the true angles.
     """
 
     t: np.ndarray
@@ -175,11 +199,40 @@ class ClosedLoopResult:
     speed: np.ndarray
     contour_error: np.ndarray
     accel_max: np.ndarray
+    measured: np.ndarray | None = None
 
     @property
     def sample_time(self) -> float:
         """Sampling interval [s]."""
         return float(self.t[1] - self.t[0])
+
+    @property
+    def measured_theta(self) -> np.ndarray:
+        """The joint angles a log records [rad], shape (n, 3): ``measured``, else the true ones."""
+        return self.response.theta if self.measured is None else self.measured
+
+    def run_log(self):
+        """Return the run as a run log: the taught data sent and the angles measured.
+
+        Returns
+        -------
+        RunLog
+            ``t``, ``u`` (as sent) and :attr:`measured_theta`
+            (:class:`~mk3s_control.runlog.RunLog`, the format
+            :func:`~mk3s_control.identify.identify_servos` reads).
+
+        Raises
+        ------
+        RunLogError
+            If the run is too short or holds no motion for a log.
+
+        Notes
+        -----
+        The ``u_j`` and ``theta_j`` of Fig. 1 (section 2.1).
+        """
+        from .runlog import RunLog
+
+        return RunLog(self.t, self.u, self.measured_theta)
 
     def __repr__(self) -> str:
         from .display import short_repr
@@ -242,6 +295,7 @@ def evaluate(
     real_robot=None,
     settle_time=0.5,
     engine="fast",
+    effects=None,
 ) -> ClosedLoopResult:
     """Run a planned trajectory through compensator and saturating servos.
 
@@ -267,6 +321,14 @@ def evaluate(
         last value, so the final settling error can be measured.  May be 0.
     engine : {"fast", "control"}, keyword-only
         Simulation engine (:func:`~mk3s_control.simulate.simulate_servos`).
+    effects : ServoEffects, optional, keyword-only
+        Effects of the real servos that eq. (4) lacks (actuator lag,
+        friction, encoder quantization and noise,
+        :class:`~mk3s_control.real_servo.ServoEffects`); when given, the
+        servos are simulated by
+        :func:`~mk3s_control.real_servo.simulate_real_servos` (``engine``
+        does not apply), the contour error and speeds come from the true
+        angles and ``measured`` holds the encoder's.
 
     Returns
     -------
@@ -285,6 +347,13 @@ def evaluate(
     the feedforward ``qdd(0) / (Kp Kv)``, and an arm started at ``u[0]``
     would have to catch up.  Eq. (1), (2), (4), (16); the contour error is
     ``e`` of constraint (7).
+
+    Input delays: the data are sent ``d = robot.input_delay`` samples
+    early (:func:`taught_data`), and the real servo acts on them
+    ``d_real = real_robot.input_delay`` samples late: on ``u[k + d - d_real]``
+    of the compensator's output ``u`` (the data sent before the run are
+    ``u``'s first samples, ``u[i < 0] = u[0]``; the end held).  With
+    ``d_real = d`` the servo runs exactly as eq. (4) without delay.
     """
     from .trajectory import Trajectory
 
@@ -298,6 +367,8 @@ def evaluate(
         raise ParameterError(f"real_robot must be a RobotParams, got {type(real).__name__}")
     if real.link_lengths != robot.link_lengths:
         raise ParameterError("real_robot.link_lengths must equal robot.link_lengths")
+    if effects is not None and not isinstance(effects, ServoEffects):
+        raise ParameterError(f"effects must be a ServoEffects, got {type(effects).__name__}")
     settle_time = float(settle_time)
     if not np.isfinite(settle_time) or settle_time < 0:
         raise ParameterError(f"settle_time must be finite and >= 0 s, got {settle_time!r}")
@@ -308,24 +379,27 @@ def evaluate(
     q = np.vstack([trajectory.q, np.repeat(trajectory.q[-1:], n_extra, axis=0)])
     rest = np.zeros((n_extra, 3))
     labels = np.concatenate([trajectory.labels, np.full(n_extra, SETTLE_LABEL)])
-    u = taught_data(
-        q,
-        dt,
-        robot,
-        kind=compensator,
-        poles=poles,
-        qd=np.vstack([trajectory.qd, rest]),
-        qdd=np.vstack([trajectory.qdd, rest]),
-    )
-    resp = simulate_servos(
-        u,
-        dt,
-        real.position_gain,
-        real.velocity_gain,
-        real.max_joint_accel,
-        initial_state=np.column_stack([trajectory.q[0], trajectory.qd[0]]),
-        engine=engine,
-    )
+    raw = _compensated(q, dt, robot, compensator, poles, np.vstack([trajectory.qd, rest]))
+    # the servo acts on raw[k + d - d_real]: ahead by the excess of the model's delay,
+    # behind (the first sample standing for the data before it) by the real one's excess
+    excess = np.asarray(real.input_delay) - np.asarray(robot.input_delay)
+    drive = _early(raw, np.maximum(-excess, 0))
+    lag = tuple(int(x) for x in np.maximum(excess, 0))
+    x0 = np.column_stack([trajectory.q[0], trajectory.qd[0]])
+    measured = None
+    if effects is None:
+        resp = simulate_servos(
+            drive,
+            dt,
+            real.position_gain,
+            real.velocity_gain,
+            real.max_joint_accel,
+            initial_state=x0,
+            engine=engine,
+            input_delay=lag,
+        )
+    else:
+        resp, measured = _real_response(drive, dt, real, lag, x0, effects)
     arm = Arm(robot.link_lengths)
     x = arm.forward(resp.theta)
     speed = arm.speed(resp.theta, resp.thetad)
@@ -335,13 +409,43 @@ def evaluate(
         labels=labels,
         where=_nearest_labels(trajectory, x),
         q=q,
-        u=u,
+        u=_early(raw, robot.input_delay),
         response=resp,
         x=x,
         speed=speed,
         contour_error=path.distance(x),
         accel_max=np.asarray(real.max_joint_accel, float),
+        measured=measured,
     )
+
+
+def _real_response(drive, dt, real, lag, x0, effects):
+    """Run the real servos (:func:`simulate_real_servos`): a ServoResponse and the encoder."""
+    run = simulate_real_servos(
+        drive,
+        dt,
+        real.position_gain,
+        real.velocity_gain,
+        real.max_joint_accel,
+        input_delay=lag,
+        initial_state=x0,
+        **effects.simulation_kwargs(),
+    )
+    amax = np.asarray(real.max_joint_accel, float)
+    # the peak over each sample is taken at its two ends: the interior extremum of
+    # simulate.interval_peak_demand is eq. (4)'s, which lag and friction change
+    peak = np.maximum(np.abs(run.demand), np.abs(run.demand_end))
+    resp = ServoResponse(
+        t=run.t,
+        theta=run.theta,
+        thetad=run.thetad,
+        thetadd=np.clip(run.demand, -amax, amax),
+        demand=run.demand,
+        demand_end=run.demand_end,
+        peak_demand=peak,
+        saturated=peak > amax,
+    )
+    return resp, run.measured
 
 
 def arc_error_estimate(trajectory, robot=None, *, compensator="goto", poles=None, real_robot=None):

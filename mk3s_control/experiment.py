@@ -533,13 +533,20 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
 
     Notes
     -----
-    Sections 3 and 4 of the chapter, end to end.
+    Sections 3 and 4 of the chapter, end to end.  The servos that run are
+    ``[real_servo]``'s: its gains, limits and input delay
+    (``Config.real_robot_params``) and, when it has any, the effects eq. (4)
+    lacks (``Config.real_servo_effects``: actuator lag, friction, encoder
+    quantization and noise), simulated by
+    :func:`~mk3s_control.real_servo.simulate_real_servos`.
     """
     plan = plan_experiment(config, method)
     config = plan.config
     check_plan_size(config, plan.trajectory)
-    if plan.check is not None and config.real_robot_params is None:
-        # the check ran the nominal servo with these settings: the same run
+    effects = config.real_servo_effects
+    if plan.check is not None and config.real_robot_params is None and effects is None:
+        # the check ran the nominal servo with these settings: the same run (a model with an
+        # input delay runs as without one: the data are sent that much early)
         loop = plan.check.runs[0].loop
         check_finite_response(config, loop)
         metrics = compute_metrics(loop, plan.path)
@@ -553,6 +560,7 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
         real_robot=config.real_robot_params,
         settle_time=config.simulation.settle_time,
         engine=config.simulation.engine,
+        effects=effects,
     )
     check_finite_response(config, loop)
     return ExperimentResult(plan=plan, closed_loop=loop, metrics=compute_metrics(loop, plan.path))

@@ -78,7 +78,13 @@ TRAJECTORY_COLUMNS = (
 #: Columns of ``response.csv`` (:func:`response_csv`): name, unit, meaning.
 RESPONSE_COLUMNS = (
     ("t", "s", "time from the start of the plan (settling included)"),
-    *_joint_columns("theta", "rad", "servo joint angle theta (simulated, eq. 4)"),
+    *_joint_columns("u", "rad", "taught data u as sent (held from this sample to the next)"),
+    *_joint_columns(
+        "theta",
+        "rad",
+        "servo joint angle theta as measured (simulated, eq. 4; with [real_servo] "
+        "quantization or noise, the encoder's reading)",
+    ),
     *_joint_columns("thetad", "rad/s", "servo joint velocity"),
     *_joint_columns("thetadd", "rad/s^2", "servo joint acceleration (saturated, eq. 4)"),
     *_joint_columns("sat", "-", "1 if the joint saturates in the interval from this sample"),
@@ -223,14 +229,18 @@ def response_csv(result) -> str:
     Returns
     -------
     str
-        CSV text, 17 significant digits.
+        CSV text, 17 significant digits.  Its columns ``t, u1..u3,
+        theta1..theta3`` make it a run log
+        (:func:`~mk3s_control.runlog.read_run_log` reads it): the taught
+        data sent and the angles measured; the positions, speed and contour
+        error are the true arm's.
     """
     from .fileio import csv_text
 
     loop = result.closed_loop
     r = loop.response
     cols = [loop.t]
-    for arr in (r.theta, r.thetad, r.thetadd, r.saturated.astype(float)):
+    for arr in (loop.u, loop.measured_theta, r.thetad, r.thetadd, r.saturated.astype(float)):
         cols += [arr[:, j] for j in range(3)]
     cols += [loop.x[:, 0], loop.x[:, 1], loop.x[:, 2], loop.speed, loop.contour_error]
     return csv_text([c for c, _, _ in RESPONSE_COLUMNS], cols)

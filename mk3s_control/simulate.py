@@ -27,6 +27,13 @@ of eq. (4) with acceleration saturation.  Two engines compute the response:
 Both engines start from ``initial_state``; :func:`~mk3s_control.closed_loop.evaluate`
 passes the plan's start ``(q[0], qd[0])``, so a plan that starts at rest
 starts the arm at rest there and the first taught sample starts the motion.
+
+A pure input delay of ``d_j`` whole samples (``input_delay``: the servo
+acts on ``u[k - d_j]``, ``u[i < 0] = u[0]``) is modelled by each engine in
+its own way: the fast engine shifts the held input before it runs, which
+is exact for a sample delay under the zero-order hold; the reference puts
+a discrete delay line (a python-control ``StateSpace`` shift register,
+:func:`delay_line`) in series with the sampled servos.
 """
 
 from __future__ import annotations
@@ -42,7 +49,13 @@ from .choices import ENGINES
 from .exceptions import ParameterError
 from .servo import joint_transition, joint_zoh
 
-__all__ = ["ServoResponse", "interval_peak_demand", "simulate_servos"]
+__all__ = [
+    "ServoResponse",
+    "delay_line",
+    "delayed_input",
+    "interval_peak_demand",
+    "simulate_servos",
+]
 
 
 @dataclass(frozen=True)
@@ -164,6 +177,7 @@ def simulate_servos(
     initial_state=None,
     engine="fast",
     substeps=64,
+    input_delay=0,
 ) -> ServoResponse:
     """Simulate the three saturating joint servos driven by held taught data.
 
@@ -186,11 +200,16 @@ def simulate_servos(
     substeps : int, keyword-only, default 64
         RK4 sub-steps per sample in the samples where a joint enters or
         leaves saturation (fast engine only).
+    input_delay : int or array_like of int, shape (3,), keyword-only, default 0
+        Pure input delay ``d_j`` per joint [samples]: the servo acts on
+        ``u[k - d_j]`` in the interval starting at sample ``k``, with
+        ``u[i < 0] = u[0]`` (the data before the first sample).
 
     Returns
     -------
     ServoResponse
-        Samples at ``t = k dt``, ``k = 0..n-1``.
+        Samples at ``t = k dt``, ``k = 0..n-1``; its demand is formed with
+        the delayed input the servo acts on.
 
     Raises
     ------
@@ -201,16 +220,21 @@ def simulate_servos(
     Notes
     -----
     Eq. (4): ``thetadd = sat[Kv {Kp (u - theta) - thetad}]`` per joint.
+    The delay is not in eq. (4) (``d = 0`` there); a real controller's
+    input buffer adds it.
     """
     u, dt, kp, kv, amax, x0 = _check_inputs(u, dt, kp, kv, accel_max, initial_state)
     if engine not in ENGINES:
         raise ParameterError(f"engine must be one of {ENGINES}, got {engine!r}")
     if int(substeps) != substeps or substeps < 1:
         raise ParameterError(f"substeps must be a positive integer, got {substeps!r}")
+    delay = v.delay_vector("input_delay", input_delay, 3)
     if engine == "control":
-        theta, thetad = _simulate_control(u, dt, kp, kv, amax, x0)
+        theta, thetad = _simulate_control(u, dt, kp, kv, amax, x0, delay)
         peaks = [None] * 3
+        u = _delayed(u, delay)
     else:
+        u = _delayed(u, delay)
         theta, thetad, peaks = _simulate_fast(u, dt, kp, kv, amax, x0, int(substeps))
     demand = kv * (kp * (u - theta) - thetad)
     demand_end = demand.copy()
@@ -230,6 +254,109 @@ def simulate_servos(
         demand_end=demand_end,
         peak_demand=peak,
         saturated=peak > amax,
+    )
+
+
+def delayed_input(u, input_delay) -> np.ndarray:
+    """Return the held input a servo with a pure sample delay acts on.
+
+    Parameters
+    ----------
+    u : array_like, shape (n, 3)
+        Taught data [rad], one row per sample.
+    input_delay : int or array_like of int, shape (3,)
+        Delay ``d_j`` per joint [samples], ``>= 0``.
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        ``u[max(k - d_j, 0), j]``: the data ``d_j`` samples late, the first
+        sample standing for the data before it.
+
+    Raises
+    ------
+    ParameterError
+        For a bad shape, non-finite data or a delay that is not whole
+        samples ``>= 0``.
+
+    Notes
+    -----
+    Not part of eq. (4); see :func:`simulate_servos`.
+
+    Examples
+    --------
+    >>> delayed_input([[0, 0, 0], [1, 1, 1], [2, 2, 2]], [1, 0, 2])[:, 0].tolist()
+    [0.0, 0.0, 1.0]
+    """
+    u = v.finite_array("u", u)
+    if u.ndim != 2 or u.shape[1] != 3:
+        raise ParameterError(f"u must have shape (n, 3), got {u.shape}")
+    return _delayed(u, v.delay_vector("input_delay", input_delay, 3))
+
+
+def _delayed(u, delay):
+    if not any(delay):
+        return u
+    idx = np.arange(u.shape[0])
+    return np.column_stack([u[np.maximum(idx - d, 0), j] for j, d in enumerate(delay)])
+
+
+def delay_line(input_delay, dt):
+    """Build a discrete delay of whole samples per channel as a python-control system.
+
+    Parameters
+    ----------
+    input_delay : int or array_like of int, shape (3,)
+        Delay ``d_j`` per channel [samples], ``>= 0``.
+    dt : float
+        Sample time [s], > 0.
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete time ``dt``, inputs ``u1..u3``, outputs ``ud1..ud3``
+        with ``ud_j[k] = u_j[k - d_j]``: a shift register of ``d_j``
+        states ``u_j.delay1..d`` per channel (a direct feedthrough for
+        ``d_j = 0``).  Started with every state at ``u_j[0]``, it gives
+        the convention ``u[i < 0] = u[0]`` of :func:`simulate_servos`.
+
+    Raises
+    ------
+    ParameterError
+        For a delay that is not whole samples ``>= 0`` or a bad ``dt``.
+
+    Notes
+    -----
+    ``z^-d_j`` per channel; not part of eq. (4).
+    """
+    import control
+
+    delay = v.delay_vector("input_delay", input_delay, 3)
+    dt = v.sample_time("dt", dt)
+    n = sum(delay)
+    a, b = np.zeros((n, n)), np.zeros((n, 3))
+    c, d = np.zeros((3, n)), np.zeros((3, 3))
+    states, i = [], 0
+    for j, dj in enumerate(delay):
+        if dj == 0:
+            d[j, j] = 1.0
+            continue
+        b[i, j] = 1.0
+        for m in range(1, dj):
+            a[i + m, i + m - 1] = 1.0
+        c[j, i + dj - 1] = 1.0
+        states += [f"u{j + 1}.delay{m + 1}" for m in range(dj)]
+        i += dj
+    return control.ss(
+        a,
+        b,
+        c,
+        d,
+        dt,
+        inputs=["u1", "u2", "u3"],
+        outputs=["ud1", "ud2", "ud3"],
+        states=states or None,
+        name="input_delay",
     )
 
 
@@ -305,7 +432,7 @@ def _peak(z0, z1, w0, kp, kv, dt):
     return np.maximum(np.maximum(np.abs(z0), np.abs(z1)), np.abs(z_ext))
 
 
-def _simulate_control(u, dt, kp, kv, amax, x0):
+def _simulate_control(u, dt, kp, kv, amax, x0, delay=(0, 0, 0)):
     import control
 
     from .servo import arm_servo_nlsys, sample_nlsys
@@ -313,8 +440,22 @@ def _simulate_control(u, dt, kp, kv, amax, x0):
     t = np.arange(u.shape[0]) * dt
     sys = sample_nlsys(arm_servo_nlsys(kp, kv, amax), dt)
     # states are ordered joint1_theta, joint1_omega, joint2_theta, ...
+    x_init = x0.reshape(-1)
+    if any(delay):
+        line = delay_line(delay, dt)
+        sys = control.interconnect(
+            [line, sys],
+            connections=[[f"arm_servo$sampled.u{j}", f"input_delay.ud{j}"] for j in (1, 2, 3)],
+            inplist=[f"input_delay.u{j}" for j in (1, 2, 3)],
+            outlist=list(sys.output_labels),
+            inputs=["u1", "u2", "u3"],
+            outputs=list(sys.output_labels),
+            name="delayed_arm_servo",
+        )
+        # the shift registers start full of the first sample: u[i < 0] = u[0]
+        x_init = np.concatenate([np.repeat(u[0], delay), x_init])
     # initial state positional: control 0.10.1 names it X0, 0.10.2 initial_state (X0 warns)
-    res = control.input_output_response(sys, t, u.T, x0.reshape(-1))
+    res = control.input_output_response(sys, t, u.T, x_init)
     out = np.asarray(res.outputs)
     return out[0:3].T.copy(), out[3:6].T.copy()
 

@@ -43,7 +43,9 @@ def test_bad_input_is_one_line_on_stderr_and_exit_2(argv, match):
 
 TRAJ_COLS = ["t"] + [f"{p}{j}" for p in ("q", "qd", "qdd", "u") for j in (1, 2, 3)]
 TRAJ_COLS += ["x", "y", "z", "speed", "segment"]
-RESP_COLS = ["t"] + [f"{p}{j}" for p in ("theta", "thetad", "thetadd", "sat") for j in (1, 2, 3)]
+RESP_COLS = ["t"] + [
+    f"{p}{j}" for p in ("u", "theta", "thetad", "thetadd", "sat") for j in (1, 2, 3)
+]
 RESP_COLS += ["x", "y", "z", "speed", "contour_error"]
 
 
@@ -88,10 +90,10 @@ def test_round_trip_config_edit_simulate(tmp_path, capsys):
     rhead, rrows = _read(out / "response.csv")
     assert rhead == RESP_COLS
     resp = np.array([[float(c) for c in r] for r in rrows])
-    assert set(np.unique(resp[:, 10:13])) <= {0.0, 1.0}
+    assert set(np.unique(resp[:, 13:16])) <= {0.0, 1.0}
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["method"] == "proposed"
-    assert metrics["max_contour_error_m"] == pytest.approx(resp[:, 17].max(), rel=1e-12)
+    assert metrics["max_contour_error_m"] == pytest.approx(resp[:, 20].max(), rel=1e-12)
     assert metrics["motion_time_s"] == pytest.approx(t[-1], rel=1e-12)
     # the edited tolerance took effect: the plan deviates up to 2 mm, more than 1 mm
     assert 1e-3 < metrics["plan"]["max_path_deviation_m"] <= 2e-3 * (1 + 1e-9)

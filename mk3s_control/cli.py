@@ -270,6 +270,16 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _cmd_identify(args) -> int:
+    from .identify_cli import identify_file
+
+    out, lines = identify_file(args.log, args.config, args.output, max_delay=args.max_delay)
+    print(f"identified from {args.log}:")
+    print("\n".join(lines))
+    print(f"wrote {out}")
+    return 0
+
+
 def _cmd_export(args) -> int:
     from .export import export_trajectory
 
@@ -507,6 +517,21 @@ def _parser() -> argparse.ArgumentParser:
     )
     ex.add_argument("--joint-names", help="three comma-separated joint names (joint1,...)")
     ex.set_defaults(func=_cmd_export)
+
+    ide = sub.add_parser(
+        "identify",
+        parents=[common],
+        help="fit the servos (Kp, Kv, delay, limit) to a run log; writes a configuration",
+    )
+    ide.add_argument("log", help="run log CSV: t,u1,u2,u3,theta1,theta2,theta3 (response.csv)")
+    ide.add_argument(
+        "config", nargs="?", help="TOML configuration of the run (default: chapter's)"
+    )
+    ide.add_argument("-o", "--output", required=True, help="the fitted configuration (TOML)")
+    ide.add_argument(
+        "--max-delay", type=_positive_int, default=10, help="largest delay searched [samples] (10)"
+    )
+    ide.set_defaults(func=_cmd_identify)
     return parser
 
 

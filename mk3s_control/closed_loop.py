@@ -20,7 +20,7 @@ from .exceptions import ParameterError
 from .kinematics import Arm
 from .params import CompensatorPoles, RobotParams
 from .real_servo import ServoEffects, simulate_real_servos
-from .simulate import ServoResponse, simulate_servos
+from .simulate import ServoResponse, delayed_input, simulate_servos
 
 __all__ = [
     "COMPENSATORS",
@@ -351,9 +351,10 @@ def evaluate(
     Input delays: the data are sent ``d = robot.input_delay`` samples
     early (:func:`taught_data`), and the real servo acts on them
     ``d_real = real_robot.input_delay`` samples late: on ``u[k + d - d_real]``
-    of the compensator's output ``u`` (the data sent before the run are
-    ``u``'s first samples, ``u[i < 0] = u[0]``; the end held).  With
-    ``d_real = d`` the servo runs exactly as eq. (4) without delay.
+    of the compensator's output ``u`` (the data sent before the log starts
+    are ``u``'s first samples; before the plan, ``u[i < 0] = q[0]``, the
+    position the arm rests at; the end held).  With ``d_real = d`` the
+    servo runs exactly as eq. (4) without delay.
     """
     from .trajectory import Trajectory
 
@@ -381,7 +382,7 @@ def evaluate(
     labels = np.concatenate([trajectory.labels, np.full(n_extra, SETTLE_LABEL)])
     raw = _compensated(q, dt, robot, compensator, poles, np.vstack([trajectory.qd, rest]))
     # the servo acts on raw[k + d - d_real]: ahead by the excess of the model's delay,
-    # behind (the first sample standing for the data before it) by the real one's excess
+    # behind by the real one's excess, the arm's rest position q[0] before the plan
     excess = np.asarray(real.input_delay) - np.asarray(robot.input_delay)
     drive = _early(raw, np.maximum(-excess, 0))
     lag = tuple(int(x) for x in np.maximum(excess, 0))
@@ -397,9 +398,11 @@ def evaluate(
             initial_state=x0,
             engine=engine,
             input_delay=lag,
+            prior_input=trajectory.q[0],
         )
     else:
-        resp, measured = _real_response(drive, dt, real, lag, x0, effects)
+        applied = delayed_input(drive, lag, prior_input=trajectory.q[0])
+        resp, measured = _real_response(applied, dt, real, x0, effects)
     arm = Arm(robot.link_lengths)
     x = arm.forward(resp.theta)
     speed = arm.speed(resp.theta, resp.thetad)
@@ -419,15 +422,14 @@ def evaluate(
     )
 
 
-def _real_response(drive, dt, real, lag, x0, effects):
+def _real_response(applied, dt, real, x0, effects):
     """Run the real servos (:func:`simulate_real_servos`): a ServoResponse and the encoder."""
     run = simulate_real_servos(
-        drive,
+        applied,
         dt,
         real.position_gain,
         real.velocity_gain,
         real.max_joint_accel,
-        input_delay=lag,
         initial_state=x0,
         **effects.simulation_kwargs(),
     )

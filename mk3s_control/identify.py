@@ -227,10 +227,8 @@ class ServoFit:
         Returns
         -------
         RobotParams
-            ``position_gain``, ``velocity_gain`` and the identified entries
-            of ``max_joint_accel`` replaced.  The delay is not a
-            :class:`~mk3s_control.params.RobotParams` field: see
-            :attr:`input_delay`.
+            ``position_gain``, ``velocity_gain``, ``input_delay`` and the
+            identified entries of ``max_joint_accel`` replaced.
         """
         limits = tuple(
             b if f is None else f
@@ -240,6 +238,7 @@ class ServoFit:
             position_gain=self.position_gain,
             velocity_gain=self.velocity_gain,
             max_joint_accel=limits,
+            input_delay=self.input_delay,
         )
 
 

@@ -29,7 +29,8 @@ passes the plan's start ``(q[0], qd[0])``, so a plan that starts at rest
 starts the arm at rest there and the first taught sample starts the motion.
 
 A pure input delay of ``d_j`` whole samples (``input_delay``: the servo
-acts on ``u[k - d_j]``, ``u[i < 0] = u[0]``) is modelled by each engine in
+acts on ``u[k - d_j]``, ``u[i < 0]`` given by ``prior_input``, default
+``u[0]``) is modelled by each engine in
 its own way: the fast engine shifts the held input before it runs, which
 is exact for a sample delay under the zero-order hold; the reference puts
 a discrete delay line (a python-control ``StateSpace`` shift register,
@@ -178,6 +179,7 @@ def simulate_servos(
     engine="fast",
     substeps=64,
     input_delay=0,
+    prior_input=None,
 ) -> ServoResponse:
     """Simulate the three saturating joint servos driven by held taught data.
 
@@ -202,8 +204,10 @@ def simulate_servos(
         leaves saturation (fast engine only).
     input_delay : int or array_like of int, shape (3,), keyword-only, default 0
         Pure input delay ``d_j`` per joint [samples]: the servo acts on
-        ``u[k - d_j]`` in the interval starting at sample ``k``, with
-        ``u[i < 0] = u[0]`` (the data before the first sample).
+        ``u[k - d_j]`` in the interval starting at sample ``k``.
+    prior_input : array_like, shape (3,), optional, keyword-only
+        The taught data before the first sample, ``u[i < 0]`` [rad], that a
+        delayed servo acts on first; default ``u[0]``.
 
     Returns
     -------
@@ -229,12 +233,15 @@ def simulate_servos(
     if int(substeps) != substeps or substeps < 1:
         raise ParameterError(f"substeps must be a positive integer, got {substeps!r}")
     delay = v.delay_vector("input_delay", input_delay, 3)
+    prior = u[0] if prior_input is None else v.finite_array("prior_input", prior_input)
+    if prior.shape != (3,):
+        raise ParameterError(f"prior_input must have shape (3,), got {prior.shape}")
     if engine == "control":
-        theta, thetad = _simulate_control(u, dt, kp, kv, amax, x0, delay)
+        theta, thetad = _simulate_control(u, dt, kp, kv, amax, x0, delay, prior)
         peaks = [None] * 3
-        u = _delayed(u, delay)
+        u = _delayed(u, delay, prior)
     else:
-        u = _delayed(u, delay)
+        u = _delayed(u, delay, prior)
         theta, thetad, peaks = _simulate_fast(u, dt, kp, kv, amax, x0, int(substeps))
     demand = kv * (kp * (u - theta) - thetad)
     demand_end = demand.copy()
@@ -257,7 +264,7 @@ def simulate_servos(
     )
 
 
-def delayed_input(u, input_delay) -> np.ndarray:
+def delayed_input(u, input_delay, *, prior_input=None) -> np.ndarray:
     """Return the held input a servo with a pure sample delay acts on.
 
     Parameters
@@ -266,12 +273,14 @@ def delayed_input(u, input_delay) -> np.ndarray:
         Taught data [rad], one row per sample.
     input_delay : int or array_like of int, shape (3,)
         Delay ``d_j`` per joint [samples], ``>= 0``.
+    prior_input : array_like, shape (3,), optional, keyword-only
+        The data before the first sample [rad]; default ``u[0]``.
 
     Returns
     -------
     ndarray, shape (n, 3)
-        ``u[max(k - d_j, 0), j]``: the data ``d_j`` samples late, the first
-        sample standing for the data before it.
+        ``u[k - d_j, j]``: the data ``d_j`` samples late, ``prior_input``
+        before the first sample.
 
     Raises
     ------
@@ -289,16 +298,23 @@ def delayed_input(u, input_delay) -> np.ndarray:
     [0.0, 0.0, 1.0]
     """
     u = v.finite_array("u", u)
-    if u.ndim != 2 or u.shape[1] != 3:
+    if u.ndim != 2 or u.shape[1] != 3 or u.shape[0] < 1:
         raise ParameterError(f"u must have shape (n, 3), got {u.shape}")
-    return _delayed(u, v.delay_vector("input_delay", input_delay, 3))
+    prior = u[0] if prior_input is None else v.finite_array("prior_input", prior_input)
+    if prior.shape != (3,):
+        raise ParameterError(f"prior_input must have shape (3,), got {prior.shape}")
+    return _delayed(u, v.delay_vector("input_delay", input_delay, 3), prior)
 
 
-def _delayed(u, delay):
+def _delayed(u, delay, prior=None):
+    """``u`` delayed ``d_j`` samples per column, ``prior`` (default ``u[0]``) before it."""
     if not any(delay):
         return u
+    prior = u[0] if prior is None else prior
     idx = np.arange(u.shape[0])
-    return np.column_stack([u[np.maximum(idx - d, 0), j] for j, d in enumerate(delay)])
+    return np.column_stack(
+        [np.where(idx >= d, u[np.maximum(idx - d, 0), j], prior[j]) for j, d in enumerate(delay)]
+    )
 
 
 def delay_line(input_delay, dt):
@@ -432,7 +448,7 @@ def _peak(z0, z1, w0, kp, kv, dt):
     return np.maximum(np.maximum(np.abs(z0), np.abs(z1)), np.abs(z_ext))
 
 
-def _simulate_control(u, dt, kp, kv, amax, x0, delay=(0, 0, 0)):
+def _simulate_control(u, dt, kp, kv, amax, x0, delay=(0, 0, 0), prior=None):
     import control
 
     from .servo import arm_servo_nlsys, sample_nlsys
@@ -452,8 +468,9 @@ def _simulate_control(u, dt, kp, kv, amax, x0, delay=(0, 0, 0)):
             outputs=list(sys.output_labels),
             name="delayed_arm_servo",
         )
-        # the shift registers start full of the first sample: u[i < 0] = u[0]
-        x_init = np.concatenate([np.repeat(u[0], delay), x_init])
+        # the shift registers start full of the data before the first sample
+        prior = u[0] if prior is None else prior
+        x_init = np.concatenate([np.repeat(prior, delay), x_init])
     # initial state positional: control 0.10.1 names it X0, 0.10.2 initial_state (X0 warns)
     res = control.input_output_response(sys, t, u.T, x_init)
     out = np.asarray(res.outputs)

@@ -70,6 +70,15 @@ def test_the_engines_agree_on_a_delayed_saturating_input():
     # both engines agree to about 1e-9 rad without a delay (module docstring)
     np.testing.assert_allclose(fast.theta, ref.theta, atol=1e-8, rtol=0)
     np.testing.assert_allclose(fast.demand, ref.demand, atol=1e-6, rtol=0)
+    # and on the data before the first sample (the shift registers' initial state)
+    prior = u[0] - 0.01
+    ref = simulate_servos(*args, engine="control", input_delay=DELAY, prior_input=prior)
+    fast = simulate_servos(*args, engine="fast", input_delay=DELAY, prior_input=prior)
+    np.testing.assert_allclose(fast.theta, ref.theta, atol=1e-8, rtol=0)
+    assert (
+        np.abs(fast.theta[:, 2] - simulate_servos(*args, input_delay=DELAY).theta[:, 2]).max()
+        > 1e-6
+    )
 
 
 def test_a_delayed_servo_from_rest_is_the_undelayed_one_shifted():

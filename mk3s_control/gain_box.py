@@ -111,7 +111,12 @@ def gain_box(robot: RobotParams, g: float) -> list:
 
 
 def _joint_key(servo: RobotParams, j: int):
-    return (servo.position_gain[j], servo.velocity_gain[j], servo.max_joint_accel[j])
+    return (
+        servo.position_gain[j],
+        servo.velocity_gain[j],
+        servo.max_joint_accel[j],
+        servo.input_delay[j],
+    )
 
 
 def joint_runs(
@@ -154,7 +159,8 @@ def joint_runs(
     Notes
     -----
     Eq. (4) is one servo per joint: joint ``j``'s response depends only on
-    its own ``(Kp_j, Kv_j, a_j)`` and taught data.  So ``m`` simulations
+    its own ``(Kp_j, Kv_j, a_j, d_j)`` (gains, limit, input delay) and
+    taught data.  So ``m`` simulations
     (``m`` the most distinct values any joint takes) give every joint's
     response, and each servo's run is assembled from them: its end
     effector, speed and contour error (eq. 1, 2, constraint 7) are computed
@@ -176,6 +182,7 @@ def joint_runs(
                 position_gain=tuple(x[0] for x in keys),
                 velocity_gain=tuple(x[1] for x in keys),
                 max_joint_accel=tuple(x[2] for x in keys),
+                input_delay=tuple(x[3] for x in keys),
             )
         )
     loops = [

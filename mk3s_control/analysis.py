@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import control
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import validation as v
 from .exceptions import ParameterError
@@ -18,7 +19,8 @@ __all__ = ["group_delay", "flat_bandwidth", "impulse_l1_norm", "impulse_samples"
 
 # NumPy 2.0 renamed trapz to trapezoid (and deprecated trapz); pyproject allows numpy >= 1.24,
 # which has only trapz.  Same function, same result, on either side of the rename.
-_trapezoid = getattr(np, "trapezoid", None) or np.trapz  # noqa: NPY201 - only on numpy < 2
+# (getattr: numpy 2's stubs have no trapz, numpy 1's no trapezoid, for mypy)
+_trapezoid = getattr(np, "trapezoid", None) or getattr(np, "trapz")  # noqa: B009
 
 
 def _siso_polys(sys):
@@ -36,7 +38,9 @@ def _siso_polys(sys):
     return np.poly1d(np.asarray(sys.num[0][0], float)), np.poly1d(np.asarray(sys.den[0][0], float))
 
 
-def group_delay(sys, omega) -> np.ndarray:
+def group_delay(
+    sys: control.TransferFunction | control.StateSpace, omega: ArrayLike
+) -> np.ndarray:
     """Group delay ``-d arg H(jw) / dw`` of a continuous SISO system [s].
 
     Parameters
@@ -70,7 +74,7 @@ def group_delay(sys, omega) -> np.ndarray:
     return -np.real(ratio)
 
 
-def flat_bandwidth(sys, tol=0.01) -> float:
+def flat_bandwidth(sys: control.TransferFunction | control.StateSpace, tol: float = 0.01) -> float:
     """Largest ``w_b`` with ``| |H(jw)| - 1 | <= tol`` for all ``0 <= w <= w_b`` [rad/s].
 
     Parameters
@@ -121,7 +125,9 @@ def flat_bandwidth(sys, tol=0.01) -> float:
     return best
 
 
-def impulse_l1_norm(sys, *, points=400_001) -> float:
+def impulse_l1_norm(
+    sys: control.TransferFunction | control.StateSpace, *, points: int = 400_001
+) -> float:
     """L1 norm ``int_0^inf |h(t)| dt`` of a strictly proper system's impulse response.
 
     Parameters
@@ -166,7 +172,9 @@ def impulse_l1_norm(sys, *, points=400_001) -> float:
     return float(_trapezoid(np.abs(impulse_samples(sys, t)), t))
 
 
-def impulse_samples(sys, t) -> np.ndarray:
+def impulse_samples(
+    sys: control.TransferFunction | control.StateSpace, t: ArrayLike
+) -> np.ndarray:
     """Impulse response ``h(t) = C e^{A t} B`` of a strictly proper system on a uniform grid.
 
     Parameters

@@ -33,12 +33,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.signal
+from numpy.typing import ArrayLike
 
 from . import validation as v
 from .exceptions import ParameterError
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = [
     "JointResponse",
@@ -80,7 +85,7 @@ class JointResponse:
     demand_end: np.ndarray
 
 
-def delayed(u, delay) -> np.ndarray:
+def delayed(u: ArrayLike, delay: int) -> np.ndarray:
     """Taught data as a servo with an input delay acts on it.
 
     Parameters
@@ -154,7 +159,9 @@ def _expm(a):
     return out
 
 
-def zoh_matrices(kp, kv, dt, *, lag=0.0) -> tuple[np.ndarray, np.ndarray]:
+def zoh_matrices(
+    kp: float, kv: float, dt: float, *, lag: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH step ``x[k+1] = Phi x[k] + Gamma u[k]`` of the linear joint servo.
 
     Parameters
@@ -191,7 +198,9 @@ def zoh_matrices(kp, kv, dt, *, lag=0.0) -> tuple[np.ndarray, np.ndarray]:
     return _zoh(a_lin, b_lin, dt)
 
 
-def model_tf(kp, kv, dt, *, lag=0.0, delay=0):
+def model_tf(
+    kp: float, kv: float, dt: float, *, lag: float = 0.0, delay: int = 0
+) -> control.TransferFunction:
     """Return the joint model as a discrete python-control transfer function ``Theta(z)/U(z)``.
 
     Parameters
@@ -296,7 +305,9 @@ def _sub_data(kp, kv, tau, dt):
     return out
 
 
-def disturbance_response(f, dt, kp, kv, *, lag=0.0) -> np.ndarray:
+def disturbance_response(
+    f: ArrayLike, dt: float, kp: float, kv: float, *, lag: float = 0.0
+) -> np.ndarray:
     """Joint angle response of the linear servo to a decelerating disturbance.
 
     Parameters
@@ -361,7 +372,15 @@ def _linear_run(x0, u, f, lin):
 
 
 def joint_response(
-    u, dt, kp, kv, accel_max=np.inf, *, lag=0.0, delay=0, disturbance=None
+    u: ArrayLike,
+    dt: float,
+    kp: float,
+    kv: float,
+    accel_max: float = np.inf,
+    *,
+    lag: float = 0.0,
+    delay: int = 0,
+    disturbance: ArrayLike | None = None,
 ) -> JointResponse:
     """Simulate one joint model of eq. (4) (with lag and delay) driven by held taught data.
 
@@ -440,7 +459,7 @@ def _response(ud, f, dt, kp, kv, amax, tau):
             z1 = kv * (kp * (uu - run[1:, 0]) - run[1:, 1])
             bad = np.flatnonzero((np.abs(z0) > amax) | (np.abs(z1) > amax))
         else:
-            bad = ()
+            bad = np.empty(0, dtype=np.intp)
         if len(bad) == 0:
             states[k + 1 : stop + 1] = run[1:]
             x = run[-1]

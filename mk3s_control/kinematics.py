@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import validation as v
 from .choices import ELBOWS
@@ -68,12 +69,12 @@ class Arm:
 
     link_lengths: tuple = DEFAULT_LINK_LENGTHS
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         lengths = v.positive_vector("link_lengths", self.link_lengths, 3)
         object.__setattr__(self, "link_lengths", tuple(float(x) for x in lengths))
 
     @classmethod
-    def of(cls, link_lengths) -> Arm:
+    def of(cls, link_lengths: Arm | ArrayLike) -> Arm:
         """Return ``link_lengths`` itself if it is an :class:`Arm`, else ``Arm(link_lengths)``.
 
         Parameters
@@ -85,9 +86,12 @@ class Arm:
         -------
         Arm
         """
-        return link_lengths if isinstance(link_lengths, Arm) else cls(link_lengths)
+        if isinstance(link_lengths, Arm):
+            return link_lengths
+        # the field is the validated tuple; __post_init__ converts any array_like to it
+        return cls(link_lengths)  # type: ignore[arg-type]
 
-    def forward(self, q) -> np.ndarray:
+    def forward(self, q: np.ndarray) -> np.ndarray:
         """End-effector position of eq. (1).
 
         Parameters
@@ -106,7 +110,7 @@ class Arm:
         z = l2 * np.cos(t2) + l3 * np.cos(t2 + t3)
         return np.stack([reach * np.cos(t1), reach * np.sin(t1), z], axis=-1)
 
-    def jacobian(self, q) -> np.ndarray:
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Jacobian ``J(theta)`` of eq. (2).
 
         Parameters
@@ -125,7 +129,7 @@ class Arm:
             out[..., k // 3, k % 3] = val  # the assignment broadcasts constant entries
         return out
 
-    def velocity(self, q, qd) -> np.ndarray:
+    def velocity(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """End-effector velocity ``xdot = J(q) qd`` of eq. (2).
 
         Parameters
@@ -140,7 +144,7 @@ class Arm:
         """
         return np.einsum("...ij,...j->...i", self.jacobian(q), qd)
 
-    def speed(self, q, qd) -> np.ndarray:
+    def speed(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """End-effector speed ``|J(q) qd|`` of eq. (2).
 
         Parameters
@@ -156,7 +160,7 @@ class Arm:
         v = self.velocity(q, qd)
         return np.sqrt(np.einsum("ij,ij->i", v, v))
 
-    def singularity_measure(self, q) -> np.ndarray:
+    def singularity_measure(self, q: np.ndarray) -> np.ndarray:
         """Normalised ``|det J|`` in [0, 1] (see :func:`singularity_measure`).
 
         Parameters
@@ -173,7 +177,7 @@ class Arm:
         reach = l1 + l2 * np.sin(q[..., 1]) + l3 * np.sin(q[..., 1] + q[..., 2])
         return np.abs(l2 * l3 * np.sin(q[..., 2]) * reach) / (l2 * l3 * (l1 + l2 + l3))
 
-    def inverse(self, x, elbow: str = "up") -> np.ndarray:
+    def inverse(self, x: np.ndarray, elbow: str = "up") -> np.ndarray:
         """Closed-form inverse of eq. (1) (see :func:`inverse_kinematics`), no singularity check.
 
         Parameters
@@ -215,7 +219,7 @@ class Arm:
         t1 = np.arctan2(pts[:, 1], pts[:, 0])
         return np.stack([t1, t2, t3], axis=-1).reshape(np.shape(x))
 
-    def velocity_product(self, q, qd) -> np.ndarray:
+    def velocity_product(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``xdd - J(q) qdd``: the part of the end-effector acceleration due to ``qd`` alone.
 
         Parameters
@@ -251,7 +255,9 @@ class Arm:
         hz = -l2 * c2 * w2**2 - l3 * cp * wphi**2
         return np.stack([hx, hy, hz], axis=-1)
 
-    def joint_motion(self, x, xd, xdd, elbow, theta1_ref):
+    def joint_motion(
+        self, x: np.ndarray, xd: np.ndarray, xdd: np.ndarray, elbow: str, theta1_ref: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Joint position, velocity and acceleration of a Cartesian motion.
 
         Parameters
@@ -298,7 +304,7 @@ def _solve3(a, b):
     return np.stack([x0, x1, x2], axis=-1) / det[:, None]
 
 
-def unwrap_theta1(q, theta1_ref) -> np.ndarray:
+def unwrap_theta1(q: np.ndarray, theta1_ref: float) -> np.ndarray:
     """Shift ``theta1`` by multiples of 2 pi to within pi of ``theta1_ref``, in place.
 
     Parameters
@@ -317,7 +323,7 @@ def unwrap_theta1(q, theta1_ref) -> np.ndarray:
     return q
 
 
-def forward_kinematics(q, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarray:
+def forward_kinematics(q: ArrayLike, link_lengths: ArrayLike = DEFAULT_LINK_LENGTHS) -> np.ndarray:
     """End-effector position of eq. (1).
 
     Parameters
@@ -370,7 +376,7 @@ def _jacobian_function():
     return sp.lambdify((*theta, *lengths), entries, modules="numpy", cse=True)
 
 
-def jacobian(q, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarray:
+def jacobian(q: ArrayLike, link_lengths: ArrayLike = DEFAULT_LINK_LENGTHS) -> np.ndarray:
     """Jacobian ``J(theta)`` of eq. (2), derived symbolically from eq. (1).
 
     Parameters
@@ -399,7 +405,9 @@ def jacobian(q, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarray:
     return Arm.of(link_lengths).jacobian(q)
 
 
-def singularity_measure(q, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarray:
+def singularity_measure(
+    q: ArrayLike, link_lengths: ArrayLike = DEFAULT_LINK_LENGTHS
+) -> np.ndarray:
     """Normalised ``|det J|`` in [0, 1]: 0 at a singularity.
 
     Parameters
@@ -426,8 +434,8 @@ def singularity_measure(q, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarray:
 
 
 def inverse_kinematics(
-    x,
-    link_lengths=DEFAULT_LINK_LENGTHS,
+    x: ArrayLike,
+    link_lengths: ArrayLike = DEFAULT_LINK_LENGTHS,
     *,
     elbow: str = "up",
     singular_tol: float = 1e-3,
@@ -506,7 +514,9 @@ def inverse_kinematics(
     return q
 
 
-def end_effector_velocity(q, qd, link_lengths=DEFAULT_LINK_LENGTHS) -> np.ndarray:
+def end_effector_velocity(
+    q: ArrayLike, qd: ArrayLike, link_lengths: ArrayLike = DEFAULT_LINK_LENGTHS
+) -> np.ndarray:
     """Cartesian velocity ``xdot = J(theta) thetadot`` of eq. (2).
 
     Parameters

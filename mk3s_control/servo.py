@@ -11,10 +11,12 @@ eq. (16) cancels the eq. (4) denominator, not the eq. (3) one).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import lru_cache
 
 import control
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import validation as v
 from .exceptions import ParameterError
@@ -36,7 +38,13 @@ def _gains(kp, kv):
 
 
 def servo_tf(
-    kp, kv, dt=None, *, name="G", inputs="u", outputs="theta"
+    kp: float,
+    kv: float,
+    dt: float | None = None,
+    *,
+    name: str = "G",
+    inputs: str = "u",
+    outputs: str = "theta",
 ) -> control.TransferFunction:
     """Linear joint servo ``Theta(s)/U(s)`` from eq. (4) without saturation.
 
@@ -90,7 +98,14 @@ def servo_tf(
     return control.sample_system(sys, dt, method="zoh", name=name)
 
 
-def servo_acceleration(u, theta, omega, kp, kv, accel_max):
+def servo_acceleration(
+    u: float | np.ndarray,
+    theta: float | np.ndarray,
+    omega: float | np.ndarray,
+    kp: float | np.ndarray,
+    kv: float | np.ndarray,
+    accel_max: float | np.ndarray,
+) -> float | np.ndarray:
     """Joint acceleration of eq. (4), saturated.
 
     Parameters
@@ -118,7 +133,13 @@ def servo_acceleration(u, theta, omega, kp, kv, accel_max):
 
 
 def servo_nlsys(
-    kp, kv, accel_max, *, name="servo", inputs="u", outputs=("theta", "thetad", "thetadd")
+    kp: float,
+    kv: float,
+    accel_max: float,
+    *,
+    name: str = "servo",
+    inputs: str = "u",
+    outputs: Sequence[str] = ("theta", "thetad", "thetadd"),
 ) -> control.NonlinearIOSystem:
     """Joint servo with acceleration saturation, eq. (4), as a nonlinear IO system.
 
@@ -239,7 +260,9 @@ def _joint_zoh(kp, kv, dt):
     return phi, gam
 
 
-def joint_transition(kp: float, kv: float, tau):
+def joint_transition(
+    kp: float, kv: float, tau: ArrayLike
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """State transition of one joint's linear servo over times ``tau``, in closed form.
 
     Parameters
@@ -282,7 +305,7 @@ def joint_transition(kp: float, kv: float, tau):
     return e * (c + sigma * s), e * s, -w2 * e * s, e * (c - sigma * s)
 
 
-def _joint_vectors(kp, kv, accel_max=None):
+def _joint_vectors(kp, kv, accel_max=None) -> tuple[np.ndarray, ...]:
     kp = v.positive_vector("kp", kp, 3)
     kv = v.positive_vector("kv", kv, 3)
     if accel_max is None:
@@ -290,7 +313,7 @@ def _joint_vectors(kp, kv, accel_max=None):
     return kp, kv, v.positive_vector("accel_max", accel_max, 3, allow_inf=True)
 
 
-def arm_servo_ss(kp, kv, dt=None) -> control.StateSpace:
+def arm_servo_ss(kp: ArrayLike, kv: ArrayLike, dt: float | None = None) -> control.StateSpace:
     """Build the three decoupled linear joint servos as one 3x3 state-space system.
 
     Parameters
@@ -347,7 +370,14 @@ def arm_servo_ss(kp, kv, dt=None) -> control.StateSpace:
     )
 
 
-def sample_nlsys(sys, dt, *, rtol=1e-10, atol=1e-12, name=None) -> control.NonlinearIOSystem:
+def sample_nlsys(
+    sys: control.NonlinearIOSystem,
+    dt: float,
+    *,
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    name: str | None = None,
+) -> control.NonlinearIOSystem:
     """Zero-order-hold discretisation of a continuous nonlinear IO system.
 
     Parameters
@@ -404,7 +434,9 @@ def sample_nlsys(sys, dt, *, rtol=1e-10, atol=1e-12, name=None) -> control.Nonli
     )
 
 
-def arm_servo_nlsys(kp, kv, accel_max) -> control.InterconnectedSystem:
+def arm_servo_nlsys(
+    kp: ArrayLike, kv: ArrayLike, accel_max: ArrayLike
+) -> control.InterconnectedSystem:
     """Build the three saturating joint servos of eq. (4) as one MIMO system.
 
     Parameters

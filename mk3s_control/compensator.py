@@ -16,6 +16,7 @@ from functools import lru_cache
 import control
 import numpy as np
 import scipy.signal
+from numpy.typing import ArrayLike
 
 from . import validation as v
 from .exceptions import ParameterError
@@ -127,7 +128,9 @@ def _method(method):
     return method
 
 
-def goto_coefficients(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> GotoCoefficients:
+def goto_coefficients(
+    kp: float, kv: float, mu1: complex = -60.0, mu2: complex = -60.0, gamma: float = -200.0
+) -> GotoCoefficients:
     """Evaluate the coefficients of eq. (16) for one joint.
 
     Parameters
@@ -160,17 +163,17 @@ def goto_coefficients(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> GotoCoeffic
 
 
 def goto_compensator(
-    kp,
-    kv,
-    mu1=-60.0,
-    mu2=-60.0,
-    gamma=-200.0,
-    dt=None,
+    kp: float,
+    kv: float,
+    mu1: complex = -60.0,
+    mu2: complex = -60.0,
+    gamma: float = -200.0,
+    dt: float | None = None,
     *,
-    method="tustin",
-    name="F",
-    inputs="q",
-    outputs="u",
+    method: str = "tustin",
+    name: str = "F",
+    inputs: str = "q",
+    outputs: str = "u",
 ) -> control.TransferFunction:
     """Build the Goto feedforward delay compensator ``F(s)`` of eq. (16).
 
@@ -229,7 +232,15 @@ def goto_compensator(
 
 
 def tracking_tf(
-    kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0, *, name="T", inputs="q", outputs="theta"
+    kp: float,
+    kv: float,
+    mu1: complex = -60.0,
+    mu2: complex = -60.0,
+    gamma: float = -200.0,
+    *,
+    name: str = "T",
+    inputs: str = "q",
+    outputs: str = "theta",
 ) -> control.TransferFunction:
     """Compensated tracking system ``T(s) = G(s) F(s)`` after cancellation.
 
@@ -269,7 +280,9 @@ def tracking_tf(
     return control.tf([c.P, c.Q], list(c.den), inputs=inputs, outputs=outputs, name=name)
 
 
-def residual_lag(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> float:
+def residual_lag(
+    kp: float, kv: float, mu1: complex = -60.0, mu2: complex = -60.0, gamma: float = -200.0
+) -> float:
     """Low-frequency delay of ``T = G F`` [s].
 
     Parameters
@@ -300,16 +313,16 @@ def residual_lag(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> float:
 
 
 def compensate(
-    q,
-    dt,
-    kp,
-    kv,
-    mu1=-60.0,
-    mu2=-60.0,
-    gamma=-200.0,
+    q: ArrayLike,
+    dt: float,
+    kp: ArrayLike,
+    kv: ArrayLike,
+    mu1: complex = -60.0,
+    mu2: complex = -60.0,
+    gamma: float = -200.0,
     *,
-    method="tustin",
-    poles=None,
+    method: str = "tustin",
+    poles: CompensatorPoles | None = None,
 ) -> np.ndarray:
     """Apply the compensator to a sampled joint trajectory: taught data out.
 
@@ -368,14 +381,14 @@ def compensate(
     return _finite_output("q", cols, out).reshape(q.shape)
 
 
-def _joint_columns(name, arr):
+def _joint_columns(name: str, arr: ArrayLike) -> np.ndarray:
     arr = v.finite_array(name, arr)
     if arr.ndim not in (1, 2) or (arr.ndim == 2 and arr.shape[1] != 3) or arr.shape[0] < 1:
         raise ParameterError(f"{name} must have shape (n,) or (n, 3) with n >= 1, got {arr.shape}")
     return arr
 
 
-def _finite_output(name, q, out):
+def _finite_output(name: str, q: np.ndarray, out: np.ndarray) -> np.ndarray:
     """Return the taught data ``out``, refusing it when it overflowed float64 (NaN or inf)."""
     if not np.isfinite(out).all():
         raise ParameterError(
@@ -385,13 +398,15 @@ def _finite_output(name, q, out):
     return out
 
 
-def _per_joint(name, value, m):
+def _per_joint(name: str, value: ArrayLike, m: int) -> np.ndarray:
     return (
         v.positive_vector(name, value, m) if m > 1 else np.array([v.positive_scalar(name, value)])
     )
 
 
-def inverse_compensate(q, qd, qdd, kp, kv) -> np.ndarray:
+def inverse_compensate(
+    q: ArrayLike, qd: ArrayLike, qdd: ArrayLike, kp: ArrayLike, kv: ArrayLike
+) -> np.ndarray:
     """Taught data from the exact inverse of the eq. (4) servo: ``u = q + qd/Kp + qdd/(Kp Kv)``.
 
     Parameters
@@ -433,7 +448,9 @@ def inverse_compensate(q, qd, qdd, kp, kv) -> np.ndarray:
     return q + qd / kp_v + qdd / (kp_v * kv_v)
 
 
-def interval_inverse_compensate(q, qd, dt, kp, kv) -> np.ndarray:
+def interval_inverse_compensate(
+    q: ArrayLike, qd: ArrayLike, dt: float, kp: ArrayLike, kv: ArrayLike
+) -> np.ndarray:
     """Taught data from the servo's inverse averaged over each held sample.
 
     Parameters
@@ -490,7 +507,7 @@ def interval_inverse_compensate(q, qd, dt, kp, kv) -> np.ndarray:
     return mean_q + mean_qd / kp_v + mean_qdd / (kp_v * kv_v)
 
 
-def zpetc_coefficients(kp, kv, dt) -> np.ndarray:
+def zpetc_coefficients(kp: float, kv: float, dt: float) -> np.ndarray:
     """Taps of Tomizuka's zero phase error tracking controller for the ZOH servo.
 
     Parameters
@@ -538,7 +555,7 @@ def _zpetc_taps(kp, kv, dt) -> np.ndarray:
     return np.array([beta, 1.0 + a1 * beta, a1 + a2 * beta, a2]) / scale
 
 
-def zpetc_compensate(q, dt, kp, kv) -> np.ndarray:
+def zpetc_compensate(q: ArrayLike, dt: float, kp: ArrayLike, kv: ArrayLike) -> np.ndarray:
     """Taught data from the ZPETC of :func:`zpetc_coefficients` (two samples of preview).
 
     Parameters

@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import signal
 import sys
+from collections.abc import Callable
 
 __all__ = ["SIGNAL", "install_signals", "log", "setup_logging"]
 
@@ -49,7 +50,7 @@ def install_signals() -> dict:
         return {}
 
 
-def setup_logging(quiet: bool = False, verbose: int = 0):
+def setup_logging(quiet: bool = False, verbose: int = 0) -> Callable[[], None]:
     """Send the package's log and Python warnings to stderr, one line each.
 
     Parameters

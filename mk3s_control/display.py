@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import html
 import math
+from collections.abc import Sequence
 
 __all__ = ["html_table", "short", "short_repr"]
 
 
-def short(value) -> str:
+def short(value: object) -> str:
     """Format a value compactly: floats to 4 significant digits, tuples element-wise.
 
     Parameters
@@ -65,7 +66,9 @@ def short_repr(name: str, fields: dict) -> str:
     return f"{name}({', '.join(parts)})"
 
 
-def html_table(header, rows, *, caption=None) -> str:
+def html_table(
+    header: Sequence[str], rows: Sequence[Sequence[object]], *, caption: str | None = None
+) -> str:
     """Return a plain HTML table (escaped text cells) for ``_repr_html_``.
 
     Parameters

@@ -6,7 +6,7 @@ import json
 import re
 
 from .core import Config, default_config
-from .schema import ConfigError, Key, describe
+from .schema import ConfigError, Key, describe, table_keys
 from .tables import TABLES
 
 __all__ = ["config_lines", "config_to_toml", "configuration_reference", "toml_value"]
@@ -18,7 +18,7 @@ _HEADER = (
 )
 
 
-def toml_value(value) -> str:
+def toml_value(value: float | str | tuple | list) -> str:
     """Render a canonical configuration value as a TOML value.
 
     Parameters
@@ -92,7 +92,7 @@ def config_to_toml(config: Config | None = None) -> str:
         tab = getattr(config, name)
         lines += ["", f"[{name}]"]
         lines += [f"# {line}" for line in _table_summary(cls)]
-        for k in cls.KEYS.values():
+        for k in table_keys(cls).values():
             value = getattr(tab, k.name)
             try:
                 text = toml_value(config.get_key(k.path))
@@ -139,7 +139,7 @@ def config_lines(config: Config, width: int = 125) -> list:
     lines = []
     for name, cls in TABLES.items():
         items = []
-        for k in cls.KEYS.values():
+        for k in table_keys(cls).values():
             value = config.get_key(k.path)
             assumed = k.assumption and value == default.get_key(k.path)
             if k.per_joint and len(set(value)) == 1:
@@ -196,7 +196,7 @@ def configuration_reference() -> str:
     for name, cls in TABLES.items():
         out += ["", f"## [{name}]", "", " ".join(_paragraphs(cls)), ""]
         out += ["| key | default | unit | values | description |", "| --- " * 5 + "|"]
-        for k in cls.KEYS.values():
+        for k in table_keys(cls).values():
             value = getattr(getattr(cfg, name), k.name)
             default = f"`{_md_value(value)}`" if value is not None else f"`{k.fallback}`"
             notes = []

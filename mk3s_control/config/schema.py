@@ -14,11 +14,15 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import numpy as np
 
 from ..exceptions import ParameterError
+
+T = TypeVar("T")
 
 __all__ = [
     "AT_LEAST_ONE",
@@ -81,7 +85,7 @@ class Bound:
     closed_low: bool = False
     closed_high: bool = False
 
-    def __contains__(self, x) -> bool:
+    def __contains__(self, x: float) -> bool:
         """Whether the real number ``x`` lies in the interval."""
         above = x >= self.low if self.closed_low else x > self.low
         below = x <= self.high if self.closed_high else x < self.high
@@ -200,7 +204,8 @@ def unit_suffix(unit: str) -> str:
         raise ConfigError(f"no column suffix for unit {unit!r}; add it to the schema") from None
 
 
-def key(default, kind: str, unit: str, doc: str, **meta) -> dataclasses.Field:
+# Any, as dataclasses.field's own annotation: the tables declare ``name: float = key(...)``
+def key(default: object, kind: str, unit: str, doc: str, **meta: Any) -> Any:
     """Declare a configuration key: a dataclass field carrying its :class:`Key` metadata.
 
     Parameters
@@ -227,7 +232,7 @@ def key(default, kind: str, unit: str, doc: str, **meta) -> dataclasses.Field:
     return dataclasses.field(default=default, metadata={"key": Key(kind, unit, doc, **meta)})
 
 
-def table(name: str):
+def table(name: str) -> Callable[[type[T]], type[T]]:
     """Make a class a frozen, validated configuration table named ``name``.
 
     The fields must be declared with :func:`key`.  The table validates and
@@ -246,7 +251,7 @@ def table(name: str):
         The class decorator.
     """
 
-    def wrap(cls):
+    def wrap(cls: type[T]) -> type[T]:
         def __post_init__(self):
             for k in self.KEYS.values():
                 object.__setattr__(self, k.name, normalize(k, getattr(self, k.name)))
@@ -254,20 +259,21 @@ def table(name: str):
             if check is not None:
                 check()
 
-        cls.__post_init__ = __post_init__  # before dataclass(), so that __init__ calls it
-        cls = dataclass(frozen=True)(cls)
-        cls.TABLE = name
-        cls.KEYS = {
+        made: Any = cls  # Any: the attributes set here are not the class's declared ones
+        made.__post_init__ = __post_init__  # before dataclass(), so that __init__ calls it
+        made = dataclass(frozen=True)(made)
+        made.TABLE = name
+        made.KEYS = {
             f.name: dataclasses.replace(f.metadata["key"], table=name, name=f.name)
-            for f in dataclasses.fields(cls)
+            for f in dataclasses.fields(made)
         }
-        cls.__doc__ = (cls.__doc__ or "").rstrip() + "\n\n" + _parameters_section(cls.KEYS)
-        return cls
+        made.__doc__ = (made.__doc__ or "").rstrip() + "\n\n" + _parameters_section(made.KEYS)
+        return made
 
     return wrap
 
 
-def table_keys(cls) -> dict:
+def table_keys(cls: type | object) -> dict[str, Key]:
     """Return ``{key name: Key}`` of a table class made by :func:`table`, in TOML order.
 
     Parameters
@@ -279,7 +285,7 @@ def table_keys(cls) -> dict:
     -------
     dict of str to Key
     """
-    return cls.KEYS
+    return cls.KEYS  # type: ignore[union-attr]  # table() sets KEYS on the class
 
 
 def _parameters_section(keys) -> str:
@@ -310,7 +316,7 @@ def _type_text(k: Key) -> str:
 # --------------------------------------------------------------------------- checks
 
 
-def show(value) -> str:
+def show(value: object) -> str:
     """Return ``repr(value)`` on one line (for messages).
 
     Parameters
@@ -356,7 +362,7 @@ def _alternatives(items) -> str:
     return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " or " + items[-1]
 
 
-def is_real(x) -> bool:
+def is_real(x: object) -> bool:
     """Return whether ``x`` is a real number (int, float or a numpy scalar; not a bool).
 
     Parameters
@@ -396,7 +402,7 @@ def _sequence(value, n=None):
     return list(value)
 
 
-def normalize(k: Key, value):
+def normalize(k: Key, value: object) -> object:
     """Check a value against its key and return it in canonical form.
 
     Parameters
@@ -461,7 +467,7 @@ def _normalize(k: Key, value):
 
 
 def _pair(seq, bound):
-    out = []
+    out: list[complex] = []
     for x in seq:
         if is_real(x):
             x = _real(x, bound)

@@ -19,13 +19,20 @@ from __future__ import annotations
 
 import io
 import json
+import os
+from collections.abc import Sequence
 from fractions import Fraction
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .exceptions import ParameterError
 from .metadata import JOINT_NAMES, check_joint_names, json_value, trajectory_sidecar
+
+if TYPE_CHECKING:
+    from .trajectory import Trajectory
 
 __all__ = [
     "EXPORT_FORMATS",
@@ -70,7 +77,13 @@ def time_from_start(n: int, sample_time: float) -> list:
     return out
 
 
-def joint_trajectory(trajectory, *, taught=None, signal="plan", joint_names=JOINT_NAMES) -> dict:
+def joint_trajectory(
+    trajectory: Trajectory,
+    *,
+    taught: ArrayLike | None = None,
+    signal: str = "plan",
+    joint_names: Sequence[str] = JOINT_NAMES,
+) -> dict:
     """Render a trajectory as a ROS ``trajectory_msgs/JointTrajectory`` message (JSON-ready).
 
     Parameters
@@ -144,7 +157,13 @@ def joint_trajectory(trajectory, *, taught=None, signal="plan", joint_names=JOIN
 _NPZ_ARRAYS = ("t", "q", "qd", "qdd", "x", "speed", "labels")
 
 
-def write_npz(path, trajectory, *, taught=None, metadata=None) -> Path:
+def write_npz(
+    path: str | os.PathLike[str],
+    trajectory: Trajectory,
+    *,
+    taught: ArrayLike | None = None,
+    metadata: dict | None = None,
+) -> Path:
     """Write a trajectory (and its taught data) to a numpy ``.npz`` file, atomically.
 
     Parameters
@@ -185,7 +204,8 @@ def write_npz(path, trajectory, *, taught=None, metadata=None) -> Path:
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise ParameterError(f"path directory does not exist: {str(folder)!r}")
-    arrays = {name: np.asarray(getattr(trajectory, name)) for name in _NPZ_ARRAYS}
+    # Any: np.savez_compressed's stubs type **kwds like its allow_pickle (bool)
+    arrays: dict[str, Any] = {name: np.asarray(getattr(trajectory, name)) for name in _NPZ_ARRAYS}
     arrays["labels"] = arrays["labels"].astype(str)
     if taught is not None:
         u = v.finite_array("taught", taught)
@@ -215,7 +235,7 @@ def _load_npz(path):
         raise ParameterError(f"{str(path)!r} is not a numpy .npz file: {exc}") from None
 
 
-def read_npz(path):
+def read_npz(path: str | os.PathLike[str]) -> Trajectory:
     """Read the Trajectory back from a file of :func:`write_npz`.
 
     Parameters
@@ -243,7 +263,7 @@ def read_npz(path):
     return Trajectory(**{k: data[k] for k in _NPZ_ARRAYS})
 
 
-def read_npz_taught(path) -> np.ndarray:
+def read_npz_taught(path: str | os.PathLike[str]) -> np.ndarray:
     """Read the taught data ``u`` from a file of :func:`write_npz`.
 
     Parameters
@@ -268,7 +288,12 @@ def read_npz_taught(path) -> np.ndarray:
 
 
 def export_trajectory(
-    source, output, *, fmt="joint-trajectory", signal=None, joint_names=None
+    source: str | os.PathLike[str],
+    output: str | os.PathLike[str],
+    *,
+    fmt: str = "joint-trajectory",
+    signal: str | None = None,
+    joint_names: Sequence[str] | None = None,
 ) -> Path:
     """Convert a ``trajectory.csv`` to npz or a ROS JointTrajectory JSON file (``export``).
 

@@ -25,11 +25,16 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .exceptions import ParameterError
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = [
     "MARKER",
@@ -89,7 +94,9 @@ def pid_alive(pid: int) -> bool:
 
 
 @contextmanager
-def folder_lock(folder, *, name: str = ".mk3s-lock", what: str = "output directory"):
+def folder_lock(
+    folder: str | os.PathLike[str], *, name: str = ".mk3s-lock", what: str = "output directory"
+) -> Iterator[Path]:
     """Hold an exclusive lock on ``folder`` (a lock file with the holder's pid) while inside.
 
     Parameters
@@ -159,7 +166,7 @@ def _owner_pid(name: str, prefix: str) -> int | None:
     return int(head) if head.isdigit() else None
 
 
-def clean_stale_temporaries(folder, name: str) -> int:
+def clean_stale_temporaries(folder: str | os.PathLike[str], name: str) -> int:
     """Remove the temporaries of ``folder/name`` left by processes that are gone.
 
     Parameters
@@ -207,7 +214,7 @@ def clean_stale_temporaries(folder, name: str) -> int:
     return removed
 
 
-def atomic_write_text(path, text: str) -> Path:
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically; see :func:`atomic_write_bytes`.
 
     Parameters
@@ -225,7 +232,7 @@ def atomic_write_text(path, text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def atomic_write_bytes(path, data: bytes) -> Path:
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (temporary sibling, fsync, rename).
 
     Parameters
@@ -294,14 +301,19 @@ def _umask() -> int:
     return mask
 
 
-def csv_text(header, columns, *, text_columns=()) -> str:
+def csv_text(
+    header: Sequence[str],
+    columns: Sequence[Sequence[float] | np.ndarray],
+    *,
+    text_columns: Sequence[Sequence[str]] = (),
+) -> str:
     """Render numeric columns (and trailing text columns) as CSV, 17 significant digits.
 
     Parameters
     ----------
     header : sequence of str
         Column names (numeric columns first).
-    columns : sequence of array_like
+    columns : sequence of (ndarray or sequence of float)
         The numeric columns, each of length n.
     text_columns : sequence of sequence of str, keyword-only
         Text columns written after the numeric ones.
@@ -319,7 +331,7 @@ def csv_text(header, columns, *, text_columns=()) -> str:
     return "\n".join(rows) + "\n"
 
 
-def check_writable(path, *, what: str = "output directory") -> Path:
+def check_writable(path: str | os.PathLike[str], *, what: str = "output directory") -> Path:
     """Check, before any computation, that a directory can be created or written at ``path``.
 
     Parameters
@@ -463,7 +475,7 @@ class OutputFolder:
     command: str
 
     @contextmanager
-    def write(self):
+    def write(self) -> Iterator[Path]:
         """Yield a staging folder; write the run's files into it by name.
 
         On success the staged files replace their namesakes in the output
@@ -504,7 +516,12 @@ class OutputFolder:
 
 
 def prepare_output_folder(
-    path, files, *, command: str, force: bool = False, invalidates=()
+    path: str | os.PathLike[str],
+    files: Sequence[str],
+    *,
+    command: str,
+    force: bool = False,
+    invalidates: Sequence[str] = (),
 ) -> OutputFolder:
     """Check an output folder before any computation and clean what killed runs left there.
 

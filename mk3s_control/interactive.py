@@ -15,10 +15,18 @@ ipywidgets sliders (extra ``notebooks``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .exceptions import Mk3sError, ParameterError
+
+if TYPE_CHECKING:
+    import ipywidgets
+    from matplotlib.figure import Figure
+
+    from .config import Config
+    from .metrics import Metrics
 
 __all__ = ["PoleAnalysis", "PoleExplorer", "analyse_poles", "pole_config"]
 
@@ -72,7 +80,7 @@ class PoleAnalysis:
     gamma: float
     kp: float
     kv: float
-    config: object
+    config: Config
     frequencies: np.ndarray
     g_response: np.ndarray
     f_response: np.ndarray
@@ -85,10 +93,10 @@ class PoleAnalysis:
     headroom: float
     flat_bandwidth: float
     residual_lag: float
-    metrics: object = None
+    metrics: Metrics | None = None
     error: str | None = None
 
-    def lines(self) -> list:
+    def lines(self) -> list[str]:
         """Return the numbers as short text lines (the sliders' text panel).
 
         Returns
@@ -120,7 +128,9 @@ class PoleAnalysis:
         return out
 
 
-def pole_config(mu, gamma, kp, kv, config=None):
+def pole_config(
+    mu: float, gamma: float, kp: float, kv: float, config: Config | None = None
+) -> Config:
     """Return a configuration with ``mu1 = mu2 = mu``, ``gamma`` and the gains of every joint.
 
     Parameters
@@ -156,7 +166,15 @@ def _overshoot(y) -> float:
     return max(0.0, float(np.max(y)) - 1.0)
 
 
-def analyse_poles(mu, gamma, kp, kv, *, config=None, run=True) -> PoleAnalysis:
+def analyse_poles(
+    mu: float,
+    gamma: float,
+    kp: float,
+    kv: float,
+    *,
+    config: Config | None = None,
+    run: bool = True,
+) -> PoleAnalysis:
     """Analyse one setting of the poles and gains, and run its closed loop.
 
     Parameters
@@ -265,7 +283,7 @@ class PoleExplorer:
     figure; from Python, ``PoleExplorer().update(mu=-120)`` redraws it.
     """
 
-    def __init__(self, config=None, *, run=True):
+    def __init__(self, config: Config | None = None, *, run: bool = True) -> None:
         from matplotlib.figure import Figure
 
         from .config import default_config
@@ -274,19 +292,19 @@ class PoleExplorer:
         poles = self.config.poles
         if isinstance(poles.mu1, complex) or isinstance(poles.mu2, complex):
             raise ParameterError("the sliders need real regulator poles (mu1 = mu2)")
-        self.run = bool(run)
-        self.values = {
+        self.run: bool = bool(run)
+        self.values: dict[str, float] = {
             "mu": float(poles.mu1),
             "gamma": float(poles.gamma),
             "kp": float(self.config.servo.position_gain[0]),
             "kv": float(self.config.servo.velocity_gain[0]),
         }
-        self.figure = Figure(figsize=(11.69, 6.5), layout="constrained")
-        self.analysis = None
-        self.updates = 0
-        self._output = None
+        self.figure: Figure = Figure(figsize=(11.69, 6.5), layout="constrained")
+        self.analysis: PoleAnalysis | None = None
+        self.updates: int = 0
+        self._output: Any = None  # the ipywidgets.Output, made by widgets()
 
-    def update(self, **values) -> PoleAnalysis:
+    def update(self, **values: float) -> PoleAnalysis:
         """Analyse a new setting and redraw the figure (the sliders' callback).
 
         Parameters
@@ -326,7 +344,7 @@ class PoleExplorer:
         with self._output:
             display(self.figure)
 
-    def widgets(self):
+    def widgets(self) -> ipywidgets.VBox:
         """Return ipywidgets sliders for mu1 = mu2, gamma, Kp, Kv above the figure.
 
         Returns

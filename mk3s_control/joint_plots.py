@@ -9,9 +9,17 @@ drawn.  Names as in the files: ``q`` the plan, ``u`` the taught data,
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from .plots import COLORS, labelled_results
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from .experiment import ExperimentResult
+    from .interactive import PoleAnalysis
 
 __all__ = ["plot_joint_motion", "plot_pole_analysis", "plot_taught_data"]
 
@@ -22,7 +30,7 @@ def _figure(size=(11.69, 8.27)):
     return Figure(figsize=size, layout="constrained")
 
 
-def plot_joint_motion(results):
+def plot_joint_motion(results: dict[str, ExperimentResult]) -> Figure:
     """Joint angles and velocities: the plan ``q`` against the simulated servo ``theta``.
 
     Parameters
@@ -73,7 +81,7 @@ def plot_joint_motion(results):
     return fig
 
 
-def plot_taught_data(results):
+def plot_taught_data(results: dict[str, ExperimentResult]) -> Figure:
     """Taught data ``u`` against the servo's angle ``theta``, both relative to the plan ``q``.
 
     Parameters
@@ -127,7 +135,7 @@ def plot_taught_data(results):
     return fig
 
 
-def plot_pole_analysis(analysis, fig=None):
+def plot_pole_analysis(analysis: PoleAnalysis, fig: Figure | None = None) -> Figure:
     """Draw a pole analysis: Bode plots of G, F, T, their step responses and the run's numbers.
 
     Parameters

@@ -38,10 +38,16 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .exceptions import LimitError, LimitWarning
+
+if TYPE_CHECKING:
+    from .closed_loop import ClosedLoopResult
+    from .config import Config
+    from .trajectory import Trajectory
 
 __all__ = [
     "BYTES_PER_SAMPLE",
@@ -122,7 +128,7 @@ def _cartesian_accel_bound(link_lengths, accel) -> float:
     return 3.0 * math.sqrt(3.0) * float(sum(link_lengths)) * float(np.max(accel))
 
 
-def estimate_work(config, method: str | None = None) -> WorkEstimate:
+def estimate_work(config: Config, method: str | None = None) -> WorkEstimate:
     """Estimate the size of a run before planning it.
 
     Parameters
@@ -171,7 +177,7 @@ def estimate_work(config, method: str | None = None) -> WorkEstimate:
     )
 
 
-def _over(what: str, n: int, limit: int, cause: str) -> LimitError:
+def _over(what: str, n: float, limit: int, cause: str) -> LimitError:
     return LimitError(
         f"{what} ({n:.3g}) exceed the limit simulation.max_samples = {limit:,} ({cause}); "
         "raise it with --max-samples N or [simulation] max_samples"
@@ -244,7 +250,7 @@ def _check_settling(config) -> None:
         )
 
 
-def check_work(config, method: str | None = None) -> WorkEstimate:
+def check_work(config: Config, method: str | None = None) -> WorkEstimate:
     """Refuse a run whose estimated size exceeds the limits (before planning).
 
     Parameters
@@ -330,7 +336,7 @@ def _warn_clamped_speed(config) -> None:
         )
 
 
-def check_plan_size(config, trajectory) -> int:
+def check_plan_size(config: Config, trajectory: Trajectory) -> int:
     """Refuse a plan whose simulation would exceed the sample limit (after planning).
 
     Parameters
@@ -363,7 +369,7 @@ def check_plan_size(config, trajectory) -> int:
     return n
 
 
-def check_finite_response(config, loop) -> None:
+def check_finite_response(config: Config, loop: ClosedLoopResult) -> None:
     """Refuse a simulated run whose response overflowed (NaN or inf), naming the inputs.
 
     Parameters

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .exceptions import ParameterError
 
@@ -27,7 +28,7 @@ __all__ = ["hac_covariance", "newey_west_bandwidth"]
 ACF_LEVEL = 0.05
 
 
-def newey_west_bandwidth(residual) -> int:
+def newey_west_bandwidth(residual: ArrayLike) -> int:
     """Bandwidth ``L`` [samples] for the HAC covariance of a residual sequence.
 
     Parameters
@@ -71,7 +72,9 @@ def newey_west_bandwidth(residual) -> int:
     return int(min(max(lag, rule), n // 4))
 
 
-def hac_covariance(jac, residual, *, bandwidth=None) -> tuple[np.ndarray, float]:
+def hac_covariance(
+    jac: ArrayLike, residual: ArrayLike, *, bandwidth: int | None = None
+) -> tuple[np.ndarray, float]:
     """Newey-West sandwich covariance of least-squares parameters.
 
     Parameters

@@ -7,11 +7,16 @@ Keys of :meth:`Metrics.to_dict` carry their units (``max_contour_error_m``,
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .exceptions import ParameterError
 from .runs import true_runs
+
+if TYPE_CHECKING:
+    from .closed_loop import ClosedLoopResult
+    from .planner import ConstraintReport, ObjectivePath
 
 __all__ = [
     "Interval",
@@ -134,7 +139,7 @@ def _max_or_nan(values) -> float:
     return float(values.max()) if values.size else float("nan")
 
 
-def compute_metrics(result, path) -> Metrics:
+def compute_metrics(result: ClosedLoopResult, path: ObjectivePath) -> Metrics:
     """Compute the metrics of a closed-loop run.
 
     Parameters
@@ -211,7 +216,7 @@ class PlanMark:
     end_s: float
 
 
-def plan_marks(report) -> tuple:
+def plan_marks(report: ConstraintReport) -> tuple[PlanMark, ...]:
     """Group a plan's at-limit intervals by piece, one mark per piece.
 
     Parameters
@@ -234,7 +239,7 @@ def plan_marks(report) -> tuple:
         for iv in ivs:
             key = (iv.joint, iv.sign)
             share[key] = share.get(key, 0.0) + (iv.t_end - iv.t_start)
-        joint, sign = max(share, key=share.get)
+        joint, sign = max(share, key=share.__getitem__)
         marks.append((min(i.t_start for i in ivs), max(i.t_end for i in ivs), label, joint, sign))
     marks.sort()
     return tuple(

@@ -12,9 +12,12 @@ against the limits (5) and (6) on a fine resampling, for the planner
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..exceptions import ParameterError
 from ..planner import ProposedPlan
@@ -100,7 +103,7 @@ class PlanPath:
     ``q'' = J^-1 (x'' - Jdot(q') q')`` (eq. 1, 2 with ``s`` as time).
     """
 
-    def __init__(self, plan, corner_speeds=None):
+    def __init__(self, plan: ProposedPlan, corner_speeds: Sequence[float] | None = None) -> None:
         if not isinstance(plan, ProposedPlan):
             raise ParameterError(f"plan must be a ProposedPlan, got {type(plan).__name__}")
         problem = plan.problem
@@ -141,7 +144,7 @@ class PlanPath:
         q, q1, q2 = self.arm.joint_motion(x, x1, x2, self.elbow, piece.theta1_ref)
         return x, q, q1, q2
 
-    def piece_index(self, s, side="right") -> np.ndarray:
+    def piece_index(self, s: ArrayLike, side: Literal["left", "right"] = "right") -> np.ndarray:
         """Index of the piece that contains each ``s`` (shape (n,)).
 
         Parameters
@@ -162,7 +165,9 @@ class PlanPath:
             idx = np.where(s <= self.boundaries[0], 0, idx)
         return np.clip(idx, 0, len(self.pieces) - 1)
 
-    def evaluate(self, s, side="right"):
+    def evaluate(
+        self, s: ArrayLike, side: Literal["left", "right"] = "right"
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Position and joint path at arc lengths ``s``.
 
         Parameters
@@ -182,7 +187,9 @@ class PlanPath:
         s = np.atleast_1d(np.asarray(s, dtype=float))
         return self.evaluate_pieces(s, self.piece_index(s, side))
 
-    def evaluate_pieces(self, s, idx):
+    def evaluate_pieces(
+        self, s: np.ndarray, idx: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Position and joint path at arc lengths ``s`` on given pieces.
 
         Parameters
@@ -203,9 +210,9 @@ class PlanPath:
             piece = self.pieces[j]
             for o, val in zip(out, self._piece_eval(piece, s[sel] - piece.s0), strict=True):
                 o[sel] = val
-        return tuple(out)
+        return out[0], out[1], out[2], out[3]
 
-    def speed_bound(self, s, side="right") -> np.ndarray:
+    def speed_bound(self, s: ArrayLike, side: Literal["left", "right"] = "right") -> np.ndarray:
         """Speed bound of constraint (6) at arc lengths ``s`` [m/s], shape (n,).
 
         Parameters
@@ -249,7 +256,9 @@ class Violations:
         return float(max(np.max(self.accel_ratio), self.speed_ratio))
 
 
-def plan_violations(plan: ProposedPlan, geometry: PlanPath, substeps: int = _SUBSTEPS, ts=1e-3):
+def plan_violations(
+    plan: ProposedPlan, geometry: PlanPath, substeps: int = _SUBSTEPS, ts: float = 1e-3
+) -> Violations:
     """Measure the proposed plan against (5) and (6) between its samples.
 
     Parameters

@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..exceptions import MissingDependencyError, ParameterError, PlanningError
 from ..params import RobotParams
@@ -41,7 +44,7 @@ _SUBSTEPS = 8
 
 
 @cache
-def load_toppra():
+def load_toppra() -> tuple[Any, type, type, type]:
     """Import toppra and build the constraint and path classes on first use (cached).
 
     Returns
@@ -189,7 +192,7 @@ class TimeOptimalResult:
     geometry: PlanPath
     plan: ProposedPlan
 
-    def time_at(self, s) -> np.ndarray:
+    def time_at(self, s: ArrayLike) -> np.ndarray:
         """Time at which the optimal motion reaches given arc lengths.
 
         Parameters
@@ -283,7 +286,7 @@ def time_optimal(
     planner: PlannerParams = _DEFAULT_PLANNER,
     *,
     gridpoints: int = DEFAULT_GRIDPOINTS,
-    corner_speeds=None,
+    corner_speeds: Sequence[float] | None = None,
     plan: ProposedPlan | None = None,
 ) -> TimeOptimalResult:
     """Time-optimal rest-to-rest motion along the proposed planner's path (toppra).
@@ -455,7 +458,7 @@ def compare_with_optimal(
     planner: PlannerParams = _DEFAULT_PLANNER,
     *,
     gridpoints: int = DEFAULT_GRIDPOINTS,
-    corner_speeds=None,
+    corner_speeds: Sequence[float] | None = None,
 ) -> OptimalComparison:
     """Plan ``path`` and compare the plan with the time optimum at the same limits.
 

@@ -14,11 +14,16 @@ rounding of ``N`` does not arise: the arc's duration is its profile's.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, cast
+
 import numpy as np
 
 from .geometry import ArcPiece, StraightPiece
 from .limits import AccelLimits
 from .topp import SpeedProfile, grid, interval_constraints, interval_limits, plan_profile
+
+if TYPE_CHECKING:
+    from .problem import PlanningProblem
 
 __all__ = ["ARC_GRID", "arc_profile", "line_end_caps"]
 
@@ -36,7 +41,12 @@ def _joint_path(arm, elbow, geometry, theta1_ref):
 
 
 def arc_profile(
-    problem, piece: ArcPiece, theta1_ref: float, speed_cap: float, entry_cap2, exit_cap2
+    problem: PlanningProblem,
+    piece: ArcPiece,
+    theta1_ref: float,
+    speed_cap: float,
+    entry_cap2: float,
+    exit_cap2: float,
 ) -> SpeedProfile:
     """Fastest speed profile along one arc under (5) and ``v <= speed_cap``.
 
@@ -68,11 +78,14 @@ def arc_profile(
     s = grid(piece.length, ARC_GRID)
     path = _joint_path(problem.arm, problem.elbow, piece, theta1_ref)
     cap = np.full(s.size, speed_cap**2)
-    profile, _ = plan_profile(path, s, problem.limits, cap, entry_cap2, exit_cap2)
+    limits = cast(AccelLimits, problem.limits)  # never None after PlanningProblem's __post_init__
+    profile, _ = plan_profile(path, s, limits, cap, entry_cap2, exit_cap2)
     return profile
 
 
-def line_end_caps(problem, line: StraightPiece, theta1_ref: float) -> tuple:
+def line_end_caps(
+    problem: PlanningProblem, line: StraightPiece, theta1_ref: float
+) -> tuple[float, float]:
     """Largest ``sdot^2`` a line's joint path admits at its start and at its end [m^2/s^2].
 
     Parameters
@@ -103,7 +116,7 @@ def line_end_caps(problem, line: StraightPiece, theta1_ref: float) -> tuple:
     h = min(_END_STRETCH, 0.5 * length)
     s = np.array([0.0, h, length - h, length])
     _, qp4, qpp4 = _joint_path(problem.arm, problem.elbow, line, theta1_ref)(s)
-    limits: AccelLimits = problem.limits
+    limits = cast(AccelLimits, problem.limits)  # never None after PlanningProblem's __post_init__
     ds = np.array([h])
     caps = []
     for sl in (slice(0, 2), slice(2, 4)):
@@ -118,4 +131,4 @@ def line_end_caps(problem, line: StraightPiece, theta1_ref: float) -> tuple:
                 joint = float(np.min((limits.max_joint_speed / np.abs(qp)) ** 2))
             xcap = min(xcap, joint)
         caps.append(xcap)
-    return tuple(caps)
+    return caps[0], caps[1]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -186,8 +187,9 @@ def check_constraints(
     if not isinstance(traj, Trajectory):
         raise ParameterError(f"traj must be a Trajectory, got {type(traj).__name__}")
     problem = PlanningProblem(path, robot, planner, limits)
-    amax = problem.limits.static
-    ratio = np.abs(traj.qdd) / problem.limits.at(traj.qd)
+    lim = cast(AccelLimits, problem.limits)  # never None after PlanningProblem's __post_init__
+    amax = lim.static
+    ratio = np.abs(traj.qdd) / lim.at(traj.qd)
     corner = np.char.startswith(traj.labels.astype(str), "corner")
     line_speed = float(traj.speed[~corner].max()) if (~corner).any() else math.nan
     corner_speed = float(traj.speed[corner].max()) if corner.any() else math.nan
@@ -195,7 +197,7 @@ def check_constraints(
 
     worst = ratio.max(axis=1)
     joint = ratio.argmax(axis=1)
-    hit = worst >= 1.0 - (AT_LIMIT_RTOL if problem.limits.constant else AT_DERATED_LIMIT_RTOL)
+    hit = worst >= 1.0 - (AT_LIMIT_RTOL if lim.constant else AT_DERATED_LIMIT_RTOL)
     sign = np.sign(traj.qdd[np.arange(len(traj)), joint]).astype(int)
     # runs within one piece where some joint is at its limit, the same joint with one sign
     at_limit = tuple(

@@ -29,6 +29,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .. import validation as v
 from ..exceptions import ParameterError
@@ -123,7 +124,14 @@ class CornerGeometry:
         return float(np.minimum(d1, d2).max())
 
     @classmethod
-    def tangent(cls, a, b, c, rho, max_tangent_length=math.inf) -> CornerGeometry:
+    def tangent(
+        cls,
+        a: np.ndarray,
+        b: np.ndarray,
+        c: np.ndarray,
+        rho: float,
+        max_tangent_length: float = math.inf,
+    ) -> CornerGeometry:
         """Construct the tangent corner from checked arguments (see :func:`tangent_corner`).
 
         Parameters
@@ -158,7 +166,7 @@ class CornerGeometry:
         return cls(a, b, c, a, b, c, f, big_r, d, e, centre, r, beta, "tangent")
 
     @classmethod
-    def chapter(cls, a, b, c, rho) -> CornerGeometry:
+    def chapter(cls, a: np.ndarray, b: np.ndarray, c: np.ndarray, rho: float) -> CornerGeometry:
         """Construct the chapter's corner from checked arguments (see :func:`chapter_corner`).
 
         Parameters
@@ -220,7 +228,7 @@ class CornerSampling:
     duration: float
 
     @classmethod
-    def of(cls, radius, beta, speed, sample_time) -> CornerSampling:
+    def of(cls, radius: float, beta: float, speed: float, sample_time: float) -> CornerSampling:
         """Sample an arc by eq. (9) from checked arguments (see :func:`corner_sampling`).
 
         Parameters
@@ -250,7 +258,7 @@ def _line_distance(x, p, u):
     return np.linalg.norm(w - (w @ u)[:, None] * u, axis=1)
 
 
-def _points(a, b, c):
+def _points(a, b, c) -> list[np.ndarray]:
     pts = [v.finite_array(n, val, last_dim=3) for n, val in (("A", a), ("B", b), ("C", c))]
     for n, p in zip("ABC", pts, strict=True):
         if p.shape != (3,):
@@ -258,7 +266,7 @@ def _points(a, b, c):
     return pts
 
 
-def corner_angle(a, b, c) -> float:
+def corner_angle(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> float:
     """Corner angle ``beta`` of the triangle ``ABC`` at ``B`` [rad].
 
     Parameters
@@ -310,7 +318,7 @@ def _distinct(a, b, c):
         raise ParameterError(f"B = {b.tolist()} must differ from A and C")
 
 
-def chapter_corner(a, b, c, rho) -> CornerGeometry:
+def chapter_corner(a: ArrayLike, b: ArrayLike, c: ArrayLike, rho: float) -> CornerGeometry:
     """Construct a corner as the chapter does, eq. (8) (Fig. 4).
 
     Parameters
@@ -350,7 +358,13 @@ def chapter_corner(a, b, c, rho) -> CornerGeometry:
     return CornerGeometry.chapter(a, b, c, rho)
 
 
-def tangent_corner(a, b, c, rho, max_tangent_length=math.inf) -> CornerGeometry:
+def tangent_corner(
+    a: ArrayLike,
+    b: ArrayLike,
+    c: ArrayLike,
+    rho: float,
+    max_tangent_length: float = math.inf,
+) -> CornerGeometry:
     """Arc tangent to the objective lines through the inner tolerance point ``R``.
 
     Parameters
@@ -392,7 +406,9 @@ def tangent_corner(a, b, c, rho, max_tangent_length=math.inf) -> CornerGeometry:
     return CornerGeometry.tangent(a, b, c, rho, max_tl)
 
 
-def corner_sampling(radius, beta, speed, sample_time) -> CornerSampling:
+def corner_sampling(
+    radius: float, beta: float, speed: float, sample_time: float
+) -> CornerSampling:
     """Compute the sampling angle, sample count and actual speed of an arc, eq. (9).
 
     Parameters
@@ -431,7 +447,9 @@ def corner_sampling(radius, beta, speed, sample_time) -> CornerSampling:
     return CornerSampling.of(r, beta, vt, ts)
 
 
-def arc_points(corner: CornerGeometry, phi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def arc_points(
+    corner: CornerGeometry, phi: ArrayLike
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Points, unit tangents and unit inward normals on the arc.
 
     Parameters

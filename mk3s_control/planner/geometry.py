@@ -21,9 +21,17 @@ derivatives (:meth:`StraightPiece.points`, :meth:`ArcPiece.points`).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .corners import CornerGeometry
+
+#: ``motion(t) -> (x, xd, xdd)``: a piece's Cartesian motion at local times ``t`` [s]
+Motion = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 __all__ = [
     "angle_between",
@@ -36,7 +44,7 @@ __all__ = [
 ]
 
 
-def unit(a) -> np.ndarray:
+def unit(a: np.ndarray) -> np.ndarray:
     """Return the unit vector along ``a``.
 
     Parameters
@@ -52,7 +60,7 @@ def unit(a) -> np.ndarray:
     return a / np.linalg.norm(a)
 
 
-def angle_between(u, w) -> float:
+def angle_between(u: np.ndarray, w: np.ndarray) -> float:
     """Angle between two non-zero vectors of shape (3,) [rad], in [0, pi].
 
     Parameters
@@ -74,7 +82,7 @@ def angle_between(u, w) -> float:
     return float(math.atan2(np.linalg.norm(np.cross(u, w)), float(u @ w)))
 
 
-def angle_at(a, b, c) -> float:
+def angle_at(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
     """Corner angle ``beta`` of the triangle ``ABC`` at ``B`` [rad] (section 3.2).
 
     Parameters
@@ -126,7 +134,7 @@ class Arc:
         """Arc length ``r * angle`` [m]."""
         return self.radius * self.angle
 
-    def points(self, phi):
+    def points(self, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Points, unit tangents and unit inward normals on the arc.
 
         Parameters
@@ -149,7 +157,7 @@ class Arc:
         normal = -(c * self.e1 + s * self.e2)
         return x, tangent, normal
 
-    def motion(self, omega: float):
+    def motion(self, omega: float) -> Motion:
         """Run the arc at constant angular rate ``omega`` from ``D`` at ``t = 0``.
 
         Parameters
@@ -203,7 +211,7 @@ class StraightPiece:
         """Unit vector from ``start`` to ``end``, shape (3,)."""
         return (self.end - self.start) / self.length
 
-    def points(self, sigma):
+    def points(self, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return the points of the line and their derivatives in arc length.
 
         Parameters
@@ -241,7 +249,7 @@ class ArcPiece:
         """Length of the arc [m]."""
         return float(self.arc.length)
 
-    def points(self, sigma):
+    def points(self, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return the points of the arc and their derivatives in arc length.
 
         Parameters
@@ -260,7 +268,9 @@ class ArcPiece:
         return x, tangent, normal / r
 
 
-def walk(points, corners) -> tuple:
+def walk(
+    points: np.ndarray, corners: Sequence[CornerGeometry]
+) -> tuple[StraightPiece | ArcPiece, ...]:
     """Walk the planned path: its pieces in order, ``line1, corner1, line2, ...``.
 
     Parameters
@@ -279,7 +289,7 @@ def walk(points, corners) -> tuple:
         ``k``'s ``D``; between them the arcs.
     """
     n_seg = len(points) - 1
-    out = []
+    out: list[StraightPiece | ArcPiece] = []
     for k in range(n_seg):
         p1 = points[0] if k == 0 else corners[k - 1].E
         p2 = points[-1] if k == n_seg - 1 else corners[k].D

@@ -15,8 +15,10 @@ itself, the chapter's literal reading.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -66,7 +68,7 @@ class AccelLimits:
     scale: tuple = (1.0, 1.0, 1.0)
     speed_coef: tuple = (0.0, 0.0, 0.0)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         amax = v.positive_vector("accel_max", self.accel_max, 3)
         scale = v.positive_vector("scale", self.scale, 3)
         if np.any(scale > 1.0):
@@ -80,7 +82,7 @@ class AccelLimits:
             object.__setattr__(self, name, tuple(float(x) for x in val))
 
     @classmethod
-    def of(cls, accel_max) -> AccelLimits:
+    def of(cls, accel_max: Sequence[float] | np.ndarray) -> AccelLimits:
         """Return constraint (5) itself: ``scale = 1``, ``speed_coef = 0``.
 
         Parameters
@@ -120,7 +122,7 @@ class AccelLimits:
         out.flags.writeable = False
         return out
 
-    def at(self, speed) -> np.ndarray:
+    def at(self, speed: np.ndarray) -> np.ndarray:
         """Return the limit at joint speeds ``speed`` [rad/s^2].
 
         Parameters
@@ -138,7 +140,7 @@ class AccelLimits:
         derated = amax - coef * np.abs(speed)
         return np.asarray(self.scale) * np.maximum(derated, (1.0 - SPEED_SHARE) * amax)
 
-    def replace(self, **changes) -> AccelLimits:
+    def replace(self, **changes: Any) -> AccelLimits:
         """Return a copy with some fields changed (validated again).
 
         Parameters

@@ -60,6 +60,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -306,7 +307,7 @@ def plan_segment(problem, piece: StraightPiece, v1: float, v2: float, theta1_ref
         piece.end,
         float(v1),
         float(v2),
-        problem.limits,
+        cast(AccelLimits, problem.limits),  # never None after PlanningProblem's __post_init__
         problem.arm,
         problem.elbow,
         planner.rated_speed,

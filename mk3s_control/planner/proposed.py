@@ -36,6 +36,7 @@ Handling of the cases the chapter does not discuss
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -44,7 +45,7 @@ from ..params import RobotParams
 from ..trajectory import Trajectory
 from .arcs import arc_profile, line_end_caps
 from .corners import CornerGeometry
-from .geometry import StraightPiece, angle_at, walk
+from .geometry import ArcPiece, StraightPiece, angle_at, walk
 from .limits import AccelLimits
 from .lines import SPEED_MARGIN, LinePlan, plan_segment
 from .merge import CartesianPiece, Piece, merge_pieces
@@ -209,7 +210,9 @@ def _build(problem: PlanningProblem) -> ProposedPlan:
     corners = _corners(problem, pts)
     path_pieces = walk(pts, corners)
     refs = _theta1_refs(path_pieces)
-    lines_geo, arcs_geo = path_pieces[0::2], path_pieces[1::2]
+    # walk() alternates line, arc, line, ...: the even pieces are the lines, the odd the arcs
+    lines_geo = cast(tuple[StraightPiece, ...], path_pieces[0::2])
+    arcs_geo = cast(tuple[ArcPiece, ...], path_pieces[1::2])
     v_arc = min(planner.corner_speed_limit, planner.rated_speed * (1.0 - SPEED_MARGIN))
     # what each line admits at its start and end, and the arcs between them
     caps = [line_end_caps(problem, ln, refs[2 * k]) for k, ln in enumerate(lines_geo)]

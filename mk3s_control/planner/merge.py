@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +20,7 @@ from .. import validation as v
 from ..exceptions import ParameterError, PlanningError
 from ..kinematics import Arm
 from ..trajectory import Trajectory
+from .geometry import Motion
 
 __all__ = [
     "Piece",
@@ -41,7 +42,7 @@ class Piece(ABC):
     duration: float
 
     @abstractmethod
-    def evaluate(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Joint position, velocity and acceleration at local times ``t``.
 
         Parameters
@@ -55,12 +56,12 @@ class Piece(ABC):
             [rad], [rad/s], [rad/s^2].
         """
 
-    def start(self):
+    def start(self) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(q, qd)`` at ``t = 0``, each shape (3,)."""
         q, qd, _ = self.evaluate(np.array([0.0]))
         return q[0], qd[0]
 
-    def end(self):
+    def end(self) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(q, qd)`` at ``t = duration``, each shape (3,)."""
         q, qd, _ = self.evaluate(np.array([self.duration]))
         return q[0], qd[0]
@@ -90,7 +91,9 @@ class JointCorrection:
     tau: float
     at_end: bool = False
 
-    def evaluate(self, t, duration):
+    def evaluate(
+        self, t: np.ndarray, duration: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return the correction and its two time derivatives.
 
         Parameters
@@ -153,12 +156,12 @@ class CartesianPiece(Piece):
         self,
         label: str,
         duration: float,
-        motion: Callable,
-        link_lengths,
+        motion: Motion,
+        link_lengths: Arm | Sequence[float],
         elbow: str,
         theta1_ref: float,
         corrections: Sequence[JointCorrection] = (),
-    ):
+    ) -> None:
         self.label = label
         self.duration = v.positive_scalar("duration", duration)
         self.motion = motion
@@ -168,7 +171,7 @@ class CartesianPiece(Piece):
         self.theta1_ref = float(theta1_ref)
         self.corrections = tuple(corrections)
 
-    def evaluate(self, t):  # noqa: D102 (documented in Piece)
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # noqa: D102 (documented in Piece)
         t = np.atleast_1d(np.asarray(t, dtype=float))
         x, xd, xdd = self.motion(t)
         q, qd, qdd = self.arm.joint_motion(x, xd, xdd, self.elbow, self.theta1_ref)
@@ -178,7 +181,9 @@ class CartesianPiece(Piece):
         return q, qd, qdd
 
 
-def merge_pieces(pieces: Sequence[Piece], sample_time, link_lengths) -> Trajectory:
+def merge_pieces(
+    pieces: Sequence[Piece], sample_time: float, link_lengths: Arm | Sequence[float]
+) -> Trajectory:
     """Lay pieces end to end and sample them every ``t_s``.
 
     Parameters

@@ -6,6 +6,7 @@ All values are SI: speeds in m/s, lengths in m, times in s.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import Any
 
 from .. import validation as v
 from ..exceptions import ParameterError
@@ -66,7 +67,7 @@ class PlannerParams:
     conventional_speed: float = 0.05
     via_spacing: float = 0.001
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name == "corner_speed" and isinstance(value, str):
@@ -94,7 +95,7 @@ class PlannerParams:
         """
         return self.rated_speed if self.corner_speed == "auto" else self.corner_speed
 
-    def replace(self, **changes) -> PlannerParams:
+    def replace(self, **changes: Any) -> PlannerParams:
         """Return a copy with some fields changed (validated again).
 
         Parameters

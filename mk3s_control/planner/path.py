@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.optimize import minimize_scalar
 
 from .. import validation as v
@@ -74,7 +75,7 @@ class ObjectivePath:
     link_lengths: tuple = field(default=DEFAULT_LINK_LENGTHS)
     elbow: str = "up"
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         pts = v.finite_array("points", self.points)
         if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
             raise ParameterError(f"points must have shape (m, 3) with m >= 2, got {pts.shape}")
@@ -127,7 +128,7 @@ class ObjectivePath:
         p = self.points
         return np.array([angle_at(p[k - 1], p[k], p[k + 1]) for k in range(1, self.n_points - 1)])
 
-    def point_at(self, s) -> tuple[np.ndarray, np.ndarray]:
+    def point_at(self, s: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Point at arc length ``s`` along the polyline.
 
         Parameters
@@ -149,7 +150,7 @@ class ObjectivePath:
         x = self.points[seg] + (s - cum[seg])[:, None] * self.directions[seg]
         return x, seg
 
-    def distance(self, x) -> np.ndarray:
+    def distance(self, x: ArrayLike) -> np.ndarray:
         """Distance of points from the polyline (the error ``e`` of constraint 7).
 
         Parameters
@@ -184,7 +185,7 @@ class ObjectivePath:
         l1, l2, l3 = self.link_lengths
         lo, hi = abs(l2 - l3), l2 + l3
         d = self._reach(self.points)
-        for k in np.flatnonzero((d > hi) | (d < lo)):
+        for k in np.flatnonzero((d > hi) | (d < lo)).tolist():
             raise UnreachableError(
                 f"points[{k}] = {self.points[k].tolist()} is outside the reachable workspace: "
                 f"distance {d[k]:.6g} m from the shoulder, outside [{lo:.6g}, {hi:.6g}] m"

@@ -73,7 +73,7 @@ class PlanningProblem:
     arm: Arm = field(init=False, repr=False)
     accel_max: np.ndarray = field(init=False, repr=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name, cls, article in (
             ("path", ObjectivePath, "an"),
             ("robot", RobotParams, "a"),

@@ -51,12 +51,17 @@ the final profile's speeds from above (a lower limit only slows it down).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..exceptions import PlanningError
+from ..exceptions import ParameterError, PlanningError
 from .limits import AccelLimits
+
+if TYPE_CHECKING:
+    from .geometry import ArcPiece, Motion, StraightPiece
 
 __all__ = [
     "SpeedProfile",
@@ -97,7 +102,9 @@ def grid(length: float, spacing: float, minimum: int = 8) -> np.ndarray:
     return np.linspace(0.0, length, n + 1)
 
 
-def interval_constraints(qp, qpp, ds, limit):
+def interval_constraints(
+    qp: np.ndarray, qpp: np.ndarray, ds: np.ndarray, limit: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Return the six affine constraints of every interval and its feasibility cap.
 
     Parameters
@@ -153,7 +160,14 @@ def _backward_terms(beta, w, ds):
     return p, r, neg_cap
 
 
-def backward_pass(beta, w, xcap, ds, cap, x_end):
+def backward_pass(
+    beta: np.ndarray,
+    w: np.ndarray,
+    xcap: np.ndarray,
+    ds: np.ndarray,
+    cap: np.ndarray,
+    x_end: float,
+) -> np.ndarray:
     """Largest controllable ``x = sdot^2`` at each grid point, from the end backwards.
 
     Parameters
@@ -205,7 +219,9 @@ def backward_pass(beta, w, xcap, ds, cap, x_end):
     return k
 
 
-def forward_pass(beta, w, ds, k, x0):
+def forward_pass(
+    beta: np.ndarray, w: np.ndarray, ds: np.ndarray, k: np.ndarray, x0: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Fastest admissible profile from ``x0``: the largest ``u`` that stays controllable.
 
     Parameters
@@ -268,7 +284,12 @@ def forward_pass(beta, w, ds, k, x0):
     return x, u
 
 
-def interval_limits(limits: AccelLimits, qp, x_hat, reserve=None) -> np.ndarray:
+def interval_limits(
+    limits: AccelLimits,
+    qp: np.ndarray,
+    x_hat: np.ndarray | None,
+    reserve: np.ndarray | None = None,
+) -> np.ndarray:
     """Each interval's acceleration limit, for joint speeds at most those of ``x_hat``.
 
     Parameters
@@ -290,11 +311,18 @@ def interval_limits(limits: AccelLimits, qp, x_hat, reserve=None) -> np.ndarray:
         ``min`` over the interval's two ends of the derated limit at the joint
         speeds ``|q'_j| sqrt(x_hat)``, less ``reserve``, times ``1 - MARGIN``
         [rad/s^2].
+
+    Raises
+    ------
+    ParameterError
+        If ``x_hat`` is None for limits that depend on speed.
     """
     n = qp.shape[0] - 1
     if limits.constant:
         lim = np.broadcast_to(limits.static, (n, 3)).copy()
     else:
+        if x_hat is None:
+            raise ParameterError("x_hat is needed for limits derated with speed")
         speed = np.abs(qp) * np.sqrt(np.maximum(x_hat, 0.0))[:, None]
         lim = limits.at(np.maximum(speed[:-1], speed[1:]))
     if reserve is not None:
@@ -309,7 +337,15 @@ def _solve(qp, qpp, ds, lim, cap, x0, x_end):
     return x, u, k
 
 
-def plan_profile(joint_path, s, limits: AccelLimits, cap, x0, x_end, reserve=None):
+def plan_profile(
+    joint_path: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]],
+    s: np.ndarray,
+    limits: AccelLimits,
+    cap: np.ndarray,
+    x0: float,
+    x_end: float,
+    reserve: np.ndarray | None = None,
+) -> tuple[SpeedProfile, float]:
     """Fastest speed profile along a piece, with (5) held between grid points too.
 
     Parameters
@@ -406,8 +442,13 @@ class SpeedProfile:
 
     s: np.ndarray
     x: np.ndarray
+    # derived in __post_init__ (declared for type checkers; not constructor arguments)
+    speed: np.ndarray = field(init=False, repr=False)
+    accel: np.ndarray = field(init=False, repr=False)
+    times: np.ndarray = field(init=False, repr=False)
+    duration: float = field(init=False, repr=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         x = np.maximum(np.asarray(self.x, dtype=float), 0.0)
         sd = np.sqrt(x)
         ds = np.diff(self.s)
@@ -427,7 +468,7 @@ class SpeedProfile:
         """Length of the piece [m]."""
         return float(self.s[-1])
 
-    def at(self, t):
+    def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Arc length, speed and path acceleration at local times ``t``.
 
         Parameters
@@ -447,7 +488,7 @@ class SpeedProfile:
         s = np.minimum(self.s[i] + self.speed[i] * tau + 0.5 * acc * tau * tau, self.s[i + 1])
         return s, np.maximum(self.speed[i] + acc * tau, 0.0), acc
 
-    def motion(self, geometry):
+    def motion(self, geometry: StraightPiece | ArcPiece) -> Motion:
         """Return the Cartesian motion along a piece of path run with this profile.
 
         Parameters

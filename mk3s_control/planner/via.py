@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .. import validation as v
 from ..exceptions import ParameterError, PlanningError
@@ -36,7 +37,7 @@ _EPS = float(np.finfo(float).eps)
 _MAX_STEP_ITER = 12
 
 
-def via_step_time(dq, qd, accel_max) -> float:
+def via_step_time(dq: ArrayLike, qd: ArrayLike, accel_max: ArrayLike) -> float:
     """Shortest time for one via step in which no joint exceeds its limit.
 
     Parameters
@@ -163,7 +164,14 @@ class ViaPointRun:
     reached: bool
 
     @classmethod
-    def plan(cls, q_via, qd0, accel_max, arm, stop_speed) -> ViaPointRun:
+    def plan(
+        cls,
+        q_via: np.ndarray,
+        qd0: np.ndarray,
+        accel_max: np.ndarray | AccelLimits,
+        arm: Arm,
+        stop_speed: float,
+    ) -> ViaPointRun:
         """Run the via-point algorithm on checked input (see :func:`via_point_run`).
 
         Parameters
@@ -194,7 +202,7 @@ class ViaPointRun:
         limits = accel_max if isinstance(accel_max, AccelLimits) else AccelLimits.of(accel_max)
         return _run(q_via, qd0, limits, arm, stop_speed)
 
-    def evaluate(self, t):
+    def evaluate(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return ``(q, qd, qdd)`` at given times by eqs. (13), (14).
 
         Parameters
@@ -213,7 +221,7 @@ class ViaPointRun:
         q = self.q[k] + self.qd[k] * dt + 0.5 * self.qdd[k] * dt * dt
         return q, self.qd[k] + self.qdd[k] * dt, self.qdd[k].copy()
 
-    def substeps(self, n=_SUBSTEPS) -> np.ndarray:
+    def substeps(self, n: int = _SUBSTEPS) -> np.ndarray:
         """Return times with ``n`` points per step, ``0`` and ``duration`` included.
 
         Parameters
@@ -232,7 +240,7 @@ class ViaPointRun:
         t = np.concatenate((t, ends[-1:]))
         return np.unique(np.clip(t, 0.0, self.duration))
 
-    def truncated(self, duration) -> ViaPointRun:
+    def truncated(self, duration: float) -> ViaPointRun:
         """Return the run cut at a given time.
 
         Parameters
@@ -257,7 +265,13 @@ class ViaPointRun:
         )
 
 
-def via_point_run(q_via, qd0, accel_max, link_lengths, stop_speed=math.inf) -> ViaPointRun:
+def via_point_run(
+    q_via: ArrayLike,
+    qd0: ArrayLike,
+    accel_max: ArrayLike,
+    link_lengths: ArrayLike,
+    stop_speed: float = math.inf,
+) -> ViaPointRun:
     """Run the via-point algorithm of section 3.3.1 from the first via point.
 
     Parameters
@@ -401,15 +415,15 @@ def _run(q_via, qd0, limits: AccelLimits, arm, stop) -> ViaPointRun:
         ):
             reached = True
             break
-    durs = np.array(durs)
-    starts = np.concatenate(([0.0], np.cumsum(durs)[:-1]))
+    dur = np.array(durs)
+    starts = np.concatenate(([0.0], np.cumsum(dur)[:-1]))
     return ViaPointRun(
         starts,
         np.array(steps_q),
         np.array(steps_qd),
         np.array(steps_qdd),
-        float(starts[-1] + durs[-1]),
-        durs,
+        float(starts[-1] + dur[-1]),
+        dur,
         reached,
     )
 
@@ -450,13 +464,13 @@ class ViaPiece(Piece):
         towards ``P1`` and played from ``P_R`` to ``P2``).
     """
 
-    def __init__(self, label: str, run: ViaPointRun, reverse: bool = False):
+    def __init__(self, label: str, run: ViaPointRun, reverse: bool = False) -> None:
         self.label = label
         self.run = run
         self.reverse = bool(reverse)
         self.duration = run.duration
 
-    def evaluate(self, t):  # noqa: D102 (documented in Piece)
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # noqa: D102 (documented in Piece)
         t = np.atleast_1d(np.asarray(t, dtype=float))
         if not self.reverse:
             return self.run.evaluate(t)

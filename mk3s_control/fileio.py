@@ -305,7 +305,7 @@ def csv_text(
     header: Sequence[str],
     columns: Sequence[Sequence[float] | np.ndarray],
     *,
-    text_columns: Sequence[Sequence[str]] = (),
+    text_columns: Sequence[Sequence[str] | np.ndarray] = (),
 ) -> str:
     """Render numeric columns (and trailing text columns) as CSV, 17 significant digits.
 
@@ -315,7 +315,7 @@ def csv_text(
         Column names (numeric columns first).
     columns : sequence of (ndarray or sequence of float)
         The numeric columns, each of length n.
-    text_columns : sequence of sequence of str, keyword-only
+    text_columns : sequence of (ndarray or sequence of str), keyword-only
         Text columns written after the numeric ones.
 
     Returns

@@ -9,13 +9,18 @@ same draws are used for every compensator, so the comparison is paired.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from .closed_loop import COMPENSATORS, evaluate
 from .config import Config, default_config
 from .exceptions import ParameterError
+
+if TYPE_CHECKING:
+    from .trajectory import Trajectory
 
 __all__ = ["RobustnessRow", "gain_errors", "compare_compensators"]
 
@@ -80,7 +85,7 @@ def gain_errors(samples: int, spread: float, seed: int) -> np.ndarray:
 
 def compare_compensators(
     config: Config | None = None,
-    kinds=COMPENSATORS,
+    kinds: Sequence[str] = COMPENSATORS,
     *,
     samples: int = 16,
     spread: float = 0.2,
@@ -150,7 +155,8 @@ def compare_compensators(
                     sample=i,
                     kp_factor=tuple(float(x) for x in fkp),
                     kv_factor=tuple(float(x) for x in fkv),
-                    motion_time_s=plan.trajectory.duration,
+                    # ExperimentPlan.trajectory is annotated object (experiment.py, PENDING)
+                    motion_time_s=cast("Trajectory", plan.trajectory).duration,
                     max_contour_error_m=float(loop.contour_error.max()),
                     saturated_fraction=float(loop.response.saturated[:n].mean(axis=0).max()),
                 )

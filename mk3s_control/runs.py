@@ -7,13 +7,14 @@ by the metrics (saturation intervals S1, S2, ...).
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .exceptions import ParameterError
 
 __all__ = ["true_runs", "value_runs"]
 
 
-def value_runs(*columns) -> list[tuple[int, int]]:
+def value_runs(*columns: ArrayLike) -> list[tuple[int, int]]:
     """Return the maximal runs of samples on which every column keeps its value.
 
     Parameters
@@ -59,7 +60,7 @@ def value_runs(*columns) -> list[tuple[int, int]]:
     return list(zip(starts, stops, strict=True))
 
 
-def true_runs(mask) -> list[tuple[int, int]]:
+def true_runs(mask: ArrayLike) -> list[tuple[int, int]]:
     """Return the runs of True in a boolean vector.
 
     Parameters

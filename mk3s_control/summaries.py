@@ -11,8 +11,12 @@ simulated response, nothing is quoted.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .experiment import ExperimentResult
 
 __all__ = ["CornerRow", "SaturationRow", "corner_rows", "saturation_rows"]
 
@@ -89,7 +93,7 @@ def _circle_radius(p0, p1, p2) -> float:
     return float(a * b * c / (2 * area2)) if area2 > 0 else float("nan")
 
 
-def corner_rows(result) -> list:
+def corner_rows(result: ExperimentResult) -> list[CornerRow]:
     """Measure every corner of a run: angle, planned radius and speed, largest error.
 
     Parameters
@@ -142,7 +146,7 @@ def corner_rows(result) -> list:
     return rows
 
 
-def saturation_rows(result) -> list:
+def saturation_rows(result: ExperimentResult) -> list[SaturationRow]:
     """List the saturation intervals of a run with their peak demand.
 
     Parameters

@@ -21,7 +21,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import sympy
 
 __all__ = [
     "joint_symbols",
@@ -38,7 +41,7 @@ __all__ = [
 
 
 @cache
-def joint_symbols():
+def joint_symbols() -> tuple[tuple[sympy.Symbol, ...], tuple[sympy.Symbol, ...]]:
     """Return the sympy symbols of the arm.
 
     Returns
@@ -56,7 +59,7 @@ def joint_symbols():
 
 
 @cache
-def forward_kinematics_expr():
+def forward_kinematics_expr() -> sympy.Matrix:
     """Return eq. (1), the end-effector position, as a 3x1 sympy Matrix.
 
     Returns
@@ -79,7 +82,7 @@ def forward_kinematics_expr():
 
 
 @cache
-def jacobian_expr():
+def jacobian_expr() -> sympy.Matrix:
     """Return the Jacobian ``J = d(x, y, z)/d(theta)`` derived from eq. (1).
 
     Returns
@@ -98,7 +101,7 @@ def jacobian_expr():
 
 
 @cache
-def chapter_jacobian_expr():
+def chapter_jacobian_expr() -> sympy.Matrix:
     """Return the Jacobian exactly as printed in the chapter (section 2.1).
 
     Returns
@@ -122,7 +125,7 @@ def chapter_jacobian_expr():
 
 
 @cache
-def jacobian_det_expr():
+def jacobian_det_expr() -> sympy.Expr:
     """Return ``det J`` simplified [m^3/rad^3].
 
     Notes
@@ -146,7 +149,7 @@ def _servo_symbols():
 
 
 @cache
-def servo_tf_expr():
+def servo_tf_expr() -> sympy.Expr:
     """Return ``Theta(s)/U(s)`` derived from eq. (4) without saturation.
 
     Returns
@@ -169,7 +172,7 @@ def servo_tf_expr():
 
 
 @cache
-def chapter_eq3_tf_expr():
+def chapter_eq3_tf_expr() -> sympy.Expr:
     """Return eq. (3) as printed: ``Kp*Kv / (s^2 + 2*Kv*s + Kp*Kv)``."""
     s, kp, kv = _servo_symbols()
     return kp * kv / (s**2 + 2 * kv * s + kp * kv)
@@ -298,7 +301,7 @@ def goto_derivation() -> GotoDerivation:
 
 
 @cache
-def chapter_goto_coefficients():
+def chapter_goto_coefficients() -> tuple[tuple[sympy.Expr, ...], int]:
     """Return ``a0..a3`` of eq. (16) and its leading sign, exactly as printed.
 
     Returns

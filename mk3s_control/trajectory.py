@@ -13,10 +13,12 @@ the taught data as optional columns (:func:`read_taught_data`).
 from __future__ import annotations
 
 import csv
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import validation as v
 from .exceptions import ParameterError
@@ -74,7 +76,7 @@ class Trajectory:
     speed: np.ndarray
     labels: np.ndarray
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         t = v.finite_array("t", self.t)
         if t.ndim != 1 or t.shape[0] < 2:
             raise ParameterError(f"t must have shape (n,) with n >= 2, got shape {t.shape}")
@@ -169,7 +171,7 @@ class Trajectory:
         stops = np.concatenate((change, [lab.shape[0]]))
         return [(str(lab[a]), int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
 
-    def to_csv(self, path, *, taught=None) -> Path:
+    def to_csv(self, path: str | os.PathLike[str], *, taught: ArrayLike | None = None) -> Path:
         """Write the trajectory (and optionally its taught data) to a CSV file, atomically.
 
         This is the file ``mk3s-control plan`` and ``mk3s-control simulate``
@@ -232,7 +234,7 @@ class Trajectory:
         return path
 
     @classmethod
-    def from_csv(cls, path) -> Trajectory:
+    def from_csv(cls, path: str | os.PathLike[str]) -> Trajectory:
         """Read a trajectory from the CSV file of :meth:`to_csv`.
 
         Reads the ``trajectory.csv`` of ``mk3s-control plan`` and
@@ -271,7 +273,7 @@ class Trajectory:
         )
 
 
-def read_taught_data(path) -> np.ndarray:
+def read_taught_data(path: str | os.PathLike[str]) -> np.ndarray:
     """Read the taught data ``u`` from a trajectory CSV file.
 
     Parameters

@@ -60,9 +60,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import cast
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .. import validation as v
 from ..exceptions import ParameterError, PlanningError
@@ -80,6 +81,9 @@ from .topp import (
     plan_profile,
 )
 from .via import ViaPiece, ViaPointRun, via_point_run, via_step_time
+
+if TYPE_CHECKING:
+    from .problem import PlanningProblem
 
 # the via-point algorithm lives in .via; its names stay importable from here
 __all__ = [
@@ -177,14 +181,14 @@ class _Segment:
 
 
 def plan_line(
-    p1,
-    p2,
-    v1,
-    v2,
+    p1: ArrayLike,
+    p2: ArrayLike,
+    v1: float,
+    v2: float,
     *,
     label: str,
-    accel_max,
-    link_lengths,
+    accel_max: ArrayLike,
+    link_lengths: ArrayLike,
     elbow: str,
     rated_speed: float,
     tolerance: float,
@@ -276,7 +280,9 @@ def plan_line(
     return _plan(seg)
 
 
-def plan_segment(problem, piece: StraightPiece, v1: float, v2: float, theta1_ref: float):
+def plan_segment(
+    problem: PlanningProblem, piece: StraightPiece, v1: float, v2: float, theta1_ref: float
+) -> LinePlan:
     """Plan one straight piece of a validated problem (what :func:`plan_line` does, unchecked).
 
     Parameters

@@ -402,7 +402,8 @@ def _sequence(value, n=None):
     return list(value)
 
 
-def normalize(k: Key, value: object) -> object:
+# Any: a float, str, tuple or None by the key's kind (the Returns below)
+def normalize(k: Key, value: object) -> Any:
     """Check a value against its key and return it in canonical form.
 
     Parameters

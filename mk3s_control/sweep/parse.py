@@ -6,6 +6,7 @@ See :mod:`mk3s_control.sweep` for the format.
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -93,8 +94,8 @@ def _parse_parameter(i: int, body, max_settings=None) -> Parameter:
         check_settings(num, max_settings, f"values in {where}'s linspace")
         if num > 1 and start == stop:
             raise SweepError(f"{where}: linspace start == stop repeats one value {num} times")
-        vals = tuple(float(x) for x in np.linspace(start, stop, num))
-        return Parameter(name, "values", vals, joint, relative)
+        grid = tuple(float(x) for x in np.linspace(start, stop, num))
+        return Parameter(name, "values", grid, joint, relative)
     if not (isinstance(arg, list) and len(arg) == 2):
         names = "low, high" if form == "uniform" else "mean, std"
         raise SweepError(f"{where}: {form} must be [{names}], got {arg!r}")
@@ -125,7 +126,11 @@ def _grid_value(where, k, x, joint, relative):
 
 
 def sweep_spec(
-    data: dict, *, base: Config | None = None, root=None, max_settings: int | None = None
+    data: dict,
+    *,
+    base: Config | None = None,
+    root: str | os.PathLike[str] | None = None,
+    max_settings: int | None = None,
 ) -> SweepSpec:
     """Build a :class:`SweepSpec` from parsed TOML or a plain dict.
 
@@ -184,7 +189,7 @@ def _sweep_spec(data, base, root, max_settings):
     if not isinstance(params, list):
         raise SweepError(f"parameter must be a list of tables ([[parameter]]), got {params!r}")
     parsed = tuple(_parse_parameter(i, p, max_settings) for i, p in enumerate(params))
-    seen = {}
+    seen: dict[str, str] = {}
     for p in parsed:
         for target in _targets(p):
             if target in seen:
@@ -263,7 +268,7 @@ def _parse_base(value, base, root) -> Config:
     raise SweepError(f"base must be a file name or a table of configuration tables, got {value!r}")
 
 
-def load_sweep_spec(path, *, max_settings: int | None = None) -> SweepSpec:
+def load_sweep_spec(path: str | os.PathLike[str], *, max_settings: int | None = None) -> SweepSpec:
     """Read a sweep specification from a TOML file.
 
     Parameters

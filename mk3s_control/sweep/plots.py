@@ -30,11 +30,18 @@ imported on first use.
 from __future__ import annotations
 
 import io
+import os
 import textwrap
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..fileio import atomic_write_bytes
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from .results import SweepResult
 
 __all__ = ["plot_sweep", "write_summary"]
 
@@ -394,7 +401,7 @@ def _random_pages(result):
     return figs
 
 
-def plot_sweep(result) -> list:
+def plot_sweep(result: SweepResult) -> list[Figure]:
     """Plot a sweep's metrics against its varied parameters.
 
     Parameters
@@ -422,7 +429,7 @@ def plot_sweep(result) -> list:
     return figs
 
 
-def write_summary(result, path) -> None:
+def write_summary(result: SweepResult, path: str | os.PathLike[str]) -> None:
     """Write the sweep's plots to a PDF file atomically (fixed metadata, no timestamps).
 
     Parameters

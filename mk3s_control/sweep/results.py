@@ -6,14 +6,21 @@ import csv
 import io
 import math
 import os
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..config.schema import is_real
 from ..exceptions import ParameterError
 from ..fileio import atomic_write_text
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from .spec import SweepSpec
 
 __all__ = [
     "JOINTS",
@@ -59,7 +66,7 @@ def _cell(value) -> str:
     return str(value)
 
 
-def row_line(row: dict, columns) -> str:
+def row_line(row: dict, columns: Sequence[str]) -> str:
     """Return one row of ``results.csv`` as a complete CSV line (with its newline).
 
     Parameters
@@ -93,7 +100,9 @@ def _parse_value(col: str, text: str):
         return text
 
 
-def parse_lines(text: str, columns):
+def parse_lines(
+    text: str, columns: Sequence[str] | None
+) -> tuple[list[str] | None, list[dict], int]:
     """Parse ``results.csv`` text; incomplete and foreign lines are dropped.
 
     Parameters
@@ -143,7 +152,7 @@ def parse_lines(text: str, columns):
     return header, rows, dropped
 
 
-def canonical_row(line: str, columns) -> dict:
+def canonical_row(line: str, columns: Sequence[str]) -> dict:
     """Parse a row as it reads back from ``results.csv`` (so fresh and resumed rows are alike).
 
     Parameters
@@ -161,7 +170,7 @@ def canonical_row(line: str, columns) -> dict:
     return {c: _parse_value(c, x) for c, x in zip(columns, cells, strict=True)}
 
 
-def read_results(path) -> list:
+def read_results(path: str | os.PathLike[str]) -> list[dict]:
     """Read a sweep's ``results.csv`` (a truncated last line is dropped).
 
     Parameters
@@ -211,7 +220,7 @@ def append_line(fd: int, data: bytes) -> None:
         raise
 
 
-def write_sorted(path: Path, rows, columns) -> None:
+def write_sorted(path: Path, rows: Iterable[dict], columns: Sequence[str]) -> None:
     """Write ``results.csv`` atomically: the header, then the rows in setting order.
 
     Parameters
@@ -246,7 +255,7 @@ class SweepResult:
         Settings computed in this call (the others were resumed from ``output``).
     """
 
-    spec: object
+    spec: SweepSpec
     rows: tuple
     output: Path | None = None
     new: int = 0
@@ -423,7 +432,7 @@ class SweepResult:
         ranked = sorted(self.by_grid_point(), key=key)
         return [{"rank": i, **g} for i, g in enumerate(ranked, 1)]
 
-    def plot(self):
+    def plot(self) -> list[Figure]:
         """Plot the metrics against the varied parameters.
 
         Returns
@@ -440,7 +449,7 @@ def _value(v) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
-def summary_lines(result, n: int = 5) -> list:
+def summary_lines(result: SweepResult, n: int = 5) -> list[str]:
     """Return the sweep's answer in a few lines, as ``mk3s-control sweep`` prints it.
 
     Parameters

@@ -14,6 +14,7 @@ import sys
 import warnings
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..config.schema import is_real
 from ..exceptions import Mk3sError
@@ -31,6 +32,9 @@ from .results import (
     write_sorted,
 )
 from .spec import Setting, SweepError, SweepSpec, setting_config
+
+if TYPE_CHECKING:
+    import distributed
 
 __all__ = ["SweepInterrupted", "evaluate_setting", "run_sweep"]
 
@@ -51,12 +55,12 @@ class SweepInterrupted(KeyboardInterrupt):
         The results file (``None`` for an in-memory sweep).
     """
 
-    def __init__(self, done: int, total: int, path):
+    def __init__(self, done: int, total: int, path: Path | None) -> None:
         super().__init__(f"{done} of {total} settings done")
         self.done, self.total, self.path = done, total, path
 
 
-def _one_line(text: str) -> str:
+def _one_line(text: object) -> str:
     return " ".join(str(text).split())
 
 
@@ -160,7 +164,7 @@ def _check_output(out: Path, spec: SweepSpec, force: bool):
             )
         return [], False
     ids = {s.id for s in spec.settings()}
-    unique = {}
+    unique: dict[str, dict] = {}
     for r in rows:
         if r["id"] in ids:
             unique.setdefault(r["id"], r)
@@ -232,11 +236,11 @@ def _one_blas_thread():
 def _iterate(todo, workers, client):
     """Yield rows of ``todo`` as they finish (any order)."""
     if client is not None:
-        from distributed import as_completed
+        from distributed import as_completed as dask_as_completed
 
         futures = client.map(evaluate_setting, todo, key=[f"mk3s-sweep-{s.id}" for s in todo])
         try:
-            for fut in as_completed(futures):
+            for fut in dask_as_completed(futures):
                 try:
                     row = fut.result()
                 except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker
@@ -300,12 +304,12 @@ def _stop_pool(pool) -> None:
 
 
 def run_sweep(
-    spec,
-    output=None,
+    spec: SweepSpec | dict | str | os.PathLike[str],
+    output: str | os.PathLike[str] | None = None,
     *,
     workers: int | None = 1,
-    scheduler=None,
-    client=None,
+    scheduler: str | None = None,
+    client: distributed.Client | None = None,
     force: bool = False,
     progress: bool = False,
     connect_timeout: float = 5.0,
@@ -412,7 +416,7 @@ def _run(spec, settings, out, done_rows, rewrite, workers, client, progress, sum
     columns = spec.columns
     done = {r["id"]: r for r in done_rows}
     fd = None
-    res_path = None
+    res_path: Path | None = None
     if out is not None:
         meta = {
             "fingerprint": spec.fingerprint,
@@ -462,7 +466,7 @@ def _run(spec, settings, out, done_rows, rewrite, workers, client, progress, sum
     finally:
         if bar is not None:
             bar.close()
-        if fd is not None:
+        if fd is not None and res_path is not None:  # fd is open on res_path
             os.close(fd)
             try:
                 write_sorted(res_path, done.values(), columns)

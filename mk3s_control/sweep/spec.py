@@ -14,12 +14,16 @@ import itertools
 import json
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..config import Config, all_keys, config_from_dict
 from ..exceptions import ParameterError
 from .results import METRIC_COLUMNS, TAIL_COLUMNS
+
+if TYPE_CHECKING:
+    from ..config.schema import Key
 
 __all__ = [
     "ALIASES",
@@ -87,7 +91,7 @@ class Parameter:
     relative: bool = False
 
     @property
-    def key(self):
+    def key(self) -> Key:
         """The parameter's :class:`~mk3s_control.config.Key` (units, kind, bounds)."""
         return SWEEPABLE[self.name]
 
@@ -126,7 +130,7 @@ class Parameter:
         joint = f"_j{self.joint}" if self.joint else ""
         return (f"{self.name}{joint}{suffix}",)
 
-    def cells(self, value) -> list:
+    def cells(self, value: Any) -> list[tuple[str, object]]:  # Any: its form is the kind's
         """Return the ``(column, value)`` pairs of one value of the parameter.
 
         Parameters
@@ -199,7 +203,7 @@ class SweepSpec:
     samples: int = 0
     seed: int | None = None
     source: str = "<dict>"
-    _settings: tuple = field(default=None, repr=False, compare=False)
+    _settings: tuple | None = field(default=None, repr=False, compare=False)
 
     @property
     def parameter_columns(self) -> tuple:
@@ -244,9 +248,11 @@ class SweepSpec:
         tuple of Setting
             ``prod(grid sizes) * max(samples, 1)`` settings.
         """
-        if self._settings is None:
-            object.__setattr__(self, "_settings", self._make_settings())
-        return self._settings
+        settings = self._settings
+        if settings is None:
+            settings = self._make_settings()
+            object.__setattr__(self, "_settings", settings)
+        return settings
 
     def __len__(self) -> int:
         n = math.prod(len(p.args) for p in self.parameters if not p.random)
@@ -266,7 +272,7 @@ class SweepSpec:
                     x = rng.normal(a, b, size=(self.samples, p.width))
                 draws[p] = x
         base_repr = repr(self.base)
-        out = []
+        out: list[Setting] = []
         samples = range(self.samples) if randoms else [None]
         for combo in itertools.product(*(p.args for p in grids)):
             grid_values = dict(zip(grids, combo, strict=True))

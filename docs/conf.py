@@ -41,7 +41,10 @@ myst_enable_extensions = ["dollarmath"]
 myst_heading_anchors = 3
 
 autodoc_default_options = {"members": True, "member-order": "bysource"}
-autodoc_typehints = "none"  # numpydoc states the types
+# The numpydoc sections state the types (with shapes and units); the annotations, for type
+# checkers, say the same and would repeat them, some naming types imported only under
+# TYPE_CHECKING that autodoc could not resolve.
+autodoc_typehints = "none"
 numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False

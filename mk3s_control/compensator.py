@@ -248,8 +248,10 @@ def tracking_tf(
     ----------
     kp, kv : float
         Servo gains [1/s].
-    mu1, mu2, gamma : float
-        Compensator poles [rad/s] (as :func:`goto_compensator`).
+    mu1, mu2 : float or complex
+        Regulator poles [rad/s] (as :func:`goto_compensator`).
+    gamma : float
+        Observer pole [rad/s].
     name : str, keyword-only, default "T"
         System name.
     inputs : str, keyword-only, default "q"
@@ -289,8 +291,10 @@ def residual_lag(
     ----------
     kp, kv : float
         Servo gains [1/s].
-    mu1, mu2, gamma : float
-        Compensator poles [rad/s].
+    mu1, mu2 : float or complex
+        Regulator poles [rad/s].
+    gamma : float
+        Observer pole [rad/s].
 
     Returns
     -------
@@ -335,8 +339,10 @@ def compensate(
         Sample time [s], > 0.
     kp, kv : float or array_like, shape (3,)
         Servo gains [1/s], per joint for a 2-D ``q``.
-    mu1, mu2, gamma : float
-        Compensator poles [rad/s], the same for every joint.
+    mu1, mu2 : float or complex
+        Regulator poles [rad/s], the same for every joint.
+    gamma : float
+        Observer pole [rad/s].
     method : {"tustin", "zoh"}, keyword-only
         Discretisation of ``F`` (see :func:`goto_compensator`).
     poles : CompensatorPoles, keyword-only, optional

@@ -412,7 +412,7 @@ def _run_locked(spec, out, force, workers, scheduler, client, progress, summary,
             client.close()
 
 
-def _run(spec, settings, out, done_rows, rewrite, workers, client, progress, summary):
+def _run(spec, settings, out: Path | None, done_rows, rewrite, workers, client, progress, summary):
     columns = spec.columns
     done = {r["id"]: r for r in done_rows}
     fd = None

@@ -12,9 +12,12 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import validation as v
 from .closed_loop import ClosedLoopResult, evaluate, nearest_labels
@@ -22,10 +25,15 @@ from .exceptions import ParameterError
 from .kinematics import Arm
 from .params import RobotParams
 
+if TYPE_CHECKING:
+    from .params import CompensatorPoles
+    from .planner import ObjectivePath
+    from .trajectory import Trajectory
+
 __all__ = ["BoxSearch", "box_servo", "check_box", "gain_box", "joint_runs", "search_box"]
 
 
-def check_box(g) -> float:
+def check_box(g: float) -> float:
     """Validate a gain box's relative half width.
 
     Parameters
@@ -49,7 +57,7 @@ def check_box(g) -> float:
     return g
 
 
-def box_servo(robot: RobotParams, factors) -> RobotParams:
+def box_servo(robot: RobotParams, factors: ArrayLike) -> RobotParams:
     """Return ``robot`` with each joint's gains scaled.
 
     Parameters
@@ -115,16 +123,16 @@ def _joint_key(servo: RobotParams, j: int):
 
 
 def joint_runs(
-    trajectory,
-    path,
+    trajectory: Trajectory,
+    path: ObjectivePath,
     model: RobotParams,
-    servos,
+    servos: Sequence[RobotParams],
     *,
     compensator: str,
-    poles,
+    poles: CompensatorPoles,
     settle_time: float,
     engine: str = "fast",
-) -> tuple:
+) -> tuple[ClosedLoopResult, ...]:
     """Run a plan on each servo, simulating each distinct joint servo once.
 
     Parameters
@@ -273,13 +281,13 @@ class BoxSearch:
 
 
 def search_box(
-    trajectory,
-    path,
+    trajectory: Trajectory,
+    path: ObjectivePath,
     model: RobotParams,
     g: float,
     *,
     compensator: str,
-    poles,
+    poles: CompensatorPoles,
     settle_time: float,
     engine: str = "fast",
     levels: int = 5,
@@ -347,9 +355,9 @@ def search_box(
         return float(path.distance(arm.forward(_columns([theta[k] for k in picks]))).max())
 
     corner_errors = {c: error(c) for c in itertools.product(corners, repeat=3)}
-    best = max(corner_errors, key=corner_errors.get)
-    corner_error = best_error = corner_errors[best]
-    best = list(best)
+    worst_corner = max(corner_errors, key=corner_errors.__getitem__)
+    corner_error = best_error = corner_errors[worst_corner]
+    best = list(worst_corner)
     for _ in range(3):
         moved = False
         for j in range(3):

@@ -49,13 +49,22 @@ from __future__ import annotations
 import contextvars
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from . import validation as v
 from .exceptions import ParameterError, PlanningError
 from .gain_box import check_box, search_box
+
+if TYPE_CHECKING:
+    from .config import Config
+    from .headroom import ClosedLoopCheck, HeadroomPlan
+    from .params import RobotParams
+    from .planner import AccelLimits, ObjectivePath, PlannerParams
+    from .trajectory import Trajectory
 
 __all__ = [
     "PriceRow",
@@ -78,7 +87,7 @@ PRICE_GAINS = (0.0, 0.05, 0.1, 0.15, 0.2)
 _PROBING = contextvars.ContextVar("mk3s_robust_probing", default=False)
 
 
-def gain_uncertainty(config) -> float | None:
+def gain_uncertainty(config: Config) -> float | None:
     """Return ``[planner] gain_uncertainty`` as a number, None for ``"none"``.
 
     Parameters
@@ -91,11 +100,20 @@ def gain_uncertainty(config) -> float | None:
     float or None
         ``g`` in ``[0, 1)``.
     """
-    g = config.planner.gain_uncertainty
-    return None if g == "none" else float(g)
+    g = config.planner.gain_uncertainty  # "none" or a float, as the schema validated it
+    # cast: the key is annotated object in config/tables.py (PENDING)
+    return None if g == "none" else float(cast(float, g))
 
 
-def plan_in_box(path, model, planner, limits, servos, g: float, **kwargs):
+def plan_in_box(
+    path: ObjectivePath,
+    model: RobotParams,
+    planner: PlannerParams,
+    limits: AccelLimits,
+    servos: Sequence[RobotParams],
+    g: float,
+    **kwargs: Any,
+) -> HeadroomPlan:
     """Plan with :func:`~mk3s_control.headroom.plan_closed_loop` until the whole box holds.
 
     Parameters
@@ -151,7 +169,7 @@ def plan_in_box(path, model, planner, limits, servos, g: float, **kwargs):
     rho = constraints.tolerance
     target = kwargs.get("error_target") or rho
     sim = {k: kwargs[k] for k in ("compensator", "poles", "settle_time", "engine") if k in kwargs}
-    inner = dict(kwargs, refine_error=False)
+    inner: dict[str, Any] = dict(kwargs, refine_error=False)
 
     def attempt(planner, limits):
         return plan_closed_loop(path, model, planner, limits, servos, **inner)
@@ -237,7 +255,7 @@ def _less_error(res, rho: float, target: float, gain: float):
     return planner.replace(**changes)
 
 
-def refusal(config, error: PlanningError) -> PlanningError:
+def refusal(config: Config, error: PlanningError) -> PlanningError:
     """Return the error to raise when no plan covers ``[planner] gain_uncertainty``.
 
     Parameters
@@ -284,7 +302,9 @@ def _covers(config, g: float) -> bool:
     return True
 
 
-def largest_gain_uncertainty(config, *, resolution: float = RESOLUTION, high=None) -> float:
+def largest_gain_uncertainty(
+    config: Config, *, resolution: float = RESOLUTION, high: float | None = None
+) -> float:
     """Return the largest gain uncertainty a plan can cover, by bisection.
 
     Parameters
@@ -374,7 +394,9 @@ class PriceRow:
     servos_checked: int
 
 
-def price_table(config=None, gains=PRICE_GAINS) -> list:
+def price_table(
+    config: Config | None = None, gains: Sequence[float] = PRICE_GAINS
+) -> list[PriceRow]:
     """Motion time of the robust plan against the gain uncertainty.
 
     Parameters
@@ -402,7 +424,8 @@ def price_table(config=None, gains=PRICE_GAINS) -> list:
         raise ParameterError(f"config must be a Config, got {type(config).__name__}")
     gains = [check_box(g) for g in gains]
     nominal = plan_experiment(config.replace_key("planner.gain_uncertainty", 0.0), "proposed")
-    t0 = nominal.trajectory.duration
+    # ExperimentPlan's trajectory and check are annotated object (experiment.py, PENDING)
+    t0 = cast("Trajectory", nominal.trajectory).duration
     rows = []
     for g in gains:
         token = _PROBING.set(True)
@@ -413,16 +436,19 @@ def price_table(config=None, gains=PRICE_GAINS) -> list:
             continue
         finally:
             _PROBING.reset(token)
-        check = plan.check
+        check = cast("ClosedLoopCheck | None", plan.check)
+        duration = cast("Trajectory", plan.trajectory).duration
         runs = check.runs if check is not None else ()
         rows.append(
             PriceRow(
                 gain_uncertainty=g,
                 covered=True,
-                motion_time_s=plan.trajectory.duration,
-                slowdown=plan.trajectory.duration / t0,
+                motion_time_s=duration,
+                slowdown=duration / t0,
                 worst_contour_error_m=max((r.max_contour_error for r in runs), default=math.nan),
-                worst_demand_ratio=float(check.demand_ratio.max()) if runs else math.nan,
+                worst_demand_ratio=(
+                    float(check.demand_ratio.max()) if check is not None and runs else math.nan
+                ),
                 servos_checked=len(runs),
             )
         )

@@ -27,10 +27,17 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .exceptions import ParameterError
+
+if TYPE_CHECKING:
+    from .config import Config
+    from .experiment import ExperimentResult
+    from .trajectory import Trajectory
 
 __all__ = [
     "JOINT_NAMES",
@@ -58,7 +65,7 @@ NAMING = {
 }
 
 
-def _joint_columns(prefix, unit, text):
+def _joint_columns(prefix: str, unit: str, text: str) -> list[tuple[str, str, str]]:
     return [(f"{prefix}{j}", unit, f"{text}, joint {j}") for j in (1, 2, 3)]
 
 
@@ -102,7 +109,7 @@ def _version() -> str:
     return __version__
 
 
-def json_value(value):
+def json_value(value: Any) -> Any:
     """Convert a value to JSON-ready Python types.
 
     Parameters
@@ -129,7 +136,7 @@ def json_value(value):
     return value
 
 
-def config_document(config) -> dict:
+def config_document(config: Config) -> dict[str, Any]:
     """Return a configuration as JSON-ready data (TOML tables; keys left out omitted).
 
     Parameters
@@ -145,7 +152,7 @@ def config_document(config) -> dict:
     return json_value(config.to_dict())
 
 
-def config_digest(config) -> str:
+def config_digest(config: Config) -> str:
     """Return a short hash that names a configuration (12 hex digits).
 
     Parameters
@@ -164,14 +171,19 @@ def config_digest(config) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:12]
 
 
-def _columns(spec, header):
+def _columns(spec: Iterable[tuple[str, str, str]], header: Iterable[str]) -> list[dict[str, str]]:
     units = {name: (unit, text) for name, unit, text in spec}
     return [{"name": c, "unit": units[c][0], "description": units[c][1]} for c in header]
 
 
 def trajectory_sidecar(
-    trajectory, *, config=None, method=None, taught=True, joint_names=JOINT_NAMES
-) -> dict:
+    trajectory: Trajectory,
+    *,
+    config: Config | None = None,
+    method: str | None = None,
+    taught: bool = True,
+    joint_names: Sequence[str] = JOINT_NAMES,
+) -> dict[str, Any]:
     """Describe a ``trajectory.csv``: units of its columns, sample time, joints, version.
 
     Parameters
@@ -218,7 +230,7 @@ def trajectory_sidecar(
     return doc
 
 
-def response_csv(result) -> str:
+def response_csv(result: ExperimentResult) -> str:
     """Render a closed-loop run as the text of ``response.csv`` (columns :data:`RESPONSE_COLUMNS`).
 
     Parameters
@@ -246,7 +258,7 @@ def response_csv(result) -> str:
     return csv_text([c for c, _, _ in RESPONSE_COLUMNS], cols)
 
 
-def _method_entry(result) -> dict:
+def _method_entry(result: ExperimentResult) -> dict[str, Any]:
     from dataclasses import asdict
 
     from .metrics import plan_marks
@@ -272,7 +284,9 @@ def _method_entry(result) -> dict:
     }
 
 
-def metrics_document(results, *, extra=None) -> dict:
+def metrics_document(
+    results: Iterable[ExperimentResult], *, extra: Mapping[str, Any] | None = None
+) -> dict[str, Any]:
     """Gather the metrics of runs of one configuration (``metrics.json``, ``simulate --json``).
 
     Parameters
@@ -318,7 +332,7 @@ def metrics_document(results, *, extra=None) -> dict:
     )
 
 
-def _tf_entry(sys) -> dict:
+def _tf_entry(sys: Any) -> dict[str, Any]:
     return {
         "name": sys.name,
         "input": sys.input_labels[0],
@@ -330,7 +344,9 @@ def _tf_entry(sys) -> dict:
     }
 
 
-def models_document(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> dict:
+def models_document(
+    kp: float, kv: float, mu1: complex = -60.0, mu2: complex = -60.0, gamma: float = -200.0
+) -> dict[str, Any]:
     """Describe the servo, the Goto compensator and the tracking system (``models --json``).
 
     Parameters
@@ -396,7 +412,7 @@ def models_document(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0) -> dict:
     return json_value(doc)
 
 
-def check_joint_names(names) -> list:
+def check_joint_names(names: Sequence[str]) -> list[str]:
     """Check three joint names.
 
     Parameters

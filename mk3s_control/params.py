@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -115,7 +116,7 @@ class RobotParams:
         lever = self.link_lengths[1] + self.link_lengths[2]
         return float(np.min(self.rated_joint_speed) * lever)
 
-    def replace(self, **changes) -> RobotParams:
+    def replace(self, **changes: Any) -> RobotParams:
         """Return a copy with some fields changed (validated again).
 
         Parameters

@@ -15,6 +15,10 @@ into ``metrics.json``.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .experiment import ExperimentResult
 
 __all__ = ["SLACK", "promise_violations"]
 
@@ -22,7 +26,7 @@ __all__ = ["SLACK", "promise_violations"]
 SLACK = 1e-9
 
 
-def promise_violations(result) -> tuple:
+def promise_violations(result: ExperimentResult) -> tuple[str, ...]:
     """Return what a simulated run broke of the proposed method's promises.
 
     Parameters
@@ -73,6 +77,6 @@ def promise_violations(result) -> tuple:
         out.append(f"line speed {line:.5g} m/s > v_r {v_r:g} m/s")
     corner = m.max_corner_speed_m_per_s
     v_t = p.corner_speed
-    if v_t != "auto" and not math.isnan(corner) and corner > v_t * (1 + SLACK):
+    if not isinstance(v_t, str) and not math.isnan(corner) and corner > v_t * (1 + SLACK):
         out.append(f"corner speed {corner:.5g} m/s > v_t {v_t:g} m/s")
     return tuple(out)

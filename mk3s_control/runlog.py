@@ -27,11 +27,15 @@ from __future__ import annotations
 
 import csv
 import difflib
+import os
 import re
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .exceptions import ParameterError
 
@@ -150,7 +154,9 @@ class RunLog:
             object.__setattr__(self, name, out)
 
     @classmethod
-    def from_samples(cls, u, theta, sample_time, *, start=0.0) -> RunLog:
+    def from_samples(
+        cls, u: ArrayLike, theta: ArrayLike, sample_time: float, *, start: float = 0.0
+    ) -> RunLog:
         """Build a log on the time base ``start + k * sample_time``.
 
         Parameters
@@ -180,7 +186,8 @@ class RunLog:
         if not (np.isfinite(dt) and dt > 0):
             raise RunLogError(f"sample_time must be finite and positive, got {sample_time!r}")
         n = np.shape(u)[0] if np.ndim(u) else 0
-        return cls(float(start) + np.arange(n) * dt, u, theta)
+        # __post_init__ checks and converts u and theta (the fields' np.ndarray is the result)
+        return cls(float(start) + np.arange(n) * dt, cast(np.ndarray, u), cast(np.ndarray, theta))
 
     @property
     def sample_time(self) -> float:
@@ -196,7 +203,7 @@ class RunLog:
         return int(self.t.shape[0])
 
 
-def _finite(name, value) -> np.ndarray:
+def _finite(name: str, value: ArrayLike) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -208,7 +215,7 @@ def _finite(name, value) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------ files
-def read_run_log(path) -> RunLog:
+def read_run_log(path: str | os.PathLike[str]) -> RunLog:
     """Read and validate a run log CSV.
 
     Parameters
@@ -276,8 +283,8 @@ def _normalise(name: str) -> str:
     return re.sub(r"[^0-9a-z]", "", name.lower())
 
 
-def _column_index(header, where) -> dict:
-    counts = {}
+def _column_index(header: Sequence[str], where: str) -> dict[str, int]:
+    counts: dict[str, int] = {}
     for name in header:
         counts[name] = counts.get(name, 0) + 1
     for name in REQUIRED_COLUMNS:
@@ -296,7 +303,7 @@ def _column_index(header, where) -> dict:
     return {name: header.index(name) for name in REQUIRED_COLUMNS}
 
 
-def _mistyped(name, candidates):
+def _mistyped(name: str, candidates: Sequence[str]) -> str | None:
     """Return the candidate column that looks like ``name`` mistyped, or None."""
     for cand in candidates:
         norm = _normalise(cand)
@@ -307,7 +314,12 @@ def _mistyped(name, candidates):
     return close[0] if close else None
 
 
-def write_run_log(path, log: RunLog, *, extra_columns=None) -> Path:
+def write_run_log(
+    path: str | os.PathLike[str],
+    log: RunLog,
+    *,
+    extra_columns: Mapping[str, ArrayLike] | None = None,
+) -> Path:
     """Write a run log CSV atomically.
 
     Parameters

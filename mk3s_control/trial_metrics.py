@@ -9,11 +9,17 @@ errors, and whether a joint saturated.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import validation as v
 from .exceptions import ParameterError
+
+if TYPE_CHECKING:
+    from .planner.path import ObjectivePath
+    from .trajectory import Trajectory
 
 __all__ = ["LearningMetrics", "learning_metrics", "polyline_distance"]
 
@@ -53,7 +59,7 @@ class LearningMetrics:
         }
 
 
-def polyline_distance(x, pts) -> np.ndarray:
+def polyline_distance(x: ArrayLike, pts: ArrayLike) -> np.ndarray:
     """Distance of each point from the polyline through ``pts``.
 
     Parameters
@@ -87,7 +93,9 @@ def polyline_distance(x, pts) -> np.ndarray:
     return best
 
 
-def learning_metrics(theta, trajectory, path, *, saturated) -> LearningMetrics:
+def learning_metrics(
+    theta: ArrayLike, trajectory: Trajectory, path: ObjectivePath, *, saturated: ArrayLike
+) -> LearningMetrics:
     """Measure one trial against the plan and the objective path (issue 10, item 4).
 
     Parameters

@@ -7,14 +7,17 @@ that names the parameter and the offending value.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .exceptions import ParameterError
 
 __all__: list[str] = []
 
 
-def _fmt(value) -> str:
+def _fmt(value: Any) -> str:
     text = (
         np.array2string(np.asarray(value), precision=6, threshold=8)
         if np.ndim(value)
@@ -23,7 +26,7 @@ def _fmt(value) -> str:
     return text.replace("\n", " ")
 
 
-def _not_bool_or_complex(name: str, value, what: str = "a real number"):
+def _not_bool_or_complex(name: str, value: Any, what: str = "a real number") -> None:
     """Refuse a bool (True is not 1 s) and a complex number (its imaginary part would be lost)."""
     if isinstance(value, (bool, np.bool_)) or np.iscomplexobj(value):
         raise ParameterError(f"{name} must be {what}, got {_fmt(value)}")
@@ -36,7 +39,7 @@ def _not_bool_or_complex(name: str, value, what: str = "a real number"):
         raise ParameterError(f"{name} must be {what}, got {_fmt(list(value))}")
 
 
-def positive_scalar(name: str, value, *, allow_inf: bool = False) -> float:
+def positive_scalar(name: str, value: Any, *, allow_inf: bool = False) -> float:
     """Return ``value`` as a float, checking it is real, finite (or inf if allowed) and > 0."""
     _not_bool_or_complex(name, value)
     try:
@@ -50,7 +53,7 @@ def positive_scalar(name: str, value, *, allow_inf: bool = False) -> float:
     return x
 
 
-def real_scalar(name: str, value) -> float:
+def real_scalar(name: str, value: Any) -> float:
     """Return ``value`` as a finite float."""
     _not_bool_or_complex(name, value)
     try:
@@ -62,7 +65,9 @@ def real_scalar(name: str, value) -> float:
     return x
 
 
-def positive_vector(name: str, value, n: int = 3, *, allow_inf: bool = False) -> np.ndarray:
+def positive_vector(
+    name: str, value: ArrayLike, n: int = 3, *, allow_inf: bool = False
+) -> np.ndarray:
     """Return ``value`` as a float array of shape (n,), broadcasting a scalar.
 
     Every entry must be finite (or inf if allowed) and strictly positive.
@@ -84,7 +89,7 @@ def positive_vector(name: str, value, n: int = 3, *, allow_inf: bool = False) ->
     return arr
 
 
-def delay_vector(name: str, value, n: int = 3) -> tuple:
+def delay_vector(name: str, value: ArrayLike, n: int = 3) -> tuple[int, ...]:
     """Return ``value`` as ``n`` whole numbers >= 0 (delays [samples]); a scalar broadcasts."""
     _not_bool_or_complex(name, value, f"{n} whole numbers >= 0")
     try:
@@ -100,7 +105,7 @@ def delay_vector(name: str, value, n: int = 3) -> tuple:
     return tuple(int(x) for x in arr)
 
 
-def finite_array(name: str, value, last_dim: int | None = None) -> np.ndarray:
+def finite_array(name: str, value: ArrayLike, last_dim: int | None = None) -> np.ndarray:
     """Return ``value`` as a finite float array, optionally checking its last dimension."""
     _not_bool_or_complex(name, value, "an array of real numbers")
     try:
@@ -118,7 +123,7 @@ def finite_array(name: str, value, last_dim: int | None = None) -> np.ndarray:
     return arr
 
 
-def stable_pole(name: str, value) -> float:
+def stable_pole(name: str, value: Any) -> float:
     """Return a real pole ``value`` as a float, checking it lies in the open left half plane."""
     x = real_scalar(name, value)
     if x >= 0:
@@ -126,6 +131,6 @@ def stable_pole(name: str, value) -> float:
     return x
 
 
-def sample_time(name: str, value) -> float:
+def sample_time(name: str, value: Any) -> float:
     """Return a sample time in seconds, checking it is finite and positive."""
     return positive_scalar(name, value)

@@ -50,20 +50,12 @@ PENDING = frozenset(
         "experiment",
         "headroom",
         "cli",
-        "config.tables",
-        "config.core",
         "report",
         "report_pages",
         "plots",
         "learning",
         "identify",
         "real_servo",
-        "runlog",
-        "trial_metrics",
-        "params",
-        "validation",
-        "metadata",
-        "promises",
     )
 )
 

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from ..params import CompensatorPoles, RobotParams
 from .schema import ConfigError, Key
@@ -20,6 +22,10 @@ from .tables import (
     ServoConfig,
     SimulationConfig,
 )
+
+if TYPE_CHECKING:
+    from ..planner.params import PlannerParams
+    from ..real_servo import ServoEffects
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -37,7 +43,7 @@ __all__ = [
 ]
 
 
-def all_keys() -> dict:
+def all_keys() -> dict[str, Key]:
     """Return every configuration key: ``{"table.key": Key}``, in file order.
 
     Returns
@@ -47,8 +53,8 @@ def all_keys() -> dict:
     return {k.path: k for cls in TABLES.values() for k in cls.KEYS.values()}
 
 
-def _tables_of_key() -> dict:
-    out: dict = {}
+def _tables_of_key() -> dict[str, list[str]]:
+    out: dict[str, list[str]] = {}
     for cls in TABLES.values():
         for name in cls.KEYS:
             out.setdefault(name, []).append(cls.TABLE)
@@ -158,16 +164,16 @@ class Config:
 
     def __init__(
         self,
-        robot=None,
-        servo=None,
-        compensator=None,
-        path=None,
-        planner=None,
-        real_servo=None,
-        simulation=None,
-        **keys,
-    ):
-        given = dict(
+        robot: RobotConfig | None = None,
+        servo: ServoConfig | None = None,
+        compensator: CompensatorConfig | None = None,
+        path: PathConfig | None = None,
+        planner: PlannerConfig | None = None,
+        real_servo: RealServoConfig | None = None,
+        simulation: SimulationConfig | None = None,
+        **keys: Any,
+    ) -> None:
+        given: dict[str, Any] = dict(
             robot=robot,
             servo=servo,
             compensator=compensator,
@@ -176,7 +182,7 @@ class Config:
             real_servo=real_servo,
             simulation=simulation,
         )
-        changes: dict = {}
+        changes: dict[str, dict[str, Any]] = {}
         for name, value in keys.items():
             tables = _KEY_TABLES.get(name)
             if tables is None:
@@ -201,17 +207,18 @@ class Config:
             object.__setattr__(self, name, value)
         self._check()
 
-    def _check(self):
+    def _check(self) -> None:
         """Rules across tables (each table checked its own keys already)."""
         # [real_servo] equal to [servo] is the model: one representation (equality, repr and
         # the sweep's setting ids do not depend on how it was written), as the loader always had
         real, servo = self.real_servo, self.servo
         given = [k for k in _REAL_GAINS if getattr(real, k) is not None]
         if given and all(getattr(real, k) == getattr(servo, k) for k in given):
-            same = dataclasses.replace(real, **{k: None for k in given})
+            left_out: dict[str, Any] = dict.fromkeys(given)
+            same = dataclasses.replace(real, **left_out)
             object.__setattr__(self, "real_servo", same)
 
-    def replace(self, **changes) -> Config:
+    def replace(self, **changes: Any) -> Config:
         """Return a copy with some tables or (unique) keys changed.
 
         Parameters
@@ -230,7 +237,7 @@ class Config:
         tables.update({k: changes.pop(k) for k in list(changes) if k in TABLES})
         return Config(**tables, **changes)
 
-    def replace_key(self, key: str, value) -> Config:
+    def replace_key(self, key: str, value: Any) -> Config:
         """Return a copy with one key, named ``"table.key"``, changed.
 
         Parameters
@@ -254,7 +261,7 @@ class Config:
         table = dataclasses.replace(getattr(self, k.table), **{k.name: value})
         return self.replace(**{k.table: table})
 
-    def get_key(self, key: str):
+    def get_key(self, key: str) -> Any:
         """Return the value of ``"table.key"``; a key left out gives its fallback's value.
 
         Parameters
@@ -271,7 +278,7 @@ class Config:
         value = getattr(getattr(self, k.table), k.name)
         return self.get_key(k.fallback) if value is None and k.fallback else value
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, dict[str, Any]]:
         """Return the configuration as TOML-shaped data (keys left out are omitted).
 
         Returns
@@ -280,7 +287,7 @@ class Config:
             ``{table: {key: value}}`` with tuples as lists, which
             :func:`config_from_dict` reads back to an equal ``Config``.
         """
-        out = {}
+        out: dict[str, dict[str, Any]] = {}
         for name in TABLES:
             tab = getattr(self, name)
             out[name] = {
@@ -315,7 +322,7 @@ class Config:
         return self.robot_params.replace(**given) if given else None
 
     @cached_property
-    def real_servo_effects(self):
+    def real_servo_effects(self) -> ServoEffects | None:
         """The effects of ``[real_servo]`` that eq. (4) lacks, as ServoEffects; None when none.
 
         Actuator lag, friction, encoder quantization and noise
@@ -338,10 +345,11 @@ class Config:
     def poles(self) -> CompensatorPoles:
         """``[compensator]`` regulator and observer poles as CompensatorPoles."""
         c = self.compensator
-        return CompensatorPoles(*c.regulator_poles, c.observer_pole)
+        mu1, mu2 = c.regulator_poles  # a "pair" key: two entries
+        return CompensatorPoles(mu1, mu2, c.observer_pole)
 
     @cached_property
-    def planner_params(self):
+    def planner_params(self) -> PlannerParams:
         """The planner's numeric settings (``[planner]`` less the modes) as PlannerParams.
 
         ``rated_speed`` (and ``corner_speed``) are clamped to the robot's
@@ -363,7 +371,7 @@ class Config:
 _RATED_SLACK = 1e-9
 
 
-def _plain(value):
+def _plain(value: Any) -> Any:
     if isinstance(value, tuple):
         return [_plain(v) for v in value]
     return value
@@ -381,7 +389,7 @@ def default_config() -> Config:
     return Config()
 
 
-def config_from_dict(data: dict, base: Config | None = None) -> Config:
+def config_from_dict(data: dict[str, Any], base: Config | None = None) -> Config:
     """Build a :class:`Config` from TOML-shaped data, on top of ``base`` (default the chapter's).
 
     Parameters
@@ -405,7 +413,7 @@ def config_from_dict(data: dict, base: Config | None = None) -> Config:
     base = default_config() if base is None else base
     if not isinstance(data, dict):
         raise ConfigError(f"configuration must be a table, got {type(data).__name__}")
-    tables = {}
+    tables: dict[str, Any] = {}
     for name, body in data.items():
         if name not in TABLES:
             raise ConfigError(f"unknown table [{name}] (known: {', '.join(TABLES)})")
@@ -417,7 +425,7 @@ def config_from_dict(data: dict, base: Config | None = None) -> Config:
     return base.replace(**tables)
 
 
-def load_config(path) -> Config:
+def load_config(path: str | os.PathLike[str]) -> Config:
     """Read a TOML configuration file.
 
     Parameters

@@ -16,13 +16,21 @@ import math
 import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
 from ..exceptions import ParameterError
 
 T = TypeVar("T")
+
+if TYPE_CHECKING:  # PEP 681: tells a checker that table() makes dataclasses (runtime: no-op)
+    from typing_extensions import dataclass_transform
+else:
+
+    def dataclass_transform(**kwargs):
+        return lambda func: func
+
 
 __all__ = [
     "AT_LEAST_ONE",
@@ -235,6 +243,7 @@ def key(default: object, kind: str, unit: str, doc: str, **meta: Any) -> Any:
     return dataclasses.field(default=default, metadata={"key": Key(kind, unit, doc, **meta)})
 
 
+@dataclass_transform(frozen_default=True, field_specifiers=(dataclasses.field,))
 def table(name: str) -> Callable[[type[T]], type[T]]:
     """Make a class a frozen, validated configuration table named ``name``.
 

@@ -8,6 +8,8 @@ numeric layer's own defaults (:class:`~mk3s_control.params.RobotParams`,
 
 from __future__ import annotations
 
+from typing import Any
+
 from ..choices import (
     BUDGET_MODES,
     COMPENSATOR_KINDS,
@@ -33,6 +35,7 @@ from .schema import (
     key,
     show,
     table,
+    table_keys,
 )
 
 __all__ = [
@@ -143,11 +146,12 @@ class CompensatorConfig:
         _POLES.gamma, "number", "rad/s", "observer pole gamma of eq. (16)", bound=NEGATIVE
     )
 
-    def check(self):
+    def check(self) -> None:
         """Check that the regulator poles are real or a complex-conjugate pair."""
-        k = self.KEYS["regulator_poles"]
+        k = table_keys(self)["regulator_poles"]
+        mu1, mu2 = self.regulator_poles  # a "pair" key: two entries
         try:
-            poles = CompensatorPoles(*self.regulator_poles, self.observer_pole)
+            poles = CompensatorPoles(mu1, mu2, self.observer_pole)
         except ParameterError:  # the observer pole is checked already: the pair is wrong
             raise ConfigError(
                 f"{k.path} must be {describe(k)}, got {show(self.regulator_poles)}"
@@ -179,7 +183,7 @@ class PlannerConfig:
     """
 
     method: str = key("proposed", "choice", "", "trajectory planner", choices=METHODS)
-    accel_headroom: object = key(
+    accel_headroom: float | str = key(
         "auto",
         "number",
         "-",
@@ -194,7 +198,7 @@ class PlannerConfig:
         "lower the planned speeds until the simulated speed stays within v_r and v_t",
         choices=HEADROOM_MODES,
     )
-    error_budget: object = key(
+    error_budget: float | str = key(
         "none",
         "number",
         "-",
@@ -202,7 +206,7 @@ class PlannerConfig:
         bound=OPEN_UNIT,
         choices=BUDGET_MODES,
     )
-    gain_uncertainty: object = key(
+    gain_uncertainty: float | str = key(
         "none",
         "number",
         "-",
@@ -215,7 +219,7 @@ class PlannerConfig:
     rated_speed: float = key(
         _PLANNER.rated_speed, "number", "m/s", "rated speed v_r, constraint (6)", bound=POSITIVE
     )
-    corner_speed: object = key(
+    corner_speed: float | str = key(
         _PLANNER.corner_speed,
         "number",
         "m/s",
@@ -250,9 +254,10 @@ class PlannerConfig:
         assumption=True,
     )
 
-    def check(self):
+    def check(self) -> None:
         """Check constraint (6)'s ordering: the corner speed does not exceed the rated speed."""
-        if self.corner_speed != "auto" and self.corner_speed > self.rated_speed:
+        v_t = self.corner_speed
+        if not isinstance(v_t, str) and v_t > self.rated_speed:
             raise ConfigError(
                 f"planner.corner_speed must not exceed planner.rated_speed = "
                 f"{self.rated_speed!r} m/s, got {self.corner_speed!r}"
@@ -333,7 +338,7 @@ class RealServoConfig:
         "standard deviation of white noise on the measured angle",
         bound=NON_NEGATIVE,
     )
-    noise_seed: float = key(
+    noise_seed: int = key(
         0,
         "number",
         "-",
@@ -367,16 +372,15 @@ class SimulationConfig:
     )
 
 
+_TABLE_CLASSES: tuple[Any, ...] = (  # Any: table() sets TABLE and KEYS on each class
+    RobotConfig,
+    ServoConfig,
+    CompensatorConfig,
+    PathConfig,
+    PlannerConfig,
+    RealServoConfig,
+    SimulationConfig,
+)
+
 #: The tables in file order: TOML name -> class.
-TABLES = {
-    cls.TABLE: cls
-    for cls in (
-        RobotConfig,
-        ServoConfig,
-        CompensatorConfig,
-        PathConfig,
-        PlannerConfig,
-        RealServoConfig,
-        SimulationConfig,
-    )
-}
+TABLES: dict[str, Any] = {cls.TABLE: cls for cls in _TABLE_CLASSES}

@@ -9,9 +9,12 @@ eq. (4) and measures the end-effector's distance from the objective path.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import validation as v
 from .choices import COMPENSATOR_KINDS
@@ -21,6 +24,13 @@ from .kinematics import Arm
 from .params import CompensatorPoles, RobotParams
 from .real_servo import ServoEffects, simulate_real_servos
 from .simulate import ServoResponse, delayed_input, simulate_servos
+
+if TYPE_CHECKING:
+    import control
+
+    from .planner.path import ObjectivePath
+    from .runlog import RunLog
+    from .trajectory import Trajectory
 
 __all__ = [
     "COMPENSATORS",
@@ -38,7 +48,7 @@ COMPENSATORS = COMPENSATOR_KINDS
 SETTLE_LABEL = "settle"
 
 
-def nearest_labels(trajectory, x) -> np.ndarray:
+def nearest_labels(trajectory: Trajectory, x: ArrayLike) -> np.ndarray:
     """Label of the planned point nearest to each position.
 
     Parameters
@@ -56,7 +66,7 @@ def nearest_labels(trajectory, x) -> np.ndarray:
     return _nearest_labels(trajectory, v.finite_array("x", x, last_dim=3))
 
 
-def _nearest_labels(trajectory, x):
+def _nearest_labels(trajectory: Trajectory, x: np.ndarray) -> np.ndarray:
     from scipy.spatial import cKDTree
 
     tree = cKDTree(trajectory.x)
@@ -71,7 +81,16 @@ def _nearest_labels(trajectory, x):
     return trajectory.labels[idx]
 
 
-def taught_data(q, dt, robot=None, *, kind="goto", poles=None, qd=None, qdd=None) -> np.ndarray:
+def taught_data(
+    q: ArrayLike,
+    dt: float,
+    robot: RobotParams | None = None,
+    *,
+    kind: str = "goto",
+    poles: CompensatorPoles | None = None,
+    qd: ArrayLike | None = None,
+    qdd: ArrayLike | None = None,
+) -> np.ndarray:
     """Taught data for the servo controller from a planned joint trajectory.
 
     Parameters
@@ -125,7 +144,7 @@ def taught_data(q, dt, robot=None, *, kind="goto", poles=None, qd=None, qdd=None
     return _early(u, robot.input_delay)
 
 
-def _early(u, delay):
+def _early(u: np.ndarray, delay: Sequence[int]) -> np.ndarray:
     """``u[min(k + d_j, n - 1), j]``: each column sent ``d_j`` samples early, the end held."""
     if not any(delay):
         return u
@@ -211,7 +230,7 @@ class ClosedLoopResult:
         """The joint angles a log records [rad], shape (n, 3): ``measured``, else the true ones."""
         return self.response.theta if self.measured is None else self.measured
 
-    def run_log(self):
+    def run_log(self) -> RunLog:
         """Return the run as a run log: the taught data sent and the angles measured.
 
         Returns
@@ -248,7 +267,7 @@ class ClosedLoopResult:
             },
         )
 
-    def to_timeresponse(self):
+    def to_timeresponse(self) -> control.TimeResponseData:
         """Return the run as python-control's ``TimeResponseData``, signals named.
 
         Returns
@@ -286,16 +305,16 @@ class ClosedLoopResult:
 
 
 def evaluate(
-    trajectory,
-    path,
-    robot=None,
+    trajectory: Trajectory,
+    path: ObjectivePath,
+    robot: RobotParams | None = None,
     *,
-    compensator="goto",
-    poles=None,
-    real_robot=None,
-    settle_time=0.5,
-    engine="fast",
-    effects=None,
+    compensator: str = "goto",
+    poles: CompensatorPoles | None = None,
+    real_robot: RobotParams | None = None,
+    settle_time: float = 0.5,
+    engine: str = "fast",
+    effects: ServoEffects | None = None,
 ) -> ClosedLoopResult:
     """Run a planned trajectory through compensator and saturating servos.
 
@@ -450,7 +469,14 @@ def _real_response(applied, dt, real, x0, effects):
     return resp, run.measured
 
 
-def arc_error_estimate(trajectory, robot=None, *, compensator="goto", poles=None, real_robot=None):
+def arc_error_estimate(
+    trajectory: Trajectory,
+    robot: RobotParams | None = None,
+    *,
+    compensator: str = "goto",
+    poles: CompensatorPoles | None = None,
+    real_robot: RobotParams | None = None,
+) -> float:
     """Estimate the servos' tracking error on the arcs of a plan, joint by joint [m].
 
     Parameters

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -44,6 +45,14 @@ from .exceptions import ParameterError, PlanningError
 from .limits import check_finite_response, check_plan_size, check_work
 from .metrics import Metrics, compute_metrics
 from .params import RobotParams
+
+if TYPE_CHECKING:
+    import control
+
+    from .headroom import ClosedLoopCheck
+    from .planner import AccelLimits, ObjectivePath, PlannerParams
+    from .planner.constraints import ConstraintReport
+    from .trajectory import Trajectory
 
 __all__ = [
     "servo_error_estimate",
@@ -91,7 +100,7 @@ def accel_headroom(config: Config) -> np.ndarray:
     return chain_l1_norm(model, model, config.compensator.kind, config.poles)
 
 
-def servo_variants(config: Config) -> list:
+def servo_variants(config: Config) -> list[RobotParams]:
     """Return the servos a proposed plan is checked on: the nominal model and its gain box.
 
     Parameters
@@ -119,7 +128,7 @@ def servo_variants(config: Config) -> list:
     return [nominal] + gain_box(nominal, g)
 
 
-def planning_limits(config: Config, method: str = "proposed"):
+def planning_limits(config: Config, method: str = "proposed") -> AccelLimits:
     """Return the acceleration limits the planner starts from (before any re-plan).
 
     Parameters
@@ -214,7 +223,7 @@ class ExperimentResult:
         return self.plan.method
 
     @property
-    def path(self):
+    def path(self) -> ObjectivePath:
         """The objective path (ObjectivePath)."""
         return self.plan.path
 
@@ -224,16 +233,16 @@ class ExperimentResult:
         return self.plan.planning_robot
 
     @property
-    def trajectory(self):
+    def trajectory(self) -> Trajectory:
         """The planned joint trajectory (Trajectory)."""
         return self.plan.trajectory
 
     @property
-    def constraints(self):
+    def constraints(self) -> ConstraintReport:
         """The plan checked against (5)-(7) with the planning limits (ConstraintReport)."""
         return self.plan.constraints
 
-    def to_timeresponse(self):
+    def to_timeresponse(self) -> control.TimeResponseData:
         """Return the closed-loop run as ``control.TimeResponseData`` (signals named).
 
         Returns
@@ -314,16 +323,16 @@ class PlanResult:
 
     config: Config
     method: str
-    path: object
+    path: ObjectivePath
     planning_robot: RobotParams
-    trajectory: object
-    constraints: object
+    trajectory: Trajectory
+    constraints: ConstraintReport
     taught: np.ndarray
     planning_tolerance: float = float("nan")
     servo_share: float = 0.0
-    planner_params: object = None
-    accel_limits: object = None
-    check: object = None
+    planner_params: PlannerParams | None = None
+    accel_limits: AccelLimits | None = None
+    check: ClosedLoopCheck | None = None
     refinements: int = 0
 
     def __repr__(self) -> str:
@@ -431,7 +440,7 @@ def _objective_path(points, link_lengths, elbow):
     return ObjectivePath(points, link_lengths, elbow=elbow)
 
 
-def _plan_proposed(config: Config, path):
+def _plan_proposed(config: Config, path: ObjectivePath) -> tuple:
     """Plan with the configured headroom and error budget, checked in closed loop if "auto".
 
     Returns ``(trajectory, limits, planner, servo_share, check, refinements)``.
@@ -470,7 +479,7 @@ def _plan_proposed(config: Config, path):
         limits,
         servos,
     )
-    kwargs = dict(
+    kwargs: dict[str, Any] = dict(
         compensator=config.compensator.kind,
         poles=config.poles,
         constraints=config.planner_params,
@@ -499,7 +508,7 @@ _BUDGET_MARGIN = 0.05
 _MAX_SERVO_SHARE = 0.9
 
 
-def _budget_estimate(config: Config, trajectory, servo) -> float:
+def _budget_estimate(config: Config, trajectory: Trajectory, servo: RobotParams | None) -> float:
     """Return the error estimate for one servo of the box (None: the servo that runs)."""
     if servo is None:
         return servo_error_estimate(config, trajectory)
@@ -510,7 +519,7 @@ def _budget_estimate(config: Config, trajectory, servo) -> float:
     return arc_error_estimate(trajectory, model, compensator=kind, poles=poles, real_robot=servo)
 
 
-def servo_error_estimate(config: Config, trajectory) -> float:
+def servo_error_estimate(config: Config, trajectory: Trajectory) -> float:
     """Estimate the servo's contour error on the arcs of a plan [m].
 
     Parameters

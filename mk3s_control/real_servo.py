@@ -55,9 +55,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import ArrayLike
 
 from . import validation as v
 from .exceptions import ParameterError
@@ -105,7 +107,7 @@ class ServoEffects:
     noise_std: tuple = (0.0, 0.0, 0.0)
     seed: int = 0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in _EFFECTS:
             value = tuple(float(x) for x in _non_negative(name, getattr(self, name)))
             object.__setattr__(self, name, value)
@@ -116,7 +118,7 @@ class ServoEffects:
         """Whether every effect is zero (the servo is eq. 4)."""
         return not any(any(getattr(self, name)) for name in _EFFECTS)
 
-    def simulation_kwargs(self) -> dict:
+    def simulation_kwargs(self) -> dict[str, Any]:
         """Return the keyword arguments of :func:`simulate_real_servos` for these effects.
 
         Returns
@@ -171,22 +173,22 @@ class RealServoResponse:
 
 
 def simulate_real_servos(
-    u,
-    dt,
-    kp,
-    kv,
-    accel_max,
+    u: ArrayLike,
+    dt: float,
+    kp: ArrayLike,
+    kv: ArrayLike,
+    accel_max: ArrayLike,
     *,
-    input_delay=0,
-    actuator_lag=0.0,
-    coulomb_friction=0.0,
-    viscous_friction=0.0,
-    friction_velocity=1e-3,
-    quantization=0.0,
-    noise_std=0.0,
-    seed=None,
-    initial_state=None,
-    substeps=64,
+    input_delay: ArrayLike = 0,
+    actuator_lag: ArrayLike = 0.0,
+    coulomb_friction: ArrayLike = 0.0,
+    viscous_friction: ArrayLike = 0.0,
+    friction_velocity: ArrayLike = 1e-3,
+    quantization: ArrayLike = 0.0,
+    noise_std: ArrayLike = 0.0,
+    seed: int | np.random.Generator | None = None,
+    initial_state: ArrayLike | None = None,
+    substeps: int = 64,
 ) -> RealServoResponse:
     """Simulate three real joint servos (eq. 4 plus delay, lag, friction, encoder).
 
@@ -371,8 +373,8 @@ class _Joint:
             b_lin = [[0, 0, 0], [k2, -1, 0], [0, 0, 0]]
             b_sat = [[0, 0, 0], [0, -1, 1], [0, 0, 0]]
         self.modes = {}
-        for key, (a, b) in {0: (a_lin, b_lin), 1: (a_sat, b_sat)}.items():
-            a, b = np.array(a, float), np.array(b, float)
+        for key, (a_rows, b_rows) in {0: (a_lin, b_lin), 1: (a_sat, b_sat)}.items():
+            a, b = np.array(a_rows, float), np.array(b_rows, float)
             phi, gam = _zoh(a, b, dt)
             phi_h, gam_h = _zoh(a, b, dt / 2)
             self.modes[key] = (

@@ -51,7 +51,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -61,10 +61,9 @@ from .gain_box import check_box, search_box
 
 if TYPE_CHECKING:
     from .config import Config
-    from .headroom import ClosedLoopCheck, HeadroomPlan
+    from .headroom import HeadroomPlan
     from .params import RobotParams
     from .planner import AccelLimits, ObjectivePath, PlannerParams
-    from .trajectory import Trajectory
 
 __all__ = [
     "PriceRow",
@@ -101,8 +100,7 @@ def gain_uncertainty(config: Config) -> float | None:
         ``g`` in ``[0, 1)``.
     """
     g = config.planner.gain_uncertainty  # "none" or a float, as the schema validated it
-    # cast: the key is annotated object in config/tables.py (PENDING)
-    return None if g == "none" else float(cast(float, g))
+    return None if isinstance(g, str) else float(g)
 
 
 def plan_in_box(
@@ -424,8 +422,7 @@ def price_table(
         raise ParameterError(f"config must be a Config, got {type(config).__name__}")
     gains = [check_box(g) for g in gains]
     nominal = plan_experiment(config.replace_key("planner.gain_uncertainty", 0.0), "proposed")
-    # ExperimentPlan's trajectory and check are annotated object (experiment.py, PENDING)
-    t0 = cast("Trajectory", nominal.trajectory).duration
+    t0 = nominal.trajectory.duration
     rows = []
     for g in gains:
         token = _PROBING.set(True)
@@ -436,8 +433,8 @@ def price_table(
             continue
         finally:
             _PROBING.reset(token)
-        check = cast("ClosedLoopCheck | None", plan.check)
-        duration = cast("Trajectory", plan.trajectory).duration
+        check = plan.check
+        duration = plan.trajectory.duration
         runs = check.runs if check is not None else ()
         rows.append(
             PriceRow(

@@ -11,16 +11,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from .closed_loop import COMPENSATORS, evaluate
 from .config import Config, default_config
 from .exceptions import ParameterError
-
-if TYPE_CHECKING:
-    from .trajectory import Trajectory
 
 __all__ = ["RobustnessRow", "gain_errors", "compare_compensators"]
 
@@ -155,8 +151,7 @@ def compare_compensators(
                     sample=i,
                     kp_factor=tuple(float(x) for x in fkp),
                     kv_factor=tuple(float(x) for x in fkv),
-                    # ExperimentPlan.trajectory is annotated object (experiment.py, PENDING)
-                    motion_time_s=cast("Trajectory", plan.trajectory).duration,
+                    motion_time_s=plan.trajectory.duration,
                     max_contour_error_m=float(loop.contour_error.max()),
                     saturated_fraction=float(loop.response.saturated[:n].mean(axis=0).max()),
                 )

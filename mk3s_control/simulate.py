@@ -40,15 +40,21 @@ a discrete delay line (a python-control ``StateSpace`` shift register,
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.signal
+from numpy.typing import ArrayLike
 
 from . import validation as v
 from .choices import ENGINES
 from .exceptions import ParameterError
 from .servo import joint_transition, joint_zoh
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = [
     "ServoResponse",
@@ -111,7 +117,7 @@ class ServoResponse:
             },
         )
 
-    def to_timeresponse(self):
+    def to_timeresponse(self) -> control.TimeResponseData:
         """Return the response as python-control's ``TimeResponseData``, signals named.
 
         Returns
@@ -149,7 +155,14 @@ class ServoResponse:
         )
 
 
-def _check_inputs(u, dt, kp, kv, accel_max, initial_state):
+def _check_inputs(
+    u: ArrayLike,
+    dt: float,
+    kp: ArrayLike,
+    kv: ArrayLike,
+    accel_max: ArrayLike,
+    initial_state: ArrayLike | None,
+) -> tuple[np.ndarray, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     u = v.finite_array("u", u)
     if u.ndim != 2 or u.shape[1] != 3 or u.shape[0] < 2:
         raise ParameterError(f"u must have shape (n, 3) with n >= 2, got {u.shape}")
@@ -169,17 +182,17 @@ def _check_inputs(u, dt, kp, kv, accel_max, initial_state):
 
 
 def simulate_servos(
-    u,
-    dt,
-    kp,
-    kv,
-    accel_max,
+    u: ArrayLike,
+    dt: float,
+    kp: ArrayLike,
+    kv: ArrayLike,
+    accel_max: ArrayLike,
     *,
-    initial_state=None,
-    engine="fast",
-    substeps=64,
-    input_delay=0,
-    prior_input=None,
+    initial_state: ArrayLike | None = None,
+    engine: str = "fast",
+    substeps: int = 64,
+    input_delay: ArrayLike = 0,
+    prior_input: ArrayLike | None = None,
 ) -> ServoResponse:
     """Simulate the three saturating joint servos driven by held taught data.
 
@@ -264,7 +277,9 @@ def simulate_servos(
     )
 
 
-def delayed_input(u, input_delay, *, prior_input=None) -> np.ndarray:
+def delayed_input(
+    u: ArrayLike, input_delay: ArrayLike, *, prior_input: ArrayLike | None = None
+) -> np.ndarray:
     """Return the held input a servo with a pure sample delay acts on.
 
     Parameters
@@ -306,7 +321,7 @@ def delayed_input(u, input_delay, *, prior_input=None) -> np.ndarray:
     return _delayed(u, v.delay_vector("input_delay", input_delay, 3), prior)
 
 
-def _delayed(u, delay, prior=None):
+def _delayed(u: np.ndarray, delay: Sequence[int], prior: np.ndarray | None = None) -> np.ndarray:
     """``u`` delayed ``d_j`` samples per column, ``prior`` (default ``u[0]``) before it."""
     if not any(delay):
         return u
@@ -317,7 +332,7 @@ def _delayed(u, delay, prior=None):
     )
 
 
-def delay_line(input_delay, dt):
+def delay_line(input_delay: ArrayLike, dt: float) -> control.StateSpace:
     """Build a discrete delay of whole samples per channel as a python-control system.
 
     Parameters
@@ -376,7 +391,14 @@ def delay_line(input_delay, dt):
     )
 
 
-def interval_peak_demand(demand, demand_end, thetad, kp, kv, dt) -> np.ndarray:
+def interval_peak_demand(
+    demand: ArrayLike,
+    demand_end: ArrayLike,
+    thetad: ArrayLike,
+    kp: float,
+    kv: float,
+    dt: float,
+) -> np.ndarray:
     """Largest ``|demand|`` of a linear joint over each held sample, ends and between.
 
     Parameters
@@ -554,7 +576,7 @@ def _saturating_joint(u, dt, kp, kv, amax, phi, gam, substeps, theta, thetad):
     return None
 
 
-def _interior_peak(kp, kv, dt):
+def _interior_peak(kp: float, kv: float, dt: float) -> Callable[[float, float], float]:
     """Scalar ``(z0, z0') -> |z|`` at the first interior extremum in ``(0, dt)``, or 0."""
     sigma, w2 = 0.5 * kv, kp * kv
     disc = sigma * sigma - w2
@@ -570,11 +592,11 @@ def _interior_peak(kp, kv, dt):
 
         return peak
 
-    def peak(z0, a):  # over- or critically damped: the vectorised closed form
+    def peak_damped(z0, a):  # over- or critically damped: the vectorised closed form
         z = np.array([z0])
         return float(_peak(z, z, np.array([-(a / kv + z0) / kp]), kp, kv, dt)[0])
 
-    return peak
+    return peak_damped
 
 
 def _joint_fast(u, dt, kp, kv, amax, th, om, phi, gam, substeps):

@@ -45,9 +45,6 @@ ROOT = Path(__file__).resolve().parents[1]
 PENDING = frozenset(
     "mk3s_control." + name
     for name in (
-        "closed_loop",
-        "simulate",
-        "experiment",
         "headroom",
         "cli",
         "report",
@@ -55,7 +52,6 @@ PENDING = frozenset(
         "plots",
         "learning",
         "identify",
-        "real_servo",
     )
 )
 

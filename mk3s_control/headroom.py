@@ -45,8 +45,10 @@ then it refuses with a message that names what to change.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -54,6 +56,9 @@ from .closed_loop import ClosedLoopResult
 from .exceptions import PlanningError
 from .params import CompensatorPoles, RobotParams
 from .planner import AccelLimits, ObjectivePath, PlannerParams, plan_proposed
+
+if TYPE_CHECKING:
+    from .trajectory import Trajectory
 
 __all__ = [
     "DELTA",
@@ -109,7 +114,9 @@ def clear_cache() -> None:
     _chain_l1.cache_clear()
 
 
-def chain_l1_norm(model: RobotParams, servo: RobotParams, kind: str, poles: CompensatorPoles):
+def chain_l1_norm(
+    model: RobotParams, servo: RobotParams, kind: str, poles: CompensatorPoles
+) -> np.ndarray:
     """L1 norm of each joint's chain from the plan's acceleration to the servo's, shape (3,).
 
     Parameters
@@ -150,7 +157,7 @@ def chain_l1_norm(model: RobotParams, servo: RobotParams, kind: str, poles: Comp
 
 def headroom_limits(
     model: RobotParams,
-    servos,
+    servos: Sequence[RobotParams],
     kind: str,
     poles: CompensatorPoles,
     sample_time: float,
@@ -328,10 +335,10 @@ class ClosedLoopCheck:
 
 
 def check_closed_loop(
-    trajectory,
+    trajectory: Trajectory,
     path: ObjectivePath,
     model: RobotParams,
-    servos,
+    servos: Sequence[RobotParams],
     *,
     compensator: str,
     poles: CompensatorPoles,
@@ -431,7 +438,7 @@ def plan_closed_loop(
     model: RobotParams,
     planner: PlannerParams,
     limits: AccelLimits,
-    servos,
+    servos: Sequence[RobotParams],
     *,
     compensator: str,
     poles: CompensatorPoles,

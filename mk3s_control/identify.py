@@ -102,14 +102,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
 
 from . import joint_model as jm
 from . import validation as v
 from .exceptions import ParameterError
 from .lsq_stats import hac_covariance
+
+if TYPE_CHECKING:
+    from .params import RobotParams
+    from .runlog import RunLog
 
 __all__ = ["IdentificationError", "JointFit", "ServoFit", "identify_joint", "identify_servos"]
 
@@ -170,10 +176,10 @@ class JointFit:
     velocity_gain: float
     input_delay: int
     max_joint_accel: float | None
-    position_gain_interval: tuple
-    velocity_gain_interval: tuple
-    input_delay_interval: tuple
-    max_joint_accel_interval: tuple | None
+    position_gain_interval: tuple[float, float]
+    velocity_gain_interval: tuple[float, float]
+    input_delay_interval: tuple[int, int]
+    max_joint_accel_interval: tuple[float, float] | None
     residual_rms: float
     actuator_lag: float
     coulomb_friction: float
@@ -192,7 +198,7 @@ class ServoFit:
         Sample time of the log [s].
     """
 
-    joints: tuple
+    joints: tuple[JointFit, ...]
     sample_time: float
 
     @property
@@ -215,7 +221,7 @@ class ServoFit:
         """Identified limit per joint [rad/s^2], None where not identified."""
         return tuple(j.max_joint_accel for j in self.joints)
 
-    def robot_params(self, base):
+    def robot_params(self, base: RobotParams) -> RobotParams:
         """Return ``base`` with the fitted gains and (where identified) limits.
 
         Parameters
@@ -242,7 +248,9 @@ class ServoFit:
         )
 
 
-def identify_servos(log, *, max_delay=10, max_relative_interval=0.1) -> ServoFit:
+def identify_servos(
+    log: RunLog, *, max_delay: int = 10, max_relative_interval: float = 0.1
+) -> ServoFit:
     """Fit eq. (4)'s ``Kp``, ``Kv``, input delay and (if shown) limit to each joint of a log.
 
     Parameters
@@ -303,7 +311,15 @@ def identify_servos(log, *, max_delay=10, max_relative_interval=0.1) -> ServoFit
     return ServoFit(joints=joints, sample_time=log.sample_time)
 
 
-def identify_joint(u, theta, dt, *, joint=1, max_delay=10, max_relative_interval=0.1) -> JointFit:
+def identify_joint(
+    u: ArrayLike,
+    theta: ArrayLike,
+    dt: float,
+    *,
+    joint: int = 1,
+    max_delay: int = 10,
+    max_relative_interval: float = 0.1,
+) -> JointFit:
     """Fit one joint's servo (eq. 4 with delay and, if shown, limit) to its log columns.
 
     Parameters
@@ -475,8 +491,8 @@ class _Fit:
         return _Point(d, x, tuple(free), float(2.0 * sol.cost))
 
     # -- steps -------------------------------------------------------------------------
-    def grid_start(self):
-        best = None
+    def grid_start(self) -> np.ndarray:
+        best: tuple[float, np.ndarray] | None = None
         for lkp in np.log(np.geomspace(1.0, 300.0, 9)):
             for lkv in np.log(np.geomspace(1.0, 300.0, 9)):
                 resp = jm.joint_response(self.u, self.dt, math.exp(lkp), math.exp(lkv))
@@ -484,6 +500,7 @@ class _Fit:
                 sse = float(np.sum((e - e.sum() / self.n * self.weight) ** 2))
                 if best is None or sse < best[0]:
                     best = (sse, np.array([lkp, lkv, 0.0, np.inf, 0.0]))
+        assert best is not None  # the 9 x 9 grid is never empty
         return best[1]
 
     def lr(self, sse, ref):
@@ -621,7 +638,7 @@ class _Fit:
 
     def result(self, best, profile, delays, limit_shown) -> JointFit:
         labels = {_KP: "Kp", _KV: "Kv", _LIMIT: "the acceleration limit"}
-        bounds = {i: [] for i in labels}
+        bounds: dict[int, list[tuple[float, float]]] = {i: [] for i in labels}
         for d in delays:
             p = profile[d]
             sd = np.sqrt(np.maximum(np.diag(self.covariance(p)), 0.0))

@@ -18,11 +18,18 @@ and a parameter the log does not identify
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .exceptions import ParameterError
+
+if TYPE_CHECKING:
+    from .config import Config
+    from .identify import ServoFit
+    from .runlog import RunLog
 
 __all__ = ["fit_config", "fit_lines", "identify_file", "rest_lead_in"]
 
@@ -30,7 +37,9 @@ __all__ = ["fit_config", "fit_lines", "identify_file", "rest_lead_in"]
 _REAL_KEYS = ("position_gain", "velocity_gain", "max_joint_accel", "input_delay")
 
 
-def fit_config(fit, config=None, *, max_delay=10):
+def fit_config(
+    fit: ServoFit | RunLog, config: Config | None = None, *, max_delay: int = 10
+) -> Config:
     """Return ``config`` with its ``[servo]`` replaced by the servos identified from a log.
 
     Parameters
@@ -94,7 +103,7 @@ def fit_config(fit, config=None, *, max_delay=10):
     return out.replace_key("servo.max_joint_accel", limits)
 
 
-def rest_lead_in(log, samples):
+def rest_lead_in(log: RunLog, samples: int) -> RunLog:
     """Return a run log with ``samples`` samples of rest before it, at its first angles.
 
     Parameters
@@ -137,7 +146,7 @@ def rest_lead_in(log, samples):
     return RunLog(t, np.vstack([rest, log.u]), np.vstack([rest, log.theta]))
 
 
-def _check_sample_time(dt, config):
+def _check_sample_time(dt: float, config: Config) -> None:
     ts = config.planner.sample_time
     if abs(dt - ts) > 1e-3 * ts:
         raise ParameterError(
@@ -147,7 +156,7 @@ def _check_sample_time(dt, config):
         )
 
 
-def fit_lines(fit, config=None) -> list:
+def fit_lines(fit: ServoFit, config: Config | None = None) -> list[str]:
     """Describe a fit in lines of text: per joint the values, 95 % intervals and residual RMS.
 
     Parameters
@@ -193,12 +202,20 @@ def fit_lines(fit, config=None) -> list:
     return lines
 
 
-def _value(x, interval) -> str:
+def _value(x: float, interval: tuple[float, float] | None) -> str:
+    if interval is None:  # a limit fitted without an interval (none of its profiles freed it)
+        return f"{x:.5g}"
     lo, hi = interval
     return f"{x:.5g} ({lo:.5g}-{hi:.5g})"
 
 
-def identify_file(log_path, config_path=None, output="fit.toml", *, max_delay=10):
+def identify_file(
+    log_path: str | os.PathLike[str],
+    config_path: str | os.PathLike[str] | None = None,
+    output: str | os.PathLike[str] = "fit.toml",
+    *,
+    max_delay: int = 10,
+) -> tuple[Path, list[str]]:
     """Identify the servos of a run log file and write the fitted configuration (the command).
 
     Parameters

@@ -27,10 +27,15 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .console import log
+
+if TYPE_CHECKING:
+    from .trials import TrialRecord
 
 __all__ = ["LEARNING_COLUMNS", "TAUGHT_COLUMNS", "add_arguments", "cmd_learn", "learning_csv"]
 
@@ -50,7 +55,7 @@ LEARNING_COLUMNS = (
 TAUGHT_COLUMNS = ("t", "u1", "u2", "u3")
 
 
-def _trials(text):
+def _trials(text: str) -> int:
     try:
         n = int(text)
     except ValueError:
@@ -60,7 +65,7 @@ def _trials(text):
     return n
 
 
-def add_arguments(parser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``learn`` to its subparser.
 
     Parameters
@@ -82,7 +87,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("-o", "--output", required=True, help="output directory")
 
 
-def learning_csv(records) -> str:
+def learning_csv(records: Sequence[TrialRecord]) -> str:
     """Render trial records as ``learning.csv`` (:data:`LEARNING_COLUMNS`).
 
     Parameters
@@ -98,7 +103,7 @@ def learning_csv(records) -> str:
     from .fileio import csv_text
 
     m = [r.metrics for r in records]
-    cols = [
+    cols: list[Sequence[float]] = [
         [r.trial for r in records],
         [x.max_path_deviation_m for x in m],
         [x.max_contour_error_m for x in m],
@@ -160,7 +165,7 @@ def _line(record, trials, rho) -> str:
     )
 
 
-def cmd_learn(args) -> int:
+def cmd_learn(args: argparse.Namespace) -> int:
     """Run ``mk3s-control learn`` (see the module docstring).
 
     Parameters
@@ -184,6 +189,7 @@ def cmd_learn(args) -> int:
 
     config = load_config(args.config)
     args.loaded_config = config
+    files: tuple[str, ...]
     if args.log is not None:
         files = ("taught.csv", "learning.json")
     else:

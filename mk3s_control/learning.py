@@ -121,16 +121,22 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.ndimage
 import scipy.signal
+from numpy.typing import ArrayLike
 
 from . import joint_model as jm
 from . import validation as v
 from .exceptions import ParameterError
+
+if TYPE_CHECKING:
+    from .params import RobotParams
 
 __all__ = [
     "LearningStep",
@@ -186,7 +192,7 @@ class ModelUncertainty:
     delay: int = 2
     lag: float = 5e-3
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not (0.0 <= float(self.gain) < 1.0):
             raise ParameterError(f"gain uncertainty must be in [0, 1), got {self.gain!r}")
         if isinstance(self.delay, bool) or int(self.delay) != self.delay or self.delay < 0:
@@ -256,7 +262,14 @@ def _l_of_z(z, dt, kp, kv, delay):
 
 @lru_cache(maxsize=128)
 def convergence_factor(
-    kp, kv, dt, *, delay=0, gain=LEARNING_GAIN, cutoff=None, uncertainty=DATA_SHEET
+    kp: float,
+    kv: float,
+    dt: float,
+    *,
+    delay: int = 0,
+    gain: float = LEARNING_GAIN,
+    cutoff: float | None = None,
+    uncertainty: ModelUncertainty = DATA_SHEET,
 ) -> float:
     """Worst contraction ``max rho(w)`` of condition (*) over the stated uncertainty.
 
@@ -322,7 +335,15 @@ def _worst_residual(kp, kv, dt, delay, gain, uncertainty):
 
 
 @lru_cache(maxsize=128)
-def learning_cutoff(kp, kv, dt, *, delay=0, gain=LEARNING_GAIN, uncertainty=DATA_SHEET) -> float:
+def learning_cutoff(
+    kp: float,
+    kv: float,
+    dt: float,
+    *,
+    delay: int = 0,
+    gain: float = LEARNING_GAIN,
+    uncertainty: ModelUncertainty = DATA_SHEET,
+) -> float:
     """Cut-off of ``Q`` [rad/s]: the fastest for which (*) holds with margin.
 
     Parameters
@@ -369,7 +390,7 @@ def learning_cutoff(kp, kv, dt, *, delay=0, gain=LEARNING_GAIN, uncertainty=DATA
 
 
 # ------------------------------------------------------------------------ the update
-def _joint_columns(name, value, n=None):
+def _joint_columns(name: str, value: ArrayLike, n: int | None = None) -> np.ndarray:
     arr = v.finite_array(name, value)
     if arr.ndim != 2 or arr.shape[1] != 3 or arr.shape[0] < 2:
         raise ParameterError(f"{name} must have shape (n, 3) with n >= 2, got {arr.shape}")
@@ -506,19 +527,19 @@ def _limit_update(u_new, demand, limit, k2):
 
 
 def next_taught_data(
-    q,
-    base,
-    u_sent,
-    theta,
-    dt,
-    robot,
+    q: ArrayLike,
+    base: ArrayLike,
+    u_sent: ArrayLike,
+    theta: ArrayLike,
+    dt: float,
+    robot: RobotParams,
     *,
-    input_delay=0,
-    actuator_lag=0.0,
-    coulomb_friction=0.0,
-    gain=LEARNING_GAIN,
-    demand_margin=DEMAND_MARGIN,
-    uncertainty=DATA_SHEET,
+    input_delay: int | Sequence[int] = 0,
+    actuator_lag: float | Sequence[float] = 0.0,
+    coulomb_friction: float | Sequence[float] = 0.0,
+    gain: float = LEARNING_GAIN,
+    demand_margin: float = DEMAND_MARGIN,
+    uncertainty: ModelUncertainty = DATA_SHEET,
 ) -> LearningStep:
     """Compute the next trial's taught data from the last trial's log (one learning step).
 
@@ -627,7 +648,14 @@ def next_taught_data(
 
 # ------------------------------------------------------------------------ saturation
 def log_shows_saturation(
-    u_sent, theta, dt, robot, *, input_delay=0, actuator_lag=0.0, coulomb_friction=0.0
+    u_sent: ArrayLike,
+    theta: ArrayLike,
+    dt: float,
+    robot: RobotParams,
+    *,
+    input_delay: int | Sequence[int] = 0,
+    actuator_lag: float | Sequence[float] = 0.0,
+    coulomb_friction: float | Sequence[float] = 0.0,
 ) -> np.ndarray:
     """Whether a log shows each joint saturating.
 

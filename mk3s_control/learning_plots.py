@@ -9,16 +9,27 @@ on first use, never by ``import mk3s_control``.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from .exceptions import ParameterError
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from .trajectory import Trajectory
+    from .trials import TrialRecord
 
 __all__ = ["plot_learning"]
 
 _JOINT_COLORS = ("tab:blue", "tab:orange", "tab:green")
 
 
-def plot_learning(records, trajectory, tolerance):
+def plot_learning(
+    records: Iterable[TrialRecord], trajectory: Trajectory, tolerance: float
+) -> Figure:
     """Learning over trials: how each trial followed the plan, and where the error is.
 
     Parameters

@@ -32,12 +32,21 @@ real servo's values.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .exceptions import ParameterError
 from .runlog import RunLog, RunLogError
+
+if TYPE_CHECKING:
+    from .config import Config
+    from .experiment import PlanResult
+    from .learning import LearningStep
+    from .trial_metrics import LearningMetrics
 
 __all__ = [
     "PREROLL_MARGIN",
@@ -73,7 +82,7 @@ class TrialSetup:
         The compensator's taught data, ``q[0]`` held before it [rad].
     """
 
-    plan: object
+    plan: PlanResult
     preroll: int
     settle: int
     q: np.ndarray
@@ -89,7 +98,7 @@ class TrialSetup:
         """Rows of one trial's data: pre-roll, plan and settle rows."""
         return self.q.shape[0] + self.settle
 
-    def held(self, u) -> np.ndarray:
+    def held(self, u: ArrayLike) -> np.ndarray:
         """Return ``u`` extended to :attr:`rows` rows, its last row held.
 
         Parameters
@@ -104,7 +113,7 @@ class TrialSetup:
         u = np.asarray(u, dtype=float)
         return np.vstack([u, np.repeat(u[-1:], self.rows - u.shape[0], axis=0)])
 
-    def times(self, rows) -> np.ndarray:
+    def times(self, rows: int) -> np.ndarray:
         """Return the time base of ``rows`` rows [s]: ``t = 0`` at the plan's first sample.
 
         Parameters
@@ -146,12 +155,12 @@ class TrialRecord:
     trial: int
     log: RunLog
     theta: np.ndarray
-    metrics: object
+    metrics: LearningMetrics
     contour_error: np.ndarray
     seconds: float
 
 
-def trial_setup(config) -> TrialSetup:
+def trial_setup(config: Config) -> TrialSetup:
     """Plan a configuration and lay it out on the trials' time base.
 
     Parameters
@@ -218,7 +227,9 @@ def _log_preroll(setup, log) -> int:
     return pre
 
 
-def learning_step(config, log, *, setup=None):
+def learning_step(
+    config: Config, log: RunLog, *, setup: TrialSetup | None = None
+) -> tuple[LearningStep, np.ndarray]:
     """Compute the next trial's taught data from the run log of the last one.
 
     Parameters
@@ -269,7 +280,7 @@ def learning_step(config, log, *, setup=None):
     return step, log.t[0] + np.arange(step.u.shape[0]) * setup.sample_time
 
 
-def learning_room(config, *, setup=None) -> np.ndarray:
+def learning_room(config: Config, *, setup: TrialSetup | None = None) -> np.ndarray:
     """Peak demand of the compensator's taught data on the model servo, per joint limit.
 
     Parameters
@@ -310,7 +321,7 @@ def learning_room(config, *, setup=None) -> np.ndarray:
     return peak / np.asarray(model.max_joint_accel)
 
 
-def real_servo_differs(config) -> bool:
+def real_servo_differs(config: Config) -> bool:
     """Whether the servo that runs (``[real_servo]``) differs from the model (``[servo]``).
 
     Parameters
@@ -333,7 +344,13 @@ def real_servo_differs(config) -> bool:
     return config.real_robot_params is not None or config.real_servo_effects is not None
 
 
-def run_trials(config, trials, *, progress=None, setup=None) -> list:
+def run_trials(
+    config: Config,
+    trials: int,
+    *,
+    progress: Callable[[TrialRecord, int], object] | None = None,
+    setup: TrialSetup | None = None,
+) -> list[TrialRecord]:
     """Run learning trials against the simulated real servos of a configuration.
 
     Parameters
@@ -385,7 +402,7 @@ def run_trials(config, trials, *, progress=None, setup=None) -> list:
     plan = setup.plan
     dt = setup.sample_time
     u = setup.held(setup.base)
-    records = []
+    records: list[TrialRecord] = []
     for trial in range(int(trials)):
         t0 = time.perf_counter()
         if records:

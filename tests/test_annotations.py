@@ -45,13 +45,10 @@ ROOT = Path(__file__).resolve().parents[1]
 PENDING = frozenset(
     "mk3s_control." + name
     for name in (
-        "headroom",
         "cli",
         "report",
         "report_pages",
         "plots",
-        "learning",
-        "identify",
     )
 )
 

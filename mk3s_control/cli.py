@@ -18,6 +18,8 @@ import argparse
 import re
 import signal
 import sys
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, NoReturn, cast
 
 from . import learn_cli
 from .choices import METHODS
@@ -25,6 +27,9 @@ from .console import SIGNAL as _SIGNAL
 from .console import install_signals, log, setup_logging
 from .exceptions import Mk3sError, ParameterError, PlanningError
 from .export import EXPORT_FORMATS, SIGNALS
+
+if TYPE_CHECKING:
+    from .config import Config
 
 __all__ = ["EXIT_CODES", "main"]
 
@@ -201,6 +206,7 @@ def _cmd_report(args) -> int:
         raise ParameterError(f"report path must end in .pdf, got {str(path)!r}")
     folder = check_writable(path.parent if str(path.parent) else Path("."), what="report folder")
     clean_stale_temporaries(folder, path.name)
+    configs: dict[str | None, Config]  # one unlabelled configuration: the chapter's
     if len(args.config) > 1:
         labels = file_labels(args.config)
         configs = {k: load_config(c) for k, c in zip(labels, args.config, strict=True)}
@@ -214,7 +220,8 @@ def _cmd_report(args) -> int:
     step, bar = _report_progress(args)
     try:
         if len(configs) > 1:
-            out = build_comparison_report(configs, path, progress=step)
+            # file_labels gives every configuration a str label
+            out = build_comparison_report(cast("dict[str, Config]", configs), path, progress=step)
         else:
             ((label, config),) = configs.items()
             out = build_report(config, path, progress=step, label=label)
@@ -358,18 +365,19 @@ class _OneLineParser(argparse.ArgumentParser):
     values, not options.
     """
 
-    def __init__(self, *a, **kw):
+    def __init__(self, *a: Any, **kw: Any) -> None:
         super().__init__(*a, **kw)
         self._negative_number_matcher = re.compile(
             r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE
         )
 
-    def error(self, message):
+    def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
-def _common() -> argparse.ArgumentParser:
-    common = argparse.ArgumentParser(add_help=False)
+def _common() -> _OneLineParser:
+    # the class of the subparsers it is a parent of (its actions are copied; it never parses)
+    common = _OneLineParser(add_help=False)
     g = common.add_argument_group("output")
     g.add_argument(
         "-q", "--quiet", action="store_true", help="errors only: no progress, no warnings"
@@ -566,7 +574,7 @@ def _input_text(args) -> str:
     return text
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line interface.
 
     Parameters

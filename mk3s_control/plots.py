@@ -12,9 +12,20 @@ other labels from :data:`PALETTE` in the order given.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from .metrics import plan_marks
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from .experiment import ExperimentResult
+    from .planner.path import ObjectivePath
+    from .robust import PriceRow
+    from .robustness import RobustnessRow
 
 __all__ = [
     "COLORS",
@@ -46,13 +57,15 @@ PALETTE = (
 _A4_LANDSCAPE = (11.69, 8.27)
 
 
-def _figure(size=_A4_LANDSCAPE):
+def _figure(size: tuple[float, float] = _A4_LANDSCAPE) -> Figure:
     from matplotlib.figure import Figure
 
     return Figure(figsize=size, layout="constrained")
 
 
-def labelled_results(results) -> list:
+def labelled_results(
+    results: Mapping[str, ExperimentResult],
+) -> list[tuple[str, ExperimentResult, str]]:
     """Order labelled results for drawing and give each a colour.
 
     Parameters
@@ -89,11 +102,11 @@ def labelled_results(results) -> list:
     return out
 
 
-def _same_points(a, b) -> bool:
+def _same_points(a: ObjectivePath, b: ObjectivePath) -> bool:
     return a.points.shape == b.points.shape and bool(np.all(a.points == b.points))
 
 
-def plot_fig6(results):
+def plot_fig6(results: Mapping[str, ExperimentResult]) -> Figure:
     """Reproduce Fig. 6: end-effector speed and joint accelerations against time.
 
     Parameters
@@ -168,7 +181,7 @@ def plot_fig6(results):
     return fig
 
 
-def _projection_axes(fig, spec):
+def _projection_axes(fig: Figure, spec: Any) -> tuple[Any, ...]:
     ax3 = fig.add_subplot(spec[0, 0], projection="3d")
     return (
         ax3,
@@ -178,7 +191,9 @@ def _projection_axes(fig, spec):
     )
 
 
-def plot_fig7(results, path=None):
+def plot_fig7(
+    results: Mapping[str, ExperimentResult], path: ObjectivePath | None = None
+) -> Figure:
     """Reproduce Fig. 7: the end-effector path in 3-D and its plane projections.
 
     Parameters
@@ -242,7 +257,12 @@ def _corner_frame(a, b, c):
     return e1, e2
 
 
-def plot_corner_zooms(results, path=None, *, half_width=None):
+def plot_corner_zooms(
+    results: Mapping[str, ExperimentResult],
+    path: ObjectivePath | None = None,
+    *,
+    half_width: float | None = None,
+) -> Figure:
     """Zoom on each corner, in the corner's plane, with the tolerance band.
 
     Parameters
@@ -363,7 +383,7 @@ def plot_corner_zooms(results, path=None, *, half_width=None):
     return fig
 
 
-def plot_contour_error(results):
+def plot_contour_error(results: Mapping[str, ExperimentResult]) -> Figure:
     """Contour error against time for each method, with the tolerance.
 
     Parameters
@@ -403,7 +423,9 @@ def plot_contour_error(results):
     return fig
 
 
-def plot_compensator(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0):
+def plot_compensator(
+    kp: float, kv: float, mu1: complex = -60.0, mu2: complex = -60.0, gamma: float = -200.0
+) -> Figure:
     """Bode plots of G, F and T = G F, their pole-zero map, and step/ramp tracking.
 
     Parameters
@@ -516,7 +538,7 @@ def plot_compensator(kp, kv, mu1=-60.0, mu2=-60.0, gamma=-200.0):
     return fig
 
 
-def plot_robustness(rows, tolerance):
+def plot_robustness(rows: Sequence[RobustnessRow], tolerance: float) -> Figure:
     """Compensators under model error: contour error and saturation per compensator.
 
     Parameters
@@ -581,7 +603,7 @@ def plot_robustness(rows, tolerance):
     return fig
 
 
-def plot_price(rows):
+def plot_price(rows: Sequence[PriceRow]) -> Figure:
     """Motion time of the robust plan against the gain uncertainty ``g``.
 
     Parameters

@@ -15,9 +15,12 @@ the same bytes, and it is written atomically.
 from __future__ import annotations
 
 import io
+import os
 import sys
 import textwrap
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,6 +28,17 @@ from .config import Config, all_keys, config_lines, default_config
 from .exceptions import ParameterError
 from .fileio import atomic_write_bytes
 from .report_pages import optimal_lines, robustness_table
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from .experiment import ExperimentResult
+    from .robust import PriceRow
+    from .robustness import RobustnessRow
+
+    #: ``progress`` of the report builders: print lines (True), nothing (False) or a
+    #: callable called as ``progress(step, steps, what)``.
+    Progress = bool | Callable[[int, int, str], object]
 
 __all__ = [
     "DEFAULT_REPORT",
@@ -65,7 +79,7 @@ _METADATA = {
 }
 
 
-def default_report_path(configs=()) -> Path:
+def default_report_path(configs: Sequence[str | os.PathLike[str]] = ()) -> Path:
     """Where ``mk3s-control report CONFIG...`` writes without ``-o``.
 
     Parameters
@@ -96,7 +110,7 @@ def default_report_path(configs=()) -> Path:
     return configs[0].with_suffix(".pdf")
 
 
-def file_labels(paths) -> list:
+def file_labels(paths: Sequence[str | os.PathLike[str]]) -> list[str]:
     """Label configuration files by name, as the comparison report shows them.
 
     Parameters
@@ -122,7 +136,7 @@ def file_labels(paths) -> list:
     return stems if len(set(stems)) == len(stems) else [str(p) for p in paths]
 
 
-def changed_keys(config: Config, base: Config | None = None) -> list:
+def changed_keys(config: Config, base: Config | None = None) -> list[tuple[str, Any, Any]]:
     """List the keys where a configuration differs from another (default: the chapter's).
 
     Parameters
@@ -188,7 +202,9 @@ def _per_joint(values, fmt) -> str:
     return values[0] if len(set(values)) == 1 else "/".join(values)
 
 
-def report_notes(config: Config, results, *, general=True) -> list:
+def report_notes(
+    config: Config, results: Mapping[str, ExperimentResult], *, general: bool = True
+) -> list[str]:
     """Write the title page's notes, computed from the configuration and the runs.
 
     Parameters
@@ -392,7 +408,7 @@ def _corner_figures(results):
     return [plots.plot_corner_zooms(members, path) for path, members in groups]
 
 
-def _footer(digests) -> str:
+def _footer(digests: Mapping[str, str]) -> str:
     from . import __version__
 
     if len(digests) == 1:
@@ -401,13 +417,19 @@ def _footer(digests) -> str:
     return f"mk3s_control {__version__}  |  configurations {inner}"
 
 
-def _render(pages, say, first_step, path, footer):
+def _render(
+    pages: Iterable[tuple[str, Callable[[], Any]]],
+    say: Callable[[int, str], None],
+    first_step: int,
+    path: Path,
+    footer: str,
+) -> int:
     """Render ``[(what, make)]`` (make -> Figure or list), number the pages, write the PDF."""
     from matplotlib.backends.backend_pdf import PdfPages
 
     from .report_pages import add_footer
 
-    figs = []
+    figs: list[Figure] = []
     k = first_step
     for what, make in pages:
         if what:
@@ -425,15 +447,15 @@ def _render(pages, say, first_step, path, footer):
     return len(figs)
 
 
-def _check_path(path):
+def _check_path(path: str | os.PathLike[str]) -> Path:
     path = Path(path)
     if path.suffix.lower() != ".pdf":
         raise ParameterError(f"report path must end in .pdf, got {str(path)!r}")
     return path
 
 
-def _progress(progress, steps):
-    def say(k, what):
+def _progress(progress: Progress, steps: int) -> Callable[[int, str], None]:
+    def say(k: int, what: str) -> None:
         if callable(progress):
             progress(k, steps, what)
         elif progress:
@@ -442,7 +464,13 @@ def _progress(progress, steps):
     return say
 
 
-def build_report(config: Config | None = None, path=None, *, progress=True, label=None) -> Path:
+def build_report(
+    config: Config | None = None,
+    path: str | os.PathLike[str] | None = None,
+    *,
+    progress: Progress = True,
+    label: str | None = None,
+) -> Path:
     """Run both methods on a configuration and write the PDF report.
 
     Parameters
@@ -498,9 +526,13 @@ def build_report(config: Config | None = None, path=None, *, progress=True, labe
         raise ParameterError(f"config must be a Config, got {type(config).__name__}")
     if path is None:
         path = DEFAULT_REPORT if config == default_config() else FALLBACK_REPORT
-    path = _check_path(path)
+    out = _check_path(path)
     s = config.servo
-    pages = [
+    # filled below, before _render calls the pages
+    results: dict[str, ExperimentResult] = {}
+    robust: list[RobustnessRow] = []
+    price: list[PriceRow] = []
+    pages: list[tuple[str, Callable[[], Any]]] = [
         ("title page and metrics", lambda: _title_pages(config, results, label)),
         ("Fig. 6: speed and joint accelerations", lambda: plots.plot_fig6(results)),
         ("Fig. 7: end-effector path", lambda: plots.plot_fig7(results)),
@@ -531,7 +563,9 @@ def build_report(config: Config | None = None, path=None, *, progress=True, labe
         ("symbolic results", symbolic_page),
     ]
     g = config.planner.gain_uncertainty
-    if g != "none":  # the price of the stated box: plans for 0, g/2 and g
+    if not isinstance(
+        g, str
+    ):  # the price of the stated box: plans for 0, g/2 and g ("none": a str)
         pages[-1:-1] = [
             ("price of the gain uncertainty", lambda: price_page(price)),
             ("", lambda: plots.plot_price(price)),
@@ -540,19 +574,18 @@ def build_report(config: Config | None = None, path=None, *, progress=True, labe
         pages.insert(-1, (f"learning over {LEARNING_TRIALS} trials", lambda: _learning(config)))
     steps = 3 + sum(1 for what, _ in pages if what)
     say = _progress(progress, steps)
-    results = {}
     for k, method in enumerate(("proposed", "conventional"), start=1):
         say(k, f"planning and simulating the {method} method")
         results[method] = run_experiment(config, method=method)
     say(3, f"compensators under model error ({ROBUST_SAMPLES} real servos each)")
-    robust = compare_compensators(
+    robust[:] = compare_compensators(
         config, samples=ROBUST_SAMPLES, spread=ROBUST_SPREAD, seed=ROBUST_SEED
     )
-    price = [] if g == "none" else price_table(config, gains=(0.0, g / 2, g))
-    n = _render(pages, say, 3, path, _footer({"": config_digest(config)}))
+    price[:] = [] if isinstance(g, str) else price_table(config, gains=(0.0, g / 2, g))
+    n = _render(pages, say, 3, out, _footer({"": config_digest(config)}))
     if progress and not callable(progress):
-        print(f"wrote {path} ({n} pages)", file=sys.stderr, flush=True)
-    return path
+        print(f"wrote {out} ({n} pages)", file=sys.stderr, flush=True)
+    return out
 
 
 def _learning(config):
@@ -569,7 +602,12 @@ def _real_poles(config):
     return p.mu1, p.mu2, p.gamma
 
 
-def build_comparison_report(configs, path=FALLBACK_REPORT, *, progress=True) -> Path:
+def build_comparison_report(
+    configs: Mapping[str, Config],
+    path: str | os.PathLike[str] = FALLBACK_REPORT,
+    *,
+    progress: Progress = True,
+) -> Path:
     """Run several configurations and write one PDF that compares them.
 
     Parameters
@@ -613,8 +651,9 @@ def build_comparison_report(configs, path=FALLBACK_REPORT, *, progress=True) -> 
     for label, cfg in configs.items():
         if not isinstance(cfg, Config):
             raise ParameterError(f"configs[{label!r}] must be a Config, got {type(cfg).__name__}")
-    path = _check_path(path)
-    pages = [
+    out = _check_path(path)
+    results: dict[str, ExperimentResult] = {}  # filled below, before _render calls the pages
+    pages: list[tuple[str, Callable[[], Any]]] = [
         ("comparison title page", lambda: _comparison_title(configs, results)),
         ("Fig. 6: speed and joint accelerations", lambda: plots.plot_fig6(results)),
         ("Fig. 7: end-effector path", lambda: plots.plot_fig7(results)),
@@ -626,7 +665,6 @@ def build_comparison_report(configs, path=FALLBACK_REPORT, *, progress=True) -> 
     ]
     steps = len(configs) + len(pages)
     say = _progress(progress, steps)
-    results = {}
     for k, (label, cfg) in enumerate(configs.items(), start=1):
         say(k, f"planning and simulating {label} ({cfg.planner.method})")
         try:
@@ -634,10 +672,10 @@ def build_comparison_report(configs, path=FALLBACK_REPORT, *, progress=True) -> 
         except Mk3sError as exc:
             raise type(exc)(f"{label}: {exc}") from None
     digests = {label: config_digest(cfg) for label, cfg in configs.items()}
-    n = _render(pages, say, len(configs), path, _footer(digests))
+    n = _render(pages, say, len(configs), out, _footer(digests))
     if progress and not callable(progress):
-        print(f"wrote {path} ({n} pages)", file=sys.stderr, flush=True)
-    return path
+        print(f"wrote {out} ({n} pages)", file=sys.stderr, flush=True)
+    return out
 
 
 def _comparison_title(configs, results):

@@ -7,7 +7,20 @@ from the results given, none is quoted.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, cast
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from .config import Config
+    from .experiment import ExperimentResult
+    from .params import RobotParams
+    from .planner import PlannerParams
+    from .robust import PriceRow
+    from .robustness import RobustnessRow
 
 __all__ = [
     "PAGE_SIZE",
@@ -28,7 +41,7 @@ __all__ = [
 PAGE_SIZE = (11.69, 8.27)
 
 
-def text_pages(title, blocks) -> list:
+def text_pages(title: str, blocks: Iterable[tuple[str, Iterable[str]]]) -> list[Figure]:
     """Render blocks of monospaced text on as many pages as they need.
 
     Parameters
@@ -46,27 +59,28 @@ def text_pages(title, blocks) -> list:
     """
     from matplotlib.figure import Figure
 
-    pages = []
-    fig, y = None, 0.0
+    pages: list[Figure] = []
+    y = 0.0
     bottom, line_h, head_h, gap = 0.05, 0.0208, 0.03, 0.01
 
-    def new_page():
-        nonlocal fig, y
-        fig = Figure(figsize=PAGE_SIZE)
+    def new_page() -> Figure:
+        nonlocal y
+        page = Figure(figsize=PAGE_SIZE)
         head = title if not pages else f"{title} (continued)"
-        fig.text(0.05, 0.95, head, fontsize=15, weight="bold", va="top")
-        pages.append(fig)
+        page.text(0.05, 0.95, head, fontsize=15, weight="bold", va="top")
+        pages.append(page)
         y = 0.90
+        return page
 
-    new_page()
+    fig = new_page()
     for heading, lines in blocks:
         lines = list(lines)
         if len(lines) <= 4 and y - head_h - len(lines) * line_h < bottom:
-            new_page()  # a short block moves whole rather than leave a line or two behind
+            fig = new_page()  # a short block moves whole rather than leave a line or two behind
         first = True
         while first or lines:
             if y - head_h - line_h < bottom:
-                new_page()
+                fig = new_page()
             text = heading if first else f"{heading} (continued)"
             fig.text(0.05, y, text, fontsize=11, weight="bold", va="top")
             y -= head_h
@@ -78,11 +92,11 @@ def text_pages(title, blocks) -> list:
             y -= gap
             first = False
             if lines:
-                new_page()
+                fig = new_page()
     return pages
 
 
-def add_footer(fig, text: str, page: int, pages: int) -> None:
+def add_footer(fig: Figure, text: str, page: int, pages: int) -> None:
     """Write the footer (package version, configuration hash, page number) on a page.
 
     Parameters
@@ -97,7 +111,8 @@ def add_footer(fig, text: str, page: int, pages: int) -> None:
     engine = fig.get_layout_engine()
     if engine is not None and hasattr(engine, "set"):
         try:
-            engine.set(rect=(0.0, 0.03, 1.0, 0.97))
+            # the base LayoutEngine.set takes no rect; the constrained and tight engines' does
+            engine.set(rect=(0.0, 0.03, 1.0, 0.97))  # type: ignore[call-arg]
         except TypeError:  # a layout engine without a rect: the footer sits in the margin
             pass
     fig.text(0.05, 0.012, text, fontsize=7, color="0.35", va="bottom")
@@ -106,7 +121,7 @@ def add_footer(fig, text: str, page: int, pages: int) -> None:
     )
 
 
-def corner_lines(results) -> list:
+def corner_lines(results: Mapping[str, ExperimentResult]) -> list[str]:
     """Tabulate every corner of every run: angle, arc radius and speed, largest contour error.
 
     Parameters
@@ -140,7 +155,7 @@ def corner_lines(results) -> list:
     return lines
 
 
-def saturation_lines(results) -> list:
+def saturation_lines(results: Mapping[str, ExperimentResult]) -> list[str]:
     """Tabulate the saturation intervals S1, S2, ... of every run with their peak demand.
 
     Parameters
@@ -177,7 +192,9 @@ def saturation_lines(results) -> list:
     return lines
 
 
-def optimal_lines(config, plan_robot, plan_params=None) -> list[str]:
+def optimal_lines(
+    config: Config, plan_robot: RobotParams, plan_params: PlannerParams | None = None
+) -> list[str]:
     """Compare the proposed planner with toppra's time optimum, as text lines for the report.
 
     Parameters
@@ -202,7 +219,9 @@ def optimal_lines(config, plan_robot, plan_params=None) -> list[str]:
     from .optimal import compare_with_optimal
     from .planner import ObjectivePath
 
-    path = ObjectivePath(config.path.points, config.robot.link_lengths, elbow=config.robot.elbow)
+    # ObjectivePath's points field is its checked array; it converts the tuple itself
+    points = cast(np.ndarray, config.path.points)
+    path = ObjectivePath(points, config.robot.link_lengths, elbow=config.robot.elbow)
     lines = []
     plan_params = config.planner_params if plan_params is None else plan_params
     for title, robot, params in (
@@ -237,7 +256,9 @@ def optimal_lines(config, plan_robot, plan_params=None) -> list[str]:
     return lines
 
 
-def optimal_page(config, plan_robot, plan_params=None) -> list:
+def optimal_page(
+    config: Config, plan_robot: RobotParams, plan_params: PlannerParams | None = None
+) -> list[Figure]:
     """Render the comparison with toppra's time optimum (:func:`optimal_lines`) as pages.
 
     Parameters
@@ -278,7 +299,7 @@ def optimal_page(config, plan_robot, plan_params=None) -> list:
     )
 
 
-def robustness_table(rows) -> list[str]:
+def robustness_table(rows: Sequence[RobustnessRow]) -> list[str]:
     """Summarise :func:`~mk3s_control.robustness.compare_compensators` rows, one line a kind.
 
     Parameters
@@ -312,7 +333,7 @@ def robustness_table(rows) -> list[str]:
     return lines
 
 
-def robustness_page(rows, spread, seed) -> list:
+def robustness_page(rows: Sequence[RobustnessRow], spread: float, seed: int) -> list[Figure]:
     """Render the model-error table (:func:`robustness_table`) with its reading as pages.
 
     Parameters
@@ -357,7 +378,7 @@ def robustness_page(rows, spread, seed) -> list:
     )
 
 
-def price_lines(rows) -> list[str]:
+def price_lines(rows: Sequence[PriceRow]) -> list[str]:
     """Tabulate :func:`~mk3s_control.robust.price_table` rows, one line a gain uncertainty.
 
     Parameters
@@ -389,7 +410,7 @@ def price_lines(rows) -> list[str]:
     return lines
 
 
-def price_page(rows) -> list:
+def price_page(rows: Sequence[PriceRow]) -> list[Figure]:
     """Render the price of a gain uncertainty (:func:`price_lines`) with its reading as pages.
 
     Parameters
@@ -425,7 +446,7 @@ def price_page(rows) -> list:
     )
 
 
-def symbolic_page():
+def symbolic_page() -> Figure:
     """Render the symbolic results (sympy) and the settled misprints.
 
     Returns

@@ -10,12 +10,12 @@ The package ships ``py.typed`` (PEP 561), so its annotations are a promise to ty
 checkers; ``test_mypy_passes`` runs ``python -m mypy`` with the ``[tool.mypy]`` settings of
 pyproject.toml and asserts a clean exit.
 
-There is no allow-list: the one exception is ``PENDING``, whole modules that other branches
-were editing when the annotations were added (annotating them here would have collided
-with those edits).  They are checked by neither test until they leave the set: mypy skips
-their errors through the matching ``ignore_errors`` override in pyproject.toml (held equal
-to ``PENDING`` here), and ``test_pending_modules_still_need_work`` fails as soon as a
-pending module is complete, so that the entry is removed.
+There is no allow-list: the one possible exception is ``PENDING`` (empty now), whole modules
+left unannotated for a while, e.g. while another branch edits them.  A pending module is
+checked by neither test until it leaves the set: mypy skips its errors through a matching
+``ignore_errors`` override in pyproject.toml (held equal to ``PENDING`` here), and
+``test_pending_modules_still_need_work`` fails as soon as a pending module is complete, so
+that the entry is removed.
 """
 
 from __future__ import annotations
@@ -40,17 +40,10 @@ except ModuleNotFoundError:  # Python 3.10
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: Modules being edited on other branches when this test was written; annotate each, then
-#: remove it here and from the ``ignore_errors`` override in pyproject.toml.
-PENDING = frozenset(
-    "mk3s_control." + name
-    for name in (
-        "cli",
-        "report",
-        "report_pages",
-        "plots",
-    )
-)
+#: Modules left unannotated for a while (e.g. being edited on another branch), as
+#: "mk3s_control.<module>"; each needs the matching ``ignore_errors`` override in
+#: pyproject.toml.  Empty: every module is annotated and checked.
+PENDING: frozenset[str] = frozenset()
 
 _EMPTY = inspect.Parameter.empty
 _METHODS = ("__init__", "__call__")
@@ -86,7 +79,7 @@ def _public_callables():
             home = getattr(obj, "__module__", "") or ""
             if not home.startswith("mk3s_control"):
                 continue
-            if inspect.isfunction(obj):
+            if inspect.isfunction(inspect.unwrap(obj)):  # unwrap: e.g. an lru_cache
                 func = inspect.unwrap(obj)
                 found[f"{home}.{func.__qualname__}"] = (func, home)
             elif inspect.isclass(obj):
@@ -125,7 +118,7 @@ def _defined_in(module):
     for name, obj in vars(module).items():
         if name.startswith("_") or getattr(obj, "__module__", None) != module.__name__:
             continue
-        if inspect.isfunction(obj):
+        if inspect.isfunction(inspect.unwrap(obj)):
             yield inspect.unwrap(obj)
         elif inspect.isclass(obj):
             yield from (inspect.unwrap(func) for _, func in _own_callables(obj))
@@ -175,7 +168,7 @@ def test_the_checker_sees_missing_annotations():
 
 def test_the_walk_finds_the_public_api():
     # spot checks: a top-level function, a method, a classmethod, a property, a dataclass's
-    # generated __init__ and a nested package's module
+    # generated __init__, a nested package's module and a function behind an lru_cache
     for name in (
         "mk3s_control.kinematics.forward_kinematics",
         "mk3s_control.kinematics.Arm.of",
@@ -183,6 +176,7 @@ def test_the_walk_finds_the_public_api():
         "mk3s_control.trajectory.Trajectory.__init__",
         "mk3s_control.compensator.GotoCoefficients.num",
         "mk3s_control.planner.path.ObjectivePath.point_at",
+        "mk3s_control.learning.learning_cutoff",
     ):
         assert name in CHECKED, name
     assert dataclasses.is_dataclass(mk3s_control.Trajectory)

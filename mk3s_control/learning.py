@@ -92,7 +92,11 @@ interval (``u[i - d]``) is lowered by the excess over ``Kp Kv`` (eq. 4:
 the demand answers the held datum with that gain) and the whole predicted
 again, up to 40 times: the least change, sample by sample, that keeps the
 prediction within the margin.  The update is thus limited only where it
-would exceed the limit.  The chapter's plan leaves headroom for the
+would exceed the limit.  Where 40 rounds do not bring the prediction within
+the margin, the update is halved, down to none (the last trial's data); if
+not even that stays within it, the plan leaves no room and the step is
+refused (``PlanningError``): no data that asks for more is ever returned
+(:mod:`mk3s_control.demand_limit`).  The chapter's plan leaves headroom for the
 compensator's overshoot, not for the servo's sample-to-sample ripple
 ``Kp Kv |du|`` of data that tracks it exactly: on the chapter's nominal
 servo, data that follows the plan exactly demands up to 0.75 rad/s^2 on
@@ -128,8 +132,14 @@ import numpy as np
 import scipy.ndimage
 import scipy.signal
 
-from . import joint_model as jm
 from . import validation as v
+from .demand_limit import (
+    DemandPrediction,
+    limit_update,
+    lowpass,
+    second_difference,
+    step_toward_limit,
+)
 from .exceptions import ParameterError
 
 __all__ = [
@@ -150,12 +160,6 @@ DEMAND_MARGIN = 0.95
 CUTOFF_FACTORS = (4.0, 3.0, 2.0, 1.5, 1.0, 0.7, 0.5)
 #: Largest contraction accepted when choosing the cut-off.
 _MAX_CONTRACTION = 0.8
-#: Rounds of the sample-by-sample limiting of the demand.
-_LIMIT_ROUNDS = 40
-#: Speed [rad/s] of the regularised friction sign (as mk3s_control.identify's).
-_FRICTION_SPEED = 1e-3
-#: Measured acceleration, as a share of the limit, at which a joint counts as at its limit.
-_AT_LIMIT = 0.9
 #: A correction within this share of its peak (or _SETTLE_TOL [rad]) of its final value
 #: needs no more settle rows.
 _SETTLE_SHARE = 0.01
@@ -228,18 +232,10 @@ class LearningStep:
 
 
 # ------------------------------------------------------------------------ the filters
-def _lowpass(x, cutoff, dt):
-    """Zero-phase Butterworth low-pass of the columns of ``x``, edges held constant."""
-    b, a = scipy.signal.butter(2, min(cutoff * dt / math.pi, 0.99))
-    pad = int(min(max(3 * 2 * math.pi / (cutoff * dt), 12), 20 * x.shape[0]))
-    xp = np.concatenate([np.repeat(x[:1], pad, axis=0), x, np.repeat(x[-1:], pad, axis=0)])
-    return scipy.signal.filtfilt(b, a, xp, axis=0, padlen=0)[pad:-pad]
-
-
 def _inverse(e, dt, kp, kv, delay):
     """``z^(d + 1/2) L e``: the model inverse of eq. (4), sent ``d + 1/2`` samples early."""
     de = np.gradient(e, dt)
-    dde = _second_difference(e, dt)
+    dde = second_difference(e, dt)
     le = e + de / kp + dde / (kp * kv)
     ahead = np.concatenate([le[delay:], np.repeat(le[-1:], delay + 1)])
     return 0.5 * (ahead[:-1] + ahead[1:])
@@ -415,96 +411,6 @@ def _lags(value, name="actuator_lag"):
     return [float(x) for x in arr]
 
 
-def _second_difference(x, dt):
-    """Central second difference [per s^2]; the end samples repeat their neighbours'."""
-    out = np.empty_like(x)
-    out[1:-1] = (x[2:] - 2 * x[1:-1] + x[:-2]) / dt**2
-    out[0], out[-1] = out[1], out[-2]
-    return out
-
-
-class _Demand:
-    """Predicted demand of taught data for one joint: the model's, corrected by the last trial.
-
-    ``demand(u) = z_model(u) + c_f sign(thetad) + c``: the model's demand, the Coulomb
-    friction ``c_f`` the drive must overcome, and ``c = (Q(theta_meas -
-    theta_model(u_sent)))''``, what the model got wrong about the real servo's
-    acceleration in the last trial.  Where the last trial ran at the limit
-    (measured acceleration above ``_AT_LIMIT`` of it, widened by the servo's
-    response time) ``c = 0``: a saturated joint shows its limit, not its
-    demand, and the model alone predicts more.  A fitted delay may hold part
-    of an actuator lag (:mod:`mk3s_control.identify`), and a lag lifts the
-    demand where the acceleration changes: the prediction is the worst over
-    every split of the delay ``d`` into ``d - k`` samples and ``k t_s`` more lag.
-    """
-
-    def __init__(self, u_sent, theta, dt, kp, kv, delay, lag, cutoff, accel_max, friction):
-        self.dt, self.kp, self.kv, self.friction = dt, kp, kv, friction
-        accel = _second_difference(_lowpass(theta[:, None], cutoff, dt)[:, 0], dt)
-        window = max(3, round(2 * math.pi / (math.sqrt(kp * kv) * dt)))
-        at_limit = scipy.ndimage.maximum_filter1d(
-            (np.abs(accel) >= _AT_LIMIT * accel_max).astype(float), size=window
-        )
-        self.variants = []
-        for k in range(delay + 1):
-            d_k, lag_k = delay - k, lag + k * dt
-            model = jm.joint_response(u_sent, dt, kp, kv, delay=d_k, lag=lag_k)
-            # filter first, differentiate after: the encoder steps never reach d^2/dt^2 raw
-            diff = _lowpass((theta - model.theta)[:, None], cutoff, dt)[:, 0]
-            correction = _second_difference(diff, dt)
-            correction[at_limit > 0] = 0.0
-            self.variants.append((d_k, lag_k, correction))
-
-    def variant(self, u, k):
-        """Predicted demand (n, 2) of split ``k`` (delay ``d - k``, lag ``+ k t_s``)."""
-        d_k, lag_k, correction = self.variants[k]
-        r = jm.joint_response(u, self.dt, self.kp, self.kv, delay=d_k, lag=lag_k)
-        # the drive also supplies the friction: c sign(thetad) on top of the acceleration
-        fric = self.friction * np.tanh(r.thetad / _FRICTION_SPEED)
-        return np.column_stack([r.demand, r.demand_end]) + (correction + fric)[:, None]
-
-    def __call__(self, u):
-        """Return the worst predicted demand over the splits, shape (n, 2)."""
-        worst = None
-        for k in range(len(self.variants)):
-            z = self.variant(u, k)
-            worst = z if worst is None else np.where(np.abs(z) > np.abs(worst), z, worst)
-        return worst
-
-
-def _limit_update(u_new, demand, limit, k2):
-    """Return ``(u, limited, peak)``: ``u_new`` lowered where its predicted demand is too high.
-
-    The demand at both ends of sample interval ``i`` answers the datum
-    applied in it, ``u[i - d]``, with the gain ``Kp Kv`` (eq. 4: ``z = Kv (Kp
-    (u - theta) - thetad)``, the state changing little within one sample).
-    For each split of the delay in turn (delay ``d``), each offending
-    sample's datum is moved by its excess over ``Kp Kv`` toward the limit:
-    cyclic projections onto the (convex, affine-bounded) sets of data each
-    split allows, at most 40 rounds.  ``limited`` counts the samples moved.
-    """
-    u = u_new.copy()
-    moved = np.zeros(u.shape[0], dtype=bool)
-    for _ in range(_LIMIT_ROUNDS):
-        clean = True
-        for k, (d_k, _, _) in enumerate(demand.variants):
-            z = demand.variant(u, k)
-            over = np.maximum(np.abs(z) - limit, 0.0) * np.sign(z)
-            excess = np.where(np.abs(over[:, 0]) >= np.abs(over[:, 1]), over[:, 0], over[:, 1])
-            # the interval starting at sample i applies u[i - d]; before the data starts the
-            # servo holds u[0], which is where the arm rests and is not moved
-            bad = np.flatnonzero(excess != 0.0)
-            bad = bad[bad - d_k >= 1]
-            if bad.size == 0:
-                continue
-            clean = False
-            np.subtract.at(u, bad - d_k, excess[bad] / k2)
-            moved[bad - d_k] = True
-        if clean:
-            break
-    return u, int(moved.sum()), float(np.abs(demand(u)).max())
-
-
 def next_taught_data(
     q,
     base,
@@ -566,6 +472,10 @@ def next_taught_data(
     ParameterError
         For bad shapes or values; when no filter meets the convergence
         condition for the model (:func:`learning_cutoff`).
+    PlanningError
+        When no data near the last trial's keeps the predicted demand
+        within ``demand_margin`` of the limit (the plan leaves no room):
+        the data returned never asks for more than that.
 
     Notes
     -----
@@ -601,15 +511,17 @@ def next_taught_data(
         kp, kv = robot.position_gain[j], robot.velocity_gain[j]
         wc = learning_cutoff(kp, kv, dt, delay=delays[j], gain=gain, uncertainty=uncertainty)
         cutoffs[j] = wc
-        filt = _lowpass(np.column_stack([delta[:, j], err[:, j]]), wc, dt)
+        filt = lowpass(np.column_stack([delta[:, j], err[:, j]]), wc, dt)
         step = filt[:, 0] + gain * _inverse(filt[:, 1], dt, kp, kv, delays[j]) - delta[:, j]
         step[0] = -delta[0, j]  # the first datum is where the arm rests: kept as planned
         amax = robot.max_joint_accel[j]
-        demand = _Demand(
+        demand = DemandPrediction(
             u_sent[:, j], theta[:, j], dt, kp, kv, delays[j], lags[j], wc, amax, frictions[j]
         )
         limit = margin * robot.max_joint_accel[j]
-        u_j, limited[j], peak[j] = _limit_update(u_sent[:, j] + step, demand, limit, kp * kv)
+        u_j, limited[j], peak[j] = limit_update(u_sent[:, j] + step, demand, limit, kp * kv)
+        if peak[j] > limit * (1 + 1e-9):  # the projections did not converge
+            u_j, peak[j] = step_toward_limit(u_sent[:, j], u_j, demand, limit, j)
         new[:, j] = u_j - b0[:, j]
     tol = np.maximum(_SETTLE_TOL, _SETTLE_SHARE * np.abs(new).max(axis=0))
     changing = np.flatnonzero(np.any(np.abs(new - new[-1]) > tol, axis=1))
@@ -675,7 +587,7 @@ def log_shows_saturation(
         kp, kv = robot.position_gain[j], robot.velocity_gain[j]
         wc = learning_cutoff(kp, kv, dt, delay=delays[j])
         amax = robot.max_joint_accel[j]
-        demand = _Demand(
+        demand = DemandPrediction(
             u_sent[:, j], theta[:, j], dt, kp, kv, delays[j], lags[j], wc, amax, frictions[j]
         )
         out[j] = bool(np.any(np.abs(demand(u_sent[:, j])) > robot.max_joint_accel[j]))

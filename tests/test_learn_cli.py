@@ -315,6 +315,21 @@ def test_a_saturating_trial_exits_1_and_still_writes(tmp_path, capsys):
     assert json.loads((out / "learning.json").read_text())["kept_promises"] is False
 
 
+def test_a_plan_at_the_limit_is_refused_rather_than_learned_beyond_it(tmp_path, capsys):
+    # planned at the limit ("auto" headroom: the data demands 0.999 of it on the model), the
+    # learning has no room below the 0.95 margin: before the step-back to the last trial's
+    # data it returned data predicted far above the limit; now no data that asks for more
+    # than the margin is ever sent, and the run ends in one line (exit 1)
+    text = EXAMPLE.read_text().replace("accel_headroom = 1.3", 'accel_headroom = "auto"')
+    cfg = tmp_path / "at_limit.toml"
+    cfg.write_text(text)
+    code, err = _in_process(capsys, "learn", cfg, "--trials", 3, "-o", tmp_path / "o", "-q")
+    assert code == 1, err
+    last = err.strip().splitlines()[-1]
+    assert "no taught data near the last trial's" in last and "planner.accel_headroom" in last
+    assert "Traceback" not in err
+
+
 # ------------------------------------------------------------------- the report's page
 def test_the_learning_figure_draws_the_records():
     from mk3s_control.learning_plots import plot_learning

@@ -62,20 +62,26 @@ def real_scalar(name: str, value) -> float:
     return x
 
 
+def _vector(name: str, value, n: int, what: str) -> np.ndarray:
+    """``value`` as a float array of shape (n,) (a scalar broadcast), or a ParameterError."""
+    _not_bool_or_complex(name, value, what)
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be {what}, got {value!r}") from None
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ParameterError(f"{name} must have {n} entries, got shape {arr.shape}")
+    return arr
+
+
 def positive_vector(name: str, value, n: int = 3, *, allow_inf: bool = False) -> np.ndarray:
     """Return ``value`` as a float array of shape (n,), broadcasting a scalar.
 
     Every entry must be finite (or inf if allowed) and strictly positive.
     """
-    _not_bool_or_complex(name, value, f"{n} real numbers")
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be {n} real numbers, got {value!r}") from None
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise ParameterError(f"{name} must have {n} entries, got shape {arr.shape}")
+    arr = _vector(name, value, n, f"{n} real numbers")
     bad = np.isnan(arr) | (np.isinf(arr) & (not allow_inf))
     if bad.any():
         raise ParameterError(f"{name} must be finite, got {_fmt(arr)}")
@@ -86,15 +92,7 @@ def positive_vector(name: str, value, n: int = 3, *, allow_inf: bool = False) ->
 
 def delay_vector(name: str, value, n: int = 3) -> tuple:
     """Return ``value`` as ``n`` whole numbers >= 0 (delays [samples]); a scalar broadcasts."""
-    _not_bool_or_complex(name, value, f"{n} whole numbers >= 0")
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be {n} whole numbers >= 0, got {value!r}") from None
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise ParameterError(f"{name} must have {n} entries, got shape {arr.shape}")
+    arr = _vector(name, value, n, f"{n} whole numbers >= 0")
     if not np.isfinite(arr).all() or (arr < 0).any() or (arr != np.round(arr)).any():
         raise ParameterError(f"{name} must be whole numbers >= 0 [samples], got {_fmt(arr)}")
     return tuple(int(x) for x in arr)

@@ -102,7 +102,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from operator import attrgetter
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -112,10 +112,8 @@ from . import joint_model as jm
 from . import validation as v
 from .exceptions import ParameterError
 from .lsq_stats import hac_covariance
-
-if TYPE_CHECKING:
-    from .params import RobotParams
-    from .runlog import RunLog
+from .params import RobotParams
+from .runlog import RunLog
 
 __all__ = ["IdentificationError", "JointFit", "ServoFit", "identify_joint", "identify_servos"]
 
@@ -134,6 +132,7 @@ MIN_ACTIVE_SAMPLES = 3
 #: Condition number of the scaled J'J above which the parameters are not separable.
 MAX_CONDITION = 1e12
 _Z95 = 1.959964
+_SSE = attrgetter("sse")
 
 
 class IdentificationError(ParameterError):
@@ -293,20 +292,12 @@ def identify_servos(
     >>> [round(k, 3) for k in fit.position_gain], fit.input_delay
     ([12.0, 12.0, 12.0], (1, 1, 1))
     """
-    from .runlog import RunLog
-
     if not isinstance(log, RunLog):
         raise ParameterError(f"log must be a RunLog, got {type(log).__name__}")
+    dt, share = log.sample_time, max_relative_interval
     joints = tuple(
-        identify_joint(
-            log.u[:, j],
-            log.theta[:, j],
-            log.sample_time,
-            joint=j + 1,
-            max_delay=max_delay,
-            max_relative_interval=max_relative_interval,
-        )
-        for j in range(3)
+        identify_joint(u, y, dt, joint=j, max_delay=max_delay, max_relative_interval=share)
+        for j, u, y in zip((1, 2, 3), log.u.T, log.theta.T, strict=True)
     )
     return ServoFit(joints=joints, sample_time=log.sample_time)
 
@@ -432,15 +423,8 @@ class _Fit:
         resp = jm.joint_response(ud, self.dt, kp, kv, lag=tau)
         sign = np.tanh(resp.thetad / FRICTION_SPEED)
         if np.isfinite(x[_LIMIT]):
-            resp = jm.joint_response(
-                ud,
-                self.dt,
-                kp,
-                kv,
-                math.exp(x[_LIMIT]),
-                lag=tau,
-                disturbance=x[_COULOMB] * sign,
-            )
+            limit, push = math.exp(x[_LIMIT]), x[_COULOMB] * sign
+            resp = jm.joint_response(ud, self.dt, kp, kv, limit, lag=tau, disturbance=push)
             return resp, ones[:, None]
         fric = jm.disturbance_response(sign, self.dt, kp, kv, lag=tau)
         return resp, np.column_stack([ones, fric])
@@ -571,12 +555,12 @@ class _Fit:
                 s[_LAG] += 1.0
                 starts.append(s)
             prev = lagged[d] = min(
-                (self.optimise(s, (_KP, _KV, _LAG, *extra), d) for s in starts), key=_sse
+                (self.optimise(s, (_KP, _KV, _LAG, *extra), d) for s in starts), key=_SSE
             )
             if d < d0 and self.lr(prev.sse, min(q.sse for q in lagged.values())) > 100.0:
                 break
         best_free = free[d0]
-        best_lag = min(lagged.values(), key=_sse)
+        best_lag = min(lagged.values(), key=_SSE)
         # the lag is kept only when the log shows it: it must beat eq. (4) alone
         show_lag = best_lag.x[_LAG] >= _MIN_LAG
         show_lag = show_lag and self.lr(best_free.sse, best_lag.sse) > LR_LAG
@@ -677,10 +661,6 @@ class _Fit:
             coulomb_friction=self.coulomb(best.x, best.delay),
             offset=float(coef[0]),
         )
-
-
-def _sse(p):
-    return p.sse
 
 
 def _speed(y, dt) -> np.ndarray:

@@ -27,7 +27,7 @@ import numpy as np
 from .config import Config, all_keys, config_lines, default_config
 from .exceptions import ParameterError
 from .fileio import atomic_write_bytes
-from .report_pages import optimal_lines, robustness_table
+from .report_pages import optimal_lines, plan_block, robustness_table, table_pages
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -302,30 +302,6 @@ def _metrics_lines(results):
     return summary_table({n: r.metrics for n, r in results.items()})
 
 
-def _plan_block(res):
-    from .metrics import plan_marks
-
-    rep = res.constraints
-    marks = plan_marks(rep)
-    lims = tuple(round(x, 4) for x in res.planning_robot.max_joint_accel)
-    ratio = np.round(rep.accel_ratio, 6).tolist()
-    items = [f"{m.name} {m.segment} j{m.joint}{'+' if m.sign > 0 else '-'}" for m in marks]
-    corner = "-" if np.isnan(rep.max_corner_speed) else f"{rep.max_corner_speed:.5f} m/s"
-    return (
-        f"The {res.method} plan against constraints (5)-(7)",
-        [
-            f"planning limits {lims} rad/s^2; max |qdd| / planning limit {ratio}",
-            f"max speed on lines {rep.max_line_speed:.6f} m/s (v_r {rep.rated_speed:g}), "
-            f"at corners {corner} (bound {rep.corner_speed:g})",
-            f"max distance from the objective path {1e3 * rep.max_deviation:.4f} mm "
-            f"(rho {1e3 * rep.tolerance:g} mm); all constraints met: {rep.ok}",
-            "pieces with a joint at its planning limit (Fig. 6 arrows; j = joint, "
-            "+ accelerating, - decelerating):",
-            *["   " + ",  ".join(items[i : i + 4]) for i in range(0, len(items), 4)],
-        ],
-    )
-
-
 def _title(config, label):
     if config == default_config():
         return "mk3s_control: the chapter's experiment (Munasinghe & Nakamura, sec. 4)"
@@ -366,30 +342,11 @@ def _title_pages(config, results, label):
         )
     )
     if "proposed" in results:
-        blocks.append(_plan_block(results["proposed"]))
+        blocks.append(plan_block(results["proposed"]))
     blocks.append(
         ("Notes (computed from this configuration and its runs)", report_notes(config, results))
     )
     return text_pages(_title(config, label), blocks)
-
-
-def _table_pages(results):
-    from .report_pages import corner_lines, saturation_lines, text_pages
-
-    return text_pages(
-        "Corners and saturation intervals",
-        [
-            (
-                "Per corner: interior angle beta, planned arc radius and speed, largest contour "
-                "error near the corner (measured)",
-                corner_lines(results),
-            ),
-            (
-                "Saturation intervals S1, S2, ... (eq. 4): peak demand / limit, signed",
-                saturation_lines(results),
-            ),
-        ],
-    )
 
 
 def _corner_figures(results):
@@ -537,7 +494,7 @@ def build_report(
         ("Fig. 6: speed and joint accelerations", lambda: plots.plot_fig6(results)),
         ("Fig. 7: end-effector path", lambda: plots.plot_fig7(results)),
         ("corners and tolerance band", lambda: _corner_figures(results)),
-        ("corner and saturation tables", lambda: _table_pages(results)),
+        ("corner and saturation tables", lambda: table_pages(results)),
         ("contour error", lambda: plots.plot_contour_error(results)),
         ("joint angles and velocities", lambda: joint_plots.plot_joint_motion(results)),
         ("taught data", lambda: joint_plots.plot_taught_data(results)),
@@ -658,7 +615,7 @@ def build_comparison_report(
         ("Fig. 6: speed and joint accelerations", lambda: plots.plot_fig6(results)),
         ("Fig. 7: end-effector path", lambda: plots.plot_fig7(results)),
         ("corners and tolerance band", lambda: _corner_figures(results)),
-        ("corner and saturation tables", lambda: _table_pages(results)),
+        ("corner and saturation tables", lambda: table_pages(results)),
         ("contour error", lambda: plots.plot_contour_error(results)),
         ("joint angles and velocities", lambda: joint_plots.plot_joint_motion(results)),
         ("taught data", lambda: joint_plots.plot_taught_data(results)),

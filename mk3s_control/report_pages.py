@@ -28,12 +28,14 @@ __all__ = [
     "corner_lines",
     "optimal_lines",
     "optimal_page",
+    "plan_block",
     "price_lines",
     "price_page",
     "robustness_page",
     "robustness_table",
     "saturation_lines",
     "symbolic_page",
+    "table_pages",
     "text_pages",
 ]
 
@@ -190,6 +192,85 @@ def saturation_lines(results: Mapping[str, ExperimentResult]) -> list[str]:
                 f"{1e3 * (r.end_s - r.start_s):>13.1f}{r.sign * r.peak_demand_over_limit:>+21.3f}"
             )
     return lines
+
+
+def plan_block(res: ExperimentResult) -> tuple[str, list[str]]:
+    """Describe a run's plan against constraints (5)-(7): a block of :func:`text_pages`.
+
+    Parameters
+    ----------
+    res : ExperimentResult
+        The run (its plan's constraint report and planning limits).
+
+    Returns
+    -------
+    tuple of (str, list of str)
+        ``(heading, lines)``: the planning limits and ``max |qdd|`` against
+        them, the largest line and corner speeds against ``v_r`` and
+        ``v_t``, the largest distance from the objective path against
+        ``rho``, and the pieces with a joint at its planning limit (the
+        arrows of Fig. 6).
+
+    Notes
+    -----
+    Constraints (5), (6) and (7) of the chapter, as checked on the plan.
+    """
+    from .metrics import plan_marks
+
+    rep = res.constraints
+    marks = plan_marks(rep)
+    lims = tuple(round(x, 4) for x in res.planning_robot.max_joint_accel)
+    ratio = np.round(rep.accel_ratio, 6).tolist()
+    items = [f"{m.name} {m.segment} j{m.joint}{'+' if m.sign > 0 else '-'}" for m in marks]
+    corner = "-" if np.isnan(rep.max_corner_speed) else f"{rep.max_corner_speed:.5f} m/s"
+    return (
+        f"The {res.method} plan against constraints (5)-(7)",
+        [
+            f"planning limits {lims} rad/s^2; max |qdd| / planning limit {ratio}",
+            f"max speed on lines {rep.max_line_speed:.6f} m/s (v_r {rep.rated_speed:g}), "
+            f"at corners {corner} (bound {rep.corner_speed:g})",
+            f"max distance from the objective path {1e3 * rep.max_deviation:.4f} mm "
+            f"(rho {1e3 * rep.tolerance:g} mm); all constraints met: {rep.ok}",
+            "pieces with a joint at its planning limit (Fig. 6 arrows; j = joint, "
+            "+ accelerating, - decelerating):",
+            *["   " + ",  ".join(items[i : i + 4]) for i in range(0, len(items), 4)],
+        ],
+    )
+
+
+def table_pages(results: Mapping[str, ExperimentResult]) -> list[Figure]:
+    """Render the per-corner and saturation-interval tables of runs as text pages.
+
+    Parameters
+    ----------
+    results : dict of str to ExperimentResult
+        Label to run.
+
+    Returns
+    -------
+    list of matplotlib.figure.Figure
+        The pages of :func:`corner_lines` and :func:`saturation_lines`
+        (:func:`text_pages`).
+
+    Notes
+    -----
+    The saturation intervals are those of eq. (4): peak demand over the
+    joint's limit, signed.
+    """
+    return text_pages(
+        "Corners and saturation intervals",
+        [
+            (
+                "Per corner: interior angle beta, planned arc radius and speed, largest contour "
+                "error near the corner (measured)",
+                corner_lines(results),
+            ),
+            (
+                "Saturation intervals S1, S2, ... (eq. 4): peak demand / limit, signed",
+                saturation_lines(results),
+            ),
+        ],
+    )
 
 
 def optimal_lines(

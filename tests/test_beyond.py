@@ -177,8 +177,11 @@ def test_error_budget_values(value, ok):
         cfg = config_from_dict({"planner": {"error_budget": value}})
         assert cfg.planner.error_budget == value
     else:
-        with pytest.raises(ConfigError, match=r'planner.error_budget must be "none", "auto" or a '
-                           r"number in \(0, 1\)"):
+        with pytest.raises(
+            ConfigError,
+            match=r'planner.error_budget must be "none", "auto" or a '
+            r"number in \(0, 1\)",
+        ):
             config_from_dict({"planner": {"error_budget": value}})
 
 

@@ -191,8 +191,9 @@ def test_one_plan_mark_per_forward_and_reverse_piece(chapter):
     assert len(pieces) == 6
     # the arcs and middle pieces are time-optimal profiles: where a joint limits their speed
     # (not v_t or v_r) they run at the limit too, and get marks of their own
-    assert all(m.endswith(("forward", "reverse", "middle")) or m.startswith("corner")
-               for m in marked)
+    assert all(
+        m.endswith(("forward", "reverse", "middle")) or m.startswith("corner") for m in marked
+    )
     assert [m.name for m in marks] == [f"N{k + 1}" for k in range(len(marks))]
     # forward pieces start from the corner speed and speed up, so the limiting joint's
     # acceleration sign is whatever moves it faster; the mark's sign is the plan's sign

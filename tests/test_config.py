@@ -46,7 +46,13 @@ def _toml_file(tmp_path, path, raw):
 
 def test_every_table_key_is_documented_and_has_a_unit_suffix():
     assert list(TABLES) == [
-        "robot", "servo", "compensator", "path", "planner", "real_servo", "simulation"
+        "robot",
+        "servo",
+        "compensator",
+        "path",
+        "planner",
+        "real_servo",
+        "simulation",
     ]
     for path, k in KEYS.items():
         assert k.path == path and k.doc and "\n" not in k.doc
@@ -195,7 +201,7 @@ def test_toml_marks_units_and_assumptions_and_comments_out_the_real_servo():
     text = config_to_toml()
     assert "tolerance = 0.001   # tolerance rho, constraint (7) [m]" in text
     assert "sample_time = 0.001   # sample time t_s, eq. (9) [s] (assumption)" in text
-    assert '# position_gain = [15.0, 15.0, 15.0]' in text.split("[real_servo]")[1]
+    assert "# position_gain = [15.0, 15.0, 15.0]" in text.split("[real_servo]")[1]
     assert config_from_dict(tomllib.loads(text)) == default_config()
 
 
@@ -210,5 +216,5 @@ def test_committed_configuration_reference_is_the_generated_one():
         assert f"| `{k.name}` |" in text.split(f"## [{k.table}]")[1], path
     assert DOCS.read_text(encoding="utf-8") == text, (
         "docs/configuration.md is stale: regenerate it with python -c 'from mk3s_control.config "
-        "import configuration_reference as r; print(r(), end=\"\")' > docs/configuration.md"
+        'import configuration_reference as r; print(r(), end="")\' > docs/configuration.md'
     )

@@ -62,8 +62,8 @@ def _public_objects():
             if inspect.isfunction(obj):
                 found[_qualname(obj)] = (obj, _params(obj), ("Parameters",))
                 continue
-            sections = ("Parameters", "Attributes") if dataclasses.is_dataclass(obj) else (
-                "Parameters",
+            sections = (
+                ("Parameters", "Attributes") if dataclasses.is_dataclass(obj) else ("Parameters",)
             )
             init = obj.__init__
             if inspect.isfunction(init) and init.__module__.startswith("mk3s_control"):

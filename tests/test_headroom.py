@@ -274,8 +274,9 @@ def test_the_plans_taught_data_is_its_own(kind):
     cfg = default_config().replace(kind=kind)
     plan = plan_experiment(cfg)
     t = plan.trajectory
-    u = taught_data(t.q, t.sample_time, cfg.robot_params, kind=kind, poles=cfg.poles,
-                    qd=t.qd, qdd=t.qdd)
+    u = taught_data(
+        t.q, t.sample_time, cfg.robot_params, kind=kind, poles=cfg.poles, qd=t.qd, qdd=t.qdd
+    )
     np.testing.assert_array_equal(plan.taught, u)
 
 

@@ -109,9 +109,7 @@ def test_relative_real_servo_gains_keep_the_compensator_model():
         factors = np.array([v for c, v in s.values if c != "sample"])
         cfg = setting_config(s)
         assert cfg.servo.position_gain == (15.0, 15.0, 15.0)  # the model is nominal
-        np.testing.assert_allclose(
-            cfg.real_robot_params.position_gain, 15.0 * factors, rtol=1e-15
-        )
+        np.testing.assert_allclose(cfg.real_robot_params.position_gain, 15.0 * factors, rtol=1e-15)
         assert cfg.real_robot_params.velocity_gain == cfg.servo.velocity_gain
 
 
@@ -140,9 +138,7 @@ def test_relative_real_servo_follows_a_swept_model_gain():
     )
     cfg = setting_config(spec.settings()[0])
     assert cfg.servo.position_gain == (10.0, 10.0, 10.0)
-    np.testing.assert_allclose(
-        cfg.real_robot_params.position_gain, (11.0, 10.0, 10.0), rtol=1e-15
-    )
+    np.testing.assert_allclose(cfg.real_robot_params.position_gain, (11.0, 10.0, 10.0), rtol=1e-15)
 
 
 def test_regulator_poles_alias_sets_both_and_mu1_sets_one():
@@ -539,8 +535,9 @@ def test_vector_grid_values_get_one_column_per_entry_with_the_schema_unit():
 
 def test_relative_values_need_numbers_in_the_base():
     with pytest.raises(SweepError, match="needs real numbers in the base, planner.accel_headroom"):
-        sweep_spec({"parameter": [{"name": "planner.accel_headroom", "values": [1.5],
-                                   "relative": True}]})
+        sweep_spec(
+            {"parameter": [{"name": "planner.accel_headroom", "values": [1.5], "relative": True}]}
+        )
     with pytest.raises(SweepError, match="relative = true needs a numeric key"):
         sweep_spec({"parameter": [{"name": "path.points", "values": [1.0], "relative": True}]})
     spec = sweep_spec(
@@ -554,8 +551,14 @@ def test_grid_points_are_ranked_by_feasible_share_then_worst_case():
     from mk3s_control.sweep import SweepResult, summary_lines
 
     spec = sweep_spec(
-        {"samples": 3, "seed": 0, "parameter": [{"name": "compensator.observer_pole",
-         "values": [-100.0, -200.0, -300.0]}, KP_REL]}
+        {
+            "samples": 3,
+            "seed": 0,
+            "parameter": [
+                {"name": "compensator.observer_pole", "values": [-100.0, -200.0, -300.0]},
+                KP_REL,
+            ],
+        }
     )
     col = "compensator.observer_pole_rad_per_s"
     # per grid point: (feasible flags of the 3 draws, max contour errors [m])
@@ -568,9 +571,15 @@ def test_grid_points_are_ranked_by_feasible_share_then_worst_case():
     for g, (feas, err) in table.items():
         for k in range(3):
             rows.append(
-                {"index": len(rows), col: g, "status": "ok", "feasible": feas[k],
-                 "max_contour_error_m": err[k], "motion_time_s": 6.0,
-                 **{f"saturated_fraction_j{j}": 0.0 for j in (1, 2, 3)}}
+                {
+                    "index": len(rows),
+                    col: g,
+                    "status": "ok",
+                    "feasible": feas[k],
+                    "max_contour_error_m": err[k],
+                    "motion_time_s": 6.0,
+                    **{f"saturated_fraction_j{j}": 0.0 for j in (1, 2, 3)},
+                }
             )
     ranked = SweepResult(spec=spec, rows=tuple(rows)).ranked_grid_points()
     assert [g[col] for g in ranked] == [-200.0, -100.0, -300.0]

@@ -14,6 +14,7 @@ from ..exceptions import ParameterError, SingularityError, UnreachableError
 from ..kinematics import Arm
 from ..params import DEFAULT_LINK_LENGTHS
 from .geometry import angle_at
+from .nearest import polyline_distance
 
 __all__ = ["ObjectivePath"]
 
@@ -161,19 +162,10 @@ class ObjectivePath:
         Returns
         -------
         ndarray, shape (n,)
-            Smallest distance to any segment [m].
+            Smallest distance to any segment [m] (exact, in time
+            ``O(n log m)``: :func:`~mk3s_control.planner.nearest.polyline_distance`).
         """
-        x = np.atleast_2d(v.finite_array("x", x, last_dim=3))
-        a = self.points[:-1]
-        d = np.diff(self.points, axis=0)
-        dd = np.sum(d * d, axis=1)
-        out = np.full(x.shape[0], np.inf)
-        for k in range(a.shape[0]):
-            w = x - a[k]
-            lam = np.clip(w @ d[k] / dd[k], 0.0, 1.0)
-            r = w - lam[:, None] * d[k]
-            np.minimum(out, np.einsum("ij,ij->i", r, r), out=out)
-        return np.sqrt(out)
+        return polyline_distance(self.points, x)
 
     # ------------------------------------------------------------------ checks
     def _reach(self, x):

@@ -1,0 +1,169 @@
+"""Exact distance of many points from a polyline, in time linear in the points and segments.
+
+The contour error ``e`` of constraint (7) is the distance of each sample
+from the nearest of the ``m - 1`` segments of the objective path.  Against
+every segment that is ``O(samples x segments)``: for a path of ``m`` points
+with about 1000 samples per point it grows as ``m^2`` (15 minutes at 1000
+points).  :func:`polyline_distance` finds the same minimum through a k-d
+tree over short pieces of the segments, and stays exact.
+
+The method:
+
+* Every segment ``k`` of length ``l_k`` is cut into ``n_k = ceil(l_k /
+  delta)`` equal pieces; piece ``j`` has midpoint ``c_j`` and half-length
+  ``h_j = l_k / (2 n_k) <= h`` (``h = delta / 2``).  Every point of the
+  segment lies within ``h_j`` of one of its midpoints, so by the triangle
+  inequality ``dist(x, segment k) >= min_j |x - c_j| - h``.
+* For each query point the ``K`` nearest midpoints are found (k-d tree) and
+  the exact distance to each of their segments is computed (the same
+  projection formula as the brute force); ``best`` is the smallest.
+* Every segment not among them has all its midpoints at ``>= d_K`` (the
+  ``K``-th nearest midpoint's distance), hence distance ``>= d_K - h``.  If
+  ``best <= d_K - h`` no other segment can be closer and ``best`` is the
+  true minimum.  Points where this guard fails are searched again with
+  ``8 K`` neighbours, until the guard holds or every piece is a neighbour
+  (then the search is the brute force).
+
+With ``delta`` about a quarter of the mean segment length there are at most
+``5 (m - 1)`` pieces; a sample on or near the path passes the guard with
+``K = 8``, so the work is ``O(samples log m)`` and the memory is linear
+(queries are processed in chunks).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .. import validation as v
+from ..exceptions import ParameterError
+
+__all__ = ["polyline_distance"]
+
+#: Segments up to which the brute force is used by ``method="auto"`` (it is faster there).
+_BRUTE_SEGMENTS = 16
+#: Query points processed at once (bounds the temporary arrays to a few tens of MB).
+_CHUNK = 1 << 15
+#: Nearest piece midpoints searched first.
+_FIRST_K = 8
+#: Pieces per segment of mean length.
+_PIECES_PER_SEGMENT = 4
+
+
+def _brute(a, d, dd, x):
+    out = np.full(x.shape[0], np.inf)
+    for k in range(a.shape[0]):
+        w = x - a[k]
+        lam = np.clip(w @ d[k] / dd[k], 0.0, 1.0)
+        r = w - lam[:, None] * d[k]
+        np.minimum(out, np.einsum("ij,ij->i", r, r), out=out)
+    return out
+
+
+def _to_segments(a, d, dd, x, seg):
+    """Squared distance of each ``x[i]`` to each segment ``seg[i, :]``, shape ``seg.shape``."""
+    w = x[:, None, :] - a[seg]
+    ds = d[seg]
+    lam = np.clip(np.einsum("ijk,ijk->ij", w, ds) / dd[seg], 0.0, 1.0)
+    r = w - lam[..., None] * ds
+    return np.einsum("ijk,ijk->ij", r, r)
+
+
+def _pieces(a, d, seg_len):
+    """Midpoints, parent segments and the largest half-length of the pieces."""
+    delta = float(seg_len.mean()) / _PIECES_PER_SEGMENT
+    n = np.maximum(np.ceil(seg_len / delta).astype(np.int64), 1)
+    parent = np.repeat(np.arange(a.shape[0]), n)
+    start = np.concatenate(([0], np.cumsum(n)[:-1]))
+    j = np.arange(parent.size) - np.repeat(start, n)
+    frac = (j + 0.5) / n[parent]
+    mid = a[parent] + frac[:, None] * d[parent]
+    return mid, parent, float(np.max(seg_len / (2.0 * n)))
+
+
+def _indexed(a, d, dd, seg_len, x):
+    from scipy.spatial import cKDTree
+
+    mid, parent, h = _pieces(a, d, seg_len)
+    tree = cKDTree(mid)
+    n_pieces = mid.shape[0]
+    # the guard compares float distances: allow for their rounding (relative 1e-12 of the scale)
+    scale = float(np.max(np.abs(mid))) + float(np.max(np.abs(x), initial=0.0)) + h
+    margin = 1e-12 * scale
+    out = np.empty(x.shape[0])
+    for lo in range(0, x.shape[0], _CHUNK):
+        xs = x[lo : lo + _CHUNK]
+        todo = np.arange(xs.shape[0])
+        k = min(_FIRST_K, n_pieces)
+        res = np.empty(xs.shape[0])
+        while todo.size:
+            dk, idx = tree.query(xs[todo], k=k)
+            dk, idx = dk.reshape(todo.size, -1), idx.reshape(todo.size, -1)
+            best = _to_segments(a, d, dd, xs[todo], parent[idx]).min(axis=1)
+            if k >= n_pieces:
+                res[todo] = best
+                break
+            ok = np.sqrt(best) <= dk[:, -1] - h - margin
+            res[todo[ok]] = best[ok]
+            todo = todo[~ok]
+            k = min(8 * k, n_pieces)
+        out[lo : lo + _CHUNK] = res
+    return out
+
+
+def polyline_distance(points: ArrayLike, x: ArrayLike, method: str = "auto") -> np.ndarray:
+    """Distance of each point from the nearest segment of a polyline (exact).
+
+    Parameters
+    ----------
+    points : array_like, shape (m, 3)
+        Corner points of the polyline [m], ``m >= 2``, consecutive points
+        distinct.
+    x : array_like, shape (n, 3) or (3,)
+        Query points [m].
+    method : {"auto", "brute", "indexed"}, default "auto"
+        ``"brute"``: every point against every segment,
+        ``O(n (m - 1))``; ``"indexed"``: the k-d tree over pieces of the
+        segments with the exactness guard of the module notes,
+        ``O(n log m)``; ``"auto"``: the brute force up to 16 segments,
+        else the index.  Both give the true minimum.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Smallest distance to any segment [m].
+
+    Raises
+    ------
+    ParameterError
+        For a bad shape, a non-finite value, fewer than two points, two
+        equal consecutive points, or an unknown ``method``.
+
+    Notes
+    -----
+    The error ``e`` of constraint (7) (section 3.1).  The distance to one
+    segment ``a + lambda d`` is ``|w - clip(w.d / d.d, 0, 1) d|`` with
+    ``w = x - a``; the index only decides which segments are evaluated, and
+    a segment is skipped only when the triangle inequality proves it
+    farther than the best found (module notes).
+
+    Examples
+    --------
+    >>> float(polyline_distance([[0, 0, 0], [1, 0, 0], [1, 1, 0]], [0.5, 0.2, 0])[0])
+    0.2
+    """
+    pts = v.finite_array("points", points)
+    if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
+        raise ParameterError(f"points must have shape (m, 3) with m >= 2, got {pts.shape}")
+    if method not in ("auto", "brute", "indexed"):
+        raise ParameterError(f"method must be 'auto', 'brute' or 'indexed', got {method!r}")
+    xq = np.atleast_2d(v.finite_array("x", x, last_dim=3))
+    a = pts[:-1]
+    d = np.diff(pts, axis=0)
+    dd = np.einsum("ij,ij->i", d, d)
+    if not np.all(dd > 0):
+        k = int(np.flatnonzero(dd <= 0)[0])
+        raise ParameterError(f"points[{k}] and points[{k + 1}] are equal")
+    if method == "brute" or (method == "auto" and a.shape[0] <= _BRUTE_SEGMENTS):
+        return np.sqrt(_brute(a, d, dd, xq))
+    return np.sqrt(_indexed(a, d, dd, np.sqrt(dd), xq))

@@ -3,12 +3,17 @@
 Random reachable polylines (a seeded walk of 3-5 cm segments in the
 chapter's workspace, turns between 30 and 120 degrees) with N = 10 ... points
 are planned with the proposed planner (accel/speed headroom "auto") and
-simulated; the table prints each stage's time and peak memory (tracemalloc)
-per point, so linear growth shows as a flat column.  Compare ratios within
-one run, never absolute times.
+simulated.  Each row prints the samples, the closed-loop re-plans the
+headroom check needed, the time and peak memory (tracemalloc) of planning
+and of simulating, each with its ratio to the previous row (linear growth:
+the ratios follow the points' ratio), and whether the run kept the
+chapter's constraints: the plan's (5)-(7) and the closed-loop check
+(``ok``), and the simulated contour error over ``rho``.  Compare ratios
+within one run, never absolute times.  The path-point limit is raised to
+the largest N asked for.
 
-    python benchmarks/bench_large_paths.py            # N = 10, 30, 100, 300, 1000
-    python benchmarks/bench_large_paths.py 10 100 1000 2000
+    python benchmarks/bench_large_paths.py      # N = 10, 30, 100, 300, 1000, 3000
+    python benchmarks/bench_large_paths.py 10 100 1000 10000
 """
 
 from __future__ import annotations
@@ -21,7 +26,6 @@ import numpy as np
 
 import mk3s_control as mk
 from mk3s_control.closed_loop import evaluate
-from mk3s_control.limits import DEFAULT_MAX_PATH_POINTS
 
 
 def random_path(n: int, seed: int = 0) -> np.ndarray:
@@ -48,18 +52,17 @@ def random_path(n: int, seed: int = 0) -> np.ndarray:
     return np.round(np.array(pts), 6)
 
 
-def measure(n: int):
-    """Return (plan s, simulate s, plan MB, simulate MB, samples) for an ``n``-point path."""
+def measure(n: int) -> dict:
+    """Plan and simulate an ``n``-point path; return its sizes, times, memory and checks."""
     cfg = mk.Config(points=[tuple(p) for p in random_path(n)])
-    if n > DEFAULT_MAX_PATH_POINTS:
-        cfg = cfg.replace_key("simulation.max_samples", 2000 * n)
+    cfg = cfg.replace_key("simulation.max_samples", max(2_000_000, 2000 * n))
     tracemalloc.start()
     t0 = time.perf_counter()
     plan = mk.plan_experiment(cfg)
     t1 = time.perf_counter()
     plan_mb = tracemalloc.get_traced_memory()[1] / 1e6
     tracemalloc.reset_peak()
-    evaluate(
+    loop = evaluate(
         plan.trajectory,
         plan.path,
         cfg.robot_params,
@@ -70,23 +73,44 @@ def measure(n: int):
     t2 = time.perf_counter()
     sim_mb = tracemalloc.get_traced_memory()[1] / 1e6
     tracemalloc.stop()
-    return t1 - t0, t2 - t1, plan_mb, sim_mb, len(plan.trajectory)
+    ok = bool(plan.constraints.ok) and (plan.check is None or bool(plan.check.ok))
+    return {
+        "points": n,
+        "samples": len(loop.t),
+        "replans": plan.refinements,
+        "plan": t1 - t0,
+        "sim": t2 - t1,
+        "plan_mb": plan_mb,
+        "sim_mb": sim_mb,
+        "ok": ok,
+        "error": float(loop.contour_error.max()) / cfg.planner.tolerance,
+    }
+
+
+def _ratio(row, prev, key):
+    return f"{row[key] / prev[key]:6.2f}" if prev else f"{'':6}"
 
 
 def main(argv):
-    sizes = [int(a) for a in argv] or [10, 30, 100, 300, 1000]
+    sizes = [int(a) for a in argv] or [10, 30, 100, 300, 1000, 3000]
     mk.plan_experiment()  # warm up: sympy's Jacobian, the L1 norms
     print(
-        f"{'points':>7} {'samples':>9} {'plan [s]':>9} {'sim [s]':>8} {'plan ms/pt':>10} "
-        f"{'sim ms/pt':>9} {'plan MB':>8} {'sim MB':>7} {'us/sample':>9}"
+        f"{'points':>7} {'x':>6} {'samples':>9} {'x':>6} {'replans':>7} {'plan [s]':>9} "
+        f"{'x':>6} {'sim [s]':>8} {'x':>6} {'plan MB':>8} {'x':>6} {'sim MB':>7} {'x':>6} "
+        f"{'ok':>3} {'e/rho':>7}"
     )
+    prev = None
     for n in sizes:
-        tp, ts, mp, ms, samples = measure(n)
+        r = measure(n)
         print(
-            f"{n:7d} {samples:9d} {tp:9.2f} {ts:8.2f} {1e3 * tp / n:10.2f} {1e3 * ts / n:9.2f} "
-            f"{mp:8.1f} {ms:7.1f} {1e6 * (tp + ts) / samples:9.2f}",
+            f"{n:7d} {_ratio(r, prev, 'points')} {r['samples']:9d} {_ratio(r, prev, 'samples')} "
+            f"{r['replans']:7d} {r['plan']:9.2f} {_ratio(r, prev, 'plan')} {r['sim']:8.2f} "
+            f"{_ratio(r, prev, 'sim')} {r['plan_mb']:8.1f} {_ratio(r, prev, 'plan_mb')} "
+            f"{r['sim_mb']:7.1f} {_ratio(r, prev, 'sim_mb')} {'yes' if r['ok'] else 'NO':>3} "
+            f"{r['error']:7.4f}",
             flush=True,
         )
+        prev = r
 
 
 if __name__ == "__main__":

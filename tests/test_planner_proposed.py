@@ -316,3 +316,52 @@ def test_random_polylines_plan_within_the_constraints_or_raise_a_documented_erro
     check()
     errors = len(outcomes) - outcomes.count("planned")
     assert outcomes and errors <= MAX_ERROR_SHARE * len(outcomes), outcomes
+
+
+def test_a_slowdown_replans_only_the_changed_lines(monkeypatch):
+    # short segments whose lines cannot join their arcs (two slowdowns): keeping the lines
+    # whose end speeds and start angle did not change gives the same plan as re-planning all
+    import mk3s_control.planner.proposed as proposed
+    from mk3s_control import Config, plan_experiment
+
+    pts = [
+        [0.35, 0.0, 0.2],
+        [0.345298, 0.000599, 0.198018],
+        [0.343282, 0.00135, 0.195309],
+        [0.346845, 0.000764, 0.202126],
+        [0.338961, -0.003564, 0.191853],
+        [0.318921, -0.030354, 0.192574],
+        [0.308955, -0.039416, 0.185606],
+        [0.313968, -0.032602, 0.193838],
+    ]
+    cfg = Config(points=pts)
+    calls = {"failures": 0, "lines": 0}
+    pieces, plan_segment = proposed._pieces, proposed.plan_segment
+
+    def counting_pieces(*args):
+        try:
+            return pieces(*args)
+        except proposed._LineFailure:
+            calls["failures"] += 1
+            raise
+
+    def counting_segment(*args):
+        calls["lines"] += 1
+        return plan_segment(*args)
+
+    monkeypatch.setattr(proposed, "_pieces", counting_pieces)
+    monkeypatch.setattr(proposed, "plan_segment", counting_segment)
+    kept = plan_experiment(cfg).trajectory
+    assert calls["failures"] >= 1  # the slowdown path is exercised
+    kept_lines = calls["lines"]
+
+    class Forgetful(dict):
+        def __setitem__(self, key, value):
+            pass
+
+    monkeypatch.setattr(proposed, "_pieces", lambda *a: counting_pieces(*a[:-1], Forgetful()))
+    calls["lines"] = 0
+    again = plan_experiment(cfg).trajectory
+    assert calls["lines"] > kept_lines
+    np.testing.assert_array_equal(kept.q, again.q)
+    np.testing.assert_array_equal(kept.labels, again.labels)

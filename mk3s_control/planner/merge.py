@@ -231,9 +231,12 @@ def merge_pieces(
     qd = np.empty((t.size, 3))
     qdd = np.empty((t.size, 3))
     labels = np.empty(t.size, dtype=object)
+    # idx is non-decreasing: piece i owns the run bounds[i]:bounds[i + 1] (one pass, not a
+    # comparison of every sample with every piece)
+    bounds = np.searchsorted(idx, np.arange(len(pieces) + 1), side="left")
     for i, p in enumerate(pieces):
-        sel = np.flatnonzero(idx == i)
-        if sel.size == 0:
+        sel = slice(int(bounds[i]), int(bounds[i + 1]))
+        if sel.stop == sel.start:
             continue
         local = np.clip(t[sel] - starts[i], 0.0, p.duration)
         q[sel], qd[sel], qdd[sel] = p.evaluate(local)

@@ -224,9 +224,11 @@ def _build(problem: PlanningProblem) -> ProposedPlan:
 
     profiles = [arc(k) for k in range(len(arcs_geo))]
     slowdowns = [0] * len(lines_geo)
+    # a slowdown re-plans only the lines whose end speeds or start angle changed
+    done: dict = {}
     while True:
         try:
-            lines, pieces = _pieces(problem, lines_geo, arcs_geo, profiles, float(refs[0]))
+            lines, pieces = _pieces(problem, lines_geo, arcs_geo, profiles, float(refs[0]), done)
         except _LineFailure as fail:
             k = fail.index
             if slowdowns[k] == _MAX_SLOWDOWNS or not (0 < k or k < len(arcs_geo)):
@@ -252,17 +254,27 @@ class _LineFailure(Exception):
         self.error = error
 
 
-def _pieces(problem, lines_geo, arcs_geo, profiles, theta1):
-    """Plan the lines between the arcs' end speeds; all pieces in time order."""
+def _pieces(problem, lines_geo, arcs_geo, profiles, theta1, done):
+    """Plan the lines between the arcs' end speeds; all pieces in time order.
+
+    ``done`` maps a line's index to ``((v1, v2, theta1), plan)`` from an earlier
+    pass: a line whose inputs are unchanged is not planned again, so a slowdown at
+    one corner costs that corner's lines, not the whole path.
+    """
     pieces: list[Piece] = []
     lines: list[LinePlan] = []
     for k, geo in enumerate(lines_geo):
         v1 = 0.0 if k == 0 else float(profiles[k - 1].speed[-1])
         v2 = 0.0 if k == len(arcs_geo) else float(profiles[k].speed[0])
-        try:
-            line = plan_segment(problem, geo, v1, v2, theta1)
-        except PlanningError as exc:
-            raise _LineFailure(k, exc) from None
+        key = (v1, v2, theta1)
+        if k in done and done[k][0] == key:
+            line = done[k][1]
+        else:
+            try:
+                line = plan_segment(problem, geo, v1, v2, theta1)
+            except PlanningError as exc:
+                raise _LineFailure(k, exc) from None
+            done[k] = (key, line)
         lines.append(line)
         pieces.extend(line.pieces)
         theta1 = float(line.pieces[-1].end()[0][0])

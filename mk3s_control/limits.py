@@ -16,7 +16,7 @@ The limits:
   counted exactly once the plan exists, before the simulation.  About
   :data:`BYTES_PER_SAMPLE` bytes of memory per sample.
 * :data:`DEFAULT_MAX_PATH_POINTS` corner points of ``[path] points``
-  (override: ``max_samples`` above 2000 times the points).
+  (override: ``max_samples`` above 200 times the points).
 * :data:`DEFAULT_MAX_SETTINGS` settings of a sweep (CLI ``--max-settings``,
   ``run_sweep(..., max_settings=)``), checked before any draw is made.
 * Rated speed: ``planner.rated_speed`` above the robot's rated speed
@@ -67,12 +67,14 @@ __all__ = [
 #: points: 2,000,000 samples at the default 1 ms are 33 min of motion, 300 times the
 #: chapter's experiment, about 3 GB of memory.
 DEFAULT_MAX_SAMPLES = 2_000_000
-#: Default bound on the corner points of a path.  Planning and simulating grow linearly up
-#: to a few hundred points (about 0.4 s and 1000 samples per point of 4 cm segments), then the
-#: distance from the path (constraint 7 and the contour error: every sample against every
-#: segment, ``ObjectivePath.distance``) grows as points squared and dominates
-#: (benchmarks/bench_large_paths.py); 1000 points take about 15 minutes.
-DEFAULT_MAX_PATH_POINTS = 1_000
+#: Default bound on the corner points of a path.  Planning and simulating grow linearly in
+#: the points (benchmarks/bench_large_paths.py: about 0.1 s and 1000 samples per point of
+#: 4 cm segments, times the closed-loop re-plans, at most ``MAX_REFINEMENTS + 1``); the
+#: samples are bounded separately by ``max_samples``, which at its default admits about
+#: 2000 points of 4 cm segments.
+DEFAULT_MAX_PATH_POINTS = 10_000
+#: ``max_samples`` per path point above which the path-point limit grows with it.
+_SAMPLES_PER_POINT = 200
 #: Default bound on the settings of a sweep.
 DEFAULT_MAX_SETTINGS = 1_000_000
 #: Peak memory per sample of ``mk3s-control simulate`` (measured: trajectory, taught data,
@@ -279,13 +281,12 @@ def check_work(config: Config, method: str | None = None) -> WorkEstimate:
     _warn_clamped_speed(config)
     limit = _max_samples(config)
     n_points = len(config.path.points)
-    point_limit = max(DEFAULT_MAX_PATH_POINTS, limit // 2000)
+    point_limit = max(DEFAULT_MAX_PATH_POINTS, limit // _SAMPLES_PER_POINT)
     if n_points > point_limit:
         raise LimitError(
-            f"path.points has {n_points} points, more than the limit {point_limit:,} (the "
-            "distance of every sample from every segment grows as points squared: 1000 points "
-            "take about 15 minutes); raise simulation.max_samples to 2000 x the points to "
-            "allow it"
+            f"path.points has {n_points} points, more than the limit {point_limit:,} (planning "
+            "takes about 0.1 s per point, times its re-plans); raise simulation.max_samples to "
+            f"{_SAMPLES_PER_POINT} x the points to allow it"
         )
     _check_sampling(config)
     est = estimate_work(config, method)

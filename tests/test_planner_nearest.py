@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from mk3s_control.exceptions import ParameterError
-from mk3s_control.planner.nearest import polyline_distance
+from mk3s_control.planner.nearest import segment_distance
 from mk3s_control.planner.path import ObjectivePath
 
 
@@ -37,8 +37,8 @@ def test_indexed_equals_brute_force(seed):
         near = pts[rng.integers(0, len(pts), 2000)] + rng.normal(size=(2000, 3)) * 1e-3
         on = pts[:-1] + rng.uniform(0, 1, (len(pts) - 1, 1)) * np.diff(pts, axis=0)
         x = np.concatenate([rng.uniform(lo, hi, (2000, 3)), near, on, pts])
-        brute = polyline_distance(pts, x, method="brute")
-        fast = polyline_distance(pts, x, method="indexed")
+        brute = segment_distance(pts, x, method="brute")
+        fast = segment_distance(pts, x, method="indexed")
         scale = float(np.abs(np.concatenate([pts, x])).max())
         tol = 64 * np.finfo(float).eps * scale**2
         assert np.max(np.abs(brute**2 - fast**2)) <= tol, name
@@ -49,8 +49,8 @@ def test_far_points_fall_back_to_every_segment():
     rng = np.random.default_rng(3)
     pts = np.cumsum(rng.normal(size=(500, 3)) * 0.01, axis=0)
     x = rng.normal(size=(300, 3)) * 50.0
-    brute = polyline_distance(pts, x, method="brute")
-    fast = polyline_distance(pts, x, method="indexed")
+    brute = segment_distance(pts, x, method="brute")
+    fast = segment_distance(pts, x, method="indexed")
     assert np.max(np.abs(brute**2 - fast**2)) <= 64 * np.finfo(float).eps * 300.0**2
 
 
@@ -60,7 +60,7 @@ def test_objective_path_distance_is_exact_on_a_long_path():
     path = ObjectivePath(pts)
     rng = np.random.default_rng(4)
     x = pts[rng.integers(0, 400, 5000)] + rng.normal(size=(5000, 3)) * 2e-3
-    brute = polyline_distance(pts, x, method="brute")
+    brute = segment_distance(pts, x, method="brute")
     assert np.max(np.abs(path.distance(x) ** 2 - brute**2)) <= 64 * np.finfo(float).eps
 
 
@@ -76,4 +76,4 @@ def test_objective_path_distance_is_exact_on_a_long_path():
 )
 def test_bad_inputs_name_the_parameter(points, x, method, name):
     with pytest.raises(ParameterError, match=name):
-        polyline_distance(points, x, method=method)
+        segment_distance(points, x, method=method)

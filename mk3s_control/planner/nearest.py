@@ -4,7 +4,7 @@ The contour error ``e`` of constraint (7) is the distance of each sample
 from the nearest of the ``m - 1`` segments of the objective path.  Against
 every segment that is ``O(samples x segments)``: for a path of ``m`` points
 with about 1000 samples per point it grows as ``m^2`` (15 minutes at 1000
-points).  :func:`polyline_distance` finds the same minimum through a k-d
+points).  :func:`segment_distance` finds the same minimum through a k-d
 tree over short pieces of the segments, and stays exact.
 
 The method:
@@ -38,7 +38,7 @@ from numpy.typing import ArrayLike
 from .. import validation as v
 from ..exceptions import ParameterError
 
-__all__ = ["polyline_distance"]
+__all__ = ["segment_distance"]
 
 #: Segments up to which the brute force is used by ``method="auto"`` (it is faster there).
 _BRUTE_SEGMENTS = 16
@@ -111,7 +111,7 @@ def _indexed(a, d, dd, seg_len, x):
     return out
 
 
-def polyline_distance(points: ArrayLike, x: ArrayLike, method: str = "auto") -> np.ndarray:
+def segment_distance(points: ArrayLike, x: ArrayLike, method: str = "auto") -> np.ndarray:
     """Distance of each point from the nearest segment of a polyline (exact).
 
     Parameters
@@ -149,7 +149,7 @@ def polyline_distance(points: ArrayLike, x: ArrayLike, method: str = "auto") -> 
 
     Examples
     --------
-    >>> float(polyline_distance([[0, 0, 0], [1, 0, 0], [1, 1, 0]], [0.5, 0.2, 0])[0])
+    >>> float(segment_distance([[0, 0, 0], [1, 0, 0], [1, 1, 0]], [0.5, 0.2, 0])[0])
     0.2
     """
     pts = v.finite_array("points", points)

@@ -14,7 +14,7 @@ from ..exceptions import ParameterError, SingularityError, UnreachableError
 from ..kinematics import Arm
 from ..params import DEFAULT_LINK_LENGTHS
 from .geometry import angle_at
-from .nearest import polyline_distance
+from .nearest import segment_distance
 
 __all__ = ["ObjectivePath"]
 
@@ -163,9 +163,9 @@ class ObjectivePath:
         -------
         ndarray, shape (n,)
             Smallest distance to any segment [m] (exact, in time
-            ``O(n log m)``: :func:`~mk3s_control.planner.nearest.polyline_distance`).
+            ``O(n log m)``: :func:`~mk3s_control.planner.nearest.segment_distance`).
         """
-        return polyline_distance(self.points, x)
+        return segment_distance(self.points, x)
 
     # ------------------------------------------------------------------ checks
     def _reach(self, x):

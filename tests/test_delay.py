@@ -271,7 +271,9 @@ def test_simulate_writes_a_run_log(tmp_path, capsys):
     capsys.readouterr()
     log = read_run_log(out / "response.csv")
     # u is the taught data sent: trajectory.csv's for the plan, then held while settling
-    traj = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True, dtype=None)
+    traj = np.genfromtxt(
+        out / "trajectory.csv", delimiter=",", names=True, dtype=None, encoding="utf-8"
+    )
     n = traj.shape[0]
     taught = np.column_stack([traj[f"u{j}"] for j in (1, 2, 3)])
     np.testing.assert_array_equal(log.u[:n], taught)

@@ -65,6 +65,9 @@ def _files(snap):
     return {k: v for k, v in snap.items() if k in FILES}
 
 
+# bitwise: the rerun in this process must write the bytes a fresh process wrote (numpy 1.x's
+# AVX-512 loops can change the last bit between a process's first and later plans; .ci/run)
+@pytest.mark.bitwise
 @pytest.mark.parametrize("point", ["stage-written", "stage-marked", "first-moved"])
 def test_kill_9_while_simulate_writes_leaves_old_or_new_and_the_rerun_cleans(
     tmp_path, old_and_new, point

@@ -111,7 +111,8 @@ def test_lag_friction_and_delay_agree_with_an_independent_ode_integration():
     sys = _reference_nlsys(KP, KV, AMAX, tau, c, b, w_s)
     x0 = np.zeros(9)
     x0[0::3] = u[0]
-    ref = control.input_output_response(sys, np.arange(n) * DT, shifted.T, initial_state=x0)
+    # positional X0: control 0.10.1 (the lowest allowed) has no initial_state keyword
+    ref = control.input_output_response(sys, np.arange(n) * DT, shifted.T, x0)
     # RK45 (rtol 1e-10 per sample) against exact affine steps and RK4 sub-steps; the kinks
     # of sat() inside a sample limit both (measured: 4e-11 rad; the bound leaves 25x)
     np.testing.assert_allclose(got.theta, np.asarray(ref.outputs).T, rtol=0, atol=1e-9)

@@ -227,6 +227,7 @@ def test_effects_free_real_servo_matches_eq4_and_noise_only_touches_the_encoder(
 # ----------------------------------------------------------------- run_experiment
 
 
+@pytest.mark.bitwise  # two separate plans compared bit for bit (see .ci/run)
 def test_run_experiment_with_a_model_delay_runs_as_without_one():
     base = run_experiment()
     cfg = default_config().replace_key("servo.input_delay", list(DELAY))
@@ -253,6 +254,7 @@ def test_run_experiment_runs_the_real_servo_effects():
     )
 
 
+@pytest.mark.bitwise  # two separate plans compared bit for bit (see .ci/run)
 def test_simulate_writes_a_run_log(tmp_path, capsys):
     from mk3s_control.cli import main
     from mk3s_control.config import config_to_toml, load_config

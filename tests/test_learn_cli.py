@@ -142,6 +142,7 @@ def _logged_trial(config, setup, u):
     return RunLog(setup.times(u.shape[0]), u, run.measured)
 
 
+@pytest.mark.bitwise  # the CLI's plan against this test's, to 1e-15 (see .ci/run)
 @pytest.mark.parametrize("preroll", ["setup", 0])
 def test_learn_from_a_log_writes_next_taught_data(tmp_path, preroll):
     config = example()

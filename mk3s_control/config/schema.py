@@ -357,14 +357,13 @@ def describe(k: Key) -> str:
         E.g. ``'"auto", "none" or a number >= 1'``.
     """
     bound = f" {k.bound.text}" if k.bound is not None else ""
-    if k.integer:
-        bound = f" (whole){bound}"
+    noun = "a whole number" if k.integer else "a number"
     if k.kind == "choice":
         return _alternatives([f'"{c}"' for c in k.choices])
     if k.kind == "number":
-        return _alternatives([*(f'"{c}"' for c in k.choices), f"a number{bound}"])
+        return _alternatives([*(f'"{c}"' for c in k.choices), f"{noun}{bound}"])
     if k.kind == "per_joint":
-        return f"a number{bound} or a list of 3 numbers{bound}"
+        return f"{noun}{bound} or a list of 3 {noun.split(' ', 1)[1]}s{bound}"
     if k.kind == "pair":
         return f"a list of 2 numbers{bound} (from Python also a complex-conjugate pair)"
     return "a list of at least 2 [x, y, z] points (finite numbers)"

@@ -365,3 +365,26 @@ def test_a_slowdown_replans_only_the_changed_lines(monkeypatch):
     assert calls["lines"] > kept_lines
     np.testing.assert_array_equal(kept.q, again.q)
     np.testing.assert_array_equal(kept.labels, again.labels)
+
+
+def test_a_subnormal_coordinate_plans_without_overflow():
+    # found by the random-polyline test above: a y of 1.4e-314 (subnormal) gave a joint-path
+    # coefficient whose discarded branch in the optimal middle piece overflowed (a warning,
+    # an error under the suite's filters); the path itself is an ordinary one
+    pts = [
+        [0.3125, 0.0, 0.25],
+        [0.3125, 1.39067116e-314, 0.3125],
+        [0.32637097, 0.00832258, 0.2521296],
+    ]
+    robot = RobotParams(max_joint_accel=(1.0, 1.0, 1.0))
+    planner = PlannerParams(
+        rated_speed=0.25,
+        corner_speed=0.03125,
+        tolerance=0.001953125,
+        sample_time=0.0005,
+        conventional_speed=0.05,
+        via_spacing=0.001,
+    )
+    path = ObjectivePath(pts)
+    traj = plan_proposed(path, robot, planner)
+    assert check_constraints(traj, path, robot, planner).ok

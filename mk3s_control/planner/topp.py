@@ -136,7 +136,9 @@ def interval_constraints(
     d = np.concatenate([qpp[:-1], qpp[1:]], axis=1)
     aa = np.concatenate([limit, limit], axis=1)
     tiny = np.abs(c) < _TINY
-    with np.errstate(divide="ignore", invalid="ignore"):
+    # np.where computes both branches: a subnormal c (or d, or db) overflows the branch that
+    # is then discarded, or gives inf where a constraint does not bound the speed at all
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         beta = np.where(tiny, 0.0, -d / c)
         w = np.where(tiny, np.inf, aa / np.abs(c))
         xcap = np.where(tiny & (np.abs(d) > 0), aa / np.abs(d), np.inf).min(axis=1)

@@ -174,6 +174,7 @@ def test_learn_from_a_log_writes_next_taught_data(tmp_path, preroll):
     assert doc["logged_trial"]["max_path_deviation_m"] > 0
 
 
+@pytest.mark.bitwise  # the step computed twice, compared bit for bit (see .ci/run)
 def test_run_trials_uses_the_log_of_the_trial_before():
     # trial 1's data is the learning step of trial 0's log: run_trials and learning_step agree
     config = example()

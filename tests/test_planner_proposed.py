@@ -318,6 +318,7 @@ def test_random_polylines_plan_within_the_constraints_or_raise_a_documented_erro
     assert outcomes and errors <= MAX_ERROR_SHARE * len(outcomes), outcomes
 
 
+@pytest.mark.bitwise  # two plans compared bit for bit (see .ci/run)
 def test_a_slowdown_replans_only_the_changed_lines(monkeypatch):
     # short segments whose lines cannot join their arcs (two slowdowns): keeping the lines
     # whose end speeds and start angle did not change gives the same plan as re-planning all

@@ -2,7 +2,7 @@
 
 The script's entry point imports this module, not the package: it installs
 the one-line signal handlers before numpy, scipy and python-control load,
-then runs :func:`mk3s_control.cli.main`, which installs its own.  (A signal
+then runs :func:`mk3s_control.cli.app.main`, which installs its own.  (A signal
 in the few milliseconds before this module runs, while the interpreter
 itself starts, is Python's own.)
 """
@@ -34,12 +34,12 @@ def main() -> int:
     Returns
     -------
     int
-        The exit status of :func:`mk3s_control.cli.main` (130 if interrupted
+        The exit status of :func:`mk3s_control.cli.app.main` (130 if interrupted
         while importing).
     """
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, _on_signal)
-    from mk3s_control.cli import main as cli_main  # installs its own handlers
+    from mk3s_control.cli.app import main as cli_main  # installs its own handlers
 
     return cli_main()
 

@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 
+from mk3s_control.closedloop.experiment import run_experiment
 from mk3s_control.config import default_config
-from mk3s_control.experiment import run_experiment
 from mk3s_control.optimal import time_optimal
 from mk3s_control.planner import ObjectivePath
 

@@ -25,7 +25,7 @@ import tracemalloc
 import numpy as np
 
 import mk3s_control as mk
-from mk3s_control.closed_loop import evaluate
+from mk3s_control.closedloop.loop import evaluate
 
 
 def random_path(n: int, seed: int = 0) -> np.ndarray:

@@ -9,7 +9,7 @@ import time
 import numpy as np
 
 import mk3s_control as mk
-from mk3s_control import symbolic
+from mk3s_control.models import symbolic
 
 
 def timed(fn, repeat=5):

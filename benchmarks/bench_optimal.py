@@ -26,9 +26,9 @@ import time
 import numpy as np
 
 from mk3s_control import RobotParams
+from mk3s_control.closedloop.experiment import run_experiment
 from mk3s_control.config import default_config
 from mk3s_control.exceptions import Mk3sError, PlanningError
-from mk3s_control.experiment import run_experiment
 from mk3s_control.optimal import plan_violations, time_optimal
 from mk3s_control.planner import ObjectivePath, PlannerParams, build_proposed_plan, plan_proposed
 

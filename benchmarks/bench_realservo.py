@@ -10,14 +10,14 @@ from pathlib import Path
 
 import numpy as np
 
+from mk3s_control.closedloop.experiment import plan_experiment
 from mk3s_control.config import default_config, load_config
-from mk3s_control.experiment import plan_experiment
-from mk3s_control.identify import identify_servos
-from mk3s_control.learning import next_taught_data
+from mk3s_control.io.runlog import RunLog
+from mk3s_control.models.real_servo import simulate_real_servos
 from mk3s_control.params import RobotParams
-from mk3s_control.real_servo import simulate_real_servos
-from mk3s_control.runlog import RunLog
-from mk3s_control.trials import run_trials
+from mk3s_control.realarm.identify import identify_servos
+from mk3s_control.realarm.learning import next_taught_data
+from mk3s_control.realarm.trials import run_trials
 
 SETTLE = 500
 EFFECTS = dict(coulomb_friction=0.02, viscous_friction=0.05, quantization=1e-5, noise_std=1e-5)

@@ -1,6 +1,6 @@
 """Benchmark the end-to-end PDF report (``mk3s-control report``) and its steps.
 
-Plain script; prints a table.  Runs :func:`mk3s_control.report.build_report`
+Plain script; prints a table.  Runs :func:`mk3s_control.reporting.report.build_report`
 on the chapter's configuration twice in one process, writing to a temporary
 folder: the first run pays the one-off work (sympy derivations and
 lambdification, matplotlib's font cache, the experiment's caches), the
@@ -52,7 +52,7 @@ def run_once(build_report, out):
 
 def main():
     t0 = time.perf_counter()
-    from mk3s_control.report import build_report
+    from mk3s_control.reporting.report import build_report
 
     t_import = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
@@ -62,7 +62,7 @@ def main():
     head = f"{'step':<54} {'first run [s]':>13} {'second run [s]':>14}"
     print(head)
     print("-" * len(head))
-    print(f"{'import mk3s_control.report':<54} {t_import:>13.3f} {'':>14}")
+    print(f"{'import mk3s_control.reporting.report':<54} {t_import:>13.3f} {'':>14}")
     second_steps = dict(second[1])
     for what, sec in first[1]:
         print(f"{what:<54} {sec:>13.3f} {second_steps.get(what, float('nan')):>14.3f}")

@@ -9,8 +9,8 @@ import time
 
 import numpy as np
 
-from mk3s_control.experiment import plan_experiment
-from mk3s_control.simulate import simulate_servos
+from mk3s_control.closedloop.experiment import plan_experiment
+from mk3s_control.closedloop.simulate import simulate_servos
 
 
 def main():

@@ -15,7 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from mk3s_control.headroom import clear_cache
+from mk3s_control.closedloop.headroom import clear_cache
 from mk3s_control.sweep import load_sweep_spec, run_sweep, sweep_spec
 
 SPEC = Path(__file__).resolve().parents[1] / "examples" / "sweep_poles.toml"

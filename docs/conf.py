@@ -87,10 +87,49 @@ def _copy_notebooks() -> None:
 _copy_notebooks()
 
 
-def _api_pages() -> None:
-    """Write docs/api/<module>.md: each public module's own public names (no re-exports twice)."""
-    import importlib
+def _own_names(module) -> list[str]:
+    """Return the public names a module defines itself (re-exports are documented elsewhere)."""
     import inspect
+    import re
+
+    source = inspect.getsource(module)
+    own = []
+    for name in getattr(module, "__all__", ()):
+        obj = getattr(module, name)
+        if inspect.isfunction(obj) or inspect.isclass(obj):
+            if obj.__module__ == module.__name__:
+                own.append(name)
+        elif re.search(rf"^{re.escape(name)}\s*[:=]", source, re.M):
+            own.append(name)  # a constant assigned here
+    return own
+
+
+def _where(obj_name: str, module) -> str:
+    """Return a cross-reference to a re-exported name, at the module that defines it."""
+    import inspect
+
+    obj = getattr(module, obj_name)
+    if inspect.isclass(obj):
+        return f"{{py:class}}`~{obj.__module__}.{obj_name}`"
+    if inspect.isfunction(obj):
+        return f"{{py:func}}`~{obj.__module__}.{obj_name}`"
+    return f"`{obj_name}`"
+
+
+def _automodule(name: str, own: list[str]) -> list[str]:
+    members = f"   :members: {', '.join(own)}" if own else "   :no-members:"
+    return ["```{eval-rst}", f".. automodule:: {name}", members, "```", ""]
+
+
+def _api_pages() -> None:
+    """Write docs/api/: a page for the namespace and one a layer, its modules in sections.
+
+    The layers are the package docstring's ("Layers, bottom to top: ..."); each
+    subpackage's page opens with its docstring and lists its public names first.
+    The command line's internals (:mod:`mk3s_control.cli`) are left out: its
+    reference is ``mk3s-control --help`` and docs/usage.md.
+    """
+    import importlib
     import pkgutil
     import re
 
@@ -98,28 +137,51 @@ def _api_pages() -> None:
     if out.exists():
         shutil.rmtree(out)
     out.mkdir()
-    names = []
+    doc = " ".join((mk3s_control.__doc__ or "").split())
+    layers = [
+        s.strip() for s in re.search(r"Layers, bottom to top: ([a-z, ]+)\.", doc)[1].split(",")
+    ]
+    modules: dict[str, list[str]] = {layer: [] for layer in layers}
     for info in pkgutil.walk_packages(mk3s_control.__path__, "mk3s_control."):
-        if any(p.startswith("_") for p in info.name.split(".")):
+        parts = info.name.split(".")
+        if any(p.startswith("_") for p in parts):
             continue
-        module = importlib.import_module(info.name)
-        source = inspect.getsource(module)
-        own = []
-        for name in getattr(module, "__all__", ()):
-            obj = getattr(module, name)
-            if inspect.isfunction(obj) or inspect.isclass(obj):
-                if obj.__module__ == info.name:
-                    own.append(name)
-            elif re.search(rf"^{re.escape(name)}\s*[:=]", source, re.M):
-                own.append(name)  # a constant assigned here
-        lines = [f"# `{info.name}`", "", "```{eval-rst}", f".. automodule:: {info.name}"]
-        lines += [f"   :members: {', '.join(own)}" if own else "   :no-members:", "```", ""]
-        (out / f"{info.name}.md").write_text("\n".join(lines), encoding="utf-8")
-        names.append(info.name)
+        layer = parts[1] if parts[1] in modules else "base"
+        if info.name != f"mk3s_control.{layer}":
+            modules[layer].append(info.name)
+    # the namespace: its docstring, then the names it re-exports, linked where defined
+    lines = ["# `mk3s_control`", ""] + _automodule("mk3s_control", [])
+    lines += ["## Public names", ""]
+    lines += [f"- {_where(n, mk3s_control)}" for n in sorted(mk3s_control.__all__)] + [""]
+    (out / "mk3s_control.md").write_text("\n".join(lines), encoding="utf-8")
+    pages = ["mk3s_control"]
+    for layer in layers:
+        if layer == "cli":
+            continue
+        if layer == "base":
+            lines = ["# Base modules", ""]
+            lines += [
+                "The loose modules of `mk3s_control`, the bottom layer: every other layer "
+                "may import them, and they import nothing above them.",
+                "",
+            ]
+        else:
+            pkg = importlib.import_module(f"mk3s_control.{layer}")
+            lines = [f"# `mk3s_control.{layer}`", ""] + _automodule(pkg.__name__, _own_names(pkg))
+            reexported = [n for n in getattr(pkg, "__all__", ()) if n not in _own_names(pkg)]
+            if reexported:
+                lines += ["## Public names", ""]
+                lines += [f"- {_where(n, pkg)}" for n in sorted(reexported)] + [""]
+        for name in sorted(modules[layer]):
+            module = importlib.import_module(name)
+            lines += [f"## `{name}`", ""] + _automodule(name, _own_names(module))
+        (out / f"{layer}.md").write_text("\n".join(lines), encoding="utf-8")
+        pages.append(layer)
     (out / "index.md").write_text(
-        "# API reference\n\nEvery public module; each page documents the names the module "
-        "defines (a package's re-exports are documented where they are defined).\n\n"
-        "```{toctree}\n:maxdepth: 1\n\n" + "\n".join(names) + "\n```\n",
+        "# API reference\n\nThe namespace `mk3s_control`, then one page a layer, bottom to top "
+        "(each subpackage may import only the layers before it). A name is documented in the "
+        "module that defines it; a package's re-exports link there.\n\n"
+        "```{toctree}\n:maxdepth: 2\n\n" + "\n".join(pages) + "\n```\n",
         encoding="utf-8",
     )
 

@@ -5,20 +5,40 @@ chapter): the arm's kinematics (eq. 1, 2), the saturating joint servo
 (eq. 3, 4) and the Goto feedforward delay compensator (eq. 16), as
 python-control systems.  All quantities are SI: m, rad, s.
 
-Importing the package does no symbolic work; :mod:`mk3s_control.symbolic`
+The pipeline ``path -> plan -> compensate -> simulate -> metrics ->
+report`` is laid out in layers, each a subpackage that may import only the
+layers below it (held by ``tests/test_layers.py``, type-only imports
+included):
+
+Layers, bottom to top: base, io, models, planner, optimal, config,
+closedloop, realarm, outputs, reporting, sweep, cli.
+
+- *base*: the loose modules of this package: :mod:`~mk3s_control.exceptions`,
+  :mod:`~mk3s_control.choices`, :mod:`~mk3s_control.validation`,
+  :mod:`~mk3s_control.params`, :mod:`~mk3s_control.trajectory`,
+  :mod:`~mk3s_control.runs`, :mod:`~mk3s_control.display`,
+  :mod:`~mk3s_control.fileio`;
+- :mod:`mk3s_control.io`: files read from outside (run logs);
+- :mod:`mk3s_control.models`: kinematics, servos, compensators, symbolic work;
+- :mod:`mk3s_control.planner`: the trajectory planners of section 3;
+- :mod:`mk3s_control.optimal`: the time-optimal reference (toppra);
+- :mod:`mk3s_control.config`: the TOML configuration;
+- :mod:`mk3s_control.closedloop`: simulation, metrics, promises, the experiment;
+- :mod:`mk3s_control.realarm`: identification and learning on a real arm;
+- :mod:`mk3s_control.outputs`: sidecars, metrics documents, exports;
+- :mod:`mk3s_control.reporting`: figures and the PDF (matplotlib);
+- :mod:`mk3s_control.sweep`: parameter sweeps;
+- :mod:`mk3s_control.cli`: the command line.
+
+This namespace sits above them all and re-exports the public names below.
+Importing it does no symbolic work; :mod:`mk3s_control.models.symbolic`
 derives on first use and caches.
 """
 
-from .compensator import (
-    GotoCoefficients,
-    compensate,
-    goto_coefficients,
-    goto_compensator,
-    residual_lag,
-    tracking_tf,
-)
-from .config import Config, ConfigError, default_config, load_config
-from .exceptions import (
+from mk3s_control._version import __version__ as __version__
+from mk3s_control.closedloop.experiment import plan_experiment, run_experiment
+from mk3s_control.config import Config, ConfigError, default_config, load_config
+from mk3s_control.exceptions import (
     Mk3sError,
     ParameterError,
     PlanningError,
@@ -26,16 +46,31 @@ from .exceptions import (
     SingularityWarning,
     UnreachableError,
 )
-from .experiment import plan_experiment, run_experiment
-from .kinematics import (
+from mk3s_control.models.compensator import (
+    GotoCoefficients,
+    compensate,
+    goto_coefficients,
+    goto_compensator,
+    residual_lag,
+    tracking_tf,
+)
+from mk3s_control.models.kinematics import (
     end_effector_velocity,
     forward_kinematics,
     inverse_kinematics,
     jacobian,
     singularity_measure,
 )
-from .params import DEFAULT_LINK_LENGTHS, CompensatorPoles, RobotParams
-from .planner import (
+from mk3s_control.models.servo import (
+    arm_servo_nlsys,
+    arm_servo_ss,
+    sample_nlsys,
+    servo_acceleration,
+    servo_nlsys,
+    servo_tf,
+)
+from mk3s_control.params import DEFAULT_LINK_LENGTHS, CompensatorPoles, RobotParams
+from mk3s_control.planner import (
     ConstraintReport,
     ObjectivePath,
     PlannerParams,
@@ -44,17 +79,7 @@ from .planner import (
     plan_proposed,
     plan_trajectory,
 )
-from .servo import (
-    arm_servo_nlsys,
-    arm_servo_ss,
-    sample_nlsys,
-    servo_acceleration,
-    servo_nlsys,
-    servo_tf,
-)
-from .trajectory import Trajectory
-
-__version__ = "0.1.0"
+from mk3s_control.trajectory import Trajectory
 
 __all__ = [
     "CompensatorPoles",

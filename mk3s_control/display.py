@@ -1,7 +1,7 @@
 """Short text and HTML views of results for the terminal and Jupyter (no numerics, no matplotlib).
 
-The result classes (:class:`~mk3s_control.experiment.ExperimentResult`,
-:class:`~mk3s_control.metrics.Metrics`, :class:`~mk3s_control.trajectory.Trajectory`,
+The result classes (:class:`~mk3s_control.closedloop.experiment.ExperimentResult`,
+:class:`~mk3s_control.closedloop.metrics.Metrics`, :class:`~mk3s_control.trajectory.Trajectory`,
 :class:`~mk3s_control.sweep.SweepResult`, ...) hold long arrays; their
 ``repr`` stays one short line and their ``_repr_html_`` is a small table,
 built with the helpers here.

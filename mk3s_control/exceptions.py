@@ -55,7 +55,7 @@ class LimitError(ParameterError):
     """A run's estimated work (samples, via points, path points, settings) exceeds a limit.
 
     The message names the key that makes the run so large and how to raise
-    the limit (see :mod:`mk3s_control.limits`).
+    the limit (see :mod:`mk3s_control.closedloop.limits`).
     """
 
 

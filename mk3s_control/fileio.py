@@ -29,9 +29,9 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
-from .exceptions import ParameterError
+from mk3s_control.exceptions import ParameterError
 
 if TYPE_CHECKING:
     import numpy as np
@@ -45,6 +45,7 @@ __all__ = [
     "clean_stale_temporaries",
     "csv_text",
     "folder_lock",
+    "json_value",
     "pid_alive",
     "prepare_output_folder",
 ]
@@ -590,3 +591,32 @@ def prepare_output_folder(
             )
         remove = stale
     return OutputFolder(given, target, files, remove, command)
+
+
+def json_value(value: Any) -> Any:
+    """Convert a value to JSON-ready Python types.
+
+    Parameters
+    ----------
+    value : object
+        Numbers (numpy or Python), strings, tuples, lists, dicts of them.
+
+    Returns
+    -------
+    object
+        Lists for tuples, Python scalars for numpy ones, ``None`` for a
+        non-finite float, ``{"real": ..., "imag": ...}`` for a complex number.
+    """
+    import numpy as np
+
+    if isinstance(value, complex):
+        return {"real": value.real, "imag": value.imag}
+    if isinstance(value, (tuple, list)):
+        return [json_value(v) for v in value]
+    if isinstance(value, dict):
+        return {k: json_value(v) for k, v in value.items()}
+    if isinstance(value, (float, np.floating)) and not np.isfinite(value):
+        return None
+    if isinstance(value, np.generic):
+        return value.item()
+    return value

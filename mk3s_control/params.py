@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from . import validation as v
-from .exceptions import ParameterError
+from mk3s_control import validation as v
+from mk3s_control.exceptions import ParameterError
 
 __all__ = ["RobotParams", "CompensatorPoles", "DEFAULT_LINK_LENGTHS"]
 
@@ -61,7 +61,7 @@ class RobotParams:
         Pure input delay ``d_j`` of each servo [samples]: the servo acts on
         the taught data ``d_j`` samples late (the controller's input
         buffer; not in eq. 4, which is ``d = 0``).  The compensators send
-        the data ``d_j`` samples early (:func:`~mk3s_control.closed_loop.taught_data`).
+        the data ``d_j`` samples early (:func:`~mk3s_control.closedloop.loop.taught_data`).
 
     Raises
     ------

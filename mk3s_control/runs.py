@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .exceptions import ParameterError
+from mk3s_control.exceptions import ParameterError
 
 __all__ = ["true_runs", "value_runs"]
 

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import validation as v
-from .exceptions import ParameterError
+from mk3s_control import validation as v
+from mk3s_control.exceptions import ParameterError
 
 __all__ = ["Trajectory", "read_taught_data"]
 
@@ -130,7 +130,7 @@ class Trajectory:
         return int(self.t.shape[0])
 
     def __repr__(self) -> str:
-        from .display import short_repr
+        from mk3s_control.display import short_repr
 
         return short_repr(
             "Trajectory",
@@ -143,7 +143,7 @@ class Trajectory:
         )
 
     def _repr_html_(self) -> str:
-        from .display import html_table
+        from mk3s_control.display import html_table
 
         rows = [
             (lab, float(self.t[a]), float(self.t[b - 1]), b - a, float(self.speed[a:b].max()))
@@ -213,7 +213,7 @@ class Trajectory:
         directory and moved into place with :func:`os.replace`, so readers
         never see a half-written file.
         """
-        from .fileio import atomic_write_text, csv_text
+        from mk3s_control.fileio import atomic_write_text, csv_text
 
         path = Path(path)
         folder = path.parent if str(path.parent) else Path(".")

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .exceptions import ParameterError
+from mk3s_control.exceptions import ParameterError
 
 __all__: list[str] = []
 

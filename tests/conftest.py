@@ -63,8 +63,9 @@ def chapter_report(tmp_path_factory):
     import contextlib
     import io
 
-    from mk3s_control import experiment, robustness
-    from mk3s_control.cli import main
+    from mk3s_control.cli.app import main
+    from mk3s_control.closedloop import experiment
+    from mk3s_control.closedloop import model_error as robustness
 
     calls = []
 

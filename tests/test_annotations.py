@@ -170,13 +170,13 @@ def test_the_walk_finds_the_public_api():
     # spot checks: a top-level function, a method, a classmethod, a property, a dataclass's
     # generated __init__, a nested package's module and a function behind an lru_cache
     for name in (
-        "mk3s_control.kinematics.forward_kinematics",
-        "mk3s_control.kinematics.Arm.of",
+        "mk3s_control.models.kinematics.forward_kinematics",
+        "mk3s_control.models.kinematics.Arm.of",
         "mk3s_control.trajectory.Trajectory.to_csv",
         "mk3s_control.trajectory.Trajectory.__init__",
-        "mk3s_control.compensator.GotoCoefficients.num",
+        "mk3s_control.models.compensator.GotoCoefficients.num",
         "mk3s_control.planner.path.ObjectivePath.point_at",
-        "mk3s_control.learning.learning_cutoff",
+        "mk3s_control.realarm.learning.learning_cutoff",
     ):
         assert name in CHECKED, name
     assert dataclasses.is_dataclass(mk3s_control.Trajectory)

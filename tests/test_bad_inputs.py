@@ -3,7 +3,7 @@ promise checked; never a traceback, never unbounded work.
 
 Each configuration row runs ``mk3s-control`` in this process (``main``), so the rows that
 are refused before any work cost milliseconds; the expected exit status and the key the
-message must name are the table's.  Exit 2 = bad input (a limit of mk3s_control.limits
+message must name are the table's.  Exit 2 = bad input (a limit of mk3s_control.closedloop.limits
 included), 1 = a valid input that admits no plan.
 """
 
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import mk3s_control as mk
-from mk3s_control.cli import main
+from mk3s_control.cli.app import main
 from mk3s_control.exceptions import LimitWarning, ParameterError
 from mk3s_control.planner.constraints import SPEED_RTOL
 

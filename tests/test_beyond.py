@@ -13,11 +13,15 @@ from mk3s_control import (
     servo_tf,
 )
 from mk3s_control.choices import COMPENSATOR_KINDS
-from mk3s_control.compensator import inverse_compensate, zpetc_coefficients, zpetc_compensate
+from mk3s_control.closedloop.experiment import servo_error_estimate
+from mk3s_control.closedloop.model_error import compare_compensators, gain_errors
+from mk3s_control.closedloop.simulate import simulate_servos
 from mk3s_control.config import ConfigError, config_from_dict, default_config
-from mk3s_control.experiment import servo_error_estimate
-from mk3s_control.robustness import compare_compensators, gain_errors
-from mk3s_control.simulate import simulate_servos
+from mk3s_control.models.compensator import (
+    inverse_compensate,
+    zpetc_coefficients,
+    zpetc_compensate,
+)
 
 DT = 1e-3
 RHO = default_config().planner.tolerance
@@ -83,7 +87,7 @@ def test_unknown_compensator_kind_is_refused():
     with pytest.raises(ConfigError, match='compensator.kind must be "goto", "none", "inverse" or'):
         config_from_dict({"compensator": {"kind": "pid"}})
     with pytest.raises(ParameterError, match="needs the plan's qd and qdd"):
-        from mk3s_control.closed_loop import taught_data
+        from mk3s_control.closedloop.loop import taught_data
 
         taught_data(np.zeros((5, 3)), DT, kind="inverse")
 

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from mk3s_control.cli import main
+from mk3s_control.cli.app import main
 from mk3s_control.config import config_from_dict, config_to_toml, default_config, tomllib
 
 

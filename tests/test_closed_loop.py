@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 
 from mk3s_control import ParameterError, servo_tf, tracking_tf
-from mk3s_control.analysis import impulse_l1_norm
-from mk3s_control.closed_loop import evaluate, taught_data
+from mk3s_control.closedloop.experiment import accel_headroom, run_experiment
+from mk3s_control.closedloop.loop import evaluate, taught_data
+from mk3s_control.closedloop.metrics import true_runs
 from mk3s_control.config import default_config
-from mk3s_control.experiment import accel_headroom, run_experiment
-from mk3s_control.metrics import true_runs
+from mk3s_control.models.frequency import impulse_l1_norm
 
 RHO = default_config().planner.tolerance
 
@@ -163,7 +163,7 @@ def test_model_error_changes_the_response(chapter):
 
 def test_engines_agree_on_the_chapters_conventional_run(chapter):
     # the saturating case: 2000 samples of the conventional run through both engines
-    from mk3s_control.simulate import simulate_servos
+    from mk3s_control.closedloop.simulate import simulate_servos
 
     loop = chapter["conventional"].closed_loop
     r = chapter["conventional"].config.robot_params
@@ -179,7 +179,7 @@ def test_engines_agree_on_the_chapters_conventional_run(chapter):
 
 def test_one_plan_mark_per_forward_and_reverse_piece(chapter):
     # Fig. 6's arrows N1-N6: every forward and reverse piece has a joint at its limit
-    from mk3s_control.metrics import plan_marks
+    from mk3s_control.closedloop.metrics import plan_marks
 
     res = chapter["proposed"]
     marks = plan_marks(res.constraints)
@@ -246,7 +246,7 @@ def test_impulse_samples_agree_with_python_control(sys):
     # the fast two-level powers of e^{A dt} against python-control's own sample-by-sample
     # recursion on the same grid; both are exact up to rounding, which grows like k eps
     # over k steps (1e-9 relative to the peak leaves room for 4e5 steps)
-    from mk3s_control.analysis import impulse_samples
+    from mk3s_control.models.frequency import impulse_samples
 
     t = np.linspace(0.0, 0.8, 40_001)
     ref = control.impulse_response(sys, t).outputs

@@ -15,8 +15,8 @@ from mk3s_control import (
     servo_tf,
     tracking_tf,
 )
-from mk3s_control import symbolic as S
-from mk3s_control.analysis import flat_bandwidth, group_delay
+from mk3s_control.models import symbolic as S
+from mk3s_control.models.frequency import flat_bandwidth, group_delay
 
 BAND = np.linspace(1.0, 10.0, 91)  # rad/s, the band named in the issue
 

@@ -10,13 +10,13 @@ import functools
 import numpy as np
 import pytest
 
-from mk3s_control.closed_loop import COMPENSATORS, evaluate, taught_data
+from mk3s_control.closedloop.experiment import plan_experiment, run_experiment
+from mk3s_control.closedloop.headroom import check_closed_loop
+from mk3s_control.closedloop.loop import COMPENSATORS, evaluate, taught_data
+from mk3s_control.closedloop.simulate import delay_line, delayed_input, simulate_servos
 from mk3s_control.config import default_config
 from mk3s_control.exceptions import ParameterError
-from mk3s_control.experiment import plan_experiment, run_experiment
-from mk3s_control.headroom import check_closed_loop
-from mk3s_control.real_servo import ServoEffects
-from mk3s_control.simulate import delay_line, delayed_input, simulate_servos
+from mk3s_control.models.real_servo import ServoEffects
 
 DT = 1e-3
 DELAY = (1, 0, 2)
@@ -256,9 +256,9 @@ def test_run_experiment_runs_the_real_servo_effects():
 
 @pytest.mark.bitwise  # two separate plans compared bit for bit (see .ci/run)
 def test_simulate_writes_a_run_log(tmp_path, capsys):
-    from mk3s_control.cli import main
+    from mk3s_control.cli.app import main
     from mk3s_control.config import config_to_toml, load_config
-    from mk3s_control.runlog import read_run_log
+    from mk3s_control.io.runlog import read_run_log
 
     step = 1e-5
     cfg = (

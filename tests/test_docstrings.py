@@ -163,7 +163,7 @@ def test_the_parser_reads_numpydoc_sections():
 def test_the_walk_finds_the_public_api():
     # spot checks: top-level functions, a method, a dataclass, a nested package's module
     for name in (
-        "mk3s_control.kinematics.forward_kinematics",
+        "mk3s_control.models.kinematics.forward_kinematics",
         "mk3s_control.trajectory.Trajectory",
         "mk3s_control.trajectory.Trajectory.to_csv",
         "mk3s_control.planner.path.ObjectivePath",

@@ -8,10 +8,15 @@ import numpy as np
 import pytest
 
 import mk3s_control
-from mk3s_control.cli import main
+from mk3s_control.cli.app import main
 from mk3s_control.config import config_from_dict, config_to_toml, load_config
-from mk3s_control.export import joint_trajectory, read_npz, read_npz_taught, time_from_start
-from mk3s_control.metadata import config_digest
+from mk3s_control.outputs.export import (
+    joint_trajectory,
+    read_npz,
+    read_npz_taught,
+    time_from_start,
+)
+from mk3s_control.outputs.metadata import config_digest
 from mk3s_control.trajectory import Trajectory, read_taught_data
 
 
@@ -61,7 +66,7 @@ def test_sidecar_describes_every_column_with_units_and_the_configuration(simulat
 
 def test_metrics_json_holds_both_methods_and_the_configuration(simulated):
     cfg, out, stdout = simulated
-    from mk3s_control.experiment import run_experiment
+    from mk3s_control.closedloop.experiment import run_experiment
 
     doc = json.loads((out / "metrics.json").read_text())
     assert json.loads(stdout) == doc  # --json prints the same document
@@ -191,7 +196,7 @@ def test_export_errors_are_one_line(simulated, tmp_path, capsys, extra, match):
 
 
 def test_taught_signal_needs_taught_data(tmp_path, capsys):
-    from mk3s_control.experiment import plan_experiment
+    from mk3s_control.closedloop.experiment import plan_experiment
 
     src = tmp_path / "plan.csv"
     plan_experiment().trajectory.to_csv(src)  # no u columns

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from mk3s_control.cli import main
+from mk3s_control.cli.app import main
 from mk3s_control.fileio import (
     MARKER,
     atomic_write_bytes,

@@ -16,14 +16,14 @@ import numpy as np
 import pytest
 
 from mk3s_control.choices import COMPENSATOR_KINDS, ENGINES
-from mk3s_control.closed_loop import evaluate, taught_data
+from mk3s_control.closedloop.experiment import planning_limits, run_experiment
+from mk3s_control.closedloop.headroom import check_closed_loop, headroom_limits
+from mk3s_control.closedloop.loop import evaluate, taught_data
+from mk3s_control.closedloop.simulate import simulate_servos
 from mk3s_control.config import default_config
 from mk3s_control.exceptions import Mk3sError, PlanningError
-from mk3s_control.experiment import planning_limits, run_experiment
-from mk3s_control.headroom import check_closed_loop, headroom_limits
 from mk3s_control.params import CompensatorPoles, RobotParams
 from mk3s_control.planner import ObjectivePath, PlannerParams, plan_proposed
-from mk3s_control.simulate import simulate_servos
 from mk3s_control.trajectory import Trajectory
 
 CHAPTER = [(0.35, 0, 0.1), (0.41, 0.1, 0.15), (0.28, -0.1, 0.3), (0.35, 0, 0.35)]
@@ -144,7 +144,7 @@ def test_auto_limits_follow_the_demand_model(kind):
     cfg = default_config().replace(kind=kind)
     lim = planning_limits(cfg)
     from mk3s_control import tracking_tf
-    from mk3s_control.analysis import impulse_l1_norm
+    from mk3s_control.models.frequency import impulse_l1_norm
 
     kp, kv = 15.0, 15.0
     # ||h_T||_1, 1.212 (test_closed_loop holds it against the step's total variation)
@@ -269,7 +269,7 @@ def test_where_is_the_nearest_planned_label_even_far_from_the_plan():
 def test_the_plans_taught_data_is_its_own(kind):
     # plan_experiment reuses the taught data of its closed-loop check (computed with the
     # settling samples after the plan): the same numbers as computed on the plan alone
-    from mk3s_control.experiment import plan_experiment
+    from mk3s_control.closedloop.experiment import plan_experiment
 
     cfg = default_config().replace(kind=kind)
     plan = plan_experiment(cfg)

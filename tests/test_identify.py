@@ -1,6 +1,6 @@
-"""Servo identification (mk3s_control.identify) and its discrete-time model (joint_model).
+"""Servo identification (mk3s_control.realarm.identify) and its discrete-time model (joint_model).
 
-The logs come from the simulated real servo (mk3s_control.real_servo): gains off the
+The logs come from the simulated real servo (mk3s_control.models.real_servo): gains off the
 data sheet by up to 30 %, input delays of 0-2 samples, actuator lag, Coulomb and
 viscous friction, a 1e-5 rad encoder step and 1e-5 rad noise.  The excitation is the
 taught data of the chapter's plan and of a random path.
@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from mk3s_control import joint_model as jm
 from mk3s_control.exceptions import ParameterError
-from mk3s_control.identify import IdentificationError, identify_joint, identify_servos
+from mk3s_control.io.runlog import RunLog
+from mk3s_control.models import joint_model as jm
+from mk3s_control.models.real_servo import simulate_real_servos
 from mk3s_control.params import RobotParams
-from mk3s_control.real_servo import simulate_real_servos
-from mk3s_control.runlog import RunLog
+from mk3s_control.realarm.identify import IdentificationError, identify_joint, identify_servos
 
 DT = 1e-3
 #: The effects of a real arm that eq. (4) lacks (issue 10): friction, encoder, noise.
@@ -34,8 +34,8 @@ EFFECTS = dict(
 @functools.lru_cache(maxsize=1)
 def chapter_taught():
     """The chapter's plan's taught data (goto compensator), with 0.5 s of settling."""
+    from mk3s_control.closedloop.experiment import plan_experiment
     from mk3s_control.config import default_config
-    from mk3s_control.experiment import plan_experiment
 
     # Goto's compensator at a fixed limit / 1.25, close to the plan this file was written for
     # (the default is now the model inverse, planned at the nominal servo's limit)
@@ -46,7 +46,7 @@ def chapter_taught():
 @functools.lru_cache(maxsize=1)
 def random_path_taught():
     """Taught data of a random 4-point path (seeded), planned and compensated as usual."""
-    from mk3s_control.closed_loop import taught_data
+    from mk3s_control.closedloop.loop import taught_data
     from mk3s_control.exceptions import PlanningError
     from mk3s_control.planner import ObjectivePath, plan_trajectory
 
@@ -284,7 +284,7 @@ def test_bad_arguments():
 
 # --------------------------------------------------------------------------- HAC covariance
 def test_hac_covariance_is_the_textbook_one_for_white_residuals():
-    from mk3s_control.lsq_stats import hac_covariance
+    from mk3s_control.realarm.lsq_stats import hac_covariance
 
     rng = np.random.default_rng(0)
     jac = rng.normal(size=(20000, 2))
@@ -297,7 +297,7 @@ def test_hac_covariance_is_the_textbook_one_for_white_residuals():
 
 
 def test_hac_covariance_sees_correlated_residuals():
-    from mk3s_control.lsq_stats import hac_covariance
+    from mk3s_control.realarm.lsq_stats import hac_covariance
 
     # the mean of an AR(1) sequence r_k = rho r_(k-1) + e_k: its variance is the long-run
     # variance sigma_e^2 / (1 - rho)^2 over n, 19x the white-noise formula at rho = 0.9

@@ -7,13 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mk3s_control.cli import main
+from mk3s_control.cli.app import main
+from mk3s_control.cli.identify import fit_config, fit_lines, rest_lead_in
 from mk3s_control.config import default_config, load_config
 from mk3s_control.exceptions import ParameterError
-from mk3s_control.identify import JointFit, ServoFit
-from mk3s_control.identify_cli import fit_config, fit_lines, rest_lead_in
-from mk3s_control.real_servo import simulate_real_servos
-from mk3s_control.runlog import RunLog, write_run_log
+from mk3s_control.io.runlog import RunLog, write_run_log
+from mk3s_control.models.real_servo import simulate_real_servos
+from mk3s_control.realarm.identify import JointFit, ServoFit
 
 DT = 1e-3
 
@@ -200,7 +200,7 @@ def test_the_rest_lead_in_starts_the_model_where_the_arm_rests():
     np.testing.assert_array_equal(led.u[:4], np.zeros((4, 3)))
     np.testing.assert_array_equal(led.theta[4:], theta)
     # the model started at rest at u[0] of the led-in log is the arm's run
-    from mk3s_control.simulate import simulate_servos
+    from mk3s_control.closedloop.simulate import simulate_servos
 
     model = simulate_servos(led.u, DT, 15.0, 15.0, 5.0).theta[4:]
     np.testing.assert_allclose(model, theta, atol=1e-9, rtol=0)

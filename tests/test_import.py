@@ -5,7 +5,7 @@ import sys
 def test_import_does_no_symbolic_work():
     code = (
         "import sys, mk3s_control; "
-        "from mk3s_control.kinematics import _jacobian_function as f; "
+        "from mk3s_control.models.kinematics import _jacobian_function as f; "
         "print('sympy' in sys.modules, f.cache_info().currsize)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -5,10 +5,11 @@ import numpy as np
 import pytest
 
 from mk3s_control import tracking_tf
+from mk3s_control.closedloop.experiment import accel_headroom, run_experiment
+from mk3s_control.closedloop.poles import analyse_poles
 from mk3s_control.config import Config, ServoConfig, default_config
 from mk3s_control.exceptions import ParameterError
-from mk3s_control.experiment import accel_headroom, run_experiment
-from mk3s_control.interactive import PoleExplorer, analyse_poles
+from mk3s_control.reporting.interactive import PoleExplorer
 
 # the step grid of the overshoot checks: 2 s at 10 us resolves the peak of T to ~1e-8
 T_GRID = np.linspace(0, 2, 200001)

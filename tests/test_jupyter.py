@@ -4,8 +4,8 @@ import control
 import numpy as np
 import pytest
 
+from mk3s_control.closedloop.experiment import run_experiment
 from mk3s_control.config import default_config
-from mk3s_control.experiment import run_experiment
 
 #: A repr that fits a few lines of a notebook (the issue measured 14,401 characters).
 SHORT = 400
@@ -38,7 +38,7 @@ def test_reprs_are_short_and_say_what_matters(runs):
 
 
 def test_html_tables(runs):
-    from mk3s_control.metrics import SUMMARY_ROWS
+    from mk3s_control.closedloop.metrics import SUMMARY_ROWS
 
     res = runs["proposed"]
     page = res._repr_html_()
@@ -114,7 +114,7 @@ def test_plot_helpers_draw_every_labelled_result(runs):
     import matplotlib
 
     matplotlib.use("Agg")
-    from mk3s_control import joint_plots, plots
+    from mk3s_control.reporting import joint_plots, plots
 
     other = run_experiment(default_config().replace(regulator_poles=(-120.0, -120.0)))
     results = {"mu=-60": runs["proposed"], "mu=-120": other, "conventional": runs["conventional"]}
@@ -137,8 +137,8 @@ def test_plot_helpers_draw_every_labelled_result(runs):
 
 
 def test_plot_helpers_refuse_what_they_cannot_draw(runs):
-    from mk3s_control import plots
     from mk3s_control.exceptions import ParameterError
+    from mk3s_control.reporting import plots
 
     with pytest.raises(ParameterError, match="non-empty dict"):
         plots.plot_fig6({})
@@ -153,7 +153,7 @@ def test_plot_helpers_refuse_what_they_cannot_draw(runs):
 
 
 def test_corner_rows_are_measured_on_the_plan_and_the_run(runs):
-    from mk3s_control.summaries import corner_rows
+    from mk3s_control.reporting.summaries import corner_rows
 
     res = runs["proposed"]
     rows = corner_rows(res)
@@ -188,7 +188,7 @@ def _circle_centre_distances(x, radius):
 
 
 def test_saturation_rows_peak_beyond_the_limit(runs):
-    from mk3s_control.summaries import saturation_rows
+    from mk3s_control.reporting.summaries import saturation_rows
 
     assert saturation_rows(runs["proposed"]) == []
     res = runs["conventional"]

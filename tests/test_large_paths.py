@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import mk3s_control as mk
-from mk3s_control.closed_loop import evaluate
+from mk3s_control.closedloop.loop import evaluate
 from mk3s_control.planner.geometry import angle_at
 from mk3s_control.planner.nearest import segment_distance
 

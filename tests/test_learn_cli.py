@@ -1,6 +1,6 @@
-"""Learning over trials: mk3s_control.trials and ``mk3s-control learn`` (issue 10, item 4).
+"""Learning over trials: mk3s_control.realarm.trials and ``mk3s-control learn`` (issue 10, item 4).
 
-The real servos are simulated (mk3s_control.real_servo) and differ from the model
+The real servos are simulated (mk3s_control.models.real_servo) and differ from the model
 [servo] (the chapter's data sheet, which the learning law uses): gains 10-17 % off,
 input delays of 0-2 samples, 2-3 ms of amplifier lag, Coulomb friction, a 1e-5 rad
 encoder and noise.  The done criterion is issue 10's: after at most 6 trials within
@@ -18,15 +18,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mk3s_control.cli import main
+from mk3s_control.cli.app import main
+from mk3s_control.closedloop.experiment import plan_experiment
 from mk3s_control.config import load_config
 from mk3s_control.exceptions import ParameterError
-from mk3s_control.experiment import plan_experiment
-from mk3s_control.kinematics import forward_kinematics
-from mk3s_control.learning import next_taught_data
-from mk3s_control.real_servo import simulate_real_servos
-from mk3s_control.runlog import RunLog, read_run_log, write_run_log
-from mk3s_control.trials import run_trials, trial_setup
+from mk3s_control.io.runlog import RunLog, read_run_log, write_run_log
+from mk3s_control.models.kinematics import forward_kinematics
+from mk3s_control.models.real_servo import simulate_real_servos
+from mk3s_control.realarm.learning import next_taught_data
+from mk3s_control.realarm.trials import run_trials, trial_setup
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "real_servo.toml"
@@ -334,7 +334,7 @@ def test_a_plan_at_the_limit_is_refused_rather_than_learned_beyond_it(tmp_path, 
 
 # ------------------------------------------------------------------- the report's page
 def test_the_learning_figure_draws_the_records():
-    from mk3s_control.learning_plots import plot_learning
+    from mk3s_control.reporting.learning_plots import plot_learning
 
     config = example()
     setup = trial_setup(config)
@@ -362,7 +362,7 @@ def test_the_learning_figure_draws_the_records():
 
 # ------------------------------------------------------------------- room below the limit
 def test_the_room_is_the_demand_of_the_plan_followed_on_the_model():
-    from mk3s_control.trials import learning_room
+    from mk3s_control.realarm.trials import learning_room
 
     config = example()
     plan = plan_experiment(config)

@@ -1,6 +1,6 @@
-"""Iterative learning control (mk3s_control.learning) and its trial metrics.
+"""Iterative learning control (mk3s_control.realarm.learning) and its trial metrics.
 
-The servos that run are simulated real servos (mk3s_control.real_servo) that differ
+The servos that run are simulated real servos (mk3s_control.models.real_servo) that differ
 from the data sheet: gains off by up to 30 %, input delays of 0-2 samples, a few ms
 of actuator lag, friction, a 1e-5 rad encoder and noise.  Trial 0 sends the taught
 data of the chapter's plan (goto compensator).
@@ -12,8 +12,11 @@ import numpy as np
 import pytest
 
 from mk3s_control.exceptions import ParameterError
-from mk3s_control.identify import identify_servos
-from mk3s_control.learning import (
+from mk3s_control.io.runlog import RunLog
+from mk3s_control.models.real_servo import simulate_real_servos
+from mk3s_control.params import RobotParams
+from mk3s_control.realarm.identify import identify_servos
+from mk3s_control.realarm.learning import (
     DATA_SHEET,
     ModelUncertainty,
     convergence_factor,
@@ -21,10 +24,7 @@ from mk3s_control.learning import (
     log_shows_saturation,
     next_taught_data,
 )
-from mk3s_control.params import RobotParams
-from mk3s_control.real_servo import simulate_real_servos
-from mk3s_control.runlog import RunLog
-from mk3s_control.trial_metrics import learning_metrics, polyline_distance
+from mk3s_control.realarm.trial_metrics import learning_metrics, polyline_distance
 
 DT = 1e-3
 SETTLE = 500  # rows of held data after each trial's data: the arm settles in the log
@@ -33,8 +33,8 @@ EFFECTS = dict(coulomb_friction=0.02, viscous_friction=0.05, quantization=1e-5, 
 
 @functools.lru_cache(maxsize=1)
 def chapter():
+    from mk3s_control.closedloop.experiment import plan_experiment
     from mk3s_control.config import default_config
-    from mk3s_control.experiment import plan_experiment
 
     # Goto's compensator, as these tests were written for (the default is now the model
     # inverse, planned at the nominal servo's limit), with 5 % of rho left for the learned

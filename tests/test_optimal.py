@@ -23,7 +23,7 @@ import pytest
 
 from mk3s_control import RobotParams
 from mk3s_control.exceptions import MissingDependencyError, Mk3sError, ParameterError
-from mk3s_control.kinematics import jacobian
+from mk3s_control.models.kinematics import jacobian
 from mk3s_control.planner import ObjectivePath, PlannerParams, check_constraints
 from mk3s_control.planner.constraints import DEVIATION_RTOL, SPEED_RTOL
 

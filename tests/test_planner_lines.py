@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mk3s_control import ParameterError, forward_kinematics, inverse_kinematics, jacobian
-from mk3s_control.kinematics import Arm
+from mk3s_control.models.kinematics import Arm
 from mk3s_control.planner import PlanningError
 from mk3s_control.planner.lines import plan_line, via_point_run, via_step_time
 

@@ -1,13 +1,13 @@
-"""The simulated real servo (mk3s_control.real_servo) against independent integrations."""
+"""The simulated real servo (mk3s_control.models.real_servo) against independent integrations."""
 
 import control
 import numpy as np
 import pytest
 
+from mk3s_control.closedloop.simulate import simulate_servos
 from mk3s_control.exceptions import ParameterError
-from mk3s_control.real_servo import simulate_real_servos
-from mk3s_control.servo import sample_nlsys
-from mk3s_control.simulate import simulate_servos
+from mk3s_control.models.real_servo import simulate_real_servos
+from mk3s_control.models.servo import sample_nlsys
 
 DT = 1e-3
 KP = np.array([15.0, 19.5, 10.5])

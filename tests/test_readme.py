@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import mk3s_control as mk
-from mk3s_control.cli import main
+from mk3s_control.cli.app import main
 
 README = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
 
@@ -91,8 +91,8 @@ def test_the_automatic_corner_speed_paragraph():
 
 @pytest.mark.slow
 def test_the_compensators_under_model_error_table():
-    from mk3s_control.report import ROBUST_SAMPLES, ROBUST_SEED, ROBUST_SPREAD
-    from mk3s_control.robustness import compare_compensators
+    from mk3s_control.closedloop.model_error import compare_compensators
+    from mk3s_control.reporting.report import ROBUST_SAMPLES, ROBUST_SEED, ROBUST_SPREAD
 
     assert (ROBUST_SAMPLES, ROBUST_SPREAD, ROBUST_SEED) == (16, 0.2, 0)  # as the README says
     rows = compare_compensators(
@@ -143,7 +143,7 @@ def test_the_conventional_plans_demand_with_either_compensator():
 
 @pytest.mark.slow
 def test_the_gain_uncertainty_price_table():
-    from mk3s_control.robust import price_table
+    from mk3s_control.closedloop.robust_price import price_table
 
     gains = (0.0, 0.05, 0.1, 0.15, 0.2)
     rows = price_table(mk.default_config(), gains=gains)

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from pypdf import PdfReader
 
-from mk3s_control.cli import main
+from mk3s_control.cli.app import main
 from mk3s_control.config import default_config
-from mk3s_control.report import build_report
+from mk3s_control.reporting.report import build_report
 
 #: Tests that build a report (the chapter's is built once per session: conftest.py).
 SLOW = pytest.mark.slow
@@ -24,7 +24,7 @@ def test_pages_and_metrics_in_the_text(chapter_report):
     n = len(reader.pages)
     assert n >= 13  # 13 kinds of page; long tables continue on more
     from mk3s_control import __version__
-    from mk3s_control.metadata import config_digest
+    from mk3s_control.outputs.metadata import config_digest
 
     footer = f"mk3s_control {__version__} | configuration {config_digest(default_config())}"
     for k, page in enumerate(reader.pages, start=1):
@@ -32,7 +32,7 @@ def test_pages_and_metrics_in_the_text(chapter_report):
         assert f"page {k} of {n}" in page_text, k
         assert footer in page_text, k
     text = _text(chapter_report.path)
-    from mk3s_control.experiment import run_experiment
+    from mk3s_control.closedloop.experiment import run_experiment
 
     for method in ("proposed", "conventional"):
         m = run_experiment(method=method).metrics
@@ -86,7 +86,8 @@ def test_deterministic_and_without_timestamps(chapter_report, tmp_path, monkeypa
     # recomputed: the numeric steps are what takes the time) and compare the bytes: the PDF
     # carries no timestamp or random id.  The numbers themselves are deterministic by
     # construction (fixed seeds); the "bitwise" tests check two computations agree.
-    from mk3s_control import experiment, robustness
+    from mk3s_control.closedloop import experiment
+    from mk3s_control.closedloop import model_error as robustness
 
     assert not re.search(rb"/CreationDate|/ModDate", chapter_report.path.read_bytes())
     recorded = chapter_report.calls
@@ -154,8 +155,8 @@ def test_report_of_my_config_is_its_own_and_leaves_the_chapter_report_alone(tmp_
 
 @SLOW
 def test_comparison_report_labels_configurations_by_file_name(tmp_path, monkeypatch):
+    from mk3s_control.closedloop.experiment import run_experiment
     from mk3s_control.config import config_to_toml, load_config
-    from mk3s_control.experiment import run_experiment
 
     monkeypatch.chdir(tmp_path)
     base = config_to_toml().replace('kind = "inverse"', 'kind = "goto"')  # Goto's poles
@@ -187,7 +188,7 @@ def test_comparison_report_labels_configurations_by_file_name(tmp_path, monkeypa
 def test_default_report_path(configs, expected):
     from pathlib import Path
 
-    from mk3s_control.report import default_report_path
+    from mk3s_control.reporting.report import default_report_path
 
     assert default_report_path(configs) == Path(expected)
 
@@ -203,7 +204,7 @@ def test_an_assumption_the_user_set_is_no_longer_starred():
 
 
 def test_text_pages_continue_long_blocks_and_lose_no_line():
-    from mk3s_control.report_pages import text_pages
+    from mk3s_control.reporting.pages import text_pages
 
     blocks = [("first", [f"a{i}" for i in range(70)]), ("second", ["b0", "b1"])]
     pages = text_pages("title", blocks)
@@ -217,7 +218,7 @@ def test_text_pages_continue_long_blocks_and_lose_no_line():
 @SLOW
 def test_the_learning_page_appears_only_when_the_real_servo_differs(chapter_report, tmp_path):
     from mk3s_control.config import load_config
-    from mk3s_control.report import LEARNING_TRIALS
+    from mk3s_control.reporting.report import LEARNING_TRIALS
 
     # the chapter's servo is its model: nothing to learn, no page
     assert "Learning over trials" not in _text(chapter_report.path)

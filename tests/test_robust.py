@@ -1,4 +1,4 @@
-"""Planning for a stated gain uncertainty ([planner] gain_uncertainty, mk3s_control.robust).
+"""Planning for a stated gain uncertainty ([planner] gain_uncertainty, closedloop.robust).
 
 The guarantees are checked on servos the planner never saw (random draws inside
 the box), with the ordinary closed-loop evaluation, and the joint-column reuse
@@ -11,13 +11,13 @@ import re
 import numpy as np
 import pytest
 
-from mk3s_control.closed_loop import evaluate
+from mk3s_control.closedloop.experiment import plan_experiment, servo_variants
+from mk3s_control.closedloop.gain_box import box_servo, gain_box, joint_runs, search_box
+from mk3s_control.closedloop.loop import evaluate
+from mk3s_control.closedloop.model_error import gain_errors
+from mk3s_control.closedloop.robust_price import largest_gain_uncertainty, price_table
 from mk3s_control.config import ConfigError, default_config
 from mk3s_control.exceptions import ParameterError, PlanningError
-from mk3s_control.experiment import plan_experiment, servo_variants
-from mk3s_control.gain_box import box_servo, gain_box, joint_runs, search_box
-from mk3s_control.robust import largest_gain_uncertainty, price_table
-from mk3s_control.robustness import gain_errors
 
 RHO_RTOL = 1e-9  # the check's own rounding slack (headroom.ERROR_RTOL, DEMAND_RTOL)
 SPEED_RTOL = 1e-6  # the planner's speed slack (headroom.SPEED_RTOL)
@@ -230,7 +230,7 @@ def test_motion_time_non_decreasing_in_g():
 
 @pytest.mark.slow
 def test_uncoverable_g_names_a_coverable_one(monkeypatch):
-    import mk3s_control.robust as robust
+    import mk3s_control.closedloop.robust as robust
 
     monkeypatch.setattr(robust, "RESOLUTION", 0.05)  # fewer probes: the test stays ~1 min
     with pytest.raises(PlanningError, match=r"gain_uncertainty = 0\.4\b") as info:
@@ -247,8 +247,8 @@ def test_uncoverable_g_names_a_coverable_one(monkeypatch):
 
 
 def test_price_lines_one_line_per_row():
-    from mk3s_control.report_pages import price_lines
-    from mk3s_control.robust import PriceRow
+    from mk3s_control.closedloop.robust_price import PriceRow
+    from mk3s_control.reporting.pages import price_lines
 
     rows = [
         PriceRow(0.0, True, 5.0, 1.0, 0.9e-3, 0.99, 1),

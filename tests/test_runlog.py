@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from mk3s_control.exceptions import ParameterError
-from mk3s_control.runlog import (
+from mk3s_control.io.runlog import (
     MIN_SAMPLES,
     REQUIRED_COLUMNS,
     RunLog,

@@ -14,8 +14,9 @@ import pytest
 import scipy.linalg
 
 from mk3s_control import CompensatorPoles, ParameterError, RobotParams, servo_tf, tracking_tf
-from mk3s_control.closed_loop import arc_error_estimate
-from mk3s_control.kinematics import Arm
+from mk3s_control.closedloop.loop import arc_error_estimate
+from mk3s_control.models.kinematics import Arm
+from mk3s_control.models.servo import arm_servo_ss, joint_zoh
 from mk3s_control.planner import (
     ObjectivePath,
     PlannerParams,
@@ -26,7 +27,6 @@ from mk3s_control.planner import (
 from mk3s_control.planner.corners import corner_angle, tangent_corner
 from mk3s_control.planner.geometry import ArcPiece, StraightPiece, angle_at, angle_between
 from mk3s_control.runs import true_runs, value_runs
-from mk3s_control.servo import arm_servo_ss, joint_zoh
 
 CHAPTER = [(0.35, 0, 0.1), (0.41, 0.1, 0.15), (0.28, -0.1, 0.3), (0.35, 0, 0.35)]
 
@@ -327,7 +327,7 @@ def test_arc_error_estimate_with_equal_joints_is_the_circle_formula(kind):
 
 # ------------------------------------------------------------------ results and plans
 def test_experiment_result_reads_the_plan_through():
-    from mk3s_control.experiment import run_experiment
+    from mk3s_control.closedloop.experiment import run_experiment
 
     res = run_experiment()
     plan = res.plan

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from mk3s_control import __version__
-from mk3s_control.cli import EXIT_CODES, main
+from mk3s_control.cli.app import EXIT_CODES, main
 
 SCRIPT = Path(sys.executable).with_name("mk3s-control")
 

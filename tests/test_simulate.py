@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mk3s_control import ParameterError, sample_nlsys, servo_nlsys, servo_tf
-from mk3s_control.simulate import simulate_servos
+from mk3s_control.closedloop.simulate import simulate_servos
 
 DT = 1e-3
 T = np.arange(1500) * DT

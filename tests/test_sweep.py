@@ -16,7 +16,7 @@ import pytest
 from schema_values import invalid_values, valid_values
 
 from mk3s_control import sweep as sw
-from mk3s_control.cli import main
+from mk3s_control.cli.app import main
 from mk3s_control.config import all_keys, config_from_dict, default_config
 from mk3s_control.sweep import (
     SweepError,
@@ -238,7 +238,9 @@ def test_api_table_best_and_plot():
     for r in res.ok():
         ok_sat = max(r[f"max_demand_over_limit_j{j}"] for j in (1, 2, 3)) <= 1.0
         assert r["feasible"] == (ok_sat and r["max_contour_error_m"] <= r["tolerance_m"])
-    figs = res.plot()
+    from mk3s_control.sweep.plots import plot_sweep
+
+    figs = plot_sweep(res)
     assert len(figs) == 2 and all(f.axes for f in figs[1:])
 
 

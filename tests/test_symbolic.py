@@ -2,7 +2,7 @@
 
 import sympy as sp
 
-from mk3s_control import symbolic as S
+from mk3s_control.models import symbolic as S
 
 
 def test_jacobian_equals_the_chapters_printed_matrix():

@@ -87,7 +87,7 @@ def test_reads_what_the_cli_writes(tmp_path, monkeypatch):
     # plan -> CSV (the CLI) -> from_csv gives back the trajectory and taught data the CLI
     # wrote, bit for bit.  The originals are caught as the CLI hands them to to_csv, so the
     # check does not rest on two runs of the planner agreeing bitwise.
-    from mk3s_control.cli import main
+    from mk3s_control.cli.app import main
 
     written = []
     to_csv = Trajectory.to_csv

@@ -38,12 +38,16 @@ Loading, writing, the sweep and the reference follow; regenerate
 across keys of one table goes into the table's ``check`` method.  A new unit
 needs its column suffix in ``schema._UNIT_SUFFIX``; a new set of named
 values belongs in :mod:`mk3s_control.choices`.  Then pass the value to the
-numeric layer where :mod:`mk3s_control.experiment` calls it (or through a
+numeric layer where :mod:`mk3s_control.closedloop.experiment` calls it (or through a
 derived property such as :attr:`Config.planner_params`, which picks up a new
 ``[planner]`` key that :class:`~mk3s_control.planner.PlannerParams` has).
+
+Layer 5.  May import the base modules of :mod:`mk3s_control`,
+:mod:`mk3s_control.io`, :mod:`mk3s_control.models`,
+:mod:`mk3s_control.planner` and :mod:`mk3s_control.optimal`; nothing above.
 """
 
-from .core import (
+from mk3s_control.config.core import (
     Config,
     all_keys,
     config_from_dict,
@@ -52,9 +56,15 @@ from .core import (
     load_config,
     tomllib,
 )
-from .render import config_lines, config_to_toml, configuration_reference, toml_value
-from .schema import ConfigError, Key
-from .tables import (
+from mk3s_control.config.digest import config_digest, config_document
+from mk3s_control.config.render import (
+    config_lines,
+    config_to_toml,
+    configuration_reference,
+    toml_value,
+)
+from mk3s_control.config.schema import ConfigError, Key
+from mk3s_control.config.tables import (
     CHAPTER_POINTS,
     TABLES,
     CompensatorConfig,
@@ -67,6 +77,8 @@ from .tables import (
 )
 
 __all__ = [
+    "config_digest",
+    "config_document",
     "CHAPTER_POINTS",
     "TABLES",
     "CompensatorConfig",

@@ -10,9 +10,8 @@ from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..params import CompensatorPoles, RobotParams
-from .schema import ConfigError, Key
-from .tables import (
+from mk3s_control.config.schema import ConfigError, Key
+from mk3s_control.config.tables import (
     TABLES,
     CompensatorConfig,
     PathConfig,
@@ -22,10 +21,11 @@ from .tables import (
     ServoConfig,
     SimulationConfig,
 )
+from mk3s_control.params import CompensatorPoles, RobotParams
 
 if TYPE_CHECKING:
-    from ..planner.params import PlannerParams
-    from ..real_servo import ServoEffects
+    from mk3s_control.models.real_servo import ServoEffects
+    from mk3s_control.planner.params import PlannerParams
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -138,7 +138,7 @@ class Config:
     (:attr:`~mk3s_control.params.RobotParams.rated_speed`, from
     ``robot.rated_rpm``, ``robot.gear_ratio`` and the links) is clamped to
     it in :attr:`planner_params` (what the planner plans with), with a
-    warning when a run starts (:func:`~mk3s_control.limits.check_work`);
+    warning when a run starts (:func:`~mk3s_control.closedloop.limits.check_work`);
     the defaults agree (0.15 m/s).
 
     See Also
@@ -326,9 +326,9 @@ class Config:
         """The effects of ``[real_servo]`` that eq. (4) lacks, as ServoEffects; None when none.
 
         Actuator lag, friction, encoder quantization and noise
-        (:class:`~mk3s_control.real_servo.ServoEffects`).
+        (:class:`~mk3s_control.models.real_servo.ServoEffects`).
         """
-        from ..real_servo import ServoEffects
+        from mk3s_control.models.real_servo import ServoEffects
 
         r = self.real_servo
         effects = ServoEffects(
@@ -355,7 +355,7 @@ class Config:
         ``rated_speed`` (and ``corner_speed``) are clamped to the robot's
         rated speed, ``robot_params.rated_speed``.
         """
-        from ..planner.params import PlannerParams
+        from mk3s_control.planner.params import PlannerParams
 
         names = [f.name for f in dataclasses.fields(PlannerParams)]
         values = {n: getattr(self.planner, n) for n in names}

@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 import re
 
-from .core import Config, default_config
-from .schema import ConfigError, Key, describe, table_keys
-from .tables import TABLES
+from mk3s_control.config.core import Config, default_config
+from mk3s_control.config.schema import ConfigError, Key, describe, table_keys
+from mk3s_control.config.tables import TABLES
 
 __all__ = ["config_lines", "config_to_toml", "configuration_reference", "toml_value"]
 

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
-from ..exceptions import ParameterError
+from mk3s_control.exceptions import ParameterError
 
 T = TypeVar("T")
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..choices import (
+from mk3s_control.choices import (
     BUDGET_MODES,
     COMPENSATOR_KINDS,
     ELBOWS,
@@ -19,11 +19,7 @@ from ..choices import (
     METHODS,
     UNCERTAINTY_MODES,
 )
-from ..exceptions import ParameterError
-from ..limits import DEFAULT_MAX_SAMPLES
-from ..params import CompensatorPoles, RobotParams
-from ..planner.params import PlannerParams
-from .schema import (
+from mk3s_control.config.schema import (
     AT_LEAST_ONE,
     NEGATIVE,
     NON_NEGATIVE,
@@ -37,6 +33,9 @@ from .schema import (
     table,
     table_keys,
 )
+from mk3s_control.exceptions import ParameterError
+from mk3s_control.params import CompensatorPoles, RobotParams
+from mk3s_control.planner.params import PlannerParams
 
 __all__ = [
     "CHAPTER_POINTS",
@@ -49,6 +48,11 @@ __all__ = [
     "ServoConfig",
     "SimulationConfig",
 ]
+
+#: Default ``[simulation] max_samples``: bound on the samples of one run (planned motion +
+#: settling), and on its via points: 2,000,000 samples at the default 1 ms are 33 min of
+#: motion, 300 times the chapter's experiment, about 3 GB of memory.
+DEFAULT_MAX_SAMPLES = 2_000_000
 
 #: The chapter's objective path (section 4.1) [m].
 CHAPTER_POINTS = ((0.35, 0.0, 0.10), (0.41, 0.10, 0.15), (0.28, -0.10, 0.30), (0.35, 0.0, 0.35))
@@ -173,13 +177,13 @@ class PlannerConfig:
     ``accel_headroom``: ``"auto"`` plans each joint against the limit the
     servo chain allows (derated for the chain's overshoot and, with the joint
     speed, for the held taught data's ripple) and checks the plan by
-    simulation (:mod:`mk3s_control.headroom`); a number plans at
+    simulation (:mod:`mk3s_control.closedloop.headroom`); a number plans at
     ``max_joint_accel / headroom``.  ``speed_headroom = "auto"`` lowers the
     planned speeds until the simulated speed stays within ``v_r`` and
     ``v_t``.  ``error_budget`` reserves a share of ``rho`` for the servo's
-    error (see :mod:`mk3s_control.experiment`).  ``gain_uncertainty = g``
+    error (see :mod:`mk3s_control.closedloop.experiment`).  ``gain_uncertainty = g``
     makes the plan hold for every servo whose gains lie within ``[1 - g, 1 +
-    g]`` times ``[servo]``'s, joint by joint (:mod:`mk3s_control.robust`).
+    g]`` times ``[servo]``'s, joint by joint (:mod:`mk3s_control.closedloop.robust`).
     """
 
     method: str = key("proposed", "choice", "", "trajectory planner", choices=METHODS)
@@ -367,7 +371,7 @@ class SimulationConfig:
         "number",
         "-",
         "limit on a run's samples (motion and settling) and via points, checked before it "
-        "starts (mk3s_control.limits)",
+        "starts (mk3s_control.closedloop.limits)",
         bound=AT_LEAST_ONE,
     )
 

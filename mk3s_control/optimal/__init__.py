@@ -45,12 +45,16 @@ Modules: :mod:`~mk3s_control.optimal.joint_path` (the plan's lines and
 arcs as a joint path of Cartesian arc length, and the measurement of a
 motion against the limits) and :mod:`~mk3s_control.optimal.solver` (toppra,
 and the comparison with the planner).
+
+Layer 4.  May import the base modules of :mod:`mk3s_control`,
+:mod:`mk3s_control.io`, :mod:`mk3s_control.models` and
+:mod:`mk3s_control.planner`; nothing above.
 """
 
 from __future__ import annotations
 
-from .joint_path import PathPiece, PlanPath, Violations, plan_violations
-from .solver import (
+from mk3s_control.optimal.joint_path import PathPiece, PlanPath, Violations, plan_violations
+from mk3s_control.optimal.solver import (
     DEFAULT_GRIDPOINTS,
     OptimalComparison,
     TimeOptimalResult,

@@ -19,9 +19,9 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..exceptions import ParameterError
-from ..planner import ProposedPlan
-from ..planner.geometry import StraightPiece
+from mk3s_control.exceptions import ParameterError
+from mk3s_control.planner import ProposedPlan
+from mk3s_control.planner.geometry import StraightPiece
 
 __all__ = ["PathPiece", "PlanPath", "Violations", "plan_violations"]
 
@@ -97,7 +97,7 @@ class PlanPath:
     Notes
     -----
     The pieces are ``plan.path_pieces``
-    (:func:`~mk3s_control.planner.geometry.walk`).  ``x'(s)`` is the unit
+    (:func:`~mk3s_control.planner.corners.walk`).  ``x'(s)`` is the unit
     tangent, ``x''(s)`` zero on lines and the inward normal over the
     radius on arcs; ``q = IK(x)``, ``q' = J^-1 x'`` and
     ``q'' = J^-1 (x'' - Jdot(q') q')`` (eq. 1, 2 with ``s`` as time).

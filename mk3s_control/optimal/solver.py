@@ -17,11 +17,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..exceptions import MissingDependencyError, ParameterError, PlanningError
-from ..params import RobotParams
-from ..planner import ObjectivePath, PlannerParams, ProposedPlan, build_proposed_plan
-from ..trajectory import Trajectory
-from .joint_path import PlanPath, Violations, plan_violations
+from mk3s_control.exceptions import MissingDependencyError, ParameterError, PlanningError
+from mk3s_control.optimal.joint_path import PlanPath, Violations, plan_violations
+from mk3s_control.params import RobotParams
+from mk3s_control.planner import ObjectivePath, PlannerParams, ProposedPlan, build_proposed_plan
+from mk3s_control.trajectory import Trajectory
 
 __all__ = [
     "DEFAULT_GRIDPOINTS",

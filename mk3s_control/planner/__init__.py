@@ -7,24 +7,32 @@ sampled every ``t_s``) -> ``check_constraints`` (constraints 5-7)::
     path = ObjectivePath([(0.35, 0, 0.1), (0.41, 0.1, 0.15), (0.28, -0.1, 0.3)])
     traj = plan_trajectory(path)            # method="proposed"
     report = check_constraints(traj, path, RobotParams(), PlannerParams())
+
+Layer 3.  May import the base modules of :mod:`mk3s_control`,
+:mod:`mk3s_control.io` and :mod:`mk3s_control.models`; nothing above.
 """
 
 from __future__ import annotations
 
-from ..choices import METHODS
-from ..exceptions import ParameterError, PlanningError
-from ..params import RobotParams
-from ..trajectory import Trajectory
-from .constraints import AtLimitInterval, ConstraintReport, check_constraints
-from .conventional import plan_conventional
-from .corners import CornerGeometry, CornerSampling, chapter_corner, tangent_corner
-from .limits import AccelLimits
-from .lines import LinePlan
-from .params import PlannerParams
-from .path import ObjectivePath
-from .problem import PlanningProblem
-from .proposed import ProposedPlan, build_proposed_plan, plan_proposed
-from .topp import SpeedProfile
+from mk3s_control.choices import METHODS
+from mk3s_control.exceptions import ParameterError, PlanningError
+from mk3s_control.params import RobotParams
+from mk3s_control.planner.constraints import AtLimitInterval, ConstraintReport, check_constraints
+from mk3s_control.planner.conventional import plan_conventional
+from mk3s_control.planner.corners import (
+    CornerGeometry,
+    CornerSampling,
+    chapter_corner,
+    tangent_corner,
+)
+from mk3s_control.planner.limits import AccelLimits
+from mk3s_control.planner.lines import LinePlan
+from mk3s_control.planner.params import PlannerParams
+from mk3s_control.planner.path import ObjectivePath
+from mk3s_control.planner.problem import PlanningProblem
+from mk3s_control.planner.proposed import ProposedPlan, build_proposed_plan, plan_proposed
+from mk3s_control.planner.topp import SpeedProfile
+from mk3s_control.trajectory import Trajectory
 
 __all__ = [
     "AccelLimits",

@@ -18,12 +18,18 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
-from .geometry import ArcPiece, StraightPiece
-from .limits import AccelLimits
-from .topp import SpeedProfile, grid, interval_constraints, interval_limits, plan_profile
+from mk3s_control.planner.geometry import ArcPiece, StraightPiece
+from mk3s_control.planner.limits import AccelLimits
+from mk3s_control.planner.topp import (
+    SpeedProfile,
+    grid,
+    interval_constraints,
+    interval_limits,
+    plan_profile,
+)
 
 if TYPE_CHECKING:
-    from .problem import PlanningProblem
+    from mk3s_control.planner.problem import PlanningProblem
 
 __all__ = ["ARC_GRID", "arc_profile", "line_end_caps"]
 

@@ -8,14 +8,14 @@ from typing import cast
 
 import numpy as np
 
-from ..exceptions import ParameterError
-from ..params import RobotParams
-from ..runs import value_runs
-from ..trajectory import Trajectory
-from .limits import AccelLimits
-from .params import PlannerParams
-from .path import ObjectivePath
-from .problem import PlanningProblem
+from mk3s_control.exceptions import ParameterError
+from mk3s_control.params import RobotParams
+from mk3s_control.planner.limits import AccelLimits
+from mk3s_control.planner.params import PlannerParams
+from mk3s_control.planner.path import ObjectivePath
+from mk3s_control.planner.problem import PlanningProblem
+from mk3s_control.runs import value_runs
+from mk3s_control.trajectory import Trajectory
 
 __all__ = ["AtLimitInterval", "ConstraintReport", "check_constraints"]
 

@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 
-from ..params import RobotParams
-from ..trajectory import Trajectory
-from .params import PlannerParams
-from .path import ObjectivePath
-from .problem import PlanningProblem
+from mk3s_control.params import RobotParams
+from mk3s_control.planner.params import PlannerParams
+from mk3s_control.planner.path import ObjectivePath
+from mk3s_control.planner.problem import PlanningProblem
+from mk3s_control.trajectory import Trajectory
 
 __all__ = ["plan_conventional"]
 

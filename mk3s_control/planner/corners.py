@@ -26,14 +26,15 @@ line; the planned path touches the tolerance only at ``R``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .. import validation as v
-from ..exceptions import ParameterError
-from .geometry import Arc, angle_at, unit
+from mk3s_control import validation as v
+from mk3s_control.exceptions import ParameterError
+from mk3s_control.planner.geometry import Arc, ArcPiece, StraightPiece, angle_at, unit
 
 __all__ = [
     "CornerGeometry",
@@ -43,6 +44,7 @@ __all__ = [
     "tangent_corner",
     "corner_sampling",
     "arc_points",
+    "walk",
 ]
 
 
@@ -485,3 +487,34 @@ def arc_points(
         raise ParameterError(f"corner must be a CornerGeometry, got {type(corner).__name__}")
     phi = np.atleast_1d(v.finite_array("phi", phi))
     return corner.arc.points(phi)
+
+
+def walk(
+    points: np.ndarray, corners: Sequence[CornerGeometry]
+) -> tuple[StraightPiece | ArcPiece, ...]:
+    """Walk the planned path: its pieces in order, ``line1, corner1, line2, ...``.
+
+    Parameters
+    ----------
+    points : ndarray, shape (m, 3)
+        The path's points [m] (the proposed planner's, after dropping
+        collinear interior points).
+    corners : sequence of CornerGeometry
+        The ``m - 2`` rounded corners, in order.
+
+    Returns
+    -------
+    tuple of StraightPiece and ArcPiece
+        ``2 m - 3`` pieces: line ``k`` from ``points[0]`` (``k = 0``) or
+        corner ``k - 1``'s ``E`` to ``points[-1]`` (last line) or corner
+        ``k``'s ``D``; between them the arcs.
+    """
+    n_seg = len(points) - 1
+    out: list[StraightPiece | ArcPiece] = []
+    for k in range(n_seg):
+        p1 = points[0] if k == 0 else corners[k - 1].E
+        p2 = points[-1] if k == n_seg - 1 else corners[k].D
+        out.append(StraightPiece(f"line{k + 1}", p1, p2))
+        if k < n_seg - 1:
+            out.append(ArcPiece(f"corner{k + 1}", corners[k].arc))
+    return tuple(out)

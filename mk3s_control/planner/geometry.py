@@ -1,4 +1,4 @@
-"""The planner's geometry: corner angles, arcs and the walk along lines and arcs.
+"""The planner's geometry: corner angles, arcs, and the pieces of lines and arcs.
 
 Every formula here is used by more than one module (the objective path, the
 corner constructions, the proposed planner, the toppra comparison in
@@ -9,26 +9,23 @@ the public functions that take user input
 :func:`~mk3s_control.planner.corners.arc_points`, ...) validate and call
 these.
 
-The path the proposed planner follows is a sequence of pieces in
-Cartesian space, ``line1, corner1, line2, ..., line<m-1>``
-(:func:`walk`): line ``k`` runs from the path's start (or the end ``E``
-of arc ``k - 1``) to the path's end (or the start ``D`` of arc ``k``);
-arc ``k`` runs from ``D`` to ``E`` of corner ``k``.  Each piece gives its
-points as a function of its own arc length, with the first two
-derivatives (:meth:`StraightPiece.points`, :meth:`ArcPiece.points`).
+The path the proposed planner follows is a sequence of pieces in Cartesian
+space, ``line1, corner1, line2, ..., line<m-1>``
+(:func:`~mk3s_control.planner.corners.walk`): line ``k`` runs from the
+path's start (or the end ``E`` of arc ``k - 1``) to the path's end (or the
+start ``D`` of arc ``k``); arc ``k`` runs from ``D`` to ``E`` of corner
+``k``. Each piece gives its points as a function of its own arc length, with
+the first two derivatives (:meth:`StraightPiece.points`,
+:meth:`ArcPiece.points`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from .corners import CornerGeometry
 
 #: ``motion(t) -> (x, xd, xdd)``: a piece's Cartesian motion at local times ``t`` [s]
 Motion = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
@@ -40,7 +37,6 @@ __all__ = [
     "Arc",
     "StraightPiece",
     "ArcPiece",
-    "walk",
 ]
 
 
@@ -266,34 +262,3 @@ class ArcPiece:
         r = self.arc.radius
         x, tangent, normal = self.arc.points(np.clip(sigma, 0.0, self.length) / r)
         return x, tangent, normal / r
-
-
-def walk(
-    points: np.ndarray, corners: Sequence[CornerGeometry]
-) -> tuple[StraightPiece | ArcPiece, ...]:
-    """Walk the planned path: its pieces in order, ``line1, corner1, line2, ...``.
-
-    Parameters
-    ----------
-    points : ndarray, shape (m, 3)
-        The path's points [m] (the proposed planner's, after dropping
-        collinear interior points).
-    corners : sequence of CornerGeometry
-        The ``m - 2`` rounded corners, in order.
-
-    Returns
-    -------
-    tuple of StraightPiece and ArcPiece
-        ``2 m - 3`` pieces: line ``k`` from ``points[0]`` (``k = 0``) or
-        corner ``k - 1``'s ``E`` to ``points[-1]`` (last line) or corner
-        ``k``'s ``D``; between them the arcs.
-    """
-    n_seg = len(points) - 1
-    out: list[StraightPiece | ArcPiece] = []
-    for k in range(n_seg):
-        p1 = points[0] if k == 0 else corners[k - 1].E
-        p2 = points[-1] if k == n_seg - 1 else corners[k].D
-        out.append(StraightPiece(f"line{k + 1}", p1, p2))
-        if k < n_seg - 1:
-            out.append(ArcPiece(f"corner{k + 1}", corners[k].arc))
-    return tuple(out)

@@ -5,7 +5,7 @@ plans to a *derated* limit that may fall with the joint's speed,
 
     ``a_j(|thetad_j|) = scale_j (thetadd_j^max - speed_coef_j |thetad_j|)``,
 
-which is what the closed loop needs (:mod:`mk3s_control.headroom`): the
+which is what the closed loop needs (:mod:`mk3s_control.closedloop.headroom`): the
 servo driven by held taught data demands more than the plan's acceleration
 by about ``Kp Kv |thetad| t_s / 2`` (the hold ripple), and a compensated
 chain with overshoot multiplies the plan's acceleration by its impulse
@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import validation as v
-from ..exceptions import ParameterError
+from mk3s_control import validation as v
+from mk3s_control.exceptions import ParameterError
 
 __all__ = ["AccelLimits"]
 

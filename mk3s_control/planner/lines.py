@@ -65,13 +65,13 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .. import validation as v
-from ..exceptions import ParameterError, PlanningError
-from ..kinematics import Arm, unwrap_theta1
-from .geometry import StraightPiece
-from .limits import AccelLimits
-from .merge import CartesianPiece, JointCorrection, Piece
-from .topp import (
+from mk3s_control import validation as v
+from mk3s_control.exceptions import ParameterError, PlanningError
+from mk3s_control.models.kinematics import Arm, unwrap_theta1
+from mk3s_control.planner.geometry import StraightPiece
+from mk3s_control.planner.limits import AccelLimits
+from mk3s_control.planner.merge import CartesianPiece, JointCorrection, Piece
+from mk3s_control.planner.topp import (
     SpeedProfile,
     backward_pass,
     forward_pass,
@@ -80,10 +80,10 @@ from .topp import (
     interval_limits,
     plan_profile,
 )
-from .via import ViaPiece, ViaPointRun, via_point_run, via_step_time
+from mk3s_control.planner.via import ViaPiece, ViaPointRun, via_point_run, via_step_time
 
 if TYPE_CHECKING:
-    from .problem import PlanningProblem
+    from mk3s_control.planner.problem import PlanningProblem
 
 # the via-point algorithm lives in .via; its names stay importable from here
 __all__ = [

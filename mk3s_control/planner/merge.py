@@ -16,11 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import validation as v
-from ..exceptions import ParameterError, PlanningError
-from ..kinematics import Arm
-from ..trajectory import Trajectory
-from .geometry import Motion
+from mk3s_control import validation as v
+from mk3s_control.exceptions import ParameterError, PlanningError
+from mk3s_control.models.kinematics import Arm
+from mk3s_control.planner.geometry import Motion
+from mk3s_control.trajectory import Trajectory
 
 __all__ = [
     "Piece",
@@ -136,7 +136,7 @@ class CartesianPiece(Piece):
         ``motion(t) -> (x, xd, xdd)``, each shape (n, 3), for local times
         ``t`` of shape (n,) [m, m/s, m/s^2].
     link_lengths : sequence of 3 float or Arm
-        ``(L1, L2, L3)`` [m], or the :class:`~mk3s_control.kinematics.Arm`
+        ``(L1, L2, L3)`` [m], or the :class:`~mk3s_control.models.kinematics.Arm`
         built from them.
     elbow : {"up", "down"}
         IK branch.
@@ -194,7 +194,7 @@ def merge_pieces(
     sample_time : float
         ``t_s`` [s], > 0.
     link_lengths : sequence of 3 float or Arm
-        ``(L1, L2, L3)`` [m] (or their :class:`~mk3s_control.kinematics.Arm`),
+        ``(L1, L2, L3)`` [m] (or their :class:`~mk3s_control.models.kinematics.Arm`),
         for the Cartesian columns.
 
     Returns

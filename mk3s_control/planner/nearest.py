@@ -35,8 +35,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .. import validation as v
-from ..exceptions import ParameterError
+from mk3s_control import validation as v
+from mk3s_control.exceptions import ParameterError
 
 __all__ = ["segment_distance"]
 

@@ -8,8 +8,8 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import Any
 
-from .. import validation as v
-from ..exceptions import ParameterError
+from mk3s_control import validation as v
+from mk3s_control.exceptions import ParameterError
 
 __all__ = ["PlannerParams"]
 

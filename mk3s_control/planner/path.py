@@ -8,13 +8,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import minimize_scalar
 
-from .. import validation as v
-from ..choices import ELBOWS
-from ..exceptions import ParameterError, SingularityError, UnreachableError
-from ..kinematics import Arm
-from ..params import DEFAULT_LINK_LENGTHS
-from .geometry import angle_at
-from .nearest import segment_distance
+from mk3s_control import validation as v
+from mk3s_control.choices import ELBOWS
+from mk3s_control.exceptions import ParameterError, SingularityError, UnreachableError
+from mk3s_control.models.kinematics import Arm
+from mk3s_control.params import DEFAULT_LINK_LENGTHS
+from mk3s_control.planner.geometry import angle_at
+from mk3s_control.planner.nearest import segment_distance
 
 __all__ = ["ObjectivePath"]
 
@@ -23,7 +23,7 @@ _DUPLICATE_TOL = 1e-9
 #: Spacing [m] of the samples on which each segment is checked (then refined).
 _CHECK_SPACING = 5e-4
 #: Normalised ``|det J|`` below which a point is too close to a singularity
-#: (the default of :func:`~mk3s_control.kinematics.inverse_kinematics`).
+#: (the default of :func:`~mk3s_control.models.kinematics.inverse_kinematics`).
 _SINGULAR_TOL = 1e-3
 
 

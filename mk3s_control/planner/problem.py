@@ -15,12 +15,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..exceptions import ParameterError
-from ..kinematics import Arm
-from ..params import RobotParams
-from .limits import AccelLimits
-from .params import PlannerParams
-from .path import ObjectivePath
+from mk3s_control.exceptions import ParameterError
+from mk3s_control.models.kinematics import Arm
+from mk3s_control.params import RobotParams
+from mk3s_control.planner.limits import AccelLimits
+from mk3s_control.planner.params import PlannerParams
+from mk3s_control.planner.path import ObjectivePath
 
 __all__ = ["PlanningProblem"]
 

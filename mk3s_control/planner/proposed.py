@@ -40,18 +40,18 @@ from typing import cast
 
 import numpy as np
 
-from ..exceptions import PlanningError
-from ..params import RobotParams
-from ..trajectory import Trajectory
-from .arcs import arc_profile, line_end_caps
-from .corners import CornerGeometry
-from .geometry import ArcPiece, StraightPiece, angle_at, walk
-from .limits import AccelLimits
-from .lines import SPEED_MARGIN, LinePlan, plan_segment
-from .merge import CartesianPiece, Piece, merge_pieces
-from .params import PlannerParams
-from .path import ObjectivePath
-from .problem import PlanningProblem
+from mk3s_control.exceptions import PlanningError
+from mk3s_control.params import RobotParams
+from mk3s_control.planner.arcs import arc_profile, line_end_caps
+from mk3s_control.planner.corners import CornerGeometry, walk
+from mk3s_control.planner.geometry import ArcPiece, StraightPiece, angle_at
+from mk3s_control.planner.limits import AccelLimits
+from mk3s_control.planner.lines import SPEED_MARGIN, LinePlan, plan_segment
+from mk3s_control.planner.merge import CartesianPiece, Piece, merge_pieces
+from mk3s_control.planner.params import PlannerParams
+from mk3s_control.planner.path import ObjectivePath
+from mk3s_control.planner.problem import PlanningProblem
+from mk3s_control.trajectory import Trajectory
 
 __all__ = ["ProposedPlan", "build_proposed_plan", "plan_proposed"]
 
@@ -91,7 +91,7 @@ class ProposedPlan:
         All pieces in time order.
     path_pieces : tuple of StraightPiece and ArcPiece
         The geometric path the pieces follow, ``line1, corner1, line2, ...``
-        (:func:`~mk3s_control.planner.geometry.walk`): each line's end
+        (:func:`~mk3s_control.planner.corners.walk`): each line's end
         points and each arc, as functions of Cartesian arc length.
     problem : PlanningProblem
         The path, arm and planner settings the plan was built for.

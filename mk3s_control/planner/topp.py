@@ -57,11 +57,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..exceptions import ParameterError, PlanningError
-from .limits import AccelLimits
+from mk3s_control.exceptions import ParameterError, PlanningError
+from mk3s_control.planner.limits import AccelLimits
 
 if TYPE_CHECKING:
-    from .geometry import ArcPiece, Motion, StraightPiece
+    from mk3s_control.planner.geometry import ArcPiece, Motion, StraightPiece
 
 __all__ = [
     "SpeedProfile",

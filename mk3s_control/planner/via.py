@@ -18,11 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .. import validation as v
-from ..exceptions import ParameterError, PlanningError
-from ..kinematics import Arm
-from .limits import SPEED_SHARE, AccelLimits
-from .merge import Piece
+from mk3s_control import validation as v
+from mk3s_control.exceptions import ParameterError, PlanningError
+from mk3s_control.models.kinematics import Arm
+from mk3s_control.planner.limits import SPEED_SHARE, AccelLimits
+from mk3s_control.planner.merge import Piece
 
 __all__ = ["via_step_time", "ViaPointRun", "via_point_run", "ViaPiece"]
 

@@ -2,7 +2,7 @@
 
 ``mk3s-control sweep SPEC.toml -o DIR`` and :func:`run_sweep` evaluate the
 pipeline ``path -> plan -> compensate -> simulate -> metrics`` (one
-:func:`~mk3s_control.experiment.run_experiment`) for every setting of a
+:func:`~mk3s_control.closedloop.experiment.run_experiment`) for every setting of a
 sweep specification, serially, in local processes or on a Dask cluster,
 and write one CSV row per setting.
 
@@ -93,7 +93,7 @@ refused unless ``force``.  A running sweep holds ``DIR/.mk3s-sweep.lock``
 (its pid inside): a second sweep into DIR is refused at once, and the lock
 of a sweep that was killed is taken over.  A row that a full disk cuts short
 is truncated away, so the file always ends in a whole row.  At most
-:data:`~mk3s_control.limits.DEFAULT_MAX_SETTINGS` settings
+:data:`~mk3s_control.closedloop.limits.DEFAULT_MAX_SETTINGS` settings
 (``max_settings`` / ``--max-settings``), checked before any draw is made.
 
 Execution: ``workers=1`` runs in this process, ``workers=N`` in ``N``
@@ -107,12 +107,24 @@ Modules: :mod:`~mk3s_control.sweep.spec` (parameters, settings),
 :mod:`~mk3s_control.sweep.parse` (reading specs),
 :mod:`~mk3s_control.sweep.runner` (running), :mod:`~mk3s_control.sweep.results`
 (the CSV and the table), :mod:`~mk3s_control.sweep.plots` (matplotlib).
+
+Layer 10.  May import every layer below it (base, io, models, planner,
+optimal, config, closedloop, realarm, outputs, reporting); not
+:mod:`mk3s_control.cli`.
 """
 
-from .parse import load_sweep_spec, sweep_spec
-from .results import METRIC_COLUMNS, SweepResult, read_results, summary_lines
-from .runner import SweepInterrupted, evaluate_setting, run_sweep
-from .spec import SWEEPABLE, Parameter, Setting, SweepError, SweepSpec, setting_config
+from mk3s_control.sweep.parse import load_sweep_spec, sweep_spec
+from mk3s_control.sweep.results import SweepResult, read_results, summary_lines
+from mk3s_control.sweep.runner import SweepInterrupted, evaluate_setting, run_sweep
+from mk3s_control.sweep.spec import (
+    METRIC_COLUMNS,
+    SWEEPABLE,
+    Parameter,
+    Setting,
+    SweepError,
+    SweepSpec,
+    setting_config,
+)
 
 __all__ = [
     "METRIC_COLUMNS",

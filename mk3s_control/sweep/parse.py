@@ -11,10 +11,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import Config, ConfigError, config_from_dict, default_config, load_config, tomllib
-from ..config.schema import is_real, normalize
-from ..limits import check_settings
-from .spec import ALIASES, SWEEPABLE, Parameter, SweepError, SweepSpec
+from mk3s_control.closedloop.limits import check_settings
+from mk3s_control.config import (
+    Config,
+    ConfigError,
+    config_from_dict,
+    default_config,
+    load_config,
+    tomllib,
+)
+from mk3s_control.config.schema import is_real, normalize
+from mk3s_control.sweep.spec import ALIASES, SWEEPABLE, Parameter, SweepError, SweepSpec
 
 __all__ = ["load_sweep_spec", "sweep_spec"]
 
@@ -148,7 +155,7 @@ def sweep_spec(
         current directory).
     max_settings : int, optional
         Limit on the settings (default
-        :data:`~mk3s_control.limits.DEFAULT_MAX_SETTINGS`), checked before
+        :data:`~mk3s_control.closedloop.limits.DEFAULT_MAX_SETTINGS`), checked before
         any grid or draw is made.
 
     Returns

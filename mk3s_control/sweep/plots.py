@@ -36,12 +36,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..fileio import atomic_write_bytes
+from mk3s_control.fileio import atomic_write_bytes
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from .results import SweepResult
+    from mk3s_control.sweep.results import SweepResult
 
 __all__ = ["plot_sweep", "write_summary"]
 
@@ -181,7 +181,7 @@ def _text_page(result):
         )
         lines += textwrap.wrap(vals, 150, initial_indent="      ", subsequent_indent="      ")
     if spec.samples:
-        from .results import summary_lines
+        from mk3s_control.sweep.results import summary_lines
 
         lines += ["", *summary_lines(result, 12)]
         lines.append(

@@ -13,20 +13,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..config.schema import is_real
-from ..exceptions import ParameterError
-from ..fileio import atomic_write_text
+from mk3s_control.config.schema import is_real
+from mk3s_control.exceptions import ParameterError
+from mk3s_control.fileio import atomic_write_text
+from mk3s_control.sweep.spec import JOINTS, METRIC_COLUMNS
 
 if TYPE_CHECKING:
-    from matplotlib.figure import Figure
-
-    from .spec import SweepSpec
+    from mk3s_control.sweep.spec import SweepSpec
 
 __all__ = [
-    "JOINTS",
-    "METRIC_COLUMNS",
     "RESULTS_FILE",
-    "TAIL_COLUMNS",
     "SweepResult",
     "append_line",
     "canonical_row",
@@ -37,24 +33,6 @@ __all__ = [
     "write_sorted",
 ]
 
-JOINTS = ("j1", "j2", "j3")
-#: Metric columns of ``results.csv`` (after the parameters), units in the names.
-METRIC_COLUMNS = (
-    "motion_time_s",
-    "max_contour_error_m",
-    "rms_contour_error_m",
-    *(f"max_accel_over_limit_{j}" for j in JOINTS),
-    *(f"max_demand_over_limit_{j}" for j in JOINTS),
-    *(f"saturated_fraction_{j}" for j in JOINTS),
-    "max_line_speed_m_per_s",
-    "max_corner_speed_m_per_s",
-    "max_speed_m_per_s",
-    "final_error_m",
-    "saturation_interval_count",
-    "tolerance_m",
-)
-#: The last columns of ``results.csv``.
-TAIL_COLUMNS = ("feasible", "error", "warnings")
 RESULTS_FILE = "results.csv"
 
 
@@ -264,7 +242,7 @@ class SweepResult:
         return len(self.rows)
 
     def __repr__(self) -> str:
-        from ..display import short_repr
+        from mk3s_control.display import short_repr
 
         return short_repr(
             "SweepResult",
@@ -278,7 +256,7 @@ class SweepResult:
         )
 
     def _repr_html_(self, max_rows: int = 30) -> str:
-        from ..display import html_table
+        from mk3s_control.display import html_table
 
         params = list(self.spec.parameter_columns)
         shown = ("motion_time_s", "max_contour_error_m", "feasible", "status")
@@ -431,18 +409,6 @@ class SweepResult:
 
         ranked = sorted(self.by_grid_point(), key=key)
         return [{"rank": i, **g} for i, g in enumerate(ranked, 1)]
-
-    def plot(self) -> list[Figure]:
-        """Plot the metrics against the varied parameters.
-
-        Returns
-        -------
-        list of matplotlib.figure.Figure
-            See :func:`mk3s_control.sweep.plots.plot_sweep`.
-        """
-        from .plots import plot_sweep
-
-        return plot_sweep(self)
 
 
 def _value(v) -> str:

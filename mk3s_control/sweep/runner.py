@@ -16,13 +16,11 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..config.schema import is_real
-from ..exceptions import Mk3sError
-from ..fileio import atomic_write_text, check_writable, folder_lock
-from .parse import load_sweep_spec, sweep_spec
-from .results import (
-    JOINTS,
-    METRIC_COLUMNS,
+from mk3s_control.config.schema import is_real
+from mk3s_control.exceptions import Mk3sError
+from mk3s_control.fileio import atomic_write_text, check_writable, folder_lock
+from mk3s_control.sweep.parse import load_sweep_spec, sweep_spec
+from mk3s_control.sweep.results import (
     RESULTS_FILE,
     SweepResult,
     append_line,
@@ -31,7 +29,14 @@ from .results import (
     row_line,
     write_sorted,
 )
-from .spec import Setting, SweepError, SweepSpec, setting_config
+from mk3s_control.sweep.spec import (
+    JOINTS,
+    METRIC_COLUMNS,
+    Setting,
+    SweepError,
+    SweepSpec,
+    setting_config,
+)
 
 if TYPE_CHECKING:
     import distributed
@@ -86,9 +91,9 @@ def evaluate_setting(setting: Setting) -> dict:
 
     See Also
     --------
-    mk3s_control.experiment.run_experiment : the pipeline run per setting.
+    mk3s_control.closedloop.experiment.run_experiment : the pipeline run per setting.
     """
-    from ..experiment import run_experiment
+    from mk3s_control.closedloop.experiment import run_experiment
 
     row = {"id": setting.id, "index": setting.index, **dict(setting.values)}
     metrics = dict.fromkeys(METRIC_COLUMNS, float("nan"))
@@ -343,7 +348,7 @@ def run_sweep(
         Write ``summary.pdf`` when every setting is done.
     max_settings : int, optional
         Limit on the settings of a spec given as a dict or path (default
-        :data:`~mk3s_control.limits.DEFAULT_MAX_SETTINGS`).
+        :data:`~mk3s_control.closedloop.limits.DEFAULT_MAX_SETTINGS`).
 
     Returns
     -------
@@ -477,7 +482,7 @@ def _run(spec, settings, out: Path | None, done_rows, rewrite, workers, client, 
     rows = tuple(sorted(done.values(), key=lambda r: r["index"]))
     result = SweepResult(spec=spec, rows=rows, output=out, new=n_new)
     if complete and out is not None and summary:
-        from .plots import write_summary
+        from mk3s_control.sweep.plots import write_summary
 
         write_summary(result, out / _SUMMARY)
     return result

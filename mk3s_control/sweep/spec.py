@@ -18,14 +18,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..config import Config, all_keys, config_from_dict
-from ..exceptions import ParameterError
-from .results import METRIC_COLUMNS, TAIL_COLUMNS
+from mk3s_control.config import Config, all_keys, config_from_dict
+from mk3s_control.exceptions import ParameterError
 
 if TYPE_CHECKING:
-    from ..config.schema import Key
+    from mk3s_control.config.schema import Key
 
 __all__ = [
+    "JOINTS",
+    "METRIC_COLUMNS",
+    "TAIL_COLUMNS",
     "ALIASES",
     "FORMAT",
     "SWEEPABLE",
@@ -35,6 +37,25 @@ __all__ = [
     "SweepSpec",
     "setting_config",
 ]
+
+JOINTS = ("j1", "j2", "j3")
+#: Metric columns of ``results.csv`` (after the parameters), units in the names.
+METRIC_COLUMNS = (
+    "motion_time_s",
+    "max_contour_error_m",
+    "rms_contour_error_m",
+    *(f"max_accel_over_limit_{j}" for j in JOINTS),
+    *(f"max_demand_over_limit_{j}" for j in JOINTS),
+    *(f"saturated_fraction_{j}" for j in JOINTS),
+    "max_line_speed_m_per_s",
+    "max_corner_speed_m_per_s",
+    "max_speed_m_per_s",
+    "final_error_m",
+    "saturation_interval_count",
+    "tolerance_m",
+)
+#: The last columns of ``results.csv``.
+TAIL_COLUMNS = ("feasible", "error", "warnings")
 
 #: One regulator pole alone: sweep name -> (configuration key, index in it).
 ALIASES = {

@@ -1,0 +1,424 @@
+"""Bounded work: estimates of a run's size, decided before anything large is allocated.
+
+A well-typed but extreme configuration (``sample_time = 1e-8``,
+``settle_time = 1e5``, ``via_spacing = 1e-9``, a sweep of 10^9 draws) would
+otherwise allocate gigabytes or run for hours before failing.  Every run is
+estimated first and refused, in one line naming the key, when the estimate
+exceeds a documented limit; each limit has an explicit override.
+
+The limits:
+
+* ``[simulation] max_samples`` (default :data:`DEFAULT_MAX_SAMPLES`, CLI
+  ``--max-samples N``): samples of one run, the planned motion
+  (``motion time / t_s``) plus the settling (``settle_time / t_s``), and the
+  via points on the lines (``segment length / via_spacing``).  The motion
+  time is estimated from below before planning (:func:`estimate_work`) and
+  counted exactly once the plan exists, before the simulation.  About
+  :data:`BYTES_PER_SAMPLE` bytes of memory per sample.
+* :data:`DEFAULT_MAX_PATH_POINTS` corner points of ``[path] points``
+  (override: ``max_samples`` above 200 times the points).
+* :data:`DEFAULT_MAX_SETTINGS` settings of a sweep (CLI ``--max-settings``,
+  ``run_sweep(..., max_settings=)``), checked before any draw is made.
+* Rated speed: ``planner.rated_speed`` above the robot's rated speed
+  (``robot.rated_rpm / robot.gear_ratio`` times ``L2 + L3``, constraint 6) is
+  clamped to it, with a :class:`~mk3s_control.exceptions.LimitWarning`.
+* Sampling: the servo's poles (eq. 4) and the compensator's poles (eq. 16)
+  must lie below the Nyquist frequency ``pi / t_s``: faster ones cannot be
+  realised by the sampled compensator, and the held taught data then
+  saturates a servo that stiff at every sample.
+
+Where no estimate is possible the iterative searches have iteration bounds
+(the headroom refinement, the arc shrinking) and the command line catches
+``MemoryError``, ``numpy.linalg.LinAlgError`` and floating-point overflow at
+its boundary, naming the configuration and this estimate.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from mk3s_control.config.tables import DEFAULT_MAX_SAMPLES
+from mk3s_control.exceptions import LimitError, LimitWarning
+
+if TYPE_CHECKING:
+    from mk3s_control.closedloop.loop import ClosedLoopResult
+    from mk3s_control.config import Config
+    from mk3s_control.trajectory import Trajectory
+
+__all__ = [
+    "BYTES_PER_SAMPLE",
+    "DEFAULT_MAX_PATH_POINTS",
+    "DEFAULT_MAX_SAMPLES",
+    "DEFAULT_MAX_SETTINGS",
+    "LONG_RUN_SAMPLES",
+    "WorkEstimate",
+    "check_finite_response",
+    "check_plan_size",
+    "check_settings",
+    "check_work",
+    "estimate_work",
+]
+
+#: Default bound on the corner points of a path.  Planning and simulating grow linearly in
+#: the points (benchmarks/bench_large_paths.py: about 0.1 s and 1000 samples per point of
+#: 4 cm segments, times the closed-loop re-plans, at most ``MAX_REFINEMENTS + 1``); the
+#: samples are bounded separately by ``max_samples``, which at its default admits about
+#: 2000 points of 4 cm segments.
+DEFAULT_MAX_PATH_POINTS = 10_000
+#: ``max_samples`` per path point above which the path-point limit grows with it.
+_SAMPLES_PER_POINT = 200
+#: Default bound on the settings of a sweep.
+DEFAULT_MAX_SETTINGS = 1_000_000
+#: Peak memory per sample of ``mk3s-control simulate`` (measured: trajectory, taught data,
+#: response, contour error and the CSV text), in bytes.
+BYTES_PER_SAMPLE = 1500
+#: Estimated samples above which the command line notes that the run is long (about 15 times
+#: the chapter's experiment).
+LONG_RUN_SAMPLES = 100_000
+#: The lower bound on the motion time is divided by this before it is compared with the
+#: limit, so that its approximations (velocity terms of the end effector's acceleration
+#: left out) never refuse a run that would fit.
+_ESTIMATE_SLACK = 2.0
+
+
+@dataclass(frozen=True)
+class WorkEstimate:
+    """The estimated size of one run (before planning).
+
+    Attributes
+    ----------
+    motion_time_s : float
+        Lower bound on the planned motion time [s].
+    samples : int
+        Samples of the motion (from the lower bound, divided by a safety
+        factor of 2) plus the settling.
+    via_points : int
+        Via points on the lines (segment lengths / ``via_spacing``; 0 for
+        the conventional planner).
+    path_points : int
+        Corner points of the path.
+    memory_bytes : int
+        ``samples * BYTES_PER_SAMPLE``.
+    """
+
+    motion_time_s: float
+    samples: int
+    via_points: int
+    path_points: int
+    memory_bytes: int
+
+
+def _max_samples(config) -> int:
+    return int(config.simulation.max_samples)
+
+
+def _cartesian_accel_bound(link_lengths, accel) -> float:
+    """Upper bound on the end effector's acceleration ``|J qdd|`` [m/s^2] (velocity terms aside).
+
+    Every entry of eq. (2)'s Jacobian is at most ``L1 + L2 + L3`` in size, so
+    ``||J||_2 <= ||J||_F <= 3 (L1 + L2 + L3)``; ``sqrt(3) max|qdd|`` bounds
+    ``|qdd|``.
+    """
+    return 3.0 * math.sqrt(3.0) * float(sum(link_lengths)) * float(np.max(accel))
+
+
+def estimate_work(config: Config, method: str | None = None) -> WorkEstimate:
+    """Estimate the size of a run before planning it.
+
+    Parameters
+    ----------
+    config : Config
+        The run configuration.
+    method : {"proposed", "conventional"}, optional
+        Default ``config.planner.method``.
+
+    Returns
+    -------
+    WorkEstimate
+
+    Notes
+    -----
+    The motion from rest to rest over a path of length ``L`` takes at
+    least ``L / v`` (``v = v_r`` of constraint (6), or the conventional
+    speed) and at least ``2 sqrt(L / A)`` with ``A`` a bound on the end
+    effector's acceleration from the planning limits of constraint (5)
+    (the servo limits over the acceleration headroom).
+    """
+    from mk3s_control.closedloop.headroom import accel_headroom
+
+    method = config.planner.method if method is None else method
+    pts = np.asarray(config.path.points, dtype=float)
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    length = float(seg.sum())
+    planner = config.planner
+    ts = planner.sample_time
+    if method == "conventional":
+        t_motion = length / planner.conventional_speed
+        via = 0
+    else:
+        limits = np.asarray(config.servo.max_joint_accel) / accel_headroom(config)
+        a_max = _cartesian_accel_bound(config.robot.link_lengths, limits)
+        t_motion = max(length / planner.rated_speed, 2.0 * math.sqrt(length / a_max))
+        via = int(np.ceil(seg / planner.via_spacing).sum())
+    samples = t_motion / (_ESTIMATE_SLACK * ts) + config.simulation.settle_time / ts
+    samples = int(min(samples, 2**62))
+    return WorkEstimate(
+        motion_time_s=t_motion,
+        samples=samples,
+        via_points=via,
+        path_points=len(pts),
+        memory_bytes=samples * BYTES_PER_SAMPLE,
+    )
+
+
+def _over(what: str, n: float, limit: int, cause: str) -> LimitError:
+    return LimitError(
+        f"{what} ({n:.3g}) exceed the limit simulation.max_samples = {limit:,} ({cause}); "
+        "raise it with --max-samples N or [simulation] max_samples"
+    )
+
+
+def _check_sampling(config) -> None:
+    """Refuse servo or compensator poles above the Nyquist frequency ``pi / t_s``."""
+    ts = config.planner.sample_time
+    nyquist = math.pi / ts
+    s = config.servo
+    for j, (kp, kv) in enumerate(zip(s.position_gain, s.velocity_gain, strict=True), 1):
+        fastest = float(np.max(np.abs(np.roots([1.0, kv, kp * kv]))))
+        if fastest > nyquist:
+            raise LimitError(
+                f"servo.position_gain/velocity_gain of joint {j} ({kp:g}, {kv:g} 1/s) put a "
+                f"servo pole at {fastest:.3g} rad/s, above the Nyquist frequency pi / "
+                f"planner.sample_time = {nyquist:.3g} rad/s: the held taught data would "
+                "saturate the servo at every sample; lower the gains or the sample time"
+            )
+    _check_settling(config)
+    if config.compensator.kind != "goto":
+        return
+    c = config.compensator
+    for name, p in (
+        ("compensator.regulator_poles", max(abs(complex(x)) for x in c.regulator_poles)),
+        ("compensator.observer_pole", abs(c.observer_pole)),
+    ):
+        if p > nyquist:
+            raise LimitError(
+                f"{name} has a pole at {p:.3g} rad/s, above the Nyquist frequency pi / "
+                f"planner.sample_time = {nyquist:.3g} rad/s: the sampled compensator cannot "
+                "realise it; choose slower poles or a shorter sample time"
+            )
+
+
+#: The impulse response of a pole ``p`` is taken as settled after ``_SETTLE / |Re p|`` (the
+#: horizon of :func:`~mk3s_control.models.frequency.impulse_l1_norm`: a tail below e^-40).
+_SETTLE = 40.0
+
+
+def _check_settling(config) -> None:
+    """Refuse servo or compensator poles so slow that the loop cannot settle within the limit."""
+    limit_s = _max_samples(config) * config.planner.sample_time
+    poles = []
+    for table, params in (
+        ("servo", config.robot_params),
+        ("real_servo", config.real_robot_params),
+    ):
+        if params is None:
+            continue
+        for j, (kp, kv) in enumerate(
+            zip(params.position_gain, params.velocity_gain, strict=True), 1
+        ):
+            slow = float(np.min(np.abs(np.roots([1.0, kv, kp * kv]).real)))
+            poles.append((slow, f"{table}.position_gain/velocity_gain of joint {j}"))
+    if config.compensator.kind == "goto":
+        c = config.compensator
+        poles.append(
+            (min(abs(complex(x).real) for x in c.regulator_poles), "compensator.regulator_poles")
+        )
+        poles.append((abs(c.observer_pole), "compensator.observer_pole"))
+    slow, name = min(poles)
+    if _SETTLE / slow > limit_s:
+        raise LimitError(
+            f"{name} put a pole at -{slow:.3g} rad/s, whose response settles only after "
+            f"{_SETTLE / slow:.3g} s (40 / |pole|), longer than simulation.max_samples x "
+            f"planner.sample_time = {limit_s:.3g} s; choose faster poles or raise "
+            "--max-samples"
+        )
+
+
+def check_work(config: Config, method: str | None = None) -> WorkEstimate:
+    """Refuse a run whose estimated size exceeds the limits (before planning).
+
+    Parameters
+    ----------
+    config : Config
+        The run configuration; ``[simulation] max_samples`` is the limit.
+    method : {"proposed", "conventional"}, optional
+        Default ``config.planner.method``.
+
+    Returns
+    -------
+    WorkEstimate
+        The estimate, when within the limits.
+
+    Raises
+    ------
+    LimitError
+        Naming the key that makes the run too large, and how to raise the
+        limit.
+
+    Warns
+    -----
+    LimitWarning
+        When ``planner.rated_speed`` is clamped to the robot's rated speed.
+    """
+    _warn_clamped_speed(config)
+    limit = _max_samples(config)
+    n_points = len(config.path.points)
+    point_limit = max(DEFAULT_MAX_PATH_POINTS, limit // _SAMPLES_PER_POINT)
+    if n_points > point_limit:
+        raise LimitError(
+            f"path.points has {n_points} points, more than the limit {point_limit:,} (planning "
+            "takes about 0.1 s per point, times its re-plans); raise simulation.max_samples to "
+            f"{_SAMPLES_PER_POINT} x the points to allow it"
+        )
+    _check_sampling(config)
+    est = estimate_work(config, method)
+    p, sim = config.planner, config.simulation
+    settle = sim.settle_time / p.sample_time
+    if settle > limit:
+        raise _over(
+            "the settling samples",
+            settle,
+            limit,
+            f"simulation.settle_time = {sim.settle_time:g} s / planner.sample_time = "
+            f"{p.sample_time:g} s",
+        )
+    if est.via_points > limit:
+        raise _over(
+            "the via points",
+            est.via_points,
+            limit,
+            f"path length / planner.via_spacing = {p.via_spacing:g} m",
+        )
+    if est.samples > limit:
+        method = p.method if method is None else method
+        speed = (
+            f"planner.conventional_speed = {p.conventional_speed:g} m/s"
+            if method == "conventional"
+            else f"planner.rated_speed = {p.rated_speed:g} m/s, servo.max_joint_accel"
+        )
+        raise _over(
+            "the samples",
+            est.samples,
+            limit,
+            f"motion time >= {est.motion_time_s:.3g} s from {speed}, at planner.sample_time = "
+            f"{p.sample_time:g} s, plus simulation.settle_time",
+        )
+    return est
+
+
+def _warn_clamped_speed(config) -> None:
+    """Warn when ``planner.rated_speed`` is clamped to the robot's rated speed (constraint 6)."""
+    asked, used = config.planner.rated_speed, config.planner_params.rated_speed
+    if used < asked:
+        warnings.warn(
+            f"planner.rated_speed = {asked:g} m/s is above the robot's rated speed "
+            f"{used:.6g} m/s (robot.rated_rpm / robot.gear_ratio x (L2 + L3) of "
+            f"robot.link_lengths); planning at {used:.6g} m/s",
+            LimitWarning,
+            stacklevel=3,
+        )
+
+
+def check_plan_size(config: Config, trajectory: Trajectory) -> int:
+    """Refuse a plan whose simulation would exceed the sample limit (after planning).
+
+    Parameters
+    ----------
+    config : Config
+        The run configuration.
+    trajectory : Trajectory
+        The plan.
+
+    Returns
+    -------
+    int
+        Samples of the simulation (plan plus settling).
+
+    Raises
+    ------
+    LimitError
+        When they exceed ``[simulation] max_samples``.
+    """
+    limit = _max_samples(config)
+    ts = config.planner.sample_time
+    n = len(trajectory) + int(config.simulation.settle_time / ts)
+    if n > limit:
+        raise _over(
+            "the samples of the plan",
+            n,
+            limit,
+            f"motion time {trajectory.duration:.4g} s at planner.sample_time = {ts:g} s",
+        )
+    return n
+
+
+def check_finite_response(config: Config, loop: ClosedLoopResult) -> None:
+    """Refuse a simulated run whose response overflowed (NaN or inf), naming the inputs.
+
+    Parameters
+    ----------
+    config : Config
+        The run configuration.
+    loop : ClosedLoopResult
+        The simulated run.
+
+    Raises
+    ------
+    LimitError
+        When the taught data, the joint response or the contour error is
+        not finite: the gains, poles or limits are too extreme for float64.
+    """
+    r = loop.response
+    for name, arr in (
+        ("the taught data", loop.u),
+        ("the joint angles", r.theta),
+        ("the contour error", loop.contour_error),
+    ):
+        if not np.isfinite(arr).all():
+            s, c = config.servo, config.compensator
+            raise LimitError(
+                f"{name} of the simulation overflowed float64 (servo.position_gain "
+                f"{list(s.position_gain)}, servo.velocity_gain {list(s.velocity_gain)}, "
+                f"compensator.regulator_poles {list(c.regulator_poles)}, "
+                f"compensator.observer_pole {c.observer_pole:g}); use less extreme values"
+            )
+
+
+def check_settings(n: int, max_settings: int | None = None, what: str = "settings") -> None:
+    """Refuse a sweep with more than ``max_settings`` settings, before any is made.
+
+    Parameters
+    ----------
+    n : int
+        Settings of the sweep (or values of one grid).
+    max_settings : int, optional
+        The limit; default :data:`DEFAULT_MAX_SETTINGS`.
+    what : str
+        What is counted, for the message.
+
+    Raises
+    ------
+    LimitError
+        When ``n > max_settings``.
+    """
+    limit = DEFAULT_MAX_SETTINGS if max_settings is None else int(max_settings)
+    if n > limit:
+        raise LimitError(
+            f"the sweep has {n:,} {what}, more than the limit {limit:,}; "
+            "raise it with --max-settings N (run_sweep(..., max_settings=N))"
+        )

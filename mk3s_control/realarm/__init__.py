@@ -1,0 +1,14 @@
+"""The real arm: identification from run logs, iterative learning, learning trials.
+
+:mod:`~mk3s_control.realarm.identify` fits the servos of eq. (4) to a run
+log (with :mod:`~mk3s_control.realarm.lsq_stats` for the intervals),
+:mod:`~mk3s_control.realarm.learning` improves taught data from run to run
+within the acceleration margin of :mod:`~mk3s_control.realarm.demand_limit`,
+:mod:`~mk3s_control.realarm.trials` runs learning trials and
+:mod:`~mk3s_control.realarm.trial_metrics` measures them.
+
+Layer 7.  May import everything below it: the base modules,
+:mod:`mk3s_control.io`, :mod:`mk3s_control.models`,
+:mod:`mk3s_control.planner`, :mod:`mk3s_control.optimal`,
+:mod:`mk3s_control.config` and :mod:`mk3s_control.closedloop`.
+"""

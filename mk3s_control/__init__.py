@@ -17,7 +17,7 @@ closedloop, realarm, outputs, reporting, sweep, cli.
   :mod:`~mk3s_control.choices`, :mod:`~mk3s_control.validation`,
   :mod:`~mk3s_control.params`, :mod:`~mk3s_control.trajectory`,
   :mod:`~mk3s_control.runs`, :mod:`~mk3s_control.display`,
-  :mod:`~mk3s_control.fileio`;
+  :mod:`~mk3s_control.fileio`, :mod:`~mk3s_control.version`;
 - :mod:`mk3s_control.io`: files read from outside (run logs);
 - :mod:`mk3s_control.models`: kinematics, servos, compensators, symbolic work;
 - :mod:`mk3s_control.planner`: the trajectory planners of section 3;
@@ -35,7 +35,6 @@ Importing it does no symbolic work; :mod:`mk3s_control.models.symbolic`
 derives on first use and caches.
 """
 
-from mk3s_control._version import __version__ as __version__
 from mk3s_control.closedloop.experiment import plan_experiment, run_experiment
 from mk3s_control.config import Config, ConfigError, default_config, load_config
 from mk3s_control.exceptions import (
@@ -80,6 +79,7 @@ from mk3s_control.planner import (
     plan_trajectory,
 )
 from mk3s_control.trajectory import Trajectory
+from mk3s_control.version import __version__ as __version__
 
 __all__ = [
     "CompensatorPoles",

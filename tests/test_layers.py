@@ -131,7 +131,11 @@ def test_the_graph_parser_sees_every_kind_of_import(tmp_path):
     for node in ast.walk(ast.parse(src)):
         if isinstance(node, (ast.Import, ast.ImportFrom)):
             deps.update(_targets("mk3s_control.closedloop.x", False, node))
-    assert deps == {"mk3s_control.models.servo", "mk3s_control.config", "mk3s_control.planner.lines"}
+    assert deps == {
+        "mk3s_control.models.servo",
+        "mk3s_control.config",
+        "mk3s_control.planner.lines",
+    }
 
 
 def test_the_cycle_finder_finds_a_cycle():

@@ -410,7 +410,7 @@ def _max_samples(p):
 
 
 def _parser() -> argparse.ArgumentParser:
-    from mk3s_control._version import __version__
+    from mk3s_control.version import __version__
 
     parser = _OneLineParser(
         prog="mk3s-control",

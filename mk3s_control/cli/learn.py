@@ -121,8 +121,8 @@ def _taught_csv(t, u) -> str:
 
 
 def _document(config, extra) -> dict:
-    from mk3s_control._version import __version__
     from mk3s_control.outputs.metadata import config_digest, config_document, json_value
+    from mk3s_control.version import __version__
 
     return json_value(
         {

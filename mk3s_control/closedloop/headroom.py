@@ -85,7 +85,6 @@ SPEED_RTOL = 1e-6
 ERROR_RTOL = 1e-9
 
 
-@lru_cache(maxsize=256)
 def accel_headroom(config: Config) -> np.ndarray:
     """Factor per joint by which the proposed planner divides the acceleration limits.
 
@@ -118,6 +117,7 @@ def accel_headroom(config: Config) -> np.ndarray:
     return chain_l1_norm(model, model, config.compensator.kind, config.poles)
 
 
+@lru_cache(maxsize=256)
 def _chain_l1(kp, kv, real_kp, real_kv, kind, poles):
     from mk3s_control.models.compensator import tracking_tf
     from mk3s_control.models.frequency import impulse_l1_norm

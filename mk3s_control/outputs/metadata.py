@@ -104,7 +104,7 @@ RESPONSE_COLUMNS = (
 
 
 def _version() -> str:
-    from mk3s_control._version import __version__
+    from mk3s_control.version import __version__
 
     return __version__
 

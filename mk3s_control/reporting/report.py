@@ -366,7 +366,7 @@ def _corner_figures(results):
 
 
 def _footer(digests: Mapping[str, str]) -> str:
-    from mk3s_control._version import __version__
+    from mk3s_control.version import __version__
 
     if len(digests) == 1:
         return f"mk3s_control {__version__}  |  configuration {next(iter(digests.values()))}"

@@ -1,5 +1,0 @@
-"""The package's version, at the bottom layer so that any module may read it."""
-
-__all__ = ["__version__"]
-
-__version__ = "0.1.0"

@@ -18,6 +18,7 @@ import argparse
 import re
 import signal
 import sys
+import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, NoReturn, cast
 
@@ -418,6 +419,14 @@ def _parser() -> argparse.ArgumentParser:
         epilog="exit status: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items()),
     )
     parser.add_argument("--version", action="version", version=f"mk3s-control {__version__}")
+    # -q and -v also before the subcommand (mk3s-control -q simulate), as pip takes them; their
+    # own dests, since a subparser's defaults would overwrite the same dest (merged in main)
+    parser.add_argument(
+        "-q", "--quiet", dest="top_quiet", action="store_true", help=argparse.SUPPRESS
+    )
+    parser.add_argument(
+        "-v", "--verbose", dest="top_verbose", action="count", default=0, help=argparse.SUPPRESS
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
     common = _common()
     models = sub.add_parser(
@@ -580,6 +589,26 @@ def _input_text(args) -> str:
     return text
 
 
+def _debug_versions() -> None:
+    """Log (``-vv``) the versions the numbers depend on."""
+    import platform
+
+    import control
+    import numpy as np
+    import scipy
+
+    from mk3s_control.version import __version__
+
+    log.debug(
+        "mk3s_control %s, Python %s, numpy %s, scipy %s, control %s",
+        __version__,
+        platform.python_version(),
+        np.__version__,
+        scipy.__version__,
+        control.__version__,
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line interface.
 
@@ -603,8 +632,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     restore = None
     try:
         args = _parser().parse_args(argv)
+        args.quiet = args.quiet or args.top_quiet
+        args.verbose += args.top_verbose
         restore = setup_logging(args.quiet, args.verbose)
-        return args.func(args)
+        _debug_versions()
+        start = time.perf_counter()
+        status = args.func(args)
+        log.debug("%s: done in %.2f s, exit %s", args.command, time.perf_counter() - start, status)
+        return status
     except KeyboardInterrupt:
         for s in (signal.SIGINT, signal.SIGTERM):
             try:

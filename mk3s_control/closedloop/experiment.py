@@ -32,6 +32,8 @@ slow), so with it the motion takes about 9 % longer.
 
 from __future__ import annotations
 
+import logging
+import time
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
@@ -54,6 +56,9 @@ if TYPE_CHECKING:
     from mk3s_control.planner import AccelLimits, ObjectivePath, PlannerParams
     from mk3s_control.planner.constraints import ConstraintReport
     from mk3s_control.trajectory import Trajectory
+
+#: Debug lines (``mk3s-control -vv``): what was planned and simulated, and how long it took.
+_log = logging.getLogger(__name__)
 
 __all__ = [
     "servo_error_estimate",
@@ -554,7 +559,15 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
     quantization and noise), simulated by
     :func:`~mk3s_control.models.real_servo.simulate_real_servos`.
     """
+    start = time.perf_counter()
     plan = plan_experiment(config, method)
+    _log.debug(
+        "%s: planned %d samples (%.3f s of motion) in %.2f s",
+        method,
+        len(plan.trajectory),
+        plan.trajectory.duration,
+        time.perf_counter() - start,
+    )
     config = plan.config
     check_plan_size(config, plan.trajectory)
     effects = config.real_servo_effects
@@ -577,4 +590,10 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
         effects=effects,
     )
     check_finite_response(config, loop)
+    _log.debug(
+        "%s: simulated (%s engine), %.2f s in all",
+        method,
+        config.simulation.engine,
+        time.perf_counter() - start,
+    )
     return ExperimentResult(plan=plan, closed_loop=loop, metrics=compute_metrics(loop, plan.path))

@@ -44,6 +44,7 @@ then it refuses with a message that names what to change.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -60,6 +61,9 @@ from mk3s_control.planner import AccelLimits, ObjectivePath, PlannerParams, plan
 if TYPE_CHECKING:
     from mk3s_control.config import Config
     from mk3s_control.trajectory import Trajectory
+
+#: Debug lines (``mk3s-control -vv``): one per closed-loop check.
+_log = logging.getLogger(__name__)
 
 __all__ = [
     "DELTA",
@@ -562,6 +566,17 @@ def plan_closed_loop(
             (refine_accel and not check.demand_ok)
             or (refine_speed and not check.speed_ok)
             or (refine_error and not check.error_ok)
+        )
+        _log.debug(
+            "closed-loop check %d: %.3f s planned, demand/limit %s, line and arc speed/limit "
+            "%.6f %.6f, error/target %.4f%s",
+            n,
+            traj.duration,
+            " ".join(f"{r:.4f}" for r in check.demand_ratio),
+            check.line_speed_ratio,
+            check.arc_speed_ratio,
+            check.error_ratio,
+            ": re-plan" if failed and n < MAX_REFINEMENTS else "",
         )
         # a plan that saturates by choice (accel_headroom not "auto") is what was asked
         # for: a saturated servo's speed and error say nothing about the planned ones

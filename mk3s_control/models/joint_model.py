@@ -218,7 +218,8 @@ def model_tf(
     -------
     control.TransferFunction
         ``z^-d`` times ``control.sample_system(G, dt, "zoh")`` of
-        ``G(s) = Kp Kv / (tau s^3 + s^2 + Kv s + Kp Kv)``.
+        ``G(s) = Kp Kv / (tau s^3 + s^2 + Kv s + Kp Kv)``, named
+        ``"joint_model"`` for legends.
 
     Raises
     ------
@@ -240,7 +241,9 @@ def model_tf(
     gd = control.sample_system(g, dt, method="zoh")
     if d:
         gd = gd * control.tf([1.0], [1.0] + [0.0] * d, dt)
-    return gd
+    # a name for Bode legends and reprs (a product's default name is "sys[k]"); python-control
+    # refuses "." in names, so the values are left to the caller's legend
+    return control.tf(gd.num, gd.den, dt, name="joint_model")
 
 
 def _lag(lag):

@@ -141,6 +141,22 @@ class ConstraintReport:
         )
         return covered / n
 
+    def __repr__(self) -> str:
+        from mk3s_control.display import short_repr
+
+        return short_repr(
+            "ConstraintReport",
+            {
+                "ok": self.ok,
+                "accel_ratio": tuple(float(r) for r in self.accel_ratio),
+                "max_line_speed": float(self.max_line_speed),
+                "max_corner_speed": float(self.max_corner_speed),
+                "max_deviation": float(self.max_deviation),
+                "velocity_step_ratio": tuple(float(r) for r in self.velocity_step_ratio),
+                "at_limit": f"<{len(self.at_limit)} intervals>",
+            },
+        )
+
 
 def check_constraints(
     traj: Trajectory,

@@ -8,16 +8,27 @@ chapter is silent; those values are assumptions and are marked as such.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from mk3s_control import validation as v
 from mk3s_control.exceptions import ParameterError
 
-__all__ = ["RobotParams", "CompensatorPoles", "DEFAULT_LINK_LENGTHS"]
+__all__ = [
+    "RobotParams",
+    "CompensatorPoles",
+    "DEFAULT_LINK_LENGTHS",
+    "built",
+    "derived",
+    "replaced",
+]
+
+T = TypeVar("T")
 
 #: Link lengths (L1, L2, L3) [m] used by default.  **Assumption**: the chapter
 #: does not give the Performer MK-3s link lengths.
@@ -28,6 +39,112 @@ DEFAULT_LINK_LENGTHS = (0.10, 0.25, 0.25)
 # chapter's v_r = 0.15 m/s: 3000 rev/min through 1000*pi/3 ~ 1047.2:1.
 _DEFAULT_RATED_RPM = 3000.0
 _DEFAULT_GEAR_RATIO = 1000.0 * math.pi / 3.0
+
+
+def replaced(obj: T, **changes: Any) -> T:
+    """Return a copy of a validated frozen dataclass with some fields changed, validated.
+
+    The ``replace`` method of every parameter class (:class:`RobotParams`,
+    :class:`~mk3s_control.planner.PlannerParams`,
+    :class:`~mk3s_control.planner.AccelLimits`): the way a user changes a
+    value, checked as the constructor checks it.
+
+    Parameters
+    ----------
+    obj : dataclass instance
+        The object to copy.
+    **changes
+        New values by field name.
+
+    Returns
+    -------
+    object
+        A new instance of ``type(obj)``, built by its constructor.
+
+    Raises
+    ------
+    ParameterError
+        If a name is not a field, or a new value is invalid (the
+        constructor's message, naming the field).
+    """
+    names = [f.name for f in fields(obj)]  # type: ignore[arg-type]
+    unknown = sorted(set(changes) - set(names))
+    if unknown:
+        raise ParameterError(f"{type(obj).__name__} has no field {unknown[0]!r}")
+    data = {name: getattr(obj, name) for name in names}
+    data.update(changes)
+    return type(obj)(**data)
+
+
+def derived(obj: T, **changes: Any) -> T:
+    """Return a copy of a validated frozen dataclass with fields set to derived values, unchecked.
+
+    The toolbox's own derivations (limits scaled by a re-plan, the gains of
+    a gain-box corner, a tolerance lowered by a refinement) compute new
+    values from validated ones; they are not validated again.  A user's
+    change goes through the class's ``replace`` (:func:`replaced`).
+
+    Parameters
+    ----------
+    obj : dataclass instance
+        A validated instance (one whose constructor ran).
+    **changes
+        New values by field name; sequences for a tuple field are stored as
+        tuples of the field's element type (float or int), as the
+        constructor would store them.
+
+    Returns
+    -------
+    object
+        A copy of ``obj``; its cached properties are not copied.
+    """
+    new = copy.copy(obj)
+    new.__dict__.clear()  # cached properties of obj (fields are set again below)
+    for f in fields(obj):  # type: ignore[arg-type]
+        object.__setattr__(new, f.name, getattr(obj, f.name))
+    for name, value in changes.items():
+        old = getattr(obj, name)
+        if isinstance(old, tuple) and old and not isinstance(value, str):
+            value = tuple(type(old[0])(x) for x in value)
+        elif isinstance(old, float):
+            value = float(value)
+        object.__setattr__(new, name, value)
+    return new
+
+
+def built(cls: type[T], **values: Any) -> T:
+    """Return an instance of a validated frozen dataclass from values already checked.
+
+    For objects whose fields come from another validated object (an
+    :class:`~mk3s_control.models.kinematics.Arm` from
+    :attr:`RobotParams.link_lengths`, say): the constructor's checks are
+    not run again.
+
+    Parameters
+    ----------
+    cls : type
+        A frozen dataclass.
+    **values
+        Every field without a default, by name, in the checked form the
+        constructor would store (tuples of floats, read-only arrays).
+
+    Returns
+    -------
+    object
+        The instance; fields not given take their defaults.
+    """
+    obj = object.__new__(cls)
+    for f in fields(cls):  # type: ignore[arg-type]
+        if f.name in values:
+            value = values[f.name]
+        elif f.default_factory is not dataclasses.MISSING:
+            value = f.default_factory()
+        elif f.default is not dataclasses.MISSING:
+            value = f.default
+        else:
+            raise TypeError(f"built({cls.__name__}) needs a value for {f.name}")
+        object.__setattr__(obj, f.name, value)
+    return obj
 
 
 def _vec_field(default):
@@ -134,12 +251,23 @@ class RobotParams:
         ParameterError
             If a name is not a field or a new value is invalid.
         """
-        unknown = set(changes) - {f.name for f in fields(self)}
-        if unknown:
-            raise ParameterError(f"RobotParams has no field {sorted(unknown)[0]!r}")
-        data = {f.name: getattr(self, f.name) for f in fields(self)}
-        data.update(changes)
-        return RobotParams(**data)
+        return replaced(self, **changes)
+
+    def derive(self, **changes: Any) -> RobotParams:
+        """Return a copy with fields set to values derived from validated ones (not checked).
+
+        Parameters
+        ----------
+        **changes
+            New values by field name, computed by the toolbox from validated
+            values (a gain-box corner's gains, planning limits); see
+            :func:`derived`.
+
+        Returns
+        -------
+        RobotParams
+        """
+        return derived(self, **changes)
 
 
 @dataclass(frozen=True)

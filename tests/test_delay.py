@@ -13,7 +13,8 @@ import pytest
 from mk3s_control.closedloop.experiment import plan_experiment, run_experiment
 from mk3s_control.closedloop.headroom import check_closed_loop
 from mk3s_control.closedloop.loop import COMPENSATORS, evaluate, taught_data
-from mk3s_control.closedloop.simulate import delay_line, delayed_input, simulate_servos
+from mk3s_control.closedloop.reference import delay_line
+from mk3s_control.closedloop.simulate import delayed_input, simulate_servos
 from mk3s_control.config import default_config
 from mk3s_control.exceptions import ParameterError
 from mk3s_control.models.real_servo import ServoEffects

@@ -47,7 +47,7 @@ from mk3s_control.closedloop.loop import ClosedLoopResult, evaluate
 from mk3s_control.closedloop.metrics import Metrics, compute_metrics
 from mk3s_control.config import Config, ConfigError, default_config
 from mk3s_control.exceptions import ParameterError, PlanningError
-from mk3s_control.params import RobotParams
+from mk3s_control.params import RobotParams, built
 
 if TYPE_CHECKING:
     import control
@@ -91,14 +91,14 @@ def servo_variants(config: Config) -> list[RobotParams]:
         and the search between the corners adds the worst servos it finds
         (:func:`~mk3s_control.closedloop.robust.plan_in_box`).
     """
-    from mk3s_control.closedloop.gain_box import gain_box
+    from mk3s_control.closedloop.gain_box import box_corners
     from mk3s_control.closedloop.robust import gain_uncertainty
 
     nominal = config.robot_params
     g = gain_uncertainty(config)
     if not g:
         return [nominal]
-    return [nominal] + gain_box(nominal, g)
+    return [nominal] + box_corners(nominal, g)
 
 
 def planning_limits(config: Config, method: str = "proposed") -> AccelLimits:
@@ -128,9 +128,9 @@ def planning_limits(config: Config, method: str = "proposed") -> AccelLimits:
     robot = config.robot_params
     mode = config.planner.accel_headroom
     if method == "conventional" or mode == "none":
-        return AccelLimits.of(robot.max_joint_accel)
+        return built(AccelLimits, accel_max=robot.max_joint_accel)  # a validated robot's
     if mode != "auto":
-        return AccelLimits(robot.max_joint_accel, scale=(1.0 / float(mode),) * 3)
+        return built(AccelLimits, accel_max=robot.max_joint_accel, scale=(1.0 / float(mode),) * 3)
     return headroom_limits(
         robot,
         servo_variants(config),
@@ -161,7 +161,7 @@ def planning_robot(config: Config, method: str) -> RobotParams:
     robot = config.robot_params
     if method == "conventional":
         return robot
-    return robot.replace(max_joint_accel=tuple(planning_limits(config, method).static))
+    return robot.derive(max_joint_accel=planning_limits(config, method).static)
 
 
 @dataclass(frozen=True, eq=False)
@@ -349,7 +349,7 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     -----
     Section 3 (planning) and 3.4 (compensation) of the chapter.
     """
-    from mk3s_control.closedloop.loop import taught_data
+    from mk3s_control.closedloop.loop import plan_taught_data
     from mk3s_control.planner import check_constraints, plan_conventional
 
     config = default_config() if config is None else config
@@ -369,21 +369,13 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
         constraints = check_constraints(traj, path, config.robot_params, planner, limits)
     robot_plan = config.robot_params
     if limits is not None:
-        robot_plan = robot_plan.replace(max_joint_accel=tuple(limits.static))
+        robot_plan = robot_plan.derive(max_joint_accel=limits.static)
     if check is not None:
         # the nominal check's run computed it (with the settling samples after it: the plan
         # ends at rest, so its own samples' taught data are the same)
         taught = check.runs[0].loop.u[: len(traj)]
     else:
-        taught = taught_data(
-            traj.q,
-            traj.sample_time,
-            config.robot_params,
-            kind=config.compensator.kind,
-            poles=config.poles,
-            qd=traj.qd,
-            qdd=traj.qdd,
-        )
+        taught = plan_taught_data(traj, config.robot_params, config.compensator.kind, config.poles)
     return PlanResult(
         config=config,
         method=method,
@@ -448,7 +440,7 @@ def _plan_proposed(config: Config, path: ObjectivePath) -> tuple:
     args = (
         path,
         config.robot_params,
-        config.planner_params.replace(tolerance=rho * (1.0 - share)),
+        config.planner_params.derive(tolerance=rho * (1.0 - share)),
         limits,
         servos,
     )

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from mk3s_control import validation as v
-from mk3s_control.closedloop.loop import ClosedLoopResult, evaluate, nearest_labels
+from mk3s_control.closedloop.loop import ClosedLoopResult, evaluate, labels_near
 from mk3s_control.exceptions import ParameterError
 from mk3s_control.models.kinematics import Arm
 from mk3s_control.params import RobotParams
@@ -30,7 +30,15 @@ if TYPE_CHECKING:
     from mk3s_control.planner import ObjectivePath
     from mk3s_control.trajectory import Trajectory
 
-__all__ = ["BoxSearch", "box_servo", "check_box", "gain_box", "joint_runs", "search_box"]
+__all__ = [
+    "BoxSearch",
+    "box_corners",
+    "box_servo",
+    "check_box",
+    "gain_box",
+    "joint_runs",
+    "search_box",
+]
 
 
 def check_box(g: float) -> float:
@@ -75,9 +83,14 @@ def box_servo(robot: RobotParams, factors: ArrayLike) -> RobotParams:
     f = v.finite_array("factors", factors, last_dim=2)
     if f.shape != (3, 2) or np.any(f <= 0):
         raise ParameterError(f"factors must be 3 positive (Kp, Kv) pairs, got shape {f.shape}")
-    return robot.replace(
-        position_gain=tuple(float(x) for x in np.asarray(robot.position_gain) * f[:, 0]),
-        velocity_gain=tuple(float(x) for x in np.asarray(robot.velocity_gain) * f[:, 1]),
+    return _scaled(robot, f)
+
+
+def _scaled(robot: RobotParams, f: np.ndarray) -> RobotParams:
+    """``robot`` with gains scaled by checked factors ``f``, shape (3, 2)."""
+    return robot.derive(
+        position_gain=np.asarray(robot.position_gain) * f[:, 0],
+        velocity_gain=np.asarray(robot.velocity_gain) * f[:, 1],
     )
 
 
@@ -111,11 +124,33 @@ def gain_box(robot: RobotParams, g: float) -> list:
     """
     if not isinstance(robot, RobotParams):
         raise ParameterError(f"robot must be a RobotParams, got {type(robot).__name__}")
-    g = check_box(g)
+    return box_corners(robot, check_box(g))
+
+
+def box_corners(robot: RobotParams, g: float) -> list:
+    """Return the gain box's corner servos for a checked ``g`` (the planner's entry; no checks).
+
+    Parameters
+    ----------
+    robot : RobotParams
+        The nominal servo (validated).
+    g : float
+        Relative half width, in ``[0, 1)``: a validated ``[planner]
+        gain_uncertainty``.
+
+    Returns
+    -------
+    list of RobotParams
+        As :func:`gain_box`, which checks its arguments and calls this.
+
+    Notes
+    -----
+    Eq. (4), joint by joint.
+    """
     if g == 0.0:
         return [robot]
     corners = list(itertools.product((1.0 - g, 1.0 + g), repeat=2))
-    return [box_servo(robot, combo) for combo in itertools.product(corners, repeat=3)]
+    return [_scaled(robot, np.asarray(c)) for c in itertools.product(corners, repeat=3)]
 
 
 def _joint_key(servo: RobotParams, j: int):
@@ -186,7 +221,7 @@ def joint_runs(
     for k in range(m):
         keys = [d[min(k, len(d) - 1)] for d in distinct]
         carriers.append(
-            model.replace(
+            model.derive(
                 position_gain=tuple(x[0] for x in keys),
                 velocity_gain=tuple(x[1] for x in keys),
                 max_joint_accel=tuple(x[2] for x in keys),
@@ -208,7 +243,7 @@ def joint_runs(
     ]
     index = [{key: min(k, len(d) - 1) for k, key in enumerate(d)} for d in distinct]
     out = []
-    arm = Arm(model.link_lengths)
+    arm = Arm.of(model)
     for s in servos:
         picks = [index[j][_joint_key(s, j)] for j in range(3)]
         if len(set(picks)) == 1:
@@ -238,8 +273,8 @@ def _assemble(trajectory, path, arm, loops) -> ClosedLoopResult:
         response=resp,
         x=x,
         speed=arm.speed(resp.theta, resp.thetad),
-        contour_error=path.distance(x),
-        where=nearest_labels(trajectory, x),
+        contour_error=path.polyline.distance(x),
+        where=labels_near(trajectory, x),
         accel_max=np.array([lp.accel_max[j] for j, lp in enumerate(loops)]),
     )
 
@@ -310,7 +345,8 @@ def search_box(
     model : RobotParams
         The nominal servo (the compensator's model).
     g : float
-        Relative half width of the box, in ``[0, 1)``.
+        Relative half width of the box, in ``[0, 1)``: a validated
+        ``[planner] gain_uncertainty`` (not checked again).
     compensator : {"goto", "none", "inverse", "zpetc"}
         The compensator.
     poles : CompensatorPoles
@@ -336,7 +372,6 @@ def search_box(
     most, until no move does (a local search over the ``levels^6``
     combinations).
     """
-    g = check_box(g)
     if int(levels) != levels or levels < 2:
         raise ParameterError(f"levels must be an integer >= 2, got {levels!r}")
     levels = int(levels)
@@ -347,7 +382,7 @@ def search_box(
         trajectory,
         path,
         model,
-        [box_servo(model, [p] * 3) for p in pairs],
+        [_scaled(model, np.asarray([p] * 3, dtype=float)) for p in pairs],
         compensator=compensator,
         poles=poles,
         settle_time=settle_time,
@@ -355,11 +390,13 @@ def search_box(
     )
     demand = np.array([lp.response.peak_demand.max(axis=0) / lp.accel_max for lp in loops])
     worst_demand_at = demand.argmax(axis=0)
-    arm = Arm(model.link_lengths)
+    arm = Arm.of(model)
     theta = [lp.response.theta for lp in loops]
 
     def error(picks):
-        return float(path.distance(arm.forward(_columns([theta[k] for k in picks]))).max())
+        return float(
+            path.polyline.distance(arm.forward(_columns([theta[k] for k in picks]))).max()
+        )
 
     corner_errors = {c: error(c) for c in itertools.product(corners, repeat=3)}
     worst_corner = max(corner_errors, key=corner_errors.__getitem__)
@@ -387,5 +424,8 @@ def search_box(
         corner_error=corner_error,
         worst_error=best_error,
         error_factors=error_factors,
-        servos=(box_servo(model, demand_factors), box_servo(model, error_factors)),
+        servos=(
+            _scaled(model, np.asarray(demand_factors, dtype=float)),
+            _scaled(model, np.asarray(error_factors, dtype=float)),
+        ),
     )

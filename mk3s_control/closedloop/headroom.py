@@ -55,7 +55,7 @@ import numpy as np
 
 from mk3s_control.closedloop.loop import ClosedLoopResult
 from mk3s_control.exceptions import PlanningError
-from mk3s_control.params import CompensatorPoles, RobotParams
+from mk3s_control.params import CompensatorPoles, RobotParams, built
 from mk3s_control.planner import AccelLimits, ObjectivePath, PlannerParams, plan_proposed
 
 if TYPE_CHECKING:
@@ -239,7 +239,13 @@ def headroom_limits(
         h = chain_l1_norm(model, servo, kind, poles) * (1.0 + 0.5 * kv * sample_time)
         scale = np.minimum(scale, (1.0 - delta) / h)
         coef = np.maximum(coef, 0.5 * kp * kv * sample_time)
-    return AccelLimits(model.max_joint_accel, tuple(scale), tuple(coef))
+    # new values computed from a validated model: built without checking them again
+    return built(
+        AccelLimits,
+        accel_max=model.max_joint_accel,
+        scale=tuple(float(x) for x in scale),
+        speed_coef=tuple(float(x) for x in coef),
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -587,7 +593,7 @@ def plan_closed_loop(
         gain = 1.0 + n
         if refine_accel and not check.demand_ok:
             factor = 1.0 + gain * np.maximum(check.demand_ratio - 1.0, 0.0)
-            limits = limits.replace(
+            limits = limits.derive(
                 scale=tuple(np.asarray(limits.scale) / factor),
                 speed_coef=tuple(np.asarray(limits.speed_coef) * factor),
             )
@@ -603,7 +609,7 @@ def plan_closed_loop(
                     'servo chain that lags less (compensator.kind = "inverse", or faster Goto '
                     "poles)"
                 )
-            planner = planner.replace(tolerance=rho * (1.0 - share))
+            planner = planner.derive(tolerance=rho * (1.0 - share))
     raise PlanningError(_refusal(check, limits, model, planner))
 
 
@@ -621,7 +627,7 @@ def _slower(planner: PlannerParams, check: ClosedLoopCheck, gain: float) -> Plan
     rated = changes.get("rated_speed", planner.rated_speed)
     if planner.corner_speed != "auto" or "corner_speed" in changes:
         changes["corner_speed"] = min(changes.get("corner_speed", planner.corner_speed), rated)
-    return planner.replace(**changes)
+    return planner.derive(**changes)
 
 
 def _refusal(check: ClosedLoopCheck, limits: AccelLimits, model: RobotParams, planner) -> str:

@@ -17,16 +17,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from mk3s_control import validation as v
-from mk3s_control.choices import COMPENSATOR_KINDS
-from mk3s_control.closedloop.simulate import ServoResponse, delayed_input, simulate_servos
+from mk3s_control.choices import COMPENSATOR_KINDS, ENGINES
+from mk3s_control.closedloop.simulate import ServoResponse, run_servos
 from mk3s_control.exceptions import ParameterError
-from mk3s_control.models.compensator import (
-    compensate,
-    interval_inverse_compensate,
-    zpetc_compensate,
-)
+from mk3s_control.models.compensator import compensate_plan
 from mk3s_control.models.kinematics import Arm
-from mk3s_control.models.real_servo import ServoEffects, simulate_real_servos
+from mk3s_control.models.real_servo import ServoEffects, run_real_servos
 from mk3s_control.params import CompensatorPoles, RobotParams
 
 if TYPE_CHECKING:
@@ -40,7 +36,9 @@ __all__ = [
     "COMPENSATORS",
     "ClosedLoopResult",
     "arc_error_estimate",
+    "labels_near",
     "nearest_labels",
+    "plan_taught_data",
     "taught_data",
     "evaluate",
 ]
@@ -67,10 +65,24 @@ def nearest_labels(trajectory: Trajectory, x: ArrayLike) -> np.ndarray:
     ndarray of str, shape (n,)
         ``trajectory.labels`` at the planned sample closest to each point.
     """
-    return _nearest_labels(trajectory, v.finite_array("x", x, last_dim=3))
+    return labels_near(trajectory, v.finite_array("x", x, last_dim=3))
 
 
-def _nearest_labels(trajectory: Trajectory, x: np.ndarray) -> np.ndarray:
+def labels_near(trajectory: Trajectory, x: np.ndarray) -> np.ndarray:
+    """Label of the planned point nearest to each computed position (no checks).
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The plan (validated).
+    x : ndarray, shape (n, 3)
+        End-effector positions [m] the toolbox computed (a response's).
+
+    Returns
+    -------
+    ndarray of str, shape (n,)
+        As :func:`nearest_labels`, which checks ``x`` and calls this.
+    """
     from scipy.spatial import cKDTree
 
     tree = cKDTree(trajectory.x)
@@ -157,23 +169,56 @@ def _early(u: np.ndarray, delay: Sequence[int]) -> np.ndarray:
     return np.column_stack([u[np.minimum(idx + d, last), j] for j, d in enumerate(delay)])
 
 
-def _compensated(q, dt, robot, kind, poles, qd):
-    """Return the compensator's output, not yet shifted for the servo's delay."""
+def plan_taught_data(
+    trajectory: Trajectory, robot: RobotParams, kind: str, poles: CompensatorPoles
+) -> np.ndarray:
+    """Taught data for a validated plan and servo model, as sent (no checks).
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The plan (validated).
+    robot : RobotParams
+        The servo model (validated): gains and input delay.
+    kind : {"goto", "none", "inverse", "zpetc"}
+        A validated ``[compensator] kind``.
+    poles : CompensatorPoles
+        Goto's poles (validated).
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        As :func:`taught_data`, which checks raw arguments and computes the
+        same (section 3.4, eq. 16).
+    """
+    q, qd, dt = trajectory.q, trajectory.qd, trajectory.sample_time
+    return _early(compensate_plan(q, qd, dt, robot, kind, poles), robot.input_delay)
+
+
+def _compensator_args(kind, poles) -> CompensatorPoles:
+    """Check a compensator kind and its poles (default: the chapter's)."""
     poles = CompensatorPoles() if poles is None else poles
     if kind not in COMPENSATORS:
         raise ParameterError(f"kind must be one of {COMPENSATORS}, got {kind!r}")
     if not isinstance(poles, CompensatorPoles):
         raise ParameterError(f"poles must be a CompensatorPoles, got {type(poles).__name__}")
-    kp, kv = robot.position_gain, robot.velocity_gain
-    if kind == "none":
-        return np.array(v.finite_array("q", q), copy=True)
+    return poles
+
+
+def _compensated(q, dt, robot, kind, poles, qd):
+    """Return the compensator's output for raw arguments, not yet shifted for the delay."""
+    poles = _compensator_args(kind, poles)
+    q = v.finite_array("q", q)
+    if q.ndim != 2 or q.shape[1] != 3 or q.shape[0] < 2:
+        raise ParameterError(f"q must have shape (n, 3) with n >= 2, got {q.shape}")
+    dt = v.sample_time("dt", dt)
     if kind == "inverse":
         if qd is None:
             raise ParameterError('kind="inverse" needs the plan\'s qd and qdd')
-        return interval_inverse_compensate(q, qd, dt, kp, kv)
-    if kind == "zpetc":
-        return zpetc_compensate(q, dt, kp, kv)
-    return compensate(q, dt, kp, kv, poles=poles)
+        qd = v.finite_array("qd", qd)
+        if qd.shape != q.shape:
+            raise ParameterError(f"q and qd must have one shape, got {q.shape} and {qd.shape}")
+    return compensate_plan(q, qd, dt, robot, kind, poles)
 
 
 @dataclass(frozen=True, eq=False)
@@ -379,13 +424,14 @@ def evaluate(
     position the arm rests at; the end held).  With ``d_real = d`` the
     servo runs exactly as eq. (4) without delay.
     """
+    from mk3s_control.planner.path import ObjectivePath
     from mk3s_control.trajectory import Trajectory
 
     robot = RobotParams() if robot is None else robot
     real = robot if real_robot is None else real_robot
     if not isinstance(trajectory, Trajectory):
         raise ParameterError(f"trajectory must be a Trajectory, got {type(trajectory).__name__}")
-    if not hasattr(path, "distance"):
+    if not isinstance(path, ObjectivePath):
         raise ParameterError(f"path must be an ObjectivePath, got {type(path).__name__}")
     if not isinstance(real, RobotParams):
         raise ParameterError(f"real_robot must be a RobotParams, got {type(real).__name__}")
@@ -396,6 +442,9 @@ def evaluate(
     settle_time = float(settle_time)
     if not np.isfinite(settle_time) or settle_time < 0:
         raise ParameterError(f"settle_time must be finite and >= 0 s, got {settle_time!r}")
+    poles = _compensator_args(compensator, poles)
+    if engine not in ENGINES:
+        raise ParameterError(f"engine must be one of {ENGINES}, got {engine!r}")
 
     dt = trajectory.sample_time
     n_plan = len(trajectory)
@@ -403,7 +452,8 @@ def evaluate(
     q = np.vstack([trajectory.q, np.repeat(trajectory.q[-1:], n_extra, axis=0)])
     rest = np.zeros((n_extra, 3))
     labels = np.concatenate([trajectory.labels, np.full(n_extra, SETTLE_LABEL)])
-    raw = _compensated(q, dt, robot, compensator, poles, np.vstack([trajectory.qd, rest]))
+    qd = np.vstack([trajectory.qd, rest])
+    raw = compensate_plan(q, qd, dt, robot, compensator, poles)
     # the servo acts on raw[k + d - d_real]: ahead by the excess of the model's delay,
     # behind by the real one's excess, the arm's rest position q[0] before the plan
     excess = np.asarray(real.input_delay) - np.asarray(robot.input_delay)
@@ -412,50 +462,33 @@ def evaluate(
     x0 = np.column_stack([trajectory.q[0], trajectory.qd[0]])
     measured = None
     if effects is None:
-        resp = simulate_servos(
-            drive,
-            dt,
-            real.position_gain,
-            real.velocity_gain,
-            real.max_joint_accel,
-            initial_state=x0,
-            engine=engine,
-            input_delay=lag,
-            prior_input=trajectory.q[0],
+        resp = run_servos(
+            drive, dt, real, x0, engine=engine, input_delay=lag, prior_input=trajectory.q[0]
         )
     else:
-        applied = delayed_input(drive, lag, prior_input=trajectory.q[0])
-        resp, measured = _real_response(applied, dt, real, x0, effects)
-    arm = Arm(robot.link_lengths)
+        resp, measured = _real_response(drive, dt, real, x0, effects, lag, trajectory.q[0])
+    arm = Arm.of(robot)
     x = arm.forward(resp.theta)
     speed = arm.speed(resp.theta, resp.thetad)
     return ClosedLoopResult(
         t=trajectory.t[0] + np.arange(n_plan + n_extra) * dt,
         planned_samples=n_plan,
         labels=labels,
-        where=_nearest_labels(trajectory, x),
+        where=labels_near(trajectory, x),
         q=q,
         u=_early(raw, robot.input_delay),
         response=resp,
         x=x,
         speed=speed,
-        contour_error=path.distance(x),
+        contour_error=path.polyline.distance(x),
         accel_max=np.asarray(real.max_joint_accel, float),
         measured=measured,
     )
 
 
-def _real_response(applied, dt, real, x0, effects):
-    """Run the real servos (:func:`simulate_real_servos`): a ServoResponse and the encoder."""
-    run = simulate_real_servos(
-        applied,
-        dt,
-        real.position_gain,
-        real.velocity_gain,
-        real.max_joint_accel,
-        initial_state=x0,
-        **effects.simulation_kwargs(),
-    )
+def _real_response(drive, dt, real, x0, effects, lag, prior):
+    """Run the real servos (:func:`run_real_servos`): a ServoResponse and the encoder."""
+    run = run_real_servos(drive, dt, real, effects, x0, input_delay=lag, prior_input=prior)
     amax = np.asarray(real.max_joint_accel, float)
     # the peak over each sample is taken at its two ends: the interior extremum of
     # simulate.interval_peak_demand is eq. (4)'s, which lag and friction change
@@ -550,7 +583,7 @@ def arc_error_estimate(
         chains = [tracking_tf(kp, kv, poles.mu1, poles.mu2, poles.gamma) for kp, kv in gains]
     else:
         chains = [servo_tf(kp, kv) for kp, kv in gains]
-    arm = Arm(robot.link_lengths)
+    arm = Arm.of(robot)
     worst = 0.0
     for label, a, b in trajectory.segments():
         if not label.startswith("corner") or b - a < 3:

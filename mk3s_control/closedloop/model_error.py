@@ -131,7 +131,7 @@ def compare_compensators(
         plan = plan_experiment(cfg)
         robot = cfg.robot_params
         for i, (fkp, fkv) in enumerate(factors):
-            real = robot.replace(
+            real = robot.derive(
                 position_gain=tuple(np.asarray(robot.position_gain) * fkp),
                 velocity_gain=tuple(np.asarray(robot.velocity_gain) * fkv),
             )

@@ -129,7 +129,8 @@ def plan_in_box(
     servos : sequence of RobotParams
         The servos to check on (the nominal first, the box's corners).
     g : float
-        Relative half width of the box, in ``[0, 1)``.
+        Relative half width of the box, in ``[0, 1)``: a validated
+        ``[planner] gain_uncertainty`` (not checked again).
     **kwargs
         The keyword arguments of
         :func:`~mk3s_control.closedloop.headroom.plan_closed_loop`.
@@ -165,7 +166,6 @@ def plan_in_box(
         plan_closed_loop,
     )
 
-    g = check_box(g)
     servos = list(servos)
     if g == 0.0:
         return plan_closed_loop(path, model, planner, limits, servos, **kwargs)
@@ -222,7 +222,7 @@ def _speed_back(res, failed: float, attempt, steps: int = SPEED_STEPS):
     for _ in range(steps):
         v_r = 0.5 * (res.planner.rated_speed + hi)
         try:
-            trial = attempt(res.planner.replace(rated_speed=v_r), res.limits)
+            trial = attempt(res.planner.derive(rated_speed=v_r), res.limits)
         except PlanningError:
             trial = None
         if trial is not None and trial.check is not None and trial.check.ok:
@@ -256,7 +256,7 @@ def _less_error(res, rho: float, target: float, gain: float):
         else:
             vt = planner.corner_speed_limit / (1.0 + gain * (arc / target - 1.0))
             changes["corner_speed"] = min(vt, changes.get("corner_speed", vt))
-    return planner.replace(**changes)
+    return planner.derive(**changes)
 
 
 def refusal(config: Config, error: PlanningError, plan: PlanFunction) -> PlanningError:

@@ -28,19 +28,20 @@ Both engines start from ``initial_state``; :func:`~mk3s_control.closedloop.loop.
 passes the plan's start ``(q[0], qd[0])``, so a plan that starts at rest
 starts the arm at rest there and the first taught sample starts the motion.
 
-A pure input delay of ``d_j`` whole samples (``input_delay``: the servo
-acts on ``u[k - d_j]``, ``u[i < 0]`` given by ``prior_input``, default
-``u[0]``) is modelled by each engine in
-its own way: the fast engine shifts the held input before it runs, which
-is exact for a sample delay under the zero-order hold; the reference puts
-a discrete delay line (a python-control ``StateSpace`` shift register,
-:func:`delay_line`) in series with the sampled servos.
+A pure input delay of ``d_j`` whole samples (``input_delay``: the servo acts
+on ``u[k - d_j]``, ``u[i < 0]`` given by ``prior_input``, default ``u[0]``)
+is modelled by each engine in its own way: the fast engine shifts the held
+input before it runs, which is exact for a sample delay under the zero-order
+hold; the reference puts a discrete delay line (a python-control
+``StateSpace`` shift register,
+:func:`~mk3s_control.closedloop.reference.delay_line`) in series with the
+sampled servos.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -50,17 +51,19 @@ from numpy.typing import ArrayLike
 
 from mk3s_control import validation as v
 from mk3s_control.choices import ENGINES
+from mk3s_control.closedloop.reference import reference_engine
 from mk3s_control.exceptions import ParameterError
-from mk3s_control.models.servo import joint_transition, joint_zoh
+from mk3s_control.models.servo import joint_transition, joint_zoh, late_input
+from mk3s_control.params import RobotParams
 
 if TYPE_CHECKING:
     import control
 
 __all__ = [
     "ServoResponse",
-    "delay_line",
     "delayed_input",
     "interval_peak_demand",
+    "run_servos",
     "simulate_servos",
 ]
 
@@ -249,13 +252,64 @@ def simulate_servos(
     prior = u[0] if prior_input is None else v.finite_array("prior_input", prior_input)
     if prior.shape != (3,):
         raise ParameterError(f"prior_input must have shape (3,), got {prior.shape}")
+    return _simulate(u, dt, kp, kv, amax, x0, engine, int(substeps), delay, prior)
+
+
+def run_servos(
+    u: np.ndarray,
+    dt: float,
+    robot: RobotParams,
+    initial_state: np.ndarray,
+    *,
+    engine: str,
+    input_delay: tuple = (0, 0, 0),
+    prior_input: np.ndarray,
+) -> ServoResponse:
+    """Simulate the servos of a validated robot on taught data the toolbox computed (no checks).
+
+    Parameters
+    ----------
+    u : ndarray, shape (n, 3)
+        Taught data [rad], finite (a compensator's output).
+    dt : float
+        Sample time [s] of a validated trajectory.
+    robot : RobotParams
+        The servos that run (validated): gains, acceleration limits.
+    initial_state : ndarray, shape (3, 2)
+        ``(theta, thetad)`` per joint at ``t = 0`` [rad, rad/s].
+    engine : {"fast", "control"}, keyword-only
+        A validated ``[simulation] engine``.
+    input_delay : tuple of 3 int, keyword-only, default (0, 0, 0)
+        Pure input delay per joint [samples], ``>= 0``.
+    prior_input : ndarray, shape (3,), keyword-only
+        The data before the first sample [rad].
+
+    Returns
+    -------
+    ServoResponse
+        As :func:`simulate_servos`.
+
+    Notes
+    -----
+    Eq. (4), as :func:`simulate_servos`, which checks raw arguments and
+    then runs the same code; this is the closed loop's entry
+    (:func:`~mk3s_control.closedloop.loop.evaluate`), whose inputs were
+    checked where they were made.
+    """
+    kp, kv = np.asarray(robot.position_gain), np.asarray(robot.velocity_gain)
+    amax = np.asarray(robot.max_joint_accel)
+    return _simulate(u, dt, kp, kv, amax, initial_state, engine, 64, input_delay, prior_input)
+
+
+def _simulate(u, dt, kp, kv, amax, x0, engine, substeps, delay, prior) -> ServoResponse:
+    """Eq. (4) on checked arguments: the engines, the demand and its peaks."""
     if engine == "control":
-        theta, thetad = _simulate_control(u, dt, kp, kv, amax, x0, delay, prior)
+        theta, thetad = reference_engine(u, dt, kp, kv, amax, x0, delay, prior)
         peaks = [None] * 3
-        u = _delayed(u, delay, prior)
+        u = late_input(u, delay, prior)
     else:
-        u = _delayed(u, delay, prior)
-        theta, thetad, peaks = _simulate_fast(u, dt, kp, kv, amax, x0, int(substeps))
+        u = late_input(u, delay, prior)
+        theta, thetad, peaks = _simulate_fast(u, dt, kp, kv, amax, x0, substeps)
     demand = kv * (kp * (u - theta) - thetad)
     demand_end = demand.copy()
     demand_end[:-1] = kv * (kp * (u[:-1] - theta[1:]) - thetad[1:])
@@ -318,77 +372,7 @@ def delayed_input(
     prior = u[0] if prior_input is None else v.finite_array("prior_input", prior_input)
     if prior.shape != (3,):
         raise ParameterError(f"prior_input must have shape (3,), got {prior.shape}")
-    return _delayed(u, v.delay_vector("input_delay", input_delay, 3), prior)
-
-
-def _delayed(u: np.ndarray, delay: Sequence[int], prior: np.ndarray | None = None) -> np.ndarray:
-    """``u`` delayed ``d_j`` samples per column, ``prior`` (default ``u[0]``) before it."""
-    if not any(delay):
-        return u
-    prior = u[0] if prior is None else prior
-    idx = np.arange(u.shape[0])
-    return np.column_stack(
-        [np.where(idx >= d, u[np.maximum(idx - d, 0), j], prior[j]) for j, d in enumerate(delay)]
-    )
-
-
-def delay_line(input_delay: ArrayLike, dt: float) -> control.StateSpace:
-    """Build a discrete delay of whole samples per channel as a python-control system.
-
-    Parameters
-    ----------
-    input_delay : int or array_like of int, shape (3,)
-        Delay ``d_j`` per channel [samples], ``>= 0``.
-    dt : float
-        Sample time [s], > 0.
-
-    Returns
-    -------
-    control.StateSpace
-        Discrete time ``dt``, inputs ``u1..u3``, outputs ``ud1..ud3``
-        with ``ud_j[k] = u_j[k - d_j]``: a shift register of ``d_j``
-        states ``u_j.delay1..d`` per channel (a direct feedthrough for
-        ``d_j = 0``).  Started with every state at ``u_j[0]``, it gives
-        the convention ``u[i < 0] = u[0]`` of :func:`simulate_servos`.
-
-    Raises
-    ------
-    ParameterError
-        For a delay that is not whole samples ``>= 0`` or a bad ``dt``.
-
-    Notes
-    -----
-    ``z^-d_j`` per channel; not part of eq. (4).
-    """
-    import control
-
-    delay = v.delay_vector("input_delay", input_delay, 3)
-    dt = v.sample_time("dt", dt)
-    n = sum(delay)
-    a, b = np.zeros((n, n)), np.zeros((n, 3))
-    c, d = np.zeros((3, n)), np.zeros((3, 3))
-    states, i = [], 0
-    for j, dj in enumerate(delay):
-        if dj == 0:
-            d[j, j] = 1.0
-            continue
-        b[i, j] = 1.0
-        for m in range(1, dj):
-            a[i + m, i + m - 1] = 1.0
-        c[j, i + dj - 1] = 1.0
-        states += [f"u{j + 1}.delay{m + 1}" for m in range(dj)]
-        i += dj
-    return control.ss(
-        a,
-        b,
-        c,
-        d,
-        dt,
-        inputs=["u1", "u2", "u3"],
-        outputs=["ud1", "ud2", "ud3"],
-        states=states or None,
-        name="input_delay",
-    )
+    return late_input(u, v.delay_vector("input_delay", input_delay, 3), prior)
 
 
 def interval_peak_demand(
@@ -468,35 +452,6 @@ def _peak(z0, z1, w0, kp, kv, dt):
     p00, p01, _, _ = joint_transition(kp, kv, tau)
     z_ext = np.where(inside, p00 * z0 + p01 * a, 0.0)
     return np.maximum(np.maximum(np.abs(z0), np.abs(z1)), np.abs(z_ext))
-
-
-def _simulate_control(u, dt, kp, kv, amax, x0, delay=(0, 0, 0), prior=None):
-    import control
-
-    from mk3s_control.models.servo import arm_servo_nlsys, sample_nlsys
-
-    t = np.arange(u.shape[0]) * dt
-    sys = sample_nlsys(arm_servo_nlsys(kp, kv, amax), dt)
-    # states are ordered joint1_theta, joint1_omega, joint2_theta, ...
-    x_init = x0.reshape(-1)
-    if any(delay):
-        line = delay_line(delay, dt)
-        sys = control.interconnect(
-            [line, sys],
-            connections=[[f"arm_servo$sampled.u{j}", f"input_delay.ud{j}"] for j in (1, 2, 3)],
-            inplist=[f"input_delay.u{j}" for j in (1, 2, 3)],
-            outlist=list(sys.output_labels),
-            inputs=["u1", "u2", "u3"],
-            outputs=list(sys.output_labels),
-            name="delayed_arm_servo",
-        )
-        # the shift registers start full of the data before the first sample
-        prior = u[0] if prior is None else prior
-        x_init = np.concatenate([np.repeat(prior, delay), x_init])
-    # initial state positional: control 0.10.1 names it X0, 0.10.2 initial_state (X0 warns)
-    res = control.input_output_response(sys, t, u.T, x_init)
-    out = np.asarray(res.outputs)
-    return out[0:3].T.copy(), out[3:6].T.copy()
 
 
 def _simulate_fast(u, dt, kp, kv, amax, x0, substeps):

@@ -217,6 +217,10 @@ class Config:
             left_out: dict[str, Any] = dict.fromkeys(given)
             same = dataclasses.replace(real, **left_out)
             object.__setattr__(self, "real_servo", same)
+        # the numeric views, built here at the boundary (their checks are the tables' again,
+        # once): a run reads them and checks nothing (tests/test_boundary.py)
+        for name in _VIEWS:
+            getattr(self, name)
 
     def replace(self, **changes: Any) -> Config:
         """Return a copy with some tables or (unique) keys changed.
@@ -367,6 +371,8 @@ class Config:
         return PlannerParams(**values)
 
 
+#: The cached numeric views of a Config, built when it is.
+_VIEWS = ("robot_params", "real_robot_params", "real_servo_effects", "poles", "planner_params")
 #: Relative slack of the rated-speed rule (the defaults agree to rounding: 0.15 m/s both).
 _RATED_SLACK = 1e-9
 

@@ -19,11 +19,13 @@ import scipy.signal
 from numpy.typing import ArrayLike
 
 from mk3s_control import validation as v
+from mk3s_control.choices import COMPENSATOR_KINDS as COMPENSATORS
 from mk3s_control.exceptions import ParameterError
-from mk3s_control.params import CompensatorPoles
+from mk3s_control.params import CompensatorPoles, RobotParams
 
 __all__ = [
     "GotoCoefficients",
+    "compensate_plan",
     "goto_coefficients",
     "goto_compensator",
     "tracking_tf",
@@ -378,9 +380,14 @@ def compensate(
     elif not isinstance(poles, CompensatorPoles):
         raise ParameterError(f"poles must be a CompensatorPoles, got {type(poles).__name__}")
     _method(method)
+    return _goto(q, dt, kp_v, kv_v, poles, method)
+
+
+def _goto(q: np.ndarray, dt: float, kp_v, kv_v, poles: CompensatorPoles, method: str):
+    cols = q.reshape(q.shape[0], -1)
     out = np.empty_like(cols)
     with np.errstate(over="ignore", invalid="ignore"):  # overflow is refused just below
-        for j in range(m):
+        for j in range(cols.shape[1]):
             b, a = _goto_filter(float(kp_v[j]), float(kv_v[j]), poles, dt, method)
             zi = scipy.signal.lfilter_zi(b, a) * cols[0, j]
             out[:, j], _ = scipy.signal.lfilter(b, a, cols[:, j], zi=zi)
@@ -505,6 +512,10 @@ def interval_inverse_compensate(
     kp_v, kv_v = _per_joint("kp", kp, m), _per_joint("kv", kv, m)
     if q.ndim == 1:
         kp_v, kv_v = kp_v[0], kv_v[0]
+    return _interval_inverse(q, qd, dt, kp_v, kv_v)
+
+
+def _interval_inverse(q: np.ndarray, qd: np.ndarray, dt: float, kp_v, kv_v) -> np.ndarray:
     q_next = np.concatenate([q[1:], q[-1:]])
     qd_next = np.concatenate([qd[1:], qd[-1:]])
     mean_q = 0.5 * (q + q_next) - (qd_next - qd) * (dt / 12.0)
@@ -548,14 +559,15 @@ def zpetc_coefficients(kp: float, kv: float, dt: float) -> np.ndarray:
 
 
 def _zpetc_taps(kp, kv, dt) -> np.ndarray:
-    from mk3s_control.models.servo import servo_tf
+    from mk3s_control.models.servo import joint_zoh
 
-    gd = servo_tf(kp, kv, dt)
-    num = np.trim_zeros(np.asarray(gd.num[0][0], float), "f")
-    den = np.asarray(gd.den[0][0], float)
-    b1, b2 = num
-    a1, a2 = den[1] / den[0], den[2] / den[0]
-    b1, b2 = b1 / den[0], b2 / den[0]
+    # the ZOH servo (b1 z + b2) / (z^2 + a1 z + a2) from its state step x+ = phi x + gam u,
+    # output theta = x[0]: den = det(zI - phi), num = [1, 0] adj(zI - phi) gam
+    phi, gam = joint_zoh(kp, kv, dt)
+    a1 = -(phi[0, 0] + phi[1, 1])
+    a2 = phi[0, 0] * phi[1, 1] - phi[0, 1] * phi[1, 0]
+    b1 = gam[0]
+    b2 = phi[0, 1] * gam[1] - phi[1, 1] * gam[0]
     beta = b2 / b1
     scale = b1 * (1.0 + beta) ** 2
     return np.array([beta, 1.0 + a1 * beta, a1 + a2 * beta, a2]) / scale
@@ -595,10 +607,70 @@ def zpetc_compensate(q: ArrayLike, dt: float, kp: ArrayLike, kv: ArrayLike) -> n
     cols = q.reshape(q.shape[0], -1)
     m = cols.shape[1]
     kp_v, kv_v = _per_joint("kp", kp, m), _per_joint("kv", kv, m)
+    return _zpetc(q, dt, kp_v, kv_v)
+
+
+def _zpetc(q: np.ndarray, dt: float, kp_v, kv_v) -> np.ndarray:
+    cols = q.reshape(q.shape[0], -1)
     out = np.empty_like(cols)
-    for j in range(m):
+    for j in range(cols.shape[1]):
         c = _zpetc_taps(kp_v[j], kv_v[j], dt)
         r = np.concatenate([[cols[0, j]], cols[:, j], [cols[-1, j]] * 2])  # r(-1) .. r(n+1)
         # u(k) = c0 r(k+2) + c1 r(k+1) + c2 r(k) + c3 r(k-1); r(k) sits at index k + 1
         out[:, j] = c[0] * r[3:] + c[1] * r[2:-1] + c[2] * r[1:-2] + c[3] * r[:-3]
     return out.reshape(q.shape)
+
+
+def compensate_plan(
+    q: np.ndarray,
+    qd: np.ndarray,
+    dt: float,
+    robot: RobotParams,
+    kind: str,
+    poles: CompensatorPoles,
+) -> np.ndarray:
+    """Taught data of a compensator for a validated plan (the closed loop's entry; no checks).
+
+    Parameters
+    ----------
+    q, qd : ndarray, shape (n, 3)
+        The plan's joint angles [rad] and velocities [rad/s], sampled every
+        ``dt``: a :class:`~mk3s_control.trajectory.Trajectory`'s arrays
+        (validated when it was built), possibly extended at rest.
+    dt : float
+        Its sample time [s].
+    robot : RobotParams
+        The servo model (validated): gains ``Kp, Kv`` per joint.
+    kind : {"goto", "none", "inverse", "zpetc"}
+        The compensator (a validated ``[compensator] kind``).
+    poles : CompensatorPoles
+        Goto's poles (validated).
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        Taught data ``u`` [rad], before any shift for an input delay.
+
+    Raises
+    ------
+    ParameterError
+        For a ``kind`` outside :data:`~mk3s_control.choices.COMPENSATORS`,
+        or taught data that overflow float64.
+
+    Notes
+    -----
+    The same computations as :func:`compensate` (eq. 16),
+    :func:`interval_inverse_compensate` and :func:`zpetc_compensate`, which
+    check raw arguments and then call the same code; the inputs here were
+    checked where they were made, so they are not checked again.
+    """
+    kp, kv = np.asarray(robot.position_gain), np.asarray(robot.velocity_gain)
+    if kind == "none":
+        return np.array(q, dtype=float, copy=True)
+    if kind == "inverse":
+        return _interval_inverse(q, qd, dt, kp, kv)
+    if kind == "zpetc":
+        return _zpetc(q, dt, kp, kv)
+    if kind == "goto":
+        return _goto(q, dt, kp, kv, poles, "tustin")
+    raise ParameterError(f"kind must be one of {COMPENSATORS}, got {kind!r}")

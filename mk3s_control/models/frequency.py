@@ -169,7 +169,8 @@ def impulse_l1_norm(
     if points < 1000:
         raise ParameterError(f"points must be >= 1000, got {points}")
     t = np.linspace(0.0, 40.0 / np.min(np.abs(poles.real)), points)
-    return float(_trapezoid(np.abs(impulse_samples(sys, t)), t))
+    num_c, den_c = np.trim_zeros(num.coeffs, "f"), np.trim_zeros(den.coeffs, "f")
+    return float(_trapezoid(np.abs(_impulse(num_c, den_c, points, t[1] - t[0])), t))
 
 
 def impulse_samples(
@@ -204,9 +205,6 @@ def impulse_samples(
     with ``m ~ sqrt(n)``, so a 400001-point grid costs about 1300 small
     matrix products instead of 400000 (milliseconds instead of a second).
     """
-    from scipy.linalg import expm
-    from scipy.signal import tf2ss
-
     num, den = _siso_polys(sys)
     num_c, den_c = np.trim_zeros(num.coeffs, "f"), np.trim_zeros(den.coeffs, "f")
     if num_c.size >= den_c.size:
@@ -217,8 +215,15 @@ def impulse_samples(
     dt = (t[-1] - t[0]) / (t.size - 1)
     if not dt > 0 or np.abs(np.diff(t) - dt).max() > 1e-9 * dt:
         raise ParameterError("t must be uniformly increasing")
+    return _impulse(num_c, den_c, t.size, dt)
+
+
+def _impulse(num_c: np.ndarray, den_c: np.ndarray, n: int, dt: float) -> np.ndarray:
+    """``h(k dt)``, ``k < n``, of a strictly proper ``num_c / den_c`` (checked arguments)."""
+    from scipy.linalg import expm
+    from scipy.signal import tf2ss
+
     a, b, c, _ = tf2ss(num_c, den_c)
-    n = t.size
     m = int(np.ceil(np.sqrt(n)))
     step = expm(a * dt)
     inner = np.empty((m, *a.shape))  # e^{A j dt}, j = 0..m-1

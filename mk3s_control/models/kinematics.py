@@ -29,7 +29,7 @@ from mk3s_control.exceptions import (
     SingularityWarning,
     UnreachableError,
 )
-from mk3s_control.params import DEFAULT_LINK_LENGTHS
+from mk3s_control.params import DEFAULT_LINK_LENGTHS, RobotParams, built
 
 __all__ = [
     "Arm",
@@ -79,13 +79,14 @@ class Arm:
         object.__setattr__(self, "link_lengths", tuple(float(x) for x in lengths))
 
     @classmethod
-    def of(cls, link_lengths: Arm | ArrayLike) -> Arm:
+    def of(cls, link_lengths: Arm | RobotParams | ArrayLike) -> Arm:
         """Return ``link_lengths`` itself if it is an :class:`Arm`, else ``Arm(link_lengths)``.
 
         Parameters
         ----------
-        link_lengths : Arm or array_like, shape (3,)
-            An arm, or ``(L1, L2, L3)`` [m] to validate.
+        link_lengths : Arm, RobotParams or array_like, shape (3,)
+            An arm; a validated robot, whose link lengths are taken as they
+            are (not checked again); or ``(L1, L2, L3)`` [m] to validate.
 
         Returns
         -------
@@ -93,6 +94,8 @@ class Arm:
         """
         if isinstance(link_lengths, Arm):
             return link_lengths
+        if isinstance(link_lengths, RobotParams):
+            return built(cls, link_lengths=link_lengths.link_lengths)
         # the field is the validated tuple; __post_init__ converts any array_like to it
         return cls(link_lengths)  # type: ignore[arg-type]
 

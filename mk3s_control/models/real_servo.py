@@ -54,6 +54,7 @@ zero with friction) it is integrated with fine RK4 sub-steps.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -63,8 +64,19 @@ from numpy.typing import ArrayLike
 
 from mk3s_control import validation as v
 from mk3s_control.exceptions import ParameterError
+from mk3s_control.models.servo import late_input
+from mk3s_control.params import RobotParams
 
-__all__ = ["RealServoResponse", "ServoEffects", "simulate_real_servos"]
+__all__ = [
+    "FRICTION_VELOCITY",
+    "RealServoResponse",
+    "ServoEffects",
+    "run_real_servos",
+    "simulate_real_servos",
+]
+
+#: Default regularisation speed ``w_s`` of the Coulomb friction [rad/s].
+FRICTION_VELOCITY = 1e-3
 
 #: |thetad| / w_s above which tanh(thetad / w_s) is +-1 in double precision.
 _TANH_SATURATED = 20.0
@@ -183,7 +195,7 @@ def simulate_real_servos(
     actuator_lag: ArrayLike = 0.0,
     coulomb_friction: ArrayLike = 0.0,
     viscous_friction: ArrayLike = 0.0,
-    friction_velocity: ArrayLike = 1e-3,
+    friction_velocity: ArrayLike = FRICTION_VELOCITY,
     quantization: ArrayLike = 0.0,
     noise_std: ArrayLike = 0.0,
     seed: int | np.random.Generator | None = None,
@@ -274,9 +286,71 @@ def simulate_real_servos(
                 f"initial_state must have shape (3, 2) (theta, thetad per joint), got {x0.shape}"
             )
 
-    n = u.shape[0]
+    applied = late_input(u, delay, u[0])
+    return _run(
+        applied, dt, kp, kv, amax, (tau, coul, visc, w_s, quant, noise), seed, x0, substeps
+    )
+
+
+def run_real_servos(
+    u: np.ndarray,
+    dt: float,
+    robot: RobotParams,
+    effects: ServoEffects,
+    initial_state: np.ndarray,
+    *,
+    input_delay: Sequence[int] = (0, 0, 0),
+    prior_input: np.ndarray,
+) -> RealServoResponse:
+    """Simulate the real servos of a validated robot and effects (no checks).
+
+    Parameters
+    ----------
+    u : ndarray, shape (n, 3)
+        Taught data [rad], finite (a compensator's output).
+    dt : float
+        Sample time [s] of a validated trajectory.
+    robot : RobotParams
+        The servos that run (validated): gains and acceleration limits.
+    effects : ServoEffects
+        Their lag, friction and encoder (validated).
+    initial_state : ndarray, shape (3, 2)
+        ``(theta, thetad)`` per joint at ``t = 0`` [rad, rad/s].
+    input_delay : sequence of 3 int, keyword-only, default (0, 0, 0)
+        Pure input delay per joint [samples].
+    prior_input : ndarray, shape (3,), keyword-only
+        The data before the first sample [rad] (the arm's rest position).
+
+    Returns
+    -------
+    RealServoResponse
+
+    Notes
+    -----
+    The model of :func:`simulate_real_servos` (eq. 4 plus the effects of
+    the module docstring), which checks raw arguments and runs the same
+    code; this is the closed loop's entry
+    (:func:`~mk3s_control.closedloop.loop.evaluate`).
+    """
+    kp, kv = np.asarray(robot.position_gain), np.asarray(robot.velocity_gain)
+    amax = np.asarray(robot.max_joint_accel, float)
+    params = (
+        np.asarray(effects.actuator_lag),
+        np.asarray(effects.coulomb_friction),
+        np.asarray(effects.viscous_friction),
+        np.full(3, FRICTION_VELOCITY),
+        np.asarray(effects.quantization),
+        np.asarray(effects.noise_std),
+    )
+    applied = late_input(u, input_delay, prior_input)
+    return _run(applied, dt, kp, kv, amax, params, effects.seed, initial_state, 64)
+
+
+def _run(applied, dt, kp, kv, amax, effects, seed, x0, substeps) -> RealServoResponse:
+    """Run the real servos on checked arguments; ``effects`` is (tau, c, b, w_s, q, noise)."""
+    tau, coul, visc, w_s, quant, noise = effects
+    n = applied.shape[0]
     idx = np.arange(n)
-    applied = np.column_stack([u[np.maximum(idx - delay[j], 0), j] for j in range(3)])
     theta = np.empty((n, 3))
     thetad = np.empty((n, 3))
     for j in range(3):

@@ -30,6 +30,7 @@ __all__ = [
     "sample_nlsys",
     "joint_zoh",
     "joint_transition",
+    "late_input",
 ]
 
 
@@ -476,3 +477,35 @@ def arm_servo_nlsys(
         name="arm_servo",
     )
     return sys
+
+
+def late_input(u: np.ndarray, delay: Sequence[int], prior: np.ndarray) -> np.ndarray:
+    """Return held data as a servo with a pure input delay acts on it (no checks).
+
+    Parameters
+    ----------
+    u : ndarray, shape (n, 3)
+        Taught data [rad], one row per sample.
+    delay : sequence of 3 int
+        Delay ``d_j`` per joint [samples], ``>= 0``.
+    prior : ndarray, shape (3,)
+        The data before the first sample [rad].
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        ``u[k - d_j, j]`` for ``k >= d_j``, ``prior[j]`` before; ``u``
+        itself when no joint is delayed.
+
+    Notes
+    -----
+    The delay is not in eq. (4) (``d = 0`` there); a real controller's
+    input buffer adds it.  The checked entry is
+    :func:`~mk3s_control.closedloop.simulate.delayed_input`.
+    """
+    if not any(delay):
+        return u
+    idx = np.arange(u.shape[0])
+    return np.column_stack(
+        [np.where(idx >= d, u[np.maximum(idx - d, 0), j], prior[j]) for j, d in enumerate(delay)]
+    )

@@ -233,7 +233,7 @@ def check_constraints(
         max_corner_speed=corner_speed,
         rated_speed=planner.rated_speed,
         corner_speed=planner.corner_speed_limit,
-        max_deviation=float(path.distance(traj.x).max()),
+        max_deviation=float(path.polyline.distance(traj.x).max()),
         tolerance=planner.tolerance,
         velocity_step_ratio=step,
         at_limit=at_limit,

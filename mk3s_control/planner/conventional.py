@@ -75,7 +75,7 @@ def plan_conventional(
     total = path.length / vel
     k_end = max(1, math.ceil(total / ts - 1e-9))
     t = np.arange(k_end + 1) * ts
-    x, seg = path.point_at(np.minimum(vel * t, path.length))
+    x, seg = path.points_at(np.minimum(vel * t, path.length))
     xd = vel * path.directions[seg]
     xd[0] = 0.0
     xd[t >= total] = 0.0

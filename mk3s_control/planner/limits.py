@@ -24,6 +24,7 @@ import numpy as np
 
 from mk3s_control import validation as v
 from mk3s_control.exceptions import ParameterError
+from mk3s_control.params import derived, replaced
 
 __all__ = ["AccelLimits"]
 
@@ -111,7 +112,7 @@ class AccelLimits:
     @cached_property
     def without_speed(self) -> AccelLimits:
         """The same limits without their speed dependence (``speed_coef = 0``)."""
-        return self if self.constant else AccelLimits(self.accel_max, self.scale)
+        return self if self.constant else self.derive(speed_coef=(0.0, 0.0, 0.0))
 
     @cached_property
     def max_joint_speed(self) -> np.ndarray:
@@ -152,9 +153,20 @@ class AccelLimits:
         -------
         AccelLimits
         """
-        data = {"accel_max": self.accel_max, "scale": self.scale, "speed_coef": self.speed_coef}
-        unknown = set(changes) - set(data)
-        if unknown:
-            raise ParameterError(f"AccelLimits has no field {sorted(unknown)[0]!r}")
-        data.update(changes)
-        return AccelLimits(**data)
+        return replaced(self, **changes)
+
+    def derive(self, **changes: Any) -> AccelLimits:
+        """Return a copy with fields set to values derived from validated ones (not checked).
+
+        Parameters
+        ----------
+        **changes
+            New values of ``accel_max``, ``scale`` or ``speed_coef``, computed
+            by the toolbox (a re-plan's lower scale); see
+            :func:`~mk3s_control.params.derived`.
+
+        Returns
+        -------
+        AccelLimits
+        """
+        return derived(self, **changes)

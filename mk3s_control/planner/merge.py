@@ -192,7 +192,8 @@ def merge_pieces(
         In time order; zero-length pieces are skipped.  The first must
         start and the last must end at rest.
     sample_time : float
-        ``t_s`` [s], > 0.
+        ``t_s`` [s], > 0 (a validated ``PlannerParams.sample_time``: the
+        planner's own building block, not checked again).
     link_lengths : sequence of 3 float or Arm
         ``(L1, L2, L3)`` [m] (or their :class:`~mk3s_control.models.kinematics.Arm`),
         for the Cartesian columns.
@@ -207,7 +208,7 @@ def merge_pieces(
     Raises
     ------
     ParameterError
-        For an invalid sample time or an empty list.
+        For an empty list.
     PlanningError
         If the last piece does not end at rest.
 
@@ -216,7 +217,7 @@ def merge_pieces(
     Piece ``i`` owns the half-open interval ``[T_i, T_{i+1})`` of global
     time, so a sample at a junction belongs to the later piece.
     """
-    ts = v.sample_time("sample_time", sample_time)
+    ts = float(sample_time)
     arm = Arm.of(link_lengths)
     pieces = [p for p in pieces if p.duration > 0]
     if not pieces:

@@ -38,7 +38,7 @@ from numpy.typing import ArrayLike
 from mk3s_control import validation as v
 from mk3s_control.exceptions import ParameterError
 
-__all__ = ["segment_distance"]
+__all__ = ["Polyline", "segment_distance"]
 
 #: Segments up to which the brute force is used by ``method="auto"`` (it is faster there).
 _BRUTE_SEGMENTS = 16
@@ -158,12 +158,49 @@ def segment_distance(points: ArrayLike, x: ArrayLike, method: str = "auto") -> n
     if method not in ("auto", "brute", "indexed"):
         raise ParameterError(f"method must be 'auto', 'brute' or 'indexed', got {method!r}")
     xq = np.atleast_2d(v.finite_array("x", x, last_dim=3))
-    a = pts[:-1]
-    d = np.diff(pts, axis=0)
-    dd = np.einsum("ij,ij->i", d, d)
-    if not np.all(dd > 0):
-        k = int(np.flatnonzero(dd <= 0)[0])
+    line = Polyline(pts)
+    if not np.all(line.dd > 0):
+        k = int(np.flatnonzero(line.dd <= 0)[0])
         raise ParameterError(f"points[{k}] and points[{k + 1}] are equal")
-    if method == "brute" or (method == "auto" and a.shape[0] <= _BRUTE_SEGMENTS):
-        return np.sqrt(_brute(a, d, dd, xq))
-    return np.sqrt(_indexed(a, d, dd, np.sqrt(dd), xq))
+    return line.distance(xq, method)
+
+
+class Polyline:
+    """The segments of a checked polyline, for distances without checks (constraint 7).
+
+    Parameters
+    ----------
+    points : ndarray, shape (m, 3)
+        Corner points [m], finite, ``m >= 2``, consecutive points distinct:
+        a validated path's (:attr:`~mk3s_control.planner.ObjectivePath.polyline`)
+        or checked by :func:`segment_distance`.
+
+    Notes
+    -----
+    The error ``e`` of constraint (7) (section 3.1); the search is the one
+    of the module notes.
+    """
+
+    def __init__(self, points: np.ndarray) -> None:
+        self.a = points[:-1]
+        self.d = np.diff(points, axis=0)
+        self.dd = np.einsum("ij,ij->i", self.d, self.d)
+
+    def distance(self, x: np.ndarray, method: str = "auto") -> np.ndarray:
+        """Return the distance of each point from the nearest segment [m] (exact; no checks).
+
+        Parameters
+        ----------
+        x : ndarray, shape (n, 3)
+            Query points [m], finite (a trajectory's or a response's).
+        method : {"auto", "brute", "indexed"}, default "auto"
+            As :func:`segment_distance`.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+        """
+        a, d, dd = self.a, self.d, self.dd
+        if method == "brute" or (method == "auto" and a.shape[0] <= _BRUTE_SEGMENTS):
+            return np.sqrt(_brute(a, d, dd, x))
+        return np.sqrt(_indexed(a, d, dd, np.sqrt(dd), x))

@@ -10,6 +10,7 @@ from typing import Any
 
 from mk3s_control import validation as v
 from mk3s_control.exceptions import ParameterError
+from mk3s_control.params import derived, replaced
 
 __all__ = ["PlannerParams"]
 
@@ -107,9 +108,19 @@ class PlannerParams:
         -------
         PlannerParams
         """
-        unknown = set(changes) - {f.name for f in fields(self)}
-        if unknown:
-            raise ParameterError(f"PlannerParams has no field {sorted(unknown)[0]!r}")
-        data = {f.name: getattr(self, f.name) for f in fields(self)}
-        data.update(changes)
-        return PlannerParams(**data)
+        return replaced(self, **changes)
+
+    def derive(self, **changes: Any) -> PlannerParams:
+        """Return a copy with fields set to values derived from validated ones (not checked).
+
+        Parameters
+        ----------
+        **changes
+            New values by field name, computed by the toolbox (a re-plan's
+            lower speed or tolerance); see :func:`~mk3s_control.params.derived`.
+
+        Returns
+        -------
+        PlannerParams
+        """
+        return derived(self, **changes)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -12,9 +13,9 @@ from mk3s_control import validation as v
 from mk3s_control.choices import ELBOWS
 from mk3s_control.exceptions import ParameterError, SingularityError, UnreachableError
 from mk3s_control.models.kinematics import Arm
-from mk3s_control.params import DEFAULT_LINK_LENGTHS
+from mk3s_control.params import DEFAULT_LINK_LENGTHS, built
 from mk3s_control.planner.geometry import angle_at
-from mk3s_control.planner.nearest import segment_distance
+from mk3s_control.planner.nearest import Polyline
 
 __all__ = ["ObjectivePath"]
 
@@ -145,7 +146,23 @@ class ObjectivePath:
             Index of the segment each point lies on (a point exactly at an
             interior corner belongs to the outgoing segment).
         """
-        s = np.clip(np.atleast_1d(v.finite_array("s", s)), 0.0, self.length)
+        return self.points_at(np.atleast_1d(v.finite_array("s", s)))
+
+    def points_at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Point at arc lengths the toolbox computed (the planners' entry; no checks).
+
+        Parameters
+        ----------
+        s : ndarray, shape (n,)
+            Finite arc lengths [m]; clipped to ``[0, length]``.
+
+        Returns
+        -------
+        x : ndarray, shape (n, 3)
+        segment : ndarray of int, shape (n,)
+            As :meth:`point_at`, which checks ``s`` and calls this.
+        """
+        s = np.clip(s, 0.0, self.length)
         cum = np.concatenate(([0.0], np.cumsum(self.segment_lengths)))
         seg = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, self.n_points - 2)
         x = self.points[seg] + (s - cum[seg])[:, None] * self.directions[seg]
@@ -165,7 +182,19 @@ class ObjectivePath:
             Smallest distance to any segment [m] (exact, in time
             ``O(n log m)``: :func:`~mk3s_control.planner.nearest.segment_distance`).
         """
-        return segment_distance(self.points, x)
+        return self.polyline.distance(np.atleast_2d(v.finite_array("x", x, last_dim=3)))
+
+    @cached_property
+    def polyline(self) -> Polyline:
+        """The path's segments, for distances of computed points without checks.
+
+        Returns
+        -------
+        Polyline
+            ``polyline.distance(x)`` is :meth:`distance` for an ``x`` the
+            toolbox computed (a plan's or a response's positions).
+        """
+        return Polyline(self.points)
 
     # ------------------------------------------------------------------ checks
     def _reach(self, x):
@@ -182,7 +211,7 @@ class ObjectivePath:
                 f"points[{k}] = {self.points[k].tolist()} is outside the reachable workspace: "
                 f"distance {d[k]:.6g} m from the shoulder, outside [{lo:.6g}, {hi:.6g}] m"
             )
-        arm = Arm(self.link_lengths)
+        arm = built(Arm, link_lengths=self.link_lengths)  # validated in __post_init__
         for k in range(self.n_points - 1):
             a, b = self.points[k], self.points[k + 1]
             n = max(33, int(np.ceil(np.linalg.norm(b - a) / _CHECK_SPACING)) + 1)

@@ -17,7 +17,7 @@ import numpy as np
 
 from mk3s_control.exceptions import ParameterError
 from mk3s_control.models.kinematics import Arm
-from mk3s_control.params import RobotParams
+from mk3s_control.params import RobotParams, built
 from mk3s_control.planner.limits import AccelLimits
 from mk3s_control.planner.params import PlannerParams
 from mk3s_control.planner.path import ObjectivePath
@@ -93,7 +93,8 @@ class PlanningProblem:
         accel = np.array(robot.max_joint_accel, dtype=float)
         accel.flags.writeable = False
         if self.limits is None:
-            object.__setattr__(self, "limits", AccelLimits.of(accel))
+            # constraint (5) of a validated robot: built without checking it again
+            object.__setattr__(self, "limits", built(AccelLimits, accel_max=robot.max_joint_accel))
         elif not isinstance(self.limits, AccelLimits):
             raise ParameterError(
                 f"limits must be an AccelLimits, got {type(self.limits).__name__}"
@@ -103,7 +104,7 @@ class PlanningProblem:
                 f"limits.accel_max {self.limits.accel_max} differ from robot.max_joint_accel "
                 f"{robot.max_joint_accel}"
             )
-        object.__setattr__(self, "arm", Arm(robot.link_lengths))
+        object.__setattr__(self, "arm", Arm.of(robot))
         object.__setattr__(self, "accel_max", accel)
 
     @property

@@ -139,7 +139,7 @@ def learning_metrics(
     q = np.asarray(trajectory.q)
     err = np.vstack([q, np.repeat(q[-1:], theta.shape[0] - n, axis=0)]) - theta
     return LearningMetrics(
-        max_contour_error_m=float(path.distance(x).max()),
+        max_contour_error_m=float(path.polyline.distance(x).max()),
         max_path_deviation_m=float(polyline_distance(x, np.asarray(trajectory.x)).max()),
         max_tracking_error_rad=tuple(float(e) for e in np.abs(err).max(axis=0)),
         rms_tracking_error_rad=tuple(float(e) for e in np.sqrt(np.mean(err**2, axis=0))),

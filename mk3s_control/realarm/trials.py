@@ -420,7 +420,7 @@ def run_trials(
         )
         theta = run.theta[setup.preroll :]
         metrics = learning_metrics(theta, plan.trajectory, plan.path, saturated=run.saturated)
-        contour = plan.path.distance(forward_kinematics(theta, plan.path.link_lengths))
+        contour = plan.path.polyline.distance(forward_kinematics(theta, plan.path.link_lengths))
         log = RunLog(setup.times(u.shape[0]), u, run.measured)
         records.append(
             TrialRecord(trial, log, run.theta, metrics, contour, time.perf_counter() - t0)

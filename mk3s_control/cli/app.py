@@ -20,17 +20,15 @@ import signal
 import sys
 import time
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, NoReturn, cast
+from typing import Any, NoReturn
 
 from mk3s_control.choices import METHODS
+from mk3s_control.cli import export, identify, report, run, sweep
 from mk3s_control.cli import learn as learn_cli
 from mk3s_control.cli.console import SIGNAL as _SIGNAL
 from mk3s_control.cli.console import install_signals, log, setup_logging
-from mk3s_control.exceptions import Mk3sError, ParameterError, PlanningError
+from mk3s_control.exceptions import Mk3sError, PlanningError
 from mk3s_control.outputs.export import EXPORT_FORMATS, SIGNALS
-
-if TYPE_CHECKING:
-    from mk3s_control.config import Config
 
 __all__ = ["EXIT_CODES", "main"]
 
@@ -43,268 +41,6 @@ EXIT_CODES = {
     130: "interrupted (Ctrl-C)",
     143: "terminated (SIGTERM)",
 }
-
-
-def _cmd_models(args) -> int:
-    import numpy as np
-
-    from mk3s_control.models.compensator import goto_coefficients, residual_lag, tracking_tf
-    from mk3s_control.models.frequency import flat_bandwidth
-    from mk3s_control.models.servo import servo_tf
-
-    kp, kv, mu1, mu2, gamma = args.kp, args.kv, args.mu1, args.mu2, args.gamma
-    given = f"--kp {kp:g} --kv {kv:g} --mu1 {mu1:g} --mu2 {mu2:g} --gamma {gamma:g}"
-    try:
-        with np.errstate(all="raise"):
-            c = goto_coefficients(kp, kv, mu1, mu2, gamma)  # validates the inputs first
-            g = servo_tf(kp, kv)
-            t = tracking_tf(kp, kv, mu1, mu2, gamma)
-            zeta = np.sqrt(kv / kp) / 2
-            lag = residual_lag(kp, kv, mu1, mu2, gamma)
-            bands = flat_bandwidth(t), flat_bandwidth(g)
-            numbers = [kp * kv, c.a0, c.a1, c.a2, c.a3, c.P, c.Q, lag, zeta, *bands]
-    except (OverflowError, FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError) as exc:
-        raise ParameterError(
-            f"the models of {given} cannot be computed in float64 ({exc}); use gains and "
-            "poles of moderate size"
-        ) from None
-    if not all(np.isfinite(x) or np.isinf(x) and x > 0 for x in numbers):
-        raise ParameterError(f"the models of {given} overflow float64; use smaller values")
-    if args.json:
-        from mk3s_control.outputs.metadata import models_document
-
-        _print_json(models_document(kp, kv, mu1, mu2, gamma))
-        return 0
-    lines = [
-        f"Joint servo, eq. (4):  G(s) = {kp * kv:g} / (s^2 + {kv:g} s + {kp * kv:g})",
-        f"  natural frequency {np.sqrt(kp * kv):.4g} rad/s, damping ratio {zeta:.4g}, "
-        f"low-frequency lag 1/Kp = {1e3 / kp:.4g} ms",
-        f"Goto compensator, eq. (16), mu1 = {mu1:g}, mu2 = {mu2:g}, gamma = {gamma:g} rad/s:",
-        f"  a3 = {c.a3:.6g}   a2 = {c.a2:.6g}   a1 = {c.a1:.6g}   a0 = {c.a0:.6g}",
-        "  F(0) = +1 (the chapter's leading minus is a misprint, see "
-        "mk3s_control.models.symbolic)",
-        f"Tracking system T = G F = ({c.P:.6g} s + {c.Q:.6g}) / ((s - mu1)(s - mu2)(s - gamma))",
-        f"  zero at {-c.Q / c.P:.4g} rad/s, residual lag {1e3 * lag:.4g} ms, "
-        f"|T(jw)| within 1 % of 1 up to {bands[0]:.4g} rad/s "
-        f"(servo alone: {bands[1]:.4g} rad/s)",
-    ]
-    print("\n".join(lines))
-    return 0
-
-
-def _json_text(doc) -> str:
-    import json
-
-    return json.dumps(doc, indent=2) + "\n"
-
-
-def _print_json(doc) -> None:
-    sys.stdout.write(_json_text(doc))
-
-
-def _write_sidecar(folder, res) -> None:
-    from mk3s_control.outputs.export import trajectory_sidecar
-
-    doc = trajectory_sidecar(res.trajectory, config=res.config, method=res.method)
-    (folder / "trajectory.json").write_text(_json_text(doc), encoding="utf-8")
-
-
-def _method(args, config):
-    return args.method if args.method is not None else config.planner.method
-
-
-def _load(args):
-    from mk3s_control.config import default_config, load_config
-
-    config = default_config() if args.config is None else load_config(args.config)
-    if getattr(args, "max_samples", None) is not None:
-        config = config.replace_key("simulation.max_samples", args.max_samples)
-    args.loaded_config = config  # for the messages of main()
-    return config
-
-
-def _cmd_config(args) -> int:
-    from mk3s_control.config import config_to_toml
-
-    sys.stdout.write(config_to_toml())
-    return 0
-
-
-def _estimate(config, method):
-    from mk3s_control.closedloop.limits import LONG_RUN_SAMPLES, check_work
-
-    est = check_work(config, method)
-    if est.samples > LONG_RUN_SAMPLES:
-        log.warning(
-            "note: a long run (%s): >= %s samples, %.0f x the chapter's experiment",
-            method,
-            f"{est.samples:,}",
-            est.samples / 6_800,
-        )
-    log.info(
-        "%s: estimated >= %d samples, %d via points, %d path points, >= %.3g MB",
-        method,
-        est.samples,
-        est.via_points,
-        est.path_points,
-        est.memory_bytes / 1e6,
-    )
-    return est
-
-
-def _cmd_plan(args) -> int:
-    from mk3s_control.closedloop.experiment import plan_experiment
-    from mk3s_control.fileio import prepare_output_folder
-
-    config = _load(args)
-    method = _method(args, config)
-    out = prepare_output_folder(
-        args.output,
-        ("trajectory.csv", "trajectory.json"),
-        command="plan",
-        force=args.force,
-        invalidates=("response.csv", "metrics.json"),
-    )
-    _estimate(config, method)
-    res = plan_experiment(config, method=method)
-    with out.write() as tmp:
-        res.trajectory.to_csv(tmp / "trajectory.csv", taught=res.taught)
-        _write_sidecar(tmp, res)
-    print(
-        f"{method}: {len(res.trajectory)} samples, motion time {res.trajectory.duration:.3f} s, "
-        f"max path deviation {1e3 * res.constraints.max_deviation:.4f} mm "
-        f"-> {args.output}/trajectory.csv"
-    )
-    return 0
-
-
-def _report_progress(args):
-    """Return a tqdm bar with an ETA over the report's steps (quiet off a terminal)."""
-    if args.quiet:
-        return False, None
-    from tqdm import tqdm
-
-    bar = tqdm(total=1, desc="report", unit="step", file=sys.stderr, disable=None, leave=False)
-
-    def step(k, steps, what):
-        bar.total = steps
-        bar.n = k - 1
-        bar.set_postfix_str(what, refresh=False)
-        bar.refresh()
-        log.info("[%d/%d] %s", k, steps, what)
-
-    return step, bar
-
-
-def _cmd_report(args) -> int:
-    from pathlib import Path
-
-    from mk3s_control.config import load_config
-    from mk3s_control.fileio import check_writable, clean_stale_temporaries
-    from mk3s_control.reporting.report import (
-        build_comparison_report,
-        build_report,
-        default_report_path,
-        file_labels,
-    )
-
-    path = Path(args.output) if args.output else default_report_path(args.config)
-    if path.suffix.lower() != ".pdf":
-        raise ParameterError(f"report path must end in .pdf, got {str(path)!r}")
-    folder = check_writable(path.parent if str(path.parent) else Path("."), what="report folder")
-    clean_stale_temporaries(folder, path.name)
-    configs: dict[str | None, Config]  # one unlabelled configuration: the chapter's
-    if len(args.config) > 1:
-        labels = file_labels(args.config)
-        configs = {k: load_config(c) for k, c in zip(labels, args.config, strict=True)}
-    else:
-        args.config = args.config[0] if args.config else None
-        label = Path(args.config).name if args.config else None
-        configs = {label: _load(args)}
-    for config in configs.values():
-        _estimate(config, "proposed")
-        _estimate(config, "conventional")
-    step, bar = _report_progress(args)
-    try:
-        if len(configs) > 1:
-            # file_labels gives every configuration a str label
-            out = build_comparison_report(cast("dict[str, Config]", configs), path, progress=step)
-        else:
-            ((label, config),) = configs.items()
-            out = build_report(config, path, progress=step, label=label)
-    finally:
-        if bar is not None:
-            bar.close()
-    print(out)
-    return 0
-
-
-def _summary_table(results) -> str:
-    from mk3s_control.closedloop.metrics import summary_table
-
-    return "\n".join(summary_table({r.method: r.metrics for r in results}))
-
-
-def _cmd_simulate(args) -> int:
-    from mk3s_control.closedloop.experiment import run_experiment
-    from mk3s_control.closedloop.promises import promise_violations
-    from mk3s_control.fileio import prepare_output_folder
-    from mk3s_control.outputs.metadata import metrics_document, response_csv
-
-    config = _load(args)
-    method = _method(args, config)
-    files = ("trajectory.csv", "trajectory.json", "response.csv", "metrics.json")
-    out = prepare_output_folder(args.output, files, command="simulate", force=args.force)
-    other = "conventional" if method == "proposed" else "proposed"
-    methods = (method,) if args.no_compare else (method, other)
-    for m in methods:
-        _estimate(config, m)
-    results = [run_experiment(config, method=m) for m in methods]
-    res = results[0]
-    broken = promise_violations(res)
-    metrics = metrics_document(
-        results,
-        extra={"within_constraints": not broken, "constraint_violations": list(broken)},
-    )
-    with out.write() as tmp:
-        taught = res.closed_loop.u[: len(res.trajectory)]
-        res.trajectory.to_csv(tmp / "trajectory.csv", taught=taught)
-        _write_sidecar(tmp, res)
-        (tmp / "response.csv").write_text(response_csv(res), encoding="utf-8")
-        (tmp / "metrics.json").write_text(_json_text(metrics), encoding="utf-8")
-    if broken:
-        log.warning("warning: the %s run broke its constraints: %s", method, "; ".join(broken))
-    if args.json:
-        _print_json(metrics)
-        return 0
-    results.sort(key=lambda r: r.method != "proposed")
-    print(
-        f"compensator: {config.compensator.kind}, tolerance "
-        f"{1e3 * config.planner.tolerance:g} mm; files for {method} in {args.output}/"
-    )
-    print(_summary_table(results))
-    return 0
-
-
-def _cmd_identify(args) -> int:
-    from mk3s_control.cli.identify import identify_file
-
-    out, lines = identify_file(args.log, args.config, args.output, max_delay=args.max_delay)
-    print(f"identified from {args.log}:")
-    print("\n".join(lines))
-    print(f"wrote {out}")
-    return 0
-
-
-def _cmd_export(args) -> int:
-    from mk3s_control.outputs.export import export_trajectory
-
-    names = args.joint_names.split(",") if args.joint_names else None
-    out = export_trajectory(
-        args.trajectory, args.output, fmt=args.format, signal=args.signal, joint_names=names
-    )
-    print(out)
-    return 0
 
 
 def _positive_int(text):
@@ -325,44 +61,6 @@ def _positive_float(text):
     if not x > 0 or x == float("inf"):
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
     return x
-
-
-def _cmd_sweep(args) -> int:
-    from mk3s_control.fileio import check_writable
-    from mk3s_control.sweep import SweepInterrupted, load_sweep_spec, run_sweep, summary_lines
-
-    if args.scheduler is not None and args.workers is not None:
-        raise ParameterError("give --workers or --scheduler, not both")
-    check_writable(args.output)
-    spec = load_sweep_spec(args.spec, max_settings=args.max_settings)
-    try:
-        res = run_sweep(
-            spec,
-            args.output,
-            workers=args.workers,
-            scheduler=args.scheduler,
-            force=args.force,
-            progress=not args.quiet,
-            connect_timeout=args.timeout,
-            max_settings=args.max_settings,
-        )
-    except SweepInterrupted as exc:
-        _SIGNAL.setdefault(
-            "message",
-            (
-                f"interrupted; {exc.done} of {exc.total} settings are in {exc.path}; rerun the "
-                "same command to resume"
-            ),
-        )
-        raise
-    ok, feasible = len(res.ok()), sum(r["feasible"] for r in res.rows)
-    print(
-        f"{len(res)} settings ({res.new} run now, {len(res) - res.new} resumed): {ok} ran, "
-        f"{len(res) - ok} failed, {feasible} feasible -> {args.output}/results.csv, "
-        f"{args.output}/summary.pdf"
-    )
-    print("\n".join(summary_lines(res)))
-    return 0
 
 
 class _OneLineParser(argparse.ArgumentParser):
@@ -438,16 +136,16 @@ def _parser() -> argparse.ArgumentParser:
     models.add_argument("--mu2", type=float, default=-60.0, help="regulator pole [rad/s] (-60)")
     models.add_argument("--gamma", type=float, default=-200.0, help="observer pole [rad/s] (-200)")
     models.add_argument("--json", action="store_true", help="print the models as JSON")
-    models.set_defaults(func=_cmd_models)
+    models.set_defaults(func=run.cmd_models)
 
     cfg = sub.add_parser("config", parents=[common], help="print the default configuration (TOML)")
-    cfg.set_defaults(func=_cmd_config)
+    cfg.set_defaults(func=run.cmd_config)
 
     for name, func, help_ in (
-        ("plan", _cmd_plan, "plan a trajectory; writes DIR/trajectory.csv"),
+        ("plan", run.cmd_plan, "plan a trajectory; writes DIR/trajectory.csv"),
         (
             "simulate",
-            _cmd_simulate,
+            run.cmd_simulate,
             "plan, compensate and simulate; writes trajectory.csv, response.csv, metrics.json",
         ),
     ):
@@ -494,7 +192,7 @@ def _parser() -> argparse.ArgumentParser:
         "several; reports/seed-experiment.pdf without CONFIG)",
     )
     _max_samples(rep)
-    rep.set_defaults(func=_cmd_report)
+    rep.set_defaults(func=report.cmd_report)
 
     sw = sub.add_parser(
         "sweep",
@@ -524,7 +222,7 @@ def _parser() -> argparse.ArgumentParser:
         help="limit on the settings of the sweep (1000000)",
     )
     _force(sw, "write into a folder that holds no sweep, or discard a different spec's results")
-    sw.set_defaults(func=_cmd_sweep)
+    sw.set_defaults(func=sweep.cmd_sweep)
 
     learn = sub.add_parser(
         "learn",
@@ -550,7 +248,7 @@ def _parser() -> argparse.ArgumentParser:
         "loop) or the taught data u (for the configured servo model)",
     )
     ex.add_argument("--joint-names", help="three comma-separated joint names (joint1,...)")
-    ex.set_defaults(func=_cmd_export)
+    ex.set_defaults(func=export.cmd_export)
 
     ide = sub.add_parser(
         "identify",
@@ -565,7 +263,7 @@ def _parser() -> argparse.ArgumentParser:
     ide.add_argument(
         "--max-delay", type=_positive_int, default=10, help="largest delay searched [samples] (10)"
     )
-    ide.set_defaults(func=_cmd_identify)
+    ide.set_defaults(func=identify.cmd_identify)
     return parser
 
 

@@ -27,11 +27,13 @@ import numpy as np
 from mk3s_control.exceptions import ParameterError
 
 if TYPE_CHECKING:
+    import argparse
+
     from mk3s_control.config import Config
     from mk3s_control.io.runlog import RunLog
     from mk3s_control.realarm.identify import ServoFit
 
-__all__ = ["fit_config", "fit_lines", "identify_file", "rest_lead_in"]
+__all__ = ["cmd_identify", "fit_config", "fit_lines", "identify_file", "rest_lead_in"]
 
 #: ``[real_servo]`` keys that are RobotParams fields and fall back to ``[servo]``.
 _REAL_KEYS = ("position_gain", "velocity_gain", "max_joint_accel", "input_delay")
@@ -264,3 +266,23 @@ def identify_file(
     fit = identify_servos(rest_lead_in(log, max_delay + 2), max_delay=max_delay)
     text = config_to_toml(fit_config(fit, config))
     return atomic_write_text(out, text), fit_lines(fit, config)
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    """Run ``mk3s-control identify``: fit the servos to a run log.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed arguments.
+
+    Returns
+    -------
+    int
+        The exit status (:data:`~mk3s_control.cli.app.EXIT_CODES`).
+    """
+    out, lines = identify_file(args.log, args.config, args.output, max_delay=args.max_delay)
+    print(f"identified from {args.log}:")
+    print("\n".join(lines))
+    print(f"wrote {out}")
+    return 0

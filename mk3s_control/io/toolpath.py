@@ -140,7 +140,7 @@ def read_points(path: str | os.PathLike[str]) -> np.ndarray:
         if bad.size:
             raise ParameterError(f"{p}: row {bad[0]} is not finite: {out[bad[0]].tolist()}")
         return out
-    rows = []
+    rows: list[list[float]] = []
     for number, line in enumerate(_text(p).splitlines(), 1):
         cells = [c.strip() for c in line.split(",")]
         if not line.strip():

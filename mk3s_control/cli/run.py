@@ -1,0 +1,191 @@
+"""``mk3s-control models``, ``config``, ``plan`` and ``simulate``: the chapter's experiment."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import argparse
+
+import sys
+
+from mk3s_control.cli.common import estimate, json_text, load, method_of, print_json, write_sidecar
+from mk3s_control.cli.console import log
+from mk3s_control.exceptions import ParameterError
+
+__all__ = ["cmd_config", "cmd_models", "cmd_plan", "cmd_simulate"]
+
+
+def cmd_models(args: argparse.Namespace) -> int:
+    """Run ``mk3s-control models``: print the servo, compensator and tracking models.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed arguments.
+
+    Returns
+    -------
+    int
+        The exit status (:data:`~mk3s_control.cli.app.EXIT_CODES`).
+    """
+    import numpy as np
+
+    from mk3s_control.models.compensator import goto_coefficients, residual_lag, tracking_tf
+    from mk3s_control.models.frequency import flat_bandwidth
+    from mk3s_control.models.servo import servo_tf
+
+    kp, kv, mu1, mu2, gamma = args.kp, args.kv, args.mu1, args.mu2, args.gamma
+    given = f"--kp {kp:g} --kv {kv:g} --mu1 {mu1:g} --mu2 {mu2:g} --gamma {gamma:g}"
+    try:
+        with np.errstate(all="raise"):
+            c = goto_coefficients(kp, kv, mu1, mu2, gamma)  # validates the inputs first
+            g = servo_tf(kp, kv)
+            t = tracking_tf(kp, kv, mu1, mu2, gamma)
+            zeta = np.sqrt(kv / kp) / 2
+            lag = residual_lag(kp, kv, mu1, mu2, gamma)
+            bands = flat_bandwidth(t), flat_bandwidth(g)
+            numbers = [kp * kv, c.a0, c.a1, c.a2, c.a3, c.P, c.Q, lag, zeta, *bands]
+    except (OverflowError, FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError) as exc:
+        raise ParameterError(
+            f"the models of {given} cannot be computed in float64 ({exc}); use gains and "
+            "poles of moderate size"
+        ) from None
+    if not all(np.isfinite(x) or np.isinf(x) and x > 0 for x in numbers):
+        raise ParameterError(f"the models of {given} overflow float64; use smaller values")
+    if args.json:
+        from mk3s_control.outputs.metadata import models_document
+
+        print_json(models_document(kp, kv, mu1, mu2, gamma))
+        return 0
+    lines = [
+        f"Joint servo, eq. (4):  G(s) = {kp * kv:g} / (s^2 + {kv:g} s + {kp * kv:g})",
+        f"  natural frequency {np.sqrt(kp * kv):.4g} rad/s, damping ratio {zeta:.4g}, "
+        f"low-frequency lag 1/Kp = {1e3 / kp:.4g} ms",
+        f"Goto compensator, eq. (16), mu1 = {mu1:g}, mu2 = {mu2:g}, gamma = {gamma:g} rad/s:",
+        f"  a3 = {c.a3:.6g}   a2 = {c.a2:.6g}   a1 = {c.a1:.6g}   a0 = {c.a0:.6g}",
+        "  F(0) = +1 (the chapter's leading minus is a misprint, see "
+        "mk3s_control.models.symbolic)",
+        f"Tracking system T = G F = ({c.P:.6g} s + {c.Q:.6g}) / ((s - mu1)(s - mu2)(s - gamma))",
+        f"  zero at {-c.Q / c.P:.4g} rad/s, residual lag {1e3 * lag:.4g} ms, "
+        f"|T(jw)| within 1 % of 1 up to {bands[0]:.4g} rad/s "
+        f"(servo alone: {bands[1]:.4g} rad/s)",
+    ]
+    print("\n".join(lines))
+    return 0
+
+
+def cmd_config(args: argparse.Namespace) -> int:
+    """Run ``mk3s-control config``: print the default configuration as TOML.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed arguments.
+
+    Returns
+    -------
+    int
+        The exit status (:data:`~mk3s_control.cli.app.EXIT_CODES`).
+    """
+    from mk3s_control.config import config_to_toml
+
+    sys.stdout.write(config_to_toml())
+    return 0
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    """Run ``mk3s-control plan``: plan and write the trajectory.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed arguments.
+
+    Returns
+    -------
+    int
+        The exit status (:data:`~mk3s_control.cli.app.EXIT_CODES`).
+    """
+    from mk3s_control.closedloop.experiment import plan_experiment
+    from mk3s_control.fileio import prepare_output_folder
+
+    config = load(args)
+    method = method_of(args, config)
+    out = prepare_output_folder(
+        args.output,
+        ("trajectory.csv", "trajectory.json"),
+        command="plan",
+        force=args.force,
+        invalidates=("response.csv", "metrics.json"),
+    )
+    estimate(config, method)
+    res = plan_experiment(config, method=method)
+    with out.write() as tmp:
+        res.trajectory.to_csv(tmp / "trajectory.csv", taught=res.taught)
+        write_sidecar(tmp, res)
+    print(
+        f"{method}: {len(res.trajectory)} samples, motion time {res.trajectory.duration:.3f} s, "
+        f"max path deviation {1e3 * res.constraints.max_deviation:.4f} mm "
+        f"-> {args.output}/trajectory.csv"
+    )
+    return 0
+
+
+def _summary_table(results) -> str:
+    from mk3s_control.closedloop.metrics import summary_table
+
+    return "\n".join(summary_table({r.method: r.metrics for r in results}))
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Run ``mk3s-control simulate``: plan, compensate, simulate and write the results.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed arguments.
+
+    Returns
+    -------
+    int
+        The exit status (:data:`~mk3s_control.cli.app.EXIT_CODES`).
+    """
+    from mk3s_control.closedloop.experiment import run_experiment
+    from mk3s_control.closedloop.promises import promise_violations
+    from mk3s_control.fileio import prepare_output_folder
+    from mk3s_control.outputs.metadata import metrics_document, response_csv
+
+    config = load(args)
+    method = method_of(args, config)
+    files = ("trajectory.csv", "trajectory.json", "response.csv", "metrics.json")
+    out = prepare_output_folder(args.output, files, command="simulate", force=args.force)
+    other = "conventional" if method == "proposed" else "proposed"
+    methods = (method,) if args.no_compare else (method, other)
+    for m in methods:
+        estimate(config, m)
+    results = [run_experiment(config, method=m) for m in methods]
+    res = results[0]
+    broken = promise_violations(res)
+    metrics = metrics_document(
+        results,
+        extra={"within_constraints": not broken, "constraint_violations": list(broken)},
+    )
+    with out.write() as tmp:
+        taught = res.closed_loop.u[: len(res.trajectory)]
+        res.trajectory.to_csv(tmp / "trajectory.csv", taught=taught)
+        write_sidecar(tmp, res)
+        (tmp / "response.csv").write_text(response_csv(res), encoding="utf-8")
+        (tmp / "metrics.json").write_text(json_text(metrics), encoding="utf-8")
+    if broken:
+        log.warning("warning: the %s run broke its constraints: %s", method, "; ".join(broken))
+    if args.json:
+        print_json(metrics)
+        return 0
+    results.sort(key=lambda r: r.method != "proposed")
+    print(
+        f"compensator: {config.compensator.kind}, tolerance "
+        f"{1e3 * config.planner.tolerance:g} mm; files for {method} in {args.output}/"
+    )
+    print(_summary_table(results))
+    return 0

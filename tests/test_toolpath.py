@@ -207,3 +207,23 @@ def test_load_a_gcode_file_without_its_rapids(tmp_path):
         load_toolpath(tmp_path / "x.dxf", tolerance=1e-3)
     with pytest.raises(ParameterError, match="no such file"):
         load_toolpath(tmp_path / "missing.nc", tolerance=1e-3)
+
+
+def test_the_path_command_describes_a_file(tmp_path, capsys):
+    from mk3s_control.cli.app import main
+
+    nc = tmp_path / "part.nc"
+    nc.write_text("G21 G90\nG0 X0 Y0 Z5\nG1 Z0\nG1 X20\nG1 X20\nG2 X40 Y0 I10 J0\nG1 Y-20\n")
+    assert main(["path", str(nc), "--offset", "0.3", "0", "0.15"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith(f"{nc}: ") and "1 arcs" in out[0]
+    assert "x 0.3..0.34" in out[2] and "z 0.15..0.155" in out[2]
+    assert "duplicates merged" in out[3] and out[4] == (
+        "reachable: yes (the default arm, away from its singularities)"
+    )
+    # not placed, the path runs through the base axis: said, not refused
+    assert main(["path", str(nc)]) == 0
+    assert capsys.readouterr().out.splitlines()[-1].startswith("reachable: no: ")
+    assert main(["path", str(tmp_path / "missing.nc")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no such file" in err

@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from typing import Any, NoReturn
 
 from mk3s_control.choices import METHODS
-from mk3s_control.cli import export, identify, report, run, sweep
+from mk3s_control.cli import export, identify, path, report, run, sweep
 from mk3s_control.cli import learn as learn_cli
 from mk3s_control.cli.console import SIGNAL as _SIGNAL
 from mk3s_control.cli.console import install_signals, log, setup_logging
@@ -232,6 +232,32 @@ def _parser() -> argparse.ArgumentParser:
     learn_cli.add_arguments(learn)
     _force(learn, "replace files of the same names not written by mk3s-control")
     learn.set_defaults(func=learn_cli.cmd_learn)
+
+    pa = sub.add_parser(
+        "path", parents=[common], help="describe a toolpath file (G-code, CSV or .npy points)"
+    )
+    pa.add_argument("file", help="G-code (.nc, .ngc, .gcode, .tap) or points (.csv, .npy, m)")
+    pa.add_argument("--tolerance", type=_positive_float, default=1e-3, help="rho [m] (0.001)")
+    pa.add_argument("--scale", type=_positive_float, default=1.0, help="scale factor (1)")
+    pa.add_argument(
+        "--rotation-deg",
+        type=float,
+        nargs=3,
+        default=(0.0, 0.0, 0.0),
+        metavar=("RX", "RY", "RZ"),
+        help="extrinsic x-y-z rotation [deg] (0 0 0)",
+    )
+    pa.add_argument(
+        "--offset",
+        type=float,
+        nargs=3,
+        default=(0.0, 0.0, 0.0),
+        metavar=("X", "Y", "Z"),
+        help="shift [m] after the rotation (0 0 0)",
+    )
+    pa.add_argument("--no-rapids", action="store_true", help="leave out the G0 moves")
+    pa.add_argument("--no-preprocess", action="store_true", help="merge nothing")
+    pa.set_defaults(func=path.cmd_path)
 
     ex = sub.add_parser(
         "export",

@@ -25,6 +25,8 @@ from mk3s_control.closedloop.experiment import run_experiment
 from mk3s_control.closedloop.simulate import simulate_servos
 
 ROOT = Path(__file__).resolve().parents[1]
+#: Where the package is installed (the repository, or site-packages in a non-editable install).
+SITE = Path(mk.__file__).resolve().parents[1]
 #: (file, function) of the constructors of values computed inside a run.
 NEW_VALUES = {
     ("mk3s_control/trajectory.py", "__post_init__"),  # the planner's output
@@ -56,7 +58,7 @@ def entries(monkeypatch):
             caller = sys._getframe(1)
             if caller.f_code.co_filename != here:
                 path = Path(caller.f_code.co_filename).resolve()
-                rel = path.relative_to(ROOT).as_posix() if ROOT in path.parents else str(path)
+                rel = path.relative_to(SITE).as_posix() if SITE in path.parents else str(path)
                 seen[(rel, caller.f_code.co_name)] += 1
             return _fn(*args, **kwargs)
 

@@ -92,3 +92,18 @@ def chapter_report(tmp_path_factory):
             status = main(["report", "-v", "-o", str(out)])  # -v: a line per step (no tty)
     assert status == 0, err.getvalue()
     return BuiltReport(out, err.getvalue(), calls)
+
+
+@pytest.fixture(scope="session")
+def price_rows():
+    """The robust plan's price table (``price_table`` over ``PRICE_GAINS``), once per session.
+
+    Five robust plans, each checked on its gain box: the README's table and the motion-time
+    test read the same rows (mark their tests ``xdist_group("price_table")`` so that one
+    worker builds them).
+    """
+    from mk3s_control.closedloop.robust_price import PRICE_GAINS, price_table
+    from mk3s_control.config import default_config
+
+    assert PRICE_GAINS == (0.0, 0.05, 0.1, 0.15, 0.2)  # the README's rows
+    return price_table(default_config(), gains=PRICE_GAINS)

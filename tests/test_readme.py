@@ -89,15 +89,21 @@ def test_the_automatic_corner_speed_paragraph():
     assert f"{times[5e-3, 'auto']} s instead of {times[5e-3, 0.02]} s" in text
 
 
+# slow: 16 real servos per compensator kind, each planned and simulated; the table is those
+# numbers.  They are the chapter report's (its page "Compensators under model error"), so
+# this test reads the rows the session's report computed (conftest.py's chapter_report)
 @pytest.mark.slow
-def test_the_compensators_under_model_error_table():
-    from mk3s_control.closedloop.model_error import compare_compensators
+@pytest.mark.xdist_group("chapter_report")
+def test_the_compensators_under_model_error_table(chapter_report):
     from mk3s_control.reporting.report import ROBUST_SAMPLES, ROBUST_SEED, ROBUST_SPREAD
 
     assert (ROBUST_SAMPLES, ROBUST_SPREAD, ROBUST_SEED) == (16, 0.2, 0)  # as the README says
-    rows = compare_compensators(
-        mk.default_config(), samples=ROBUST_SAMPLES, spread=ROBUST_SPREAD, seed=ROBUST_SEED
-    )
+    calls = [c for c in chapter_report.calls if c[0] == "compare_compensators"]
+    assert len(calls) == 1
+    _, args, kwargs, rows = calls[0]
+    # the call the README's table describes: the chapter's configuration, these draws
+    assert args == (mk.default_config(),)
+    assert kwargs == {"samples": ROBUST_SAMPLES, "spread": ROBUST_SPREAD, "seed": ROBUST_SEED}
     for kind in mk.choices.COMPENSATOR_KINDS:
         rr = [r for r in rows if r.kind == kind]
         nominal = next(r for r in rr if r.sample == 0)
@@ -141,12 +147,15 @@ def test_the_conventional_plans_demand_with_either_compensator():
     assert f"{min(demand):.0f}-{max(demand):.0f} times the limit" in text
 
 
+# slow: five robust plans, each checked on its 65 servos and searched between the corners;
+# the table is those numbers, so nothing cheaper prints it (the rows are shared with
+# test_robust.py's test_motion_time_non_decreasing_in_g: conftest.py's price_rows)
 @pytest.mark.slow
-def test_the_gain_uncertainty_price_table():
-    from mk3s_control.closedloop.robust_price import price_table
-
+@pytest.mark.xdist_group("price_table")
+def test_the_gain_uncertainty_price_table(price_rows):
     gains = (0.0, 0.05, 0.1, 0.15, 0.2)
-    rows = price_table(mk.default_config(), gains=gains)
+    rows = price_rows
+    assert [r.gain_uncertainty for r in rows] == list(gains)
     for g, r in zip(gains, rows, strict=True):
         label = 'g = 0 (`"none"`)' if g == 0 else f"g = {g:g}"
         cells = _row(label)

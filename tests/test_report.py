@@ -10,8 +10,14 @@ from mk3s_control.cli.app import main
 from mk3s_control.config import default_config
 from mk3s_control.reporting.report import build_report
 
-#: Tests that build a report (the chapter's is built once per session: conftest.py).
+#: Tests that build a report (the chapter's is built once per session: conftest.py).  Slow:
+#: a report is two experiments, 32 model-error runs and ten pages of figures, and what these
+#: tests prove is that PDF (its pages, its text, its bytes, its path), which only building
+#: it shows.
 SLOW = pytest.mark.slow
+#: The tests that read the session's chapter report run on one xdist worker, which builds it
+#: once (``--dist loadgroup`` in pyproject.toml).
+CHAPTER_REPORT = pytest.mark.xdist_group("chapter_report")
 
 
 def _text(path):
@@ -19,6 +25,7 @@ def _text(path):
 
 
 @SLOW
+@CHAPTER_REPORT
 def test_pages_and_metrics_in_the_text(chapter_report):
     reader = PdfReader(chapter_report.path)
     n = len(reader.pages)
@@ -63,6 +70,7 @@ def test_pages_and_metrics_in_the_text(chapter_report):
 
 
 @SLOW
+@CHAPTER_REPORT
 def test_cli_progress_and_atomic_output(chapter_report):
     err = chapter_report.stderr
     steps = re.findall(r"^(?:mk3s-control: )?\[(\d+)/(\d+)\]", err, re.M)
@@ -81,6 +89,7 @@ def test_bad_path_is_refused_before_any_work(tmp_path, capsys):
 
 
 @SLOW
+@CHAPTER_REPORT
 def test_deterministic_and_without_timestamps(chapter_report, tmp_path, monkeypatch):
     # Render the pages again from the numbers the session's build computed (replayed, not
     # recomputed: the numeric steps are what takes the time) and compare the bytes: the PDF
@@ -216,6 +225,7 @@ def test_text_pages_continue_long_blocks_and_lose_no_line():
 
 
 @SLOW
+@CHAPTER_REPORT
 def test_the_learning_page_appears_only_when_the_real_servo_differs(chapter_report, tmp_path):
     from mk3s_control.config import load_config
     from mk3s_control.reporting.report import LEARNING_TRIALS

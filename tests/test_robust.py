@@ -15,7 +15,7 @@ from mk3s_control.closedloop.experiment import plan_experiment, servo_variants
 from mk3s_control.closedloop.gain_box import box_servo, gain_box, joint_runs, search_box
 from mk3s_control.closedloop.loop import evaluate
 from mk3s_control.closedloop.model_error import gain_errors
-from mk3s_control.closedloop.robust_price import largest_gain_uncertainty, price_table
+from mk3s_control.closedloop.robust_price import largest_gain_uncertainty
 from mk3s_control.config import ConfigError, default_config
 from mk3s_control.exceptions import ParameterError, PlanningError
 
@@ -152,17 +152,17 @@ def test_joint_runs_equal_separate_simulations(nominal_plan):
         assert (got.where == want.where).all()
 
 
-@pytest.mark.slow
 def test_nominal_plan_breaks_on_a_box_corner(nominal_plan):
     """Without the option the plan fails on the box: the robust test below can fail."""
-    broken = [
+    # any() stops at the first corner that breaks (the claim is that one does), instead of
+    # simulating all 64 first
+    broken = (
         _violations(nominal_plan, _run(nominal_plan, s))
         for s in gain_box(nominal_plan.config.robot_params, 0.1)
-    ]
+    )
     assert any(broken)
 
 
-@pytest.mark.slow
 def test_robust_plan_holds_on_random_servos_inside_the_box(robust_plan):
     c = robust_plan.config
     robot = c.robot_params
@@ -190,7 +190,6 @@ def robust_plan_search(plan):
     return s.servos
 
 
-@pytest.mark.slow
 def test_search_between_corners_is_consistent(nominal_plan):
     """The search starts at the corners, and its worst point re-simulated gives its error."""
     c = nominal_plan.config
@@ -216,9 +215,13 @@ def test_search_between_corners_is_consistent(nominal_plan):
     assert s.corner_error > max(_run(nominal_plan, u).contour_error.max() for u in uniform)
 
 
+# slow: the robust plans of the price table (shared with test_readme.py's table: the five
+# g of PRICE_GAINS, 0 to 0.2, once a session); a motion time needs its plan
 @pytest.mark.slow
-def test_motion_time_non_decreasing_in_g():
-    rows = price_table(default_config(), gains=(0.0, 0.05, 0.1))
+@pytest.mark.xdist_group("price_table")
+def test_motion_time_non_decreasing_in_g(price_rows):
+    rows = price_rows
+    assert [r.gain_uncertainty for r in rows] == [0.0, 0.05, 0.1, 0.15, 0.2]
     assert all(r.covered for r in rows)
     times = [r.motion_time_s for r in rows]
     assert times == sorted(times)
@@ -228,11 +231,50 @@ def test_motion_time_non_decreasing_in_g():
         assert r.worst_demand_ratio <= 1 + RHO_RTOL
 
 
+def test_largest_coverable_bisects_to_the_resolution():
+    # the bisection on its own, with a planner that covers g <= 0.27 (no planning: the
+    # planner's side is test_uncoverable_g_names_a_coverable_one's)
+    from mk3s_control.closedloop.robust import largest_coverable
+
+    probed = []
+
+    def plan(config):
+        g = config.planner.gain_uncertainty
+        probed.append(g)
+        if g > 0.27:
+            raise PlanningError(f"cannot cover {g}")
+
+    assert largest_coverable(default_config(), plan, resolution=0.01, high=0.4) == 0.27
+    assert probed[0] == 0.0 and 0.27 in probed and min(g for g in probed if g > 0.27) <= 0.28
+    assert len(probed) <= 2 + math.ceil(math.log2(0.4 / 0.01))  # halves the bracket
+    probed.clear()
+    assert largest_coverable(default_config(), plan, resolution=0.01) == 0.27  # from 0.99
+    assert probed[:2] == [0.0, 0.99]
+    with pytest.raises(PlanningError, match="not even the nominal servo"):
+        largest_coverable(
+            default_config(), lambda c: plan(c.replace_key("planner.gain_uncertainty", 0.5))
+        )
+
+
+# slow: planning for g = 0.4 fails only after the refinements run out, and the bisection
+# then plans g = 0, 0.2, 0.3 and 0.25 (about 40 CPU s); a g that fails sooner does not make
+# the planner refuse a box, which is the case to prove
 @pytest.mark.slow
 def test_uncoverable_g_names_a_coverable_one(monkeypatch):
+    import mk3s_control.closedloop.experiment as experiment
     import mk3s_control.closedloop.robust as robust
 
     monkeypatch.setattr(robust, "RESOLUTION", 0.05)  # fewer probes: the test stays ~1 min
+    # the plans the bisection's probes made (it plans through experiment.plan_experiment)
+    probes = {}
+    real_plan = experiment.plan_experiment
+
+    def recording(config, *args, **kwargs):
+        out = real_plan(config, *args, **kwargs)
+        probes[config.planner.gain_uncertainty] = out
+        return out
+
+    monkeypatch.setattr(experiment, "plan_experiment", recording)
     with pytest.raises(PlanningError, match=r"gain_uncertainty = 0\.4\b") as info:
         plan_experiment(_with_g(0.4))
     message = str(info.value)
@@ -241,7 +283,10 @@ def test_uncoverable_g_names_a_coverable_one(monkeypatch):
     assert found, message
     best = float(found.group(1))
     assert 0.0 < best < 0.4
-    plan = plan_experiment(_with_g(best))  # it plans, and its check covers the box
+    # it plans, and its check covers the box: the probe's plan for exactly that g (the same
+    # call as plan_experiment(_with_g(best))), else planned here
+    plan = probes[best] if best in probes else real_plan(_with_g(best))
+    assert plan.config == _with_g(best)
     assert plan.check.ok
     assert len(plan.check.runs) == 65
 

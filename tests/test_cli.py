@@ -29,7 +29,30 @@ def test_models_prints_the_chapter_compensator(capsys):
         (["frobnicate"], "invalid choice"),
     ],
 )
-def test_bad_input_is_one_line_on_stderr_and_exit_2(argv, match):
+def test_bad_input_is_one_line_on_stderr_and_exit_2(argv, match, capsys):
+    # in this process: main(argv) is what `python -m mk3s_control` and the script run, and a
+    # usage error leaves it by argparse's SystemExit
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    captured = capsys.readouterr()
+    assert code == 2
+    assert match in captured.err
+    assert captured.err.count("\n") == 1 and "Traceback" not in captured.err
+    assert captured.out == ""
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["models", "--kv", "0"], "kv must be positive"),  # a value the toolbox refuses
+        ([], "required"),  # a usage error, argparse's
+    ],
+)
+def test_bad_input_from_the_shell_is_one_line_on_stderr_and_exit_2(argv, match):
+    # the same through `python -m mk3s_control`: the exit status and stderr of a process
+    # (one of each kind of error above; a process start costs a second or two)
     proc = subprocess.run(
         [sys.executable, "-m", "mk3s_control", *argv], capture_output=True, text=True
     )
@@ -171,15 +194,13 @@ def test_bad_config_from_the_shell_has_no_traceback(tmp_path):
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
 
 
-def test_missing_config_file(tmp_path):
-    proc = subprocess.run(
-        [sys.executable, "-m", "mk3s_control", "plan", str(tmp_path / "nope.toml")],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-    )
-    assert proc.returncode == 2 and "configuration file not found" in proc.stderr
-    assert proc.stderr.count("\n") == 1
+def test_missing_config_file(tmp_path, monkeypatch, capsys):
+    # in this process (a process's exit status and stderr: the "from_the_shell" tests)
+    monkeypatch.chdir(tmp_path)
+    assert main(["plan", str(tmp_path / "nope.toml")]) == 2
+    err = capsys.readouterr().err
+    assert "configuration file not found" in err
+    assert err.count("\n") == 1
 
 
 def test_user_files_in_the_output_folder_survive_every_command(tmp_path, capsys):

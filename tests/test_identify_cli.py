@@ -38,7 +38,6 @@ def _metrics(folder):
     return json.loads((folder / "metrics.json").read_text())
 
 
-@pytest.mark.slow
 def test_identify_then_simulate_with_the_fit_meets_the_tolerance(tmp_path, monkeypatch, capsys):
     # issue 10's done criterion: simulate the real servo (the log is response.csv),
     # identify it, simulate again with the fit as the model: within rho, no saturation

@@ -62,21 +62,18 @@ def _cli(*argv):
 
 
 # ------------------------------------------------------------------- the done criterion
-@pytest.mark.slow
-def test_six_trials_of_the_example_keep_the_promise(tmp_path):
-    # as the README runs it (from the repository, -o learned): its output verbatim
-    proc = subprocess.run(
-        [sys.executable, "-m", "mk3s_control", "learn", str(EXAMPLE), "--trials", "6"]
-        + ["-o", "learned"],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-    )
-    assert proc.returncode == 0, proc.stderr
+def test_six_trials_of_the_example_keep_the_promise(tmp_path, monkeypatch, capsys):
+    # as the README runs it (-o learned): its output verbatim.  In this process (main(argv)
+    # is what the mk3s-control script calls; the script itself, its exit status and its
+    # stderr from a shell are test_usage_errors_from_the_shell_are_one_line_exit_2's)
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
+    assert main(["learn", str(EXAMPLE), "--trials", "6", "-o", "learned"]) == 0
+    captured = capsys.readouterr()
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     command = "$ mk3s-control learn examples/real_servo.toml --trials 6 -o learned\n"
     block = readme.split(command, 1)[1].split("```", 1)[0]
-    assert proc.stderr + proc.stdout == block  # a progress line per trial, then the summary
+    assert captured.err + captured.out == block  # a progress line per trial, then the summary
     out = tmp_path / "learned"
     header, rows = _rows(out / "learning.csv")
     assert header[:3] == ["trial", "max_path_deviation_m", "max_contour_error_m"]
@@ -111,7 +108,6 @@ def test_six_trials_of_the_example_keep_the_promise(tmp_path):
     np.testing.assert_array_equal(log.u, u)
 
 
-@pytest.mark.slow
 def test_a_servo_further_off_converges_too():
     # gains 12-17 % off (softer joint 3), delays 2/1/0 samples, 3 ms lag, more friction
     config = (

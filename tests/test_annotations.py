@@ -183,6 +183,8 @@ def test_the_walk_finds_the_public_api():
     assert len(CHECKED) > 100
 
 
+# slow: mypy over the whole package (~17 CPU s in a clean clone, which has no cache); a type
+# check of part of it proves less, and the annotations' own tests above are the fast part
 @pytest.mark.slow
 @pytest.mark.skipif(importlib.util.find_spec("mypy") is None, reason="no mypy (extra 'test')")
 def test_mypy_passes():

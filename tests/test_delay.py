@@ -136,6 +136,8 @@ def test_a_known_delay_is_compensated_exactly(kind):
     np.testing.assert_array_equal(sent[: len(traj) - 2], delayed.u[: len(traj) - 2])
 
 
+# slow: python-control's engine (the independent oracle) runs sample by sample, about 5 s
+# for this short plan; the fast engine's delays are the fast tier's tests above
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", COMPENSATORS)
 def test_the_reference_engine_runs_the_delays_as_the_fast_one(kind):

@@ -234,7 +234,10 @@ def _alive(pid: int) -> bool:
         return False
 
 
-@pytest.mark.slow  # process pools and the reference engine: about 10 s each
+# slow: a sweep process with a pool of two workers, killed from outside once a row is in:
+# each setting must take seconds (the reference engine) so that the kill lands mid-way,
+# and the workers' start-up and the refused second sweep are processes too (about 10 s each)
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux /proc")
 @pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM])
 def test_killed_sweep_leaves_no_worker_whole_rows_and_a_stale_lock(tmp_path, how):

@@ -38,6 +38,10 @@ def _walk(n, seed=0):
     return np.round(np.array(pts), 6)
 
 
+# slow: the claim is the size (above the former limit of 1000 points), and the cost is
+# linear in it: about 130 CPU s, most of it four plans of the 1999 lines and arcs by the
+# closed-loop refinement.  A shorter walk proves a shorter path (the random polylines of
+# test_planner_proposed.py are that, in the fast tier).
 @pytest.mark.slow
 def test_2000_points_plan_and_simulate_within_the_constraints():
     pts = _walk(2000)

@@ -44,6 +44,8 @@ def test_notebook_committed_without_outputs(path):
     assert not dirty, f"{path.name}: code cells {dirty} have outputs or execution counts"
 
 
+# slow: a notebook runs only by running it, in a kernel (6-40 s each); .ci/run runs this tier
+# with MK3S_EXECUTED_NOTEBOOKS set, so the documentation build reuses what it executed
 @pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_notebook_runs(path, monkeypatch):

@@ -248,6 +248,8 @@ def _csv(path):
     return (path / "results.csv").read_text(encoding="utf-8")
 
 
+# slow: a process pool and a Dask cluster, started and stopped (their start-up is the cost,
+# not the four settings); only running them shows that they give the serial run's rows
 @pytest.mark.slow
 @pytest.mark.bitwise
 def test_serial_processes_and_dask_give_identical_results(tmp_path):

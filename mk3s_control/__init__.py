@@ -17,7 +17,8 @@ closedloop, realarm, outputs, reporting, sweep, cli.
   :mod:`~mk3s_control.choices`, :mod:`~mk3s_control.validation`,
   :mod:`~mk3s_control.params`, :mod:`~mk3s_control.trajectory`,
   :mod:`~mk3s_control.runs`, :mod:`~mk3s_control.display`,
-  :mod:`~mk3s_control.fileio`, :mod:`~mk3s_control.version`;
+  :mod:`~mk3s_control.fileio`, :mod:`~mk3s_control.version`,
+  :mod:`~mk3s_control.slack` (when a computed value keeps its bound);
 - :mod:`mk3s_control.io`: files read from outside (run logs);
 - :mod:`mk3s_control.models`: kinematics, servos, compensators, symbolic work;
 - :mod:`mk3s_control.planner`: the trajectory planners of section 3;

@@ -15,7 +15,7 @@ import pytest
 import mk3s_control as mk
 from mk3s_control.cli.app import main
 from mk3s_control.exceptions import LimitWarning, ParameterError
-from mk3s_control.planner.constraints import SPEED_RTOL
+from mk3s_control.slack import PLAN_RTOL, within
 
 # (id, TOML text, command extra args, expected exit status, text the one line must contain)
 CONFIG_ROWS = [
@@ -220,8 +220,8 @@ def test_rated_speed_above_the_robots_is_clamped_with_a_warning():
         plan = mk.plan_experiment(cfg)
     # the robot's rated speed: 2 pi 3000 / (60 * 1047.2) rad/s times L2 + L3 = 0.5 m
     assert cfg.robot_params.rated_speed == pytest.approx(0.15, rel=1e-12)
-    # constraint (6) as the planner's own check holds it (SPEED_RTOL: sampling of the speed)
-    assert plan.constraints.max_line_speed <= 0.15 * (1 + SPEED_RTOL)
+    # constraint (6) as the planner's own check holds it
+    assert within(plan.constraints.max_line_speed, 0.15, PLAN_RTOL)
 
 
 def test_rated_rpm_bounds_the_planned_speed():
@@ -229,7 +229,7 @@ def test_rated_rpm_bounds_the_planned_speed():
     v_robot = 2 * np.pi * 2000 / (60 * 1047.1975511965977) * 0.5  # 0.1 m/s
     with pytest.warns(LimitWarning):
         plan = mk.plan_experiment(cfg)
-    assert plan.constraints.max_line_speed <= v_robot * (1 + SPEED_RTOL)
+    assert within(plan.constraints.max_line_speed, v_robot, PLAN_RTOL)
     # and the motion is slower than the chapter's plan at 0.15 m/s
     assert (
         plan.trajectory.duration

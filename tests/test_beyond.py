@@ -22,6 +22,7 @@ from mk3s_control.models.compensator import (
     zpetc_coefficients,
     zpetc_compensate,
 )
+from mk3s_control.slack import PLAN_RTOL, within
 
 DT = 1e-3
 RHO = default_config().planner.tolerance
@@ -192,7 +193,7 @@ def test_error_budget_values(value, ok):
 def test_fixed_budget_shrinks_the_planned_tolerance():
     plan = plan_experiment(default_config().replace(error_budget=0.3))
     assert plan.planning_tolerance == pytest.approx(0.7 * RHO)
-    assert plan.constraints.max_deviation <= 0.7 * RHO * (1 + 1e-9)
+    assert within(plan.constraints.max_deviation, 0.7 * RHO, PLAN_RTOL)
 
 
 def test_auto_budget_keeps_the_closed_loop_error_inside_rho_with_margin():

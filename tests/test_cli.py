@@ -8,6 +8,7 @@ import pytest
 
 from mk3s_control.cli.app import main
 from mk3s_control.config import config_from_dict, config_to_toml, default_config, tomllib
+from mk3s_control.slack import PLAN_RTOL, within
 
 
 def test_models_prints_the_chapter_compensator(capsys):
@@ -96,7 +97,8 @@ def test_round_trip_config_edit_simulate(tmp_path, capsys):
     assert metrics["max_contour_error_m"] == pytest.approx(resp[:, 20].max(), rel=1e-12)
     assert metrics["motion_time_s"] == pytest.approx(t[-1], rel=1e-12)
     # the edited tolerance took effect: the plan deviates up to 2 mm, more than 1 mm
-    assert 1e-3 < metrics["plan"]["max_path_deviation_m"] <= 2e-3 * (1 + 1e-9)
+    deviation = metrics["plan"]["max_path_deviation_m"]
+    assert deviation > 1e-3 and within(deviation, 2e-3, PLAN_RTOL)
 
 
 def test_plan_conventional_writes_only_the_trajectory(tmp_path, capsys):

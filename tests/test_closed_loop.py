@@ -10,6 +10,7 @@ from mk3s_control.closedloop.loop import evaluate, taught_data
 from mk3s_control.closedloop.metrics import true_runs
 from mk3s_control.config import default_config
 from mk3s_control.models.frequency import impulse_l1_norm
+from mk3s_control.slack import SIM_RTOL, within
 
 RHO = default_config().planner.tolerance
 
@@ -48,7 +49,7 @@ def test_headroom_keeps_the_sampled_servo_inside_the_limit(chapter):
     # "auto" refines the plan until the held-input servo's demand, at both ends of every
     # sample interval, is within the limit; the plan then never saturates eq. (4)
     m = chapter["proposed"].metrics
-    assert max(m.max_demand_over_limit) <= 1.0 + 1e-9, m.max_demand_over_limit
+    assert within(m.max_demand_over_limit, 1.0, SIM_RTOL), m.max_demand_over_limit
 
 
 def test_the_continuous_bound_alone_misses_the_sampling_ripple():
@@ -209,12 +210,12 @@ def test_speed_headroom_keeps_the_simulated_speed_within_the_rated_speeds(chapte
     # slower to absorb it.  The model inverse (the default) has none to absorb.
     cfg = chapter["proposed"].config
     m = chapter["proposed"].metrics
-    assert m.max_speed_m_per_s <= cfg.planner.rated_speed * (1 + 1e-9), m.max_speed_m_per_s
-    assert m.max_corner_speed_m_per_s <= cfg.planner_params.corner_speed_limit * (1 + 1e-9)
+    assert within(m.max_speed_m_per_s, cfg.planner.rated_speed, SIM_RTOL), m.max_speed_m_per_s
+    assert within(m.max_corner_speed_m_per_s, cfg.planner_params.corner_speed_limit, SIM_RTOL)
     assert chapter["proposed"].plan.planner_params.rated_speed == cfg.planner.rated_speed
     goto = cfg.replace(kind="goto")
     on = run_experiment(goto)
-    assert on.metrics.max_speed_m_per_s <= cfg.planner.rated_speed * (1 + 1e-6)
+    assert within(on.metrics.max_speed_m_per_s, cfg.planner.rated_speed, SIM_RTOL)
     off = run_experiment(goto.replace(speed_headroom="none")).metrics
     assert off.max_speed_m_per_s > cfg.planner.rated_speed  # what it absorbs
     # the plan's speeds were lowered, not the constraint: the report shows the reduced v_r

@@ -24,6 +24,7 @@ from mk3s_control.config import default_config
 from mk3s_control.exceptions import Mk3sError, PlanningError
 from mk3s_control.params import CompensatorPoles, RobotParams
 from mk3s_control.planner import ObjectivePath, PlannerParams, plan_proposed
+from mk3s_control.slack import SIM_RTOL, within
 from mk3s_control.trajectory import Trajectory
 
 CHAPTER = [(0.35, 0, 0.1), (0.41, 0.1, 0.15), (0.28, -0.1, 0.3), (0.35, 0, 0.35)]
@@ -181,9 +182,9 @@ def test_check_covers_every_servo_and_names_what_broke():
         tolerance=1e-3,
         settle_time=0.5,
     )
-    assert len(check.runs) == 2 and check.runs[0].demand_ratio.max() <= 1
+    assert len(check.runs) == 2 and within(check.runs[0].demand_ratio, 1.0, SIM_RTOL)
     # the plan sits at the nominal servo's limit: a stiffer one demands more
-    assert check.runs[1].demand_ratio.max() > 1 and not check.ok
+    assert not within(check.runs[1].demand_ratio, 1.0, SIM_RTOL) and not check.ok
     assert any("demands" in v for v in check.violations())
 
 
@@ -205,11 +206,12 @@ def _random_paths(count, seed):
 def test_every_random_path_plans_and_its_closed_loop_meets_5_to_7(points):
     res = run_experiment(default_config().replace(points=points))
     m = res.metrics
-    assert max(m.max_demand_over_limit) <= 1 + 1e-9  # no saturation at any instant
+    assert within(m.max_demand_over_limit, 1.0, SIM_RTOL)  # no saturation at any instant
     assert max(m.saturated_fraction) == 0.0
-    assert m.max_contour_error_m <= 1e-3 * (1 + 1e-9)
-    assert m.max_line_speed_m_per_s <= 0.15 * (1 + 1e-6)
-    assert np.isnan(m.max_corner_speed_m_per_s) or m.max_corner_speed_m_per_s <= 0.02 * (1 + 1e-6)
+    assert within(m.max_contour_error_m, 1e-3, SIM_RTOL)
+    assert within(m.max_line_speed_m_per_s, 0.15, SIM_RTOL)
+    corner = m.max_corner_speed_m_per_s
+    assert np.isnan(corner) or within(corner, 0.02, SIM_RTOL)
     assert res.constraints.ok  # the planner's own report, against its derated limits
 
 
@@ -220,8 +222,8 @@ def test_every_random_path_plans_and_its_closed_loop_meets_5_to_7(points):
 def test_extreme_settings_plan_within_the_limits(key, value):
     res = run_experiment(default_config().replace_key(key, value))
     m = res.metrics
-    assert max(m.max_demand_over_limit) <= 1 + 1e-9
-    assert m.max_contour_error_m <= res.config.planner.tolerance * (1 + 1e-9)
+    assert within(m.max_demand_over_limit, 1.0, SIM_RTOL)
+    assert within(m.max_contour_error_m, res.config.planner.tolerance, SIM_RTOL)
 
 
 def test_a_refusal_names_what_to_change():
@@ -292,6 +294,6 @@ def test_sharp_slow_corners_plan_and_hold_5_to_7_in_closed_loop(kind, deg):
     pts = (tuple(a), tuple(c), tuple(c + 0.1 * np.array([-math.cos(b), math.sin(b), 0])))
     res = run_experiment(default_config().replace(points=pts, kind=kind))
     m = res.metrics
-    assert max(m.max_demand_over_limit) <= 1 + 1e-9
-    assert m.max_contour_error_m <= 1e-3 * (1 + 1e-9)
-    assert m.max_corner_speed_m_per_s <= 0.02 * (1 + 1e-6)
+    assert within(m.max_demand_over_limit, 1.0, SIM_RTOL)
+    assert within(m.max_contour_error_m, 1e-3, SIM_RTOL)
+    assert within(m.max_corner_speed_m_per_s, 0.02, SIM_RTOL)

@@ -13,6 +13,7 @@ import mk3s_control as mk
 from mk3s_control.closedloop.loop import evaluate
 from mk3s_control.planner.geometry import angle_at
 from mk3s_control.planner.nearest import segment_distance
+from mk3s_control.slack import SIM_RTOL, within
 
 
 def _walk(n, seed=0):
@@ -58,7 +59,7 @@ def test_2000_points_plan_and_simulate_within_the_constraints():
         settle_time=cfg.simulation.settle_time,
     )
     rho = cfg.planner.tolerance
-    assert float(loop.contour_error.max()) <= rho * (1 + 1e-9)
+    assert within(float(loop.contour_error.max()), rho, SIM_RTOL)
     # the contour error is the true distance from the path: check samples by brute force
     idx = np.linspace(0, len(loop.t) - 1, 2000).astype(int)
     brute = segment_distance(pts, loop.x[idx], method="brute")

@@ -25,7 +25,7 @@ from mk3s_control import RobotParams
 from mk3s_control.exceptions import MissingDependencyError, Mk3sError, ParameterError
 from mk3s_control.models.kinematics import jacobian
 from mk3s_control.planner import ObjectivePath, PlannerParams, check_constraints
-from mk3s_control.planner.constraints import DEVIATION_RTOL, SPEED_RTOL
+from mk3s_control.slack import PLAN_RTOL, within
 
 CHAPTER = [(0.35, 0, 0.1), (0.41, 0.1, 0.15), (0.28, -0.1, 0.3), (0.35, 0, 0.35)]
 ROBOT = RobotParams()
@@ -135,12 +135,12 @@ def test_chapter_time_per_piece(chapter):
 def test_chapter_violations(chapter):
     _, cmp, _ = chapter
     pv, ov = cmp.planner_violations, cmp.optimal.violations
-    assert np.all(pv.accel_ratio <= 1 + 1e-9)
+    assert within(pv.accel_ratio, 1.0, PLAN_RTOL)
     assert np.max(pv.accel_ratio) >= 1 - 1e-6  # the planner runs at the limit
-    assert pv.speed_ratio <= 1 + SPEED_RTOL
-    assert np.all(ov.accel_ratio <= 1 + TOPPRA_ACCEL_SLACK)
+    assert within(pv.speed_ratio, 1.0, PLAN_RTOL)
+    assert within(ov.accel_ratio, 1.0, TOPPRA_ACCEL_SLACK)
     assert np.max(ov.accel_ratio) >= 1 - 1e-3
-    assert ov.speed_ratio <= 1 + 1e-12  # sdot^2 is linear between grid points
+    assert within(ov.speed_ratio, 1.0, PLAN_RTOL)  # sdot^2 is linear between grid points
     # toppra's own output (a C2 cubic spline in time) is measured too: it cannot follow the
     # jumps of the bang-bang joint accelerations, and overshoots the limit (about 15 %)
     sv = cmp.optimal.spline_violations
@@ -155,12 +155,12 @@ def test_chapter_sampled_trajectory(chapter):
     assert len(traj) == math.ceil(opt.duration / ts - 1e-9) + 1
     np.testing.assert_allclose(traj.qd[[0, -1]], 0, atol=1e-12)
     rep = check_constraints(traj, path, ROBOT, PLANNER)
-    assert np.all(rep.accel_ratio <= 1 + TOPPRA_ACCEL_SLACK)
-    assert rep.max_line_speed <= PLANNER.rated_speed * (1 + SPEED_RTOL)
+    assert within(rep.accel_ratio, 1.0, TOPPRA_ACCEL_SLACK)
+    assert within(rep.max_line_speed, PLANNER.rated_speed, PLAN_RTOL)
     for piece in opt.geometry.pieces:  # each arc at most its own bound min(v_t, cap)
         on = traj.labels == piece.label
-        assert traj.speed[on].max() <= piece.speed_bound * (1 + SPEED_RTOL), piece.label
-    assert rep.max_deviation <= PLANNER.tolerance * (1 + DEVIATION_RTOL)
+        assert within(traj.speed[on], piece.speed_bound, PLAN_RTOL), piece.label
+    assert within(rep.max_deviation, PLANNER.tolerance, PLAN_RTOL)
     assert set(np.unique(traj.labels)) == {g.label for g in opt.geometry.pieces} | {"rest"}
 
 
@@ -178,7 +178,7 @@ def test_slower_arcs_make_a_slower_optimum(chapter):
     path, cmp, _ = chapter
     slow = time_optimal(path, ROBOT, PLANNER, gridpoints=2000, corner_speeds=[0.01, 0.01])
     assert slow.duration > cmp.optimal_time
-    assert np.all(slow.violations.accel_ratio <= 1 + TOPPRA_ACCEL_SLACK)
+    assert within(slow.violations.accel_ratio, 1.0, TOPPRA_ACCEL_SLACK)
     assert slow.geometry.pieces[1].speed_bound == 0.01
 
 
@@ -221,10 +221,10 @@ def test_random_polylines(random_comparisons, index):
     assert cmp.planner_time >= t_star - 2 * err
     assert cmp.planner_time <= PLANNER_RATIO * t_star
     # (5) and (6) exact between the planner's samples (8 points per t_s)
-    assert np.all(cmp.planner_violations.accel_ratio <= 1 + 1e-9)
-    assert cmp.planner_violations.speed_ratio <= 1 + SPEED_RTOL
-    assert np.all(cmp.optimal.violations.accel_ratio <= 1 + TOPPRA_ACCEL_SLACK)
-    assert cmp.optimal.violations.speed_ratio <= 1 + 1e-12
+    assert within(cmp.planner_violations.accel_ratio, 1.0, PLAN_RTOL)
+    assert within(cmp.planner_violations.speed_ratio, 1.0, PLAN_RTOL)
+    assert within(cmp.optimal.violations.accel_ratio, 1.0, TOPPRA_ACCEL_SLACK)
+    assert within(cmp.optimal.violations.speed_ratio, 1.0, PLAN_RTOL)
 
 
 # --------------------------------------------------------------------------- errors

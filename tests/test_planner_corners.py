@@ -11,6 +11,7 @@ from mk3s_control.planner.corners import (
     corner_sampling,
     tangent_corner,
 )
+from mk3s_control.slack import PLAN_RTOL, within
 
 # (A, B, C, rho): the chapter's two corners, a right angle, sharp (15 deg) and shallow corners
 CORNERS = [
@@ -96,7 +97,7 @@ def test_tangent_arc_is_tangent_to_the_objective_lines_and_inside_the_tolerance(
     np.testing.assert_allclose(g.R, chapter_corner(a, b, c, rho).R, atol=1e-12)
     x, tangent, normal = arc_points(g, np.linspace(0, g.angle, 2001))
     dev = np.minimum(line_dist(x, a, b), line_dist(x, c, b))
-    assert dev.max() <= rho * (1 + 1e-9)
+    assert within(dev.max(), rho, PLAN_RTOL)
     assert dev.max() == pytest.approx(rho, rel=1e-6)  # 2001 points: (pi/2000)^2/8 relative
     assert g.max_deviation == pytest.approx(rho, rel=1e-12)
     # arc ends: start at D heading to B, end at E heading to C
@@ -159,8 +160,8 @@ def test_corner_sampling_eq9(radius, beta, speed, ts):
     assert s.n_half * s.delta >= half * (1 - 1e-15)
     assert s.n_half == 1 or (s.n_half - 1) * s.delta < half
     assert s.delta_prime == pytest.approx(half / s.n_half, rel=1e-15)
-    assert s.delta_prime <= s.delta * (1 + 1e-15)
-    assert s.speed <= speed * (1 + 1e-15)
+    assert within(s.delta_prime, s.delta, PLAN_RTOL)
+    assert within(s.speed, speed, PLAN_RTOL)
     assert s.duration == pytest.approx(2 * s.n_half * ts, rel=1e-15)
 
 

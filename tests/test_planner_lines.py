@@ -9,6 +9,7 @@ from mk3s_control import ParameterError, forward_kinematics, inverse_kinematics,
 from mk3s_control.models.kinematics import Arm
 from mk3s_control.planner import PlanningError
 from mk3s_control.planner.lines import plan_line, via_point_run, via_step_time
+from mk3s_control.slack import PLAN_RTOL, within
 
 LINKS = (0.10, 0.25, 0.25)
 AMAX = np.array([0.72, 0.72, 0.72])
@@ -49,7 +50,7 @@ def test_step_time_respects_a_braking_joint():
     t = via_step_time(dq, qd, AMAX)
     assert t > t11
     acc = eq12(dq, qd, t)
-    assert np.all(np.abs(acc) <= AMAX * (1 + 1e-12))
+    assert within(np.abs(acc), AMAX, PLAN_RTOL)
     assert np.max(np.abs(acc) / AMAX) == pytest.approx(1.0, rel=1e-12)
 
 
@@ -143,12 +144,12 @@ def test_plan_line_pieces_are_continuous_and_within_limits(p1, p2, v1, v2, short
     assert "line1/middle" in labels
     # short: the runs are cut below v_r and the middle piece joins them there
     assert (plan.line_speed < 0.999 * 0.15) == short
-    assert plan.line_speed <= 0.15 * (1 - 1e-5) * (1 + 1e-12)
+    assert within(plan.line_speed, 0.15 * (1 - 1e-5), PLAN_RTOL)
     assert plan.middle_profile.speed.max() == plan.line_speed
     samples = _sample(plan)
     u = (p2 - p1) / np.linalg.norm(p2 - p1)
     for p, q, qd, qdd in samples:
-        assert np.all(np.abs(qdd) <= AMAX * (1 + 1e-9)), p.label
+        assert within(np.abs(qdd), AMAX, PLAN_RTOL), p.label
         x = forward_kinematics(q, LINKS)
         w = x - p1
         dev = np.linalg.norm(w - np.outer(w @ u, u), axis=1)

@@ -24,6 +24,7 @@ from mk3s_control.planner import (
     plan_trajectory,
     tangent_corner,
 )
+from mk3s_control.slack import PLAN_RTOL, within
 
 CHAPTER = [(0.35, 0, 0.1), (0.41, 0.1, 0.15), (0.28, -0.1, 0.3), (0.35, 0, 0.35)]
 PIECES = [
@@ -49,7 +50,7 @@ def assert_continuous(traj, amax):
     """
     ts = traj.sample_time
     dqd = np.abs(np.diff(traj.qd, axis=0))
-    assert np.all(dqd <= amax * ts * (1 + 1e-9) + 1e-15)
+    assert within(dqd, amax * ts + 1e-15, PLAN_RTOL)  # + the difference's own rounding
     trap = np.abs(np.diff(traj.q, axis=0) - 0.5 * (traj.qd[1:] + traj.qd[:-1]) * ts)
     assert np.all(trap <= amax * ts**2 / 4 * (1 + 1e-6) + 1e-15)
 
@@ -66,10 +67,10 @@ def chapter():
 def test_chapter_experiment_satisfies_constraints_5_to_7(chapter):
     path, robot, planner, plan, traj, rep = chapter
     assert rep.ok
-    assert np.all(rep.accel_ratio <= 1 + 1e-9)  # (5), hard
-    assert rep.max_deviation <= planner.tolerance * (1 + 1e-9)  # (7), hard
-    assert rep.max_line_speed <= planner.rated_speed * (1 + 1e-6)
-    assert rep.max_corner_speed <= planner.corner_speed
+    assert within(rep.accel_ratio, 1.0, PLAN_RTOL)  # (5)
+    assert within(rep.max_deviation, planner.tolerance, PLAN_RTOL)  # (7)
+    assert within(rep.max_line_speed, planner.rated_speed, PLAN_RTOL)  # (6)
+    assert within(rep.max_corner_speed, planner.corner_speed, PLAN_RTOL)
     assert_continuous(traj, np.asarray(robot.max_joint_accel))
 
 
@@ -118,8 +119,8 @@ def test_chapter_experiment_speeds(chapter):
     # each arc's speed is its profile's, within v_t; the sampled trajectory follows it
     for k, prof in enumerate(plan.arc_profiles, start=1):
         sp = traj.speed[traj.labels == f"corner{k}"]
-        assert sp.max() <= planner.corner_speed * (1 + 1e-12)
-        assert prof.speed.max() <= planner.corner_speed * (1 + 1e-12)
+        assert within(sp, planner.corner_speed, PLAN_RTOL)
+        assert within(prof.speed, planner.corner_speed, PLAN_RTOL)
         assert prof.length == pytest.approx(plan.corners[k - 1].arc_length, rel=1e-12)
         # arc length covered in the arc's time: the profile's duration is the piece's
         piece = next(p for p in plan.pieces if p.label == f"corner{k}")

@@ -18,9 +18,7 @@ from mk3s_control.closedloop.model_error import gain_errors
 from mk3s_control.closedloop.robust_price import largest_gain_uncertainty, price_table
 from mk3s_control.config import ConfigError, default_config
 from mk3s_control.exceptions import ParameterError, PlanningError
-
-RHO_RTOL = 1e-9  # the check's own rounding slack (headroom.ERROR_RTOL, DEMAND_RTOL)
-SPEED_RTOL = 1e-6  # the planner's speed slack (headroom.SPEED_RTOL)
+from mk3s_control.slack import SIM_RTOL, within
 
 
 def _with_g(g):
@@ -55,14 +53,14 @@ def _violations(plan, loop):
     c = plan.config.planner
     out = []
     ratio = loop.response.peak_demand.max(axis=0) / loop.accel_max
-    if np.any(ratio > 1 + RHO_RTOL):
+    if not within(ratio, 1.0, SIM_RTOL):
         out.append(f"demand {ratio.max():.4f}")
-    if loop.contour_error.max() > c.tolerance * (1 + RHO_RTOL):
+    if not within(loop.contour_error, c.tolerance, SIM_RTOL):
         out.append(f"error {loop.contour_error.max() / c.tolerance:.4f} rho")
     on_arc = np.char.startswith(loop.where.astype(str), "corner")
-    if loop.speed[~on_arc].max() > c.rated_speed * (1 + SPEED_RTOL):
+    if not within(loop.speed[~on_arc], c.rated_speed, SIM_RTOL):
         out.append("line speed")
-    if on_arc.any() and loop.speed[on_arc].max() > c.corner_speed * (1 + SPEED_RTOL):
+    if on_arc.any() and not within(loop.speed[on_arc], c.corner_speed, SIM_RTOL):
         out.append("arc speed")
     return out
 
@@ -224,8 +222,8 @@ def test_motion_time_non_decreasing_in_g():
     assert times == sorted(times)
     assert times[0] == plan_experiment(default_config()).trajectory.duration  # g = 0 is "none"
     for r in rows:
-        assert r.worst_contour_error_m <= 1e-3 * (1 + RHO_RTOL)
-        assert r.worst_demand_ratio <= 1 + RHO_RTOL
+        assert within(r.worst_contour_error_m, 1e-3, SIM_RTOL)
+        assert within(r.worst_demand_ratio, 1.0, SIM_RTOL)
 
 
 @pytest.mark.slow

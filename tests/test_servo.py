@@ -12,6 +12,7 @@ from mk3s_control import (
     servo_nlsys,
     servo_tf,
 )
+from mk3s_control.slack import PLAN_RTOL, within
 
 # python-control's default solve_ivp tolerances (rtol 1e-3) are too loose to compare models
 TIGHT = {"rtol": 1e-10, "atol": 1e-12, "method": "LSODA"}
@@ -92,7 +93,7 @@ def test_saturated_step_is_a_constant_acceleration_parabola():
         servo_nlsys(kp, kv, amax), t, np.ones_like(t), solve_ivp_kwargs=TIGHT
     )
     theta, omega, alpha = res.outputs
-    assert np.abs(alpha).max() <= amax * (1 + 1e-12)
+    assert within(np.abs(alpha), amax, PLAN_RTOL)  # clipped: rounding only
     at_limit = np.flatnonzero(alpha < amax * (1 - 1e-9))[0]
     assert t[at_limit] > 0.5  # the saturated phase lasts a while
     sl = slice(0, at_limit)

@@ -18,6 +18,7 @@ from schema_values import invalid_values, valid_values
 from mk3s_control import sweep as sw
 from mk3s_control.cli.app import main
 from mk3s_control.config import all_keys, config_from_dict, default_config
+from mk3s_control.slack import SIM_RTOL, within
 from mk3s_control.sweep import (
     SweepError,
     SweepInterrupted,
@@ -236,8 +237,10 @@ def test_api_table_best_and_plot():
     (best,) = res.best(1)
     assert best["feasible"] and best["motion_time_s"] == feas["motion_time_s"].min()
     for r in res.ok():
-        ok_sat = max(r[f"max_demand_over_limit_j{j}"] for j in (1, 2, 3)) <= 1.0
-        assert r["feasible"] == (ok_sat and r["max_contour_error_m"] <= r["tolerance_m"])
+        demand = [r[f"max_demand_over_limit_j{j}"] for j in (1, 2, 3)]
+        error = r["max_contour_error_m"]
+        kept = within(demand, 1.0, SIM_RTOL) and within(error, r["tolerance_m"], SIM_RTOL)
+        assert r["feasible"] == kept
     from mk3s_control.sweep.plots import plot_sweep
 
     figs = plot_sweep(res)

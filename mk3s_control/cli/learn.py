@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mk3s_control.cli.console import log
+from mk3s_control.slack import SIM_RTOL, within
 
 if TYPE_CHECKING:
     from mk3s_control.realarm.trials import TrialRecord
@@ -146,7 +147,7 @@ def _broken(records, rho) -> list:
         which = "trial" if len(sat) == 1 else "trials"
         out.append(f"{which} {', '.join(map(str, sat))} saturated a joint")
     last = records[-1].metrics.max_contour_error_m
-    if last > rho:
+    if not within(last, rho, SIM_RTOL):
         out.append(
             f"the last trial's max contour error {1e3 * last:.4g} mm > tolerance {1e3 * rho:g} mm"
         )

@@ -24,6 +24,7 @@ from mk3s_control.closedloop.loop import ClosedLoopResult, evaluate, nearest_lab
 from mk3s_control.exceptions import ParameterError
 from mk3s_control.models.kinematics import Arm
 from mk3s_control.params import RobotParams
+from mk3s_control.slack import SIM_RTOL, within
 
 if TYPE_CHECKING:
     from mk3s_control.params import CompensatorPoles
@@ -280,10 +281,10 @@ class BoxSearch:
 
     @property
     def interior_worse(self) -> bool:
-        """Whether a point between the corners beat them (demand or error)."""
-        return bool(
-            np.any(self.worst_demand > self.corner_demand * (1 + 1e-9))
-            or self.worst_error > self.corner_error * (1 + 1e-9)
+        """Whether a point between the corners beat them (demand or error), past ``SIM_RTOL``."""
+        return not (
+            within(self.worst_demand, self.corner_demand, SIM_RTOL)
+            and within(self.worst_error, self.corner_error, SIM_RTOL)
         )
 
 

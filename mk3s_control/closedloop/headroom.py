@@ -56,6 +56,7 @@ from mk3s_control.closedloop.loop import ClosedLoopResult
 from mk3s_control.exceptions import PlanningError
 from mk3s_control.params import CompensatorPoles, RobotParams
 from mk3s_control.planner import AccelLimits, ObjectivePath, PlannerParams, plan_proposed
+from mk3s_control.slack import SIM_RTOL, within
 
 if TYPE_CHECKING:
     from mk3s_control.config import Config
@@ -79,10 +80,6 @@ __all__ = [
 DELTA = 1e-3
 #: Re-plans after a failed closed-loop check before refusing.
 MAX_REFINEMENTS = 8
-#: Relative slack of the checks: rounding only (the speed: the plan's own SPEED_RTOL).
-DEMAND_RTOL = 1e-9
-SPEED_RTOL = 1e-6
-ERROR_RTOL = 1e-9
 
 
 def accel_headroom(config: Config) -> np.ndarray:
@@ -334,19 +331,18 @@ class ClosedLoopCheck:
 
     @property
     def demand_ok(self) -> bool:
-        """No servo saturates at any instant."""
-        return bool(np.all(self.demand_ratio <= 1.0 + DEMAND_RTOL))
+        """No servo saturates at any instant (within :data:`~mk3s_control.slack.SIM_RTOL`)."""
+        return within(self.demand_ratio, 1.0, SIM_RTOL)
 
     @property
     def speed_ok(self) -> bool:
-        """Constraint (6) holds on every servo's run."""
-        lim = 1.0 + SPEED_RTOL
-        return self.line_speed_ratio <= lim and self.arc_speed_ratio <= lim
+        """Constraint (6) holds on every servo's run (within ``SIM_RTOL``)."""
+        return within([self.line_speed_ratio, self.arc_speed_ratio], 1.0, SIM_RTOL)
 
     @property
     def error_ok(self) -> bool:
-        """Constraint (7) holds on every servo's run."""
-        return self.error_ratio <= 1.0 + ERROR_RTOL
+        """Constraint (7) holds on every servo's run (within ``SIM_RTOL``)."""
+        return within(self.error_ratio, 1.0, SIM_RTOL)
 
     @property
     def ok(self) -> bool:
@@ -357,13 +353,13 @@ class ClosedLoopCheck:
         """One phrase per broken constraint, with how far (empty when :attr:`ok`)."""
         out = []
         for j, r in enumerate(self.demand_ratio):
-            if r > 1.0 + DEMAND_RTOL:
+            if not within(r, 1.0, SIM_RTOL):
                 out.append(f"joint {j + 1} demands {r:.4g} times its acceleration limit")
-        if self.line_speed_ratio > 1.0 + SPEED_RTOL:
+        if not within(self.line_speed_ratio, 1.0, SIM_RTOL):
             out.append(f"the line speed reaches {self.line_speed_ratio:.6g} v_r")
-        if self.arc_speed_ratio > 1.0 + SPEED_RTOL:
+        if not within(self.arc_speed_ratio, 1.0, SIM_RTOL):
             out.append(f"the arc speed reaches {self.arc_speed_ratio:.6g} v_t")
-        if self.error_ratio > 1.0 + ERROR_RTOL:
+        if not within(self.error_ratio, 1.0, SIM_RTOL):
             out.append(f"the contour error reaches {self.error_ratio:.6g} rho")
         return out
 
@@ -598,9 +594,9 @@ MAX_SERVO_SHARE = 0.9
 
 def _slower(planner: PlannerParams, check: ClosedLoopCheck, gain: float) -> PlannerParams:
     changes = {}
-    if check.line_speed_ratio > 1.0 + SPEED_RTOL:
+    if not within(check.line_speed_ratio, 1.0, SIM_RTOL):
         changes["rated_speed"] = planner.rated_speed / (1.0 + gain * (check.line_speed_ratio - 1))
-    if check.arc_speed_ratio > 1.0 + SPEED_RTOL:
+    if not within(check.arc_speed_ratio, 1.0, SIM_RTOL):
         vt = planner.corner_speed_limit / (1.0 + gain * (check.arc_speed_ratio - 1.0))
         changes["corner_speed"] = vt
     rated = changes.get("rated_speed", planner.rated_speed)

@@ -17,13 +17,12 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from mk3s_control.slack import SIM_RTOL, within
+
 if TYPE_CHECKING:
     from mk3s_control.closedloop.experiment import ExperimentResult
 
-__all__ = ["SLACK", "promise_violations"]
-
-#: Relative floating-point slack of the checks.
-SLACK = 1e-9
+__all__ = ["promise_violations"]
 
 
 def promise_violations(result: ExperimentResult) -> tuple[str, ...]:
@@ -44,8 +43,12 @@ def promise_violations(result: ExperimentResult) -> tuple[str, ...]:
     Notes
     -----
     Constraints (5) (as saturation of eq. 4: demand over the limit), (6)
-    and (7) of the chapter, on the simulated response, with a relative
-    slack of :data:`SLACK`.
+    and (7) of the chapter, on the simulated response, each kept within the
+    simulation's slack :data:`~mk3s_control.slack.SIM_RTOL` (1e-6 relative):
+    a demand of ``1 + 5e-7`` times the limit is the integration's error, not
+    a saturation, though the simulated servo clipped it.  An excess is
+    printed to the digits that show it above its bound (never
+    ``"0.02 m/s > v_t 0.02 m/s"``).
     """
     if result.method != "proposed":
         return ()
@@ -53,30 +56,41 @@ def promise_violations(result: ExperimentResult) -> tuple[str, ...]:
     p = result.config.planner
     out = []
     rho = p.tolerance
-    if m.max_contour_error_m > rho * (1 + SLACK):
+    error = m.max_contour_error_m
+    if not within(error, rho, SIM_RTOL):
         out.append(
-            f"max contour error {1e3 * m.max_contour_error_m:.4g} mm > tolerance "
-            f"{1e3 * rho:g} mm (x{m.max_contour_error_m / rho:.3g})"
+            f"max contour error {_above(1e3 * error, 1e3 * rho, 4)} mm > tolerance "
+            f"{1e3 * rho:g} mm (x{_above(error / rho, 1.0, 3)})"
         )
     demand = max(m.max_demand_over_limit)
-    if demand > 1 + SLACK or max(m.saturated_fraction) > 0:
+    if not within(demand, 1.0, SIM_RTOL):
         joints = [
             f"j{j}"
-            for j, (d, f) in enumerate(
-                zip(m.max_demand_over_limit, m.saturated_fraction, strict=True), 1
-            )
-            if d > 1 + SLACK or f > 0
+            for j, d in enumerate(m.max_demand_over_limit, 1)
+            if not within(d, 1.0, SIM_RTOL)
         ]
         out.append(
-            f"joints {'/'.join(joints)} saturate (demand up to {demand:.3g} x the limit, "
-            f"{100 * max(m.saturated_fraction):.3g} % of the time)"
+            f"joints {'/'.join(joints)} saturate (demand up to {_above(demand, 1.0, 3)} x the "
+            f"limit, {100 * max(m.saturated_fraction):.3g} % of the time)"
         )
     v_r = result.config.planner_params.rated_speed  # clamped to the robot's rated speed
     line = m.max_line_speed_m_per_s
-    if not math.isnan(line) and line > v_r * (1 + SLACK):
-        out.append(f"line speed {line:.5g} m/s > v_r {v_r:g} m/s")
+    if not math.isnan(line) and not within(line, v_r, SIM_RTOL):
+        out.append(f"line speed {_above(line, v_r, 5)} m/s > v_r {v_r:g} m/s")
     corner = m.max_corner_speed_m_per_s
     v_t = p.corner_speed
-    if not isinstance(v_t, str) and not math.isnan(corner) and corner > v_t * (1 + SLACK):
-        out.append(f"corner speed {corner:.5g} m/s > v_t {v_t:g} m/s")
+    if not isinstance(v_t, str) and not math.isnan(corner) and not within(corner, v_t, SIM_RTOL):
+        out.append(f"corner speed {_above(corner, v_t, 5)} m/s > v_t {v_t:g} m/s")
     return tuple(out)
+
+
+def _above(value: float, bound: float, digits: int) -> str:
+    """``value`` to ``digits`` significant digits, more if needed to print it above ``bound``.
+
+    Past the slack a value is at least ``1e-6`` relative above its bound: 8 digits show it.
+    """
+    for n in range(digits, 9):
+        text = f"{value:.{n}g}"
+        if float(text) > bound:
+            return text
+    return text

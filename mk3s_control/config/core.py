@@ -22,6 +22,7 @@ from mk3s_control.config.tables import (
     SimulationConfig,
 )
 from mk3s_control.params import CompensatorPoles, RobotParams
+from mk3s_control.slack import PLAN_RTOL, within
 
 if TYPE_CHECKING:
     from mk3s_control.models.real_servo import ServoEffects
@@ -360,15 +361,11 @@ class Config:
         names = [f.name for f in dataclasses.fields(PlannerParams)]
         values = {n: getattr(self.planner, n) for n in names}
         v_robot = self.robot_params.rated_speed
-        if values["rated_speed"] > v_robot * (1 + _RATED_SLACK):  # constraint (6): the robot's
+        if not within(values["rated_speed"], v_robot, PLAN_RTOL):  # constraint (6): the robot's
             values["rated_speed"] = v_robot
             if values["corner_speed"] != "auto" and values["corner_speed"] > v_robot:
                 values["corner_speed"] = v_robot
         return PlannerParams(**values)
-
-
-#: Relative slack of the rated-speed rule (the defaults agree to rounding: 0.15 m/s both).
-_RATED_SLACK = 1e-9
 
 
 def _plain(value: Any) -> Any:

@@ -15,17 +15,11 @@ from mk3s_control.planner.params import PlannerParams
 from mk3s_control.planner.path import ObjectivePath
 from mk3s_control.planner.problem import PlanningProblem
 from mk3s_control.runs import value_runs
+from mk3s_control.slack import PLAN_RTOL, within
 from mk3s_control.trajectory import Trajectory
 
 __all__ = ["AtLimitInterval", "ConstraintReport", "check_constraints"]
 
-#: Relative slack of the hard constraints (5) and (7): rounding only.
-ACCEL_RTOL = 1e-9
-DEVIATION_RTOL = 1e-9
-#: Relative slack of (6).  The junction blends of the middle pieces change the
-#: speed to second order in the velocity mismatch they remove
-#: (``(2/9) |w|^2 / v_r``, about 1e-9 relative with 1 mm via spacing).
-SPEED_RTOL = 1e-6
 #: A joint counts as "at its limit" when ``|qdd| >= (1 - AT_LIMIT_RTOL) qdd_max``.
 AT_LIMIT_RTOL = 1e-6
 #: The same against a limit that falls with the joint speed: a via step meets it at its
@@ -96,21 +90,24 @@ class ConstraintReport:
 
     @property
     def accel_ok(self) -> bool:
-        """Constraint (5) holds to relative 1e-9."""
-        return bool(np.all(self.accel_ratio <= 1.0 + ACCEL_RTOL))
+        """Constraint (5) holds within :data:`~mk3s_control.slack.PLAN_RTOL`."""
+        return within(self.accel_ratio, 1.0, PLAN_RTOL)
 
     @property
     def speed_ok(self) -> bool:
-        """Constraint (6) holds to relative 1e-6 (see ``SPEED_RTOL``)."""
-        corner = math.isnan(self.max_corner_speed) or (
-            self.max_corner_speed <= self.corner_speed * (1.0 + SPEED_RTOL)
+        """Constraint (6) holds within :data:`~mk3s_control.slack.PLAN_RTOL`."""
+        line = math.isnan(self.max_line_speed) or within(
+            self.max_line_speed, self.rated_speed, PLAN_RTOL
         )
-        return bool(self.max_line_speed <= self.rated_speed * (1.0 + SPEED_RTOL) and corner)
+        corner = math.isnan(self.max_corner_speed) or within(
+            self.max_corner_speed, self.corner_speed, PLAN_RTOL
+        )
+        return line and corner
 
     @property
     def deviation_ok(self) -> bool:
-        """Constraint (7) holds to relative 1e-9."""
-        return bool(self.max_deviation <= self.tolerance * (1.0 + DEVIATION_RTOL))
+        """Constraint (7) holds within :data:`~mk3s_control.slack.PLAN_RTOL`."""
+        return within(self.max_deviation, self.tolerance, PLAN_RTOL)
 
     @property
     def ok(self) -> bool:
@@ -154,7 +151,10 @@ def check_constraints(
     Parameters
     ----------
     traj : Trajectory
-        Planned (or simulated) trajectory.
+        Planned (or simulated) trajectory.  The report's ``*_ok`` use the
+        planned slack; hold a simulated one's figures to
+        :data:`~mk3s_control.slack.SIM_RTOL` with
+        :func:`~mk3s_control.slack.within`.
     path : ObjectivePath
         Objective path ``O(s)`` the deviation is measured from.
     robot : RobotParams
@@ -180,7 +180,9 @@ def check_constraints(
     -----
     (5) ``|thetadd_j| <= thetadd_j^max``; (6) ``v <= v_r`` on lines and
     ``v <= v_t^max`` on rounded corners (samples labelled ``corner*``);
-    (7) ``e <= rho`` with ``e`` the distance from the polyline.  The
+    (7) ``e <= rho`` with ``e`` the distance from the polyline; the report's
+    ``*_ok`` hold each within :data:`~mk3s_control.slack.PLAN_RTOL` (rounding
+    only: a planned value keeps its bound to a few ulps).  The
     at-limit runs show the chapter's claim (arrows N1-N6 of Fig. 6) that
     some joint runs at its limit throughout every forward and reverse piece.
     """

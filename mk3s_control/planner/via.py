@@ -23,14 +23,14 @@ from mk3s_control.exceptions import ParameterError, PlanningError
 from mk3s_control.models.kinematics import Arm
 from mk3s_control.planner.limits import SPEED_SHARE, AccelLimits
 from mk3s_control.planner.merge import Piece
+from mk3s_control.slack import PLAN_RTOL, within
 
 __all__ = ["via_step_time", "ViaPointRun", "via_point_run", "ViaPiece"]
 
 #: Sub-samples per via step for the speed profile and the deviation.
 _SUBSTEPS = 8
-#: Relative slack on the joint acceleration limit allowed for rounding in eq. (12).
-_ACCEL_ROUNDING = 1e-12
-#: Rounding of eq. (12) beyond that slack, in units of ``eps (|dq| + |qd| t) / t^2``.
+#: Rounding of eq. (12) beyond the planned slack (``PLAN_RTOL``), in units of
+#: ``eps (|dq| + |qd| t) / t^2``.
 _ROUNDING_ULPS = 64
 _EPS = float(np.finfo(float).eps)
 #: Step-time iterations for a speed-dependent limit (1-2 are needed).
@@ -365,7 +365,7 @@ def _run(q_via, qd0, limits: AccelLimits, arm, stop) -> ViaPointRun:
         ]
 
     static = [s0 * a0, s1 * a1, s2 * a2]
-    tol = 1.0 + _ACCEL_ROUNDING
+    tol = 1.0 + PLAN_RTOL  # slack.within(|acc|, need, PLAN_RTOL), written out (the hot loop)
     for k in range(len(qv) - 1):
         q0, q1 = qv[k], qv[k + 1]
         dq = [q1[0] - q0[0], q1[1] - q0[1], q1[2] - q0[2]]
@@ -438,10 +438,10 @@ def _rounded(k, acc, need, dq, w, t):
     """
     out = list(acc)
     for j in range(3):
-        if abs(acc[j]) <= need[j] * (1.0 + _ACCEL_ROUNDING):
+        if within(abs(acc[j]), need[j], PLAN_RTOL):
             continue
         slack = _ROUNDING_ULPS * _EPS * (abs(dq[j]) + abs(w[j]) * t) / (t * t)
-        if abs(acc[j]) > need[j] * (1.0 + _ACCEL_ROUNDING) + slack:
+        if abs(acc[j]) > need[j] * (1.0 + PLAN_RTOL) + slack:
             raise PlanningError(
                 f"via step {k}: eq. (12) acceleration {acc[j]!r} rad/s^2 of joint {j + 1} over "
                 f"its limit {need[j]!r} (a defect; try another planner.via_spacing)"

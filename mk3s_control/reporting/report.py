@@ -28,6 +28,7 @@ from mk3s_control.config import Config, all_keys, config_lines, default_config
 from mk3s_control.exceptions import ParameterError
 from mk3s_control.fileio import atomic_write_bytes
 from mk3s_control.reporting.pages import optimal_lines, plan_block, robustness_table, table_pages
+from mk3s_control.slack import SIM_RTOL, within
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -271,12 +272,12 @@ def report_notes(
             notes.append(f"accel_headroom = {mode:g}: planned at the limit / {mode:g}.")
         m = res.metrics
         rho = config.planner.tolerance
-        within = "within" if m.max_contour_error_m <= rho else "EXCEEDS"
+        kept = "within" if within(m.max_contour_error_m, rho, SIM_RTOL) else "EXCEEDS"
         notes.append(
             "Measured on the proposed run: demand / limit "
             f"{_per_joint(m.max_demand_over_limit, '{:.3f}')}, "
             f"saturated {_per_joint(100 * np.asarray(m.saturated_fraction), '{:.1f}')} % of the "
-            f"motion; max contour error {1e3 * m.max_contour_error_m:.3f} mm, {within} the "
+            f"motion; max contour error {1e3 * m.max_contour_error_m:.3f} mm, {kept} the "
             f"tolerance rho = {1e3 * rho:g} mm; max speed on lines "
             f"{m.max_line_speed_m_per_s:.4f} m/s (v_r = {config.planner.rated_speed:g} m/s)."
         )

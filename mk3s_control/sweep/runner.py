@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 from mk3s_control.config.schema import is_real
 from mk3s_control.exceptions import Mk3sError
 from mk3s_control.fileio import atomic_write_text, check_writable, folder_lock
+from mk3s_control.slack import SIM_RTOL, within
 from mk3s_control.sweep.parse import load_sweep_spec, sweep_spec
 from mk3s_control.sweep.results import (
     RESULTS_FILE,
@@ -114,8 +115,8 @@ def evaluate_setting(setting: Setting) -> dict:
             d["tolerance_m"] = config.planner.tolerance
             for key in METRIC_COLUMNS:
                 metrics[key] = float("nan") if d[key] is None else float(d[key])
-            feasible = max(m.max_demand_over_limit) <= 1.0 and (
-                m.max_contour_error_m <= config.planner.tolerance
+            feasible = within(m.max_demand_over_limit, 1.0, SIM_RTOL) and within(
+                m.max_contour_error_m, config.planner.tolerance, SIM_RTOL
             )
             row.update(status="ok", **metrics, feasible=bool(feasible), error="")
     msgs = dict.fromkeys(_one_line(f"{w.category.__name__}: {w.message}") for w in caught)

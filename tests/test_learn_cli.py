@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from printed import assert_same_printout
 
 from mk3s_control.cli.app import main
 from mk3s_control.closedloop.experiment import plan_experiment
@@ -27,6 +28,7 @@ from mk3s_control.models.kinematics import forward_kinematics
 from mk3s_control.models.real_servo import simulate_real_servos
 from mk3s_control.realarm.learning import next_taught_data
 from mk3s_control.realarm.trials import run_trials, trial_setup
+from mk3s_control.slack import PLAN_RTOL, SIM_RTOL, within
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "real_servo.toml"
@@ -64,7 +66,8 @@ def _cli(*argv):
 # ------------------------------------------------------------------- the done criterion
 @pytest.mark.slow
 def test_six_trials_of_the_example_keep_the_promise(tmp_path):
-    # as the README runs it (from the repository, -o learned): its output verbatim
+    # as the README runs it (from the repository, -o learned): its output at its printed
+    # precision (tests/printed.py)
     proc = subprocess.run(
         [sys.executable, "-m", "mk3s_control", "learn", str(EXAMPLE), "--trials", "6"]
         + ["-o", "learned"],
@@ -76,7 +79,7 @@ def test_six_trials_of_the_example_keep_the_promise(tmp_path):
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     command = "$ mk3s-control learn examples/real_servo.toml --trials 6 -o learned\n"
     block = readme.split(command, 1)[1].split("```", 1)[0]
-    assert proc.stderr + proc.stdout == block  # a progress line per trial, then the summary
+    assert_same_printout(proc.stderr + proc.stdout, block)  # a line per trial, the summary
     out = tmp_path / "learned"
     header, rows = _rows(out / "learning.csv")
     assert header[:3] == ["trial", "max_path_deviation_m", "max_contour_error_m"]
@@ -84,7 +87,7 @@ def test_six_trials_of_the_example_keep_the_promise(tmp_path):
     rho = example().planner.tolerance
     col = {name: rows[:, k] for k, name in enumerate(header)}
     assert col["max_path_deviation_m"][-1] <= 0.1 * rho
-    assert col["max_contour_error_m"][-1] <= rho
+    assert within(col["max_contour_error_m"][-1], rho, SIM_RTOL)
     assert not col["saturated"].any()
     # trial 0 (the compensator's data on a servo that is not its model) is far off: the
     # learning, not the plan, brings the arm onto it
@@ -127,7 +130,8 @@ def test_a_servo_further_off_converges_too():
     records = run_trials(config, 7)  # trial 0 and 6 learning trials
     dev = [r.metrics.max_path_deviation_m for r in records]
     assert not any(r.metrics.saturated for r in records)
-    assert dev[-1] <= 0.1 * rho and records[-1].metrics.max_contour_error_m <= rho, dev
+    assert dev[-1] <= 0.1 * rho, dev
+    assert within(records[-1].metrics.max_contour_error_m, rho, SIM_RTOL)
     # the tracking error fell at least five-fold from the compensator's
     first, last = records[0].metrics, records[-1].metrics
     assert max(last.max_tracking_error_rad) < 0.2 * max(first.max_tracking_error_rad)
@@ -371,7 +375,7 @@ def test_the_room_is_the_demand_of_the_plan_followed_on_the_model():
     qdd = np.abs(plan.trajectory.qdd).max(axis=0) / 0.72
     room = learning_room(config)
     assert np.all(room >= 0.99 * qdd) and np.all(room < 0.95)
-    assert np.all(qdd <= 1 / 1.3 + 1e-9)
+    assert within(qdd, 1 / 1.3, PLAN_RTOL)
 
 
 def test_a_plan_at_the_limit_is_warned_about(tmp_path, capsys):

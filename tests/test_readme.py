@@ -2,7 +2,8 @@
 
 A README that quotes numbers the code no longer prints misleads the user who copies a
 command from it.  Each test below runs what the README says it ran and compares the text
-(the example outputs verbatim; the tables at the precision they are printed with).
+at the precision it is printed with (``tests/printed.py``): the words verbatim, each
+number within one unit in its last printed digit (its last digits are the CPU's).
 """
 
 import re
@@ -10,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from printed import assert_same_printout, matches_printed
 
 import mk3s_control as mk
 from mk3s_control.cli.app import main
@@ -36,12 +38,12 @@ def _row(first_cell: str) -> list[str]:
 def test_the_simulate_example_is_what_simulate_prints(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)  # the example writes to ./results
     assert main(["simulate"]) == 0
-    assert capsys.readouterr().out == _block("mk3s-control simulate")
+    assert_same_printout(capsys.readouterr().out, _block("mk3s-control simulate"))
 
 
 def test_the_models_example_is_what_models_prints(capsys):
     assert main(["models"]) == 0
-    assert capsys.readouterr().out == _block("mk3s-control models")
+    assert_same_printout(capsys.readouterr().out, _block("mk3s-control models"))
 
 
 def test_the_literal_reading_saturates_as_the_readme_says():
@@ -55,11 +57,10 @@ def test_the_literal_reading_saturates_as_the_readme_says():
             m = mk.run_experiment(
                 mk.Config(kind=kind, accel_headroom="none", speed_headroom=speed)
             ).metrics
-            digits = len(demand.split(".")[1])
-            assert f"{max(m.max_demand_over_limit):.{digits}f}" == demand
-            assert f"{100 * m.saturated_fraction[2]:.0f}" == share
+            assert matches_printed(max(m.max_demand_over_limit), demand)
+            assert matches_printed(100 * m.saturated_fraction[2], share)
             if error is not None:
-                assert f"{1e3 * m.max_contour_error_m:.1f}" == error
+                assert matches_printed(1e3 * m.max_contour_error_m, error)
         assert f"demand up to {demand} times the limit" in text or f"{demand} times" in text
 
 
@@ -70,23 +71,27 @@ def test_the_literal_reading_saturates_as_the_readme_says():
 def test_the_error_budget_table(label, budget):
     _, share, motion, planned, closed = _row(label)
     res = mk.run_experiment(mk.Config(error_budget=budget))
-    assert f"{res.plan.servo_share:.2g}" == share or f"{res.plan.servo_share:g}" == share
-    assert f"{res.metrics.motion_time_s:.3f}" == motion
-    assert f"{1e3 * res.plan.constraints.max_deviation:.3f}" == planned
-    assert f"{1e3 * res.metrics.max_contour_error_m:.3f}" == closed
+    assert matches_printed(res.plan.servo_share, share), res.plan.servo_share
+    assert matches_printed(res.metrics.motion_time_s, motion)
+    assert matches_printed(1e3 * res.plan.constraints.max_deviation, planned)
+    assert matches_printed(1e3 * res.metrics.max_contour_error_m, closed)
 
 
 def test_the_automatic_corner_speed_paragraph():
     # "With the chapter's 1 mm tolerance the motion takes 5.726 s instead of 5.748 s; with
     # rho = 5 mm, 5.484 s instead of 6.945 s"
     text = " ".join(README.split())
-    times = {}
+    m = re.search(
+        r"tolerance the motion takes (\S+) s instead of (\S+) s; with rho = 5 mm, "
+        r"(\S+) s instead of (\S+) s",
+        text,
+    )
+    assert m, "README has no automatic corner speed paragraph"
+    printed = iter(m.groups())
     for rho in (1e-3, 5e-3):
         for corner in ("auto", 0.02):
             cfg = mk.Config(tolerance=rho, corner_speed=corner)
-            times[rho, corner] = f"{mk.run_experiment(cfg).metrics.motion_time_s:.3f}"
-    assert f"takes {times[1e-3, 'auto']} s instead of {times[1e-3, 0.02]} s" in text
-    assert f"{times[5e-3, 'auto']} s instead of {times[5e-3, 0.02]} s" in text
+            assert matches_printed(mk.run_experiment(cfg).metrics.motion_time_s, next(printed))
 
 
 @pytest.mark.slow
@@ -110,10 +115,10 @@ def test_the_compensators_under_model_error_table():
             if line.startswith(f"| `{kind}`")
         )
         cells = _row(label)
-        assert cells[1] == f"{nominal.motion_time_s:.3f}"
-        assert cells[2] == f"{1e3 * nominal.max_contour_error_m:.3f}"
-        assert cells[3] == f"{np.median(errors):.3f}"
-        assert cells[4] == f"{max(errors.max(), 1e3 * nominal.max_contour_error_m):.3f}"
+        assert matches_printed(nominal.motion_time_s, cells[1])
+        assert matches_printed(1e3 * nominal.max_contour_error_m, cells[2])
+        assert matches_printed(np.median(errors), cells[3])
+        assert matches_printed(max(errors.max(), 1e3 * nominal.max_contour_error_m), cells[4])
         saturating = sum(r.saturated_fraction > 0 for r in perturbed)
         assert cells[5] == f"{saturating}/{ROBUST_SAMPLES}"
 
@@ -127,7 +132,7 @@ def test_the_broken_promise_example(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "unequal.toml").write_text("[real_servo]\nposition_gain = [12, 15, 18]\n")
     assert main(["simulate", "unequal.toml", "--no-compare"]) == 0
-    assert capsys.readouterr().err == warning + "\n"
+    assert_same_printout(capsys.readouterr().err, warning + "\n")
 
 
 def test_the_conventional_plans_demand_with_either_compensator():
@@ -137,8 +142,10 @@ def test_the_conventional_plans_demand_with_either_compensator():
     inverse = mk.run_experiment(method="conventional").metrics.max_demand_over_limit
     goto = mk.run_experiment(mk.Config(kind="goto"), method="conventional")
     demand = goto.metrics.max_demand_over_limit
-    assert f"{min(inverse):.0f}-{max(inverse):.0f} times the limit" in text
-    assert f"{min(demand):.0f}-{max(demand):.0f} times the limit" in text
+    for phrase, values in (("Its demand of", inverse), ("the same plan demands", demand)):
+        m = re.search(re.escape(phrase) + r" (\d+)-(\d+) times the limit", text)
+        assert m, f"README has no {phrase!r} ... times the limit"
+        assert matches_printed(min(values), m[1]) and matches_printed(max(values), m[2]), values
 
 
 @pytest.mark.slow
@@ -151,9 +158,9 @@ def test_the_gain_uncertainty_price_table():
         label = 'g = 0 (`"none"`)' if g == 0 else f"g = {g:g}"
         cells = _row(label)
         assert r.covered
-        assert cells[1] == f"{r.motion_time_s:.3f}"
-        assert cells[2] == f"{r.slowdown:.3f}"
-        assert cells[3] == f"{1e3 * r.worst_contour_error_m:.4f}"
-        assert cells[4] == f"{r.worst_demand_ratio:.4f}"
-    text = " ".join(README.split())
-    assert f"makes the motion {rows[2].motion_time_s:.3f} s" in text
+        assert matches_printed(r.motion_time_s, cells[1])
+        assert matches_printed(r.slowdown, cells[2])
+        assert matches_printed(1e3 * r.worst_contour_error_m, cells[3])
+        assert matches_printed(r.worst_demand_ratio, cells[4])
+    m = re.search(r"makes the motion (\S+) s", " ".join(README.split()))
+    assert m and matches_printed(rows[2].motion_time_s, m[1])

@@ -31,6 +31,8 @@ from mk3s_control.config import default_config
 from mk3s_control.exceptions import Mk3sError, PlanningError
 from mk3s_control.optimal import plan_violations, time_optimal
 from mk3s_control.planner import ObjectivePath, PlannerParams, build_proposed_plan, plan_proposed
+from mk3s_control.slack import SIM_RTOL, within
+from mk3s_control.slack import format_excess as excess
 
 CHAPTER = [(0.35, 0, 0.1), (0.41, 0.1, 0.15), (0.28, -0.1, 0.3), (0.35, 0, 0.35)]
 GRIDS = (250, 500, 1000, 2000, 4000, 8000)
@@ -80,7 +82,8 @@ def chapter_table():
         print(
             f"{name:<34} {ms:>12.1f} {ms / (1e3 * t_plan):>6.1f} {dur:>10.4f} {err} "
             f"{plan.duration / dur:>9.5f} "
-            f"{viol.accel_ratio.max() - 1:>+9.1e} {viol.speed_ratio - 1:>+9.1e} {spline:>12}"
+            f"{excess(viol.accel_ratio.max() - 1):>9} {excess(viol.speed_ratio - 1):>9} "
+            f"{spline:>12}"
         )
 
     line("build_proposed_plan (geometry+time)", 1e3 * t_plan, plan.duration, pv)
@@ -174,7 +177,7 @@ def random_table(count):
             f"{margin:>13}"
         )
 
-    row("planner alone", [r[1] for r in rows], f"{max(r[2] for r in rows) - 1:+.1e}")
+    row("planner alone", [r[1] for r in rows], excess(max(r[2] for r in rows) - 1))
     for label, k in (("closed loop, default (inverse)", 3), ("closed loop, goto", 4)):
         row(label, [r[k][0] / r[5] for r in rows])
         for what, i in (("demand / limit", 1), ("contour error / rho", 2), ("speed / bound", 3)):
@@ -183,7 +186,7 @@ def random_table(count):
                 f"{'  ' + what:<34} {vals[0]:>9.5f} {np.median(vals[1:]):>14.5f} "
                 f"{np.max(vals[1:]):>13.5f}"
             )
-    ok = sum(r[3][1] <= 1 + 1e-9 and r[3][2] <= 1 + 1e-9 and r[3][3] <= 1 + 1e-6 for r in rows)
+    ok = sum(within(r[3][1:], 1.0, SIM_RTOL) for r in rows)
     print(
         f"default closed loop within (5)-(7) on the robot: {ok} of {len(rows)} paths; "
         f"PlanningError: {len(failures)}"

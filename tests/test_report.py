@@ -60,6 +60,10 @@ def test_pages_and_metrics_in_the_text(chapter_report):
     words = " ".join(text.split())
     assert "The model inverse (inverse) makes the nominal chain follow the plan (T = 1)" in words
     assert "overshoots a unit step" not in words
+    # the planner's margins against toppra are round-off: printed as such, the same on every
+    # machine (issue 17: +4.1e-14 here, +3.2e-14 there, and the committed PDF changed)
+    for what in ("max |qdd|/limit - 1", "max speed/bound - 1"):
+        assert words.count(f"{what}: planner < 1e-9,") == 2, what
 
 
 @SLOW

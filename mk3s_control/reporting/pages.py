@@ -294,11 +294,15 @@ def optimal_lines(
         One block per set of limits (the servo's own, and the experiment's
         planning limits): motion times at two toppra grids, the
         extrapolated optimum ``2 T(2N) - T(N)``, the ratio, and the measured
-        violations of each motion; or one line saying toppra is missing.
+        violations of each motion (relative excesses; round-off, below
+        :data:`~mk3s_control.slack.ROUNDOFF`, printed ``< 1e-9`` so that the
+        page is the same on every machine); or one line saying toppra is
+        missing.
     """
     from mk3s_control.exceptions import MissingDependencyError
     from mk3s_control.optimal import compare_with_optimal
     from mk3s_control.planner import ObjectivePath
+    from mk3s_control.slack import format_excess as excess
 
     # ObjectivePath's points field is its checked array; it converts the tuple itself
     points = cast(np.ndarray, config.path.points)
@@ -327,11 +331,11 @@ def optimal_lines(
             f"   planner {fine.planner_time:.4f} s;  toppra {coarse.optimal_time:.4f} s (2000 "
             f"intervals), {fine.optimal_time:.4f} s (4000);  extrapolated optimum {best:.4f} s",
             f"   planner / optimum = {fine.planner_time / best:.5f}",
-            f"   max |qdd|/limit - 1:  planner {pv.accel_ratio.max() - 1:+.1e},  toppra's motion "
-            f"{ov.accel_ratio.max() - 1:+.1e},  toppra's spline output "
-            f"{sv.accel_ratio.max() - 1:+.1e}",
-            f"   max speed/bound - 1:  planner {pv.speed_ratio - 1:+.1e},  toppra's motion "
-            f"{ov.speed_ratio - 1:+.1e},  toppra's spline output {sv.speed_ratio - 1:+.1e}",
+            f"   max |qdd|/limit - 1:  planner {excess(pv.accel_ratio.max() - 1)},  toppra's "
+            f"motion {excess(ov.accel_ratio.max() - 1)},  toppra's spline output "
+            f"{excess(sv.accel_ratio.max() - 1)}",
+            f"   max speed/bound - 1:  planner {excess(pv.speed_ratio - 1)},  toppra's motion "
+            f"{excess(ov.speed_ratio - 1)},  toppra's spline output {excess(sv.speed_ratio - 1)}",
             "",
         ]
     return lines

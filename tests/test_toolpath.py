@@ -13,8 +13,15 @@ from hypothesis import strategies as st
 
 from mk3s_control.exceptions import ParameterError
 from mk3s_control.io.gcode import GcodeError, read_gcode
-from mk3s_control.io.toolpath import load_toolpath, place, preprocess, read_points
+from mk3s_control.io.toolpath import (
+    DUPLICATE_DISTANCE,
+    load_toolpath,
+    place,
+    preprocess,
+    read_points,
+)
 from mk3s_control.planner.nearest import segment_distance
+from mk3s_control.slack import PLAN_RTOL, within
 
 MM = 1e-3
 
@@ -64,7 +71,8 @@ def test_a_full_circle_has_chords_within_the_chord_error(e):
     # the sagitta of every chord, from the midpoints: at most e, and the count is the fewest
     mids = 0.5 * (np.vstack([[r, 0, 0], arc[:-1]]) + arc)
     sagitta = r - np.linalg.norm(mids - centre, axis=1)
-    assert sagitta.max() <= e * (1 + 1e-9)
+    # the sagitta is a difference of two numbers near r: a few of r's ulps beside the promise
+    assert within(sagitta.max(), e + 4 * np.spacing(r), PLAN_RTOL)
     assert len(arc) == math.ceil(2 * math.pi / (2 * math.acos(1 - e / r)))
     # clockwise seen from +z: the second point has y < 0
     assert arc[0, 1] < 0
@@ -173,11 +181,12 @@ def test_every_dropped_point_stays_within_a_tenth_of_rho(steps, rho):
     kept, _, _ = preprocess(pts, rho)
     # the ends are kept (an end within 1e-9 m of the point before it is merged into it)
     assert np.array_equal(kept[0], pts[0])
-    assert np.linalg.norm(kept[-1] - pts[-1]) <= 1e-9
+    assert within(np.linalg.norm(kept[-1] - pts[-1]), DUPLICATE_DISTANCE, PLAN_RTOL)
     if len(kept) >= 2:
         # every point of the file is within rho/10 of the merged polyline (plus the 1e-9 m
         # of a merged duplicate); the distance is the planner's exact one
-        assert segment_distance(kept, pts).max() <= rho / 10 * (1 + 1e-9) + 1e-9
+        bound = rho / 10 + DUPLICATE_DISTANCE
+        assert within(segment_distance(kept, pts).max(), bound, PLAN_RTOL)
 
 
 def test_point_files(tmp_path):

@@ -174,6 +174,11 @@ def _cmd_plan(args) -> int:
         f"max path deviation {1e3 * res.constraints.max_deviation:.4f} mm "
         f"-> {args.output}/trajectory.csv"
     )
+    if res.fallbacks:
+        print(
+            f"time-optimal fallback for {len(res.fallbacks)} via-point run(s) that would have "
+            f"left the tube: {', '.join(res.fallbacks)}"
+        )
     return 0
 
 

@@ -287,6 +287,11 @@ class PlanResult:
         The closed-loop check the plan passed (None where none ran).
     refinements : int
         Re-plans the closed-loop check needed.
+    fallbacks : tuple of str
+        Via-point runs of the proposed plan cut where they would have left
+        the tube, the rest of their line planned by the time-optimal pass
+        (:attr:`~mk3s_control.planner.proposed.ProposedPlan.fallbacks`);
+        empty for the conventional planner.
     """
 
     config: Config
@@ -302,6 +307,7 @@ class PlanResult:
     accel_limits: AccelLimits | None = None
     check: ClosedLoopCheck | None = None
     refinements: int = 0
+    fallbacks: tuple = ()
 
     def __repr__(self) -> str:
         from mk3s_control.display import short_repr
@@ -358,9 +364,10 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     if method == "conventional":
         traj = plan_conventional(path, config.robot_params, config.planner_params)
         limits, planner, share, check, refinements = None, config.planner_params, 0.0, None, 0
+        fallbacks: tuple = ()
         constraints = check_constraints(traj, path, config.robot_params, planner)
     else:
-        traj, limits, planner, share, check, refinements = _plan_proposed(config, path)
+        traj, limits, planner, share, check, refinements, fallbacks = _plan_proposed(config, path)
         constraints = check_constraints(traj, path, config.robot_params, planner, limits)
     robot_plan = config.robot_params
     if limits is not None:
@@ -393,6 +400,7 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
         accel_limits=limits,
         check=check,
         refinements=refinements,
+        fallbacks=fallbacks,
     )
 
 
@@ -411,7 +419,7 @@ def _objective_path(points, link_lengths, elbow):
 def _plan_proposed(config: Config, path: ObjectivePath) -> tuple:
     """Plan with the configured headroom and error budget, checked in closed loop if "auto".
 
-    Returns ``(trajectory, limits, planner, servo_share, check, refinements)``.
+    Returns ``(trajectory, limits, planner, servo_share, check, refinements, fallbacks)``.
     """
     from mk3s_control.closedloop.headroom import plan_closed_loop
     from mk3s_control.closedloop.robust import gain_uncertainty, plan_in_box, refusal
@@ -466,7 +474,15 @@ def _plan_proposed(config: Config, path: ObjectivePath) -> tuple:
         except PlanningError as err:
             raise refusal(config, err, lambda c: plan_experiment(c, "proposed")) from err
     share = 1.0 - res.planner.tolerance / rho
-    return res.trajectory, res.limits, res.planner, share, res.check, res.refinements
+    return (
+        res.trajectory,
+        res.limits,
+        res.planner,
+        share,
+        res.check,
+        res.refinements,
+        res.fallbacks,
+    )
 
 
 #: With error_budget = "auto" the simulated max contour error must stay below

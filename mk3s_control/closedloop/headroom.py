@@ -55,7 +55,7 @@ import numpy as np
 from mk3s_control.closedloop.loop import ClosedLoopResult
 from mk3s_control.exceptions import PlanningError
 from mk3s_control.params import CompensatorPoles, RobotParams
-from mk3s_control.planner import AccelLimits, ObjectivePath, PlannerParams, plan_proposed
+from mk3s_control.planner import AccelLimits, ObjectivePath, PlannerParams, build_proposed_plan
 
 if TYPE_CHECKING:
     from mk3s_control.config import Config
@@ -457,6 +457,9 @@ class HeadroomPlan:
     search : BoxSearch or None
         The search between a gain box's corners
         (:func:`~mk3s_control.closedloop.robust.plan_in_box`); None without one.
+    fallbacks : tuple of str
+        The plan's via-point runs cut where they would have left the tube
+        (:attr:`~mk3s_control.planner.proposed.ProposedPlan.fallbacks`).
     """
 
     trajectory: object
@@ -465,6 +468,7 @@ class HeadroomPlan:
     check: ClosedLoopCheck | None
     refinements: int
     search: object = None
+    fallbacks: tuple = ()
 
 
 def plan_closed_loop(
@@ -542,9 +546,10 @@ def plan_closed_loop(
     v_r, v_t = constraints.rated_speed, constraints.corner_speed_limit
     checking = refine_accel or refine_speed or refine_error
     for n in range(MAX_REFINEMENTS + 1):
-        traj = plan_proposed(path, model, planner, limits)
+        plan = build_proposed_plan(path, model, planner, limits)
+        traj, fallbacks = plan.sample(), plan.fallbacks
         if not checking:
-            return HeadroomPlan(traj, limits, planner, None, 0)
+            return HeadroomPlan(traj, limits, planner, None, 0, fallbacks=fallbacks)
         check = check_closed_loop(
             traj,
             path,
@@ -566,7 +571,7 @@ def plan_closed_loop(
         # a plan that saturates by choice (accel_headroom not "auto") is what was asked
         # for: a saturated servo's speed and error say nothing about the planned ones
         if not failed or (not refine_accel and not check.demand_ok):
-            return HeadroomPlan(traj, limits, planner, check, n)
+            return HeadroomPlan(traj, limits, planner, check, n, fallbacks=fallbacks)
         if n == MAX_REFINEMENTS:
             break
         gain = 1.0 + n

@@ -217,6 +217,8 @@ def _method_entry(result: ExperimentResult) -> dict[str, Any]:
             else rep.max_corner_speed,
             "max_path_deviation_m": rep.max_deviation,
             "constraints_ok": bool(rep.ok),
+            "via_fallbacks": len(result.plan.fallbacks),
+            "via_fallback_runs": list(result.plan.fallbacks),
             "at_limit_intervals": [asdict(m) for m in plan_marks(rep)],
         },
     }
@@ -241,8 +243,10 @@ def metrics_document(
     dict
         JSON-ready: the main run's entry at the top level (``method``,
         ``compensator``, the :class:`~mk3s_control.closedloop.metrics.Metrics` keys
-        with units in their names, ``plan``), then ``methods`` (an entry
-        per run, by method), ``tolerance_m``, ``package``,
+        with units in their names, ``plan``: the plan against (5)-(7) and
+        ``via_fallbacks``, how many via-point runs were cut where they would
+        have left the tube, named in ``via_fallback_runs``), then
+        ``methods`` (an entry per run, by method), ``tolerance_m``, ``package``,
         ``config_digest`` and ``configuration``.
 
     Raises

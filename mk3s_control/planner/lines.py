@@ -54,6 +54,28 @@ Departures from the chapter, and why
    continuous at every junction.
 4. *Speed margin.*  Lines are planned at ``v_r (1 - 1e-5)``: the junction
    blends change the speed to second order in the mismatch they remove.
+5. *Via pieces that leave the tube: the time-optimal fallback.*  The chapter
+   keeps the via-point pieces on the line by their spacing alone.  Their
+   deviation is measured on what the cuts keep (8 points per step), and
+   the spacing is halved (up to 6 times) while it is over 1 % of ``rho``
+   and each halving at least halves it (the discretisation error falls
+   with the square of the spacing).  Where halving stops helping, the via
+   algorithm itself is off the line: it takes each step as fast as the
+   limits allow and never looks ahead, so a run that comes too fast to a
+   joint that must turn back overshoots it (tens of mm on a line whose
+   joint path turns back near its end; such a run goes past the speed at
+   which it would have been cut anyway, which is why only the kept part
+   is measured).  Then each run is also cut at its last measured point
+   within the 1 % before it first leaves it, and the middle piece covers
+   the rest of the line: the same time-optimal pass in Cartesian arc
+   length (:func:`~mk3s_control.planner.topp.plan_profile`, on a grid 4
+   times finer), which holds (5)-(7) by construction.  A run left out
+   entirely makes the middle piece start at ``P1`` (end at ``P2``) with
+   the line's end speed.  :attr:`LinePlan.fallback` names the runs cut so,
+   :attr:`~mk3s_control.planner.proposed.ProposedPlan.fallbacks` the
+   plan's, and ``metrics.json`` counts them (``plan.via_fallbacks``).
+   Nothing is refused for the deviation any more; with the chapter's
+   settings and path no run is cut so.
 """
 
 from __future__ import annotations
@@ -99,10 +121,15 @@ __all__ = [
 
 #: Largest accepted deviation of the via-point pieces from the line, as a share of rho.
 _DEVIATION_SHARE = 0.01
-#: Halvings of the via spacing tried before giving up.
+#: Halvings of the via spacing tried before the time-optimal fallback.
 _MAX_REFINE = 6
+#: A halving must shrink the via pieces' deviation below this share of the last to go on.
+_REFINE_GAIN = 0.5
 #: Grid of the middle piece's speed profile, and of the bounds that place the cuts [m].
 _GRID = 1e-3
+#: The middle piece's grid where it replaces via pieces (departure 5): a long stretch at
+#: the limits, where the grid's first-order excess in time would show [m].
+_FALLBACK_GRID = 2.5e-4
 _BOUND_GRID = 4e-3
 #: Share of each joint's limit kept free for the junction blends where they act.
 _BLEND_SHARE = 0.1
@@ -128,12 +155,16 @@ class LinePlan:
     via_spacing : float
         Via spacing actually used [m].
     via_deviation : float
-        Largest distance of the via-point pieces from the line ``P1 P2`` [m]
-        (measured at 8 points per step).
+        Largest distance of the via-point pieces (as cut) from the line
+        ``P1 P2`` [m] (measured at 8 points per step), ``<= 0.01 rho``.
     blend_deviation : float
         Bound on the end-effector displacement due to the junction blends [m].
     middle_profile : SpeedProfile
         The middle piece's speed along its chord ``P_F P_R``.
+    fallback : tuple of str
+        The runs, ``"forward"`` and/or ``"reverse"``, cut where they would
+        have left the tube, the middle piece planned in their place
+        (departure 5); empty when the via pieces stay on the line.
     """
 
     pieces: list
@@ -142,6 +173,7 @@ class LinePlan:
     via_deviation: float
     blend_deviation: float
     middle_profile: SpeedProfile
+    fallback: tuple = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -218,8 +250,9 @@ def plan_line(
     tolerance : float
         ``rho`` [m]; the via-point pieces must stay within 1 % of it.
     via_spacing : float
-        Initial via spacing [m]; halved (up to 6 times) until the
-        deviation is small enough.
+        Initial via spacing [m]; halved (up to 6 times) while the via
+        pieces deviate more and halving helps; where it does not, the
+        middle piece takes over before they leave the tube (departure 5).
     theta1_ref : float
         ``theta1`` at ``p1`` is unwrapped to within pi of this [rad].
     limits : AccelLimits, optional
@@ -236,7 +269,8 @@ def plan_line(
         For invalid arguments.
     PlanningError
         If the segment is too short to change speed from ``v1`` to ``v2``
-        under the joint limits; the message names ``label``.
+        under the joint limits; the message names ``label`` and the
+        segment's end points.
 
     Notes
     -----
@@ -333,7 +367,6 @@ class _Runs:
     prof_f: tuple
     prof_b: tuple
     via_spacing: float
-    via_deviation: float
 
 
 def _profile(run, arm, p1, u):
@@ -348,31 +381,21 @@ def _profile(run, arm, p1, u):
     return t, s, arm.speed(q, qd), dev
 
 
-def _via_runs(seg: _Segment, v_line: float) -> _Runs:
-    """Forward and reverse runs, the via spacing halved until they stay within 1 % of rho."""
-    arm, u, length, rho = seg.arm, seg.direction, seg.length, seg.tolerance
-    h = seg.via_spacing
-    for _ in range(_MAX_REFINE + 1):
-        n = max(2, math.ceil(length / h))
-        s = np.linspace(0.0, length, n + 1)
-        x_via = seg.p1 + s[:, None] * u
-        q_via = unwrap_theta1(arm.inverse(x_via, seg.elbow).copy(), seg.theta1_ref)
-        q_via[:, 0] = np.unwrap(q_via[:, 0])
-        jac = arm.jacobian(q_via[[0, -1]])
-        q1 = np.linalg.solve(jac, np.broadcast_to(u, (2, 3))[..., None])[..., 0]
-        fwd = ViaPointRun.plan(q_via, q1[0] * seg.v1, seg.limits, arm, v_line)
-        bwd = ViaPointRun.plan(q_via[::-1], -q1[1] * seg.v2, seg.limits, arm, v_line)
-        prof_f = _profile(fwd, arm, seg.p1, u)
-        prof_b = _profile(bwd, arm, seg.p1, u)
-        via_dev = float(max(prof_f[3].max(), prof_b[3].max()))
-        if via_dev <= _DEVIATION_SHARE * rho:
-            return _Runs(fwd, bwd, prof_f, prof_b, h, via_dev)
-        h /= 2.0
-    raise PlanningError(
-        f"{seg.label}: the via-point pieces deviate {via_dev:.3g} m from the line even with "
-        f"via spacing {h * 2:.3g} m (limit {_DEVIATION_SHARE * rho:.3g} m): raise "
-        "planner.tolerance or lower planner.via_spacing"
-    )
+def _via_runs(seg: _Segment, v_line: float, h: float) -> _Runs:
+    """Forward and reverse runs at via spacing ``h`` [m], with their profiles (not yet cut)."""
+    arm, u, length = seg.arm, seg.direction, seg.length
+    n = max(2, math.ceil(length / h))
+    s = np.linspace(0.0, length, n + 1)
+    x_via = seg.p1 + s[:, None] * u
+    q_via = unwrap_theta1(arm.inverse(x_via, seg.elbow).copy(), seg.theta1_ref)
+    q_via[:, 0] = np.unwrap(q_via[:, 0])
+    jac = arm.jacobian(q_via[[0, -1]])
+    q1 = np.linalg.solve(jac, np.broadcast_to(u, (2, 3))[..., None])[..., 0]
+    fwd = ViaPointRun.plan(q_via, q1[0] * seg.v1, seg.limits, arm, v_line)
+    bwd = ViaPointRun.plan(q_via[::-1], -q1[1] * seg.v2, seg.limits, arm, v_line)
+    prof_f = _profile(fwd, arm, seg.p1, u)
+    prof_b = _profile(bwd, arm, seg.p1, u)
+    return _Runs(fwd, bwd, prof_f, prof_b, h)
 
 
 def _bound(qp, qpp, s, limits, cap2, x_start, forward):
@@ -399,22 +422,38 @@ def _bound(qp, qpp, s, limits, cap2, x_start, forward):
     return run(interval_limits(limits, qp, cap))
 
 
-def _cut(run, prof, cap_fn, seg: _Segment):
-    """Cut a run where its speed first reaches ``cap_fn(s)``; None if it never does."""
-    t, s, sp, _ = prof
+def _cut(run, prof, cap_fn, seg: _Segment, limit):
+    """Cut a run where its speed first reaches ``cap_fn(s)``, or before it leaves the tube.
+
+    Returns ``(run, left)``, ``left`` True where the run was cut because its
+    measured deviation first exceeds ``limit`` [m] (None: not checked) before
+    its speed reaches the cap; None if neither happens.
+    """
+    t, s, sp, dev = prof
+    t_tube = math.inf
+    if limit is not None:
+        out = np.flatnonzero(dev > limit)
+        if out.size:
+            t_tube = float(t[max(int(out[0]) - 1, 0)])
     g = sp - cap_fn(s)
-    if g[0] >= 0:
-        return run.truncated(0.0)
     above = np.flatnonzero(g >= 0)
-    if above.size == 0:
-        return None
+    if above.size == 0 or t[above[0]] > t_tube:
+        return None if math.isinf(t_tube) else (run.truncated(t_tube), True)
     i = int(above[0])
+    if i == 0:
+        return run.truncated(0.0), False
     # the last of 64 points of the crossing sub-step still below the cap
     tt = np.linspace(t[i - 1], t[i], _CUT_POINTS + 1)
     q, qd, _ = run.evaluate(tt)
     speed = seg.arm.speed(q, qd)
     below = np.flatnonzero(speed < cap_fn((seg.arm.forward(q) - seg.p1) @ seg.direction))
-    return run.truncated(tt[below[-1]] if below.size else t[i - 1])
+    return run.truncated(tt[below[-1]] if below.size else t[i - 1]), False
+
+
+def _kept_deviation(run, prof) -> float:
+    """Largest measured deviation of the part of a run that a cut kept [m]."""
+    t, _, _, dev = prof
+    return float(dev[t <= run.duration].max())
 
 
 def _end_state(run, reverse):
@@ -423,35 +462,70 @@ def _end_state(run, reverse):
 
 
 def _plan(seg: _Segment) -> LinePlan:
-    """Via-point runs from both ends, cut where the fastest middle piece can join them."""
+    """Via-point runs from both ends, cut where the fastest middle piece can join them.
+
+    The via spacing is halved while the kept via pieces leave the tube and
+    halving helps (it shrinks their deviation by at least half); where it
+    stops helping, each run is cut before it leaves the tube and the middle
+    piece takes over from there (the time-optimal fallback, departure 5).
+    """
     v_line = seg.rated_speed * (1.0 - SPEED_MARGIN)
-    runs = _via_runs(seg, v_line)
+    limit = _DEVIATION_SHARE * seg.tolerance
     length = seg.length
     sb = grid(length, _BOUND_GRID)
     # the line's joint path on the bounds' grid, evaluated once for both bounds
     bounds = (sb, *seg.joint_path(seg.p1, seg.p2, seg.theta1_ref)(sb)[1:])
     b = _bound(bounds[1], bounds[2], sb, seg.limits, v_line**2, seg.v2**2, forward=False)
+    h, previous = seg.via_spacing, math.inf
+    for n in range(_MAX_REFINE + 1):
+        runs = _via_runs(seg, v_line, h)
+        plan = _fit(seg, runs, v_line, bounds, b, None)
+        if plan is not None:
+            dev = plan.via_deviation
+        else:  # no cut fits: refine if the runs are off the line, else the line is too short
+            dev = float(max(runs.prof_f[3].max(), runs.prof_b[3].max()))
+        if dev <= limit:
+            break
+        if dev > _REFINE_GAIN * previous or n == _MAX_REFINE:
+            plan = _fit(seg, runs, v_line, bounds, b, limit)  # the fallback
+            break
+        previous, h = dev, h / 2.0
+    if plan is None:
+        raise PlanningError(
+            f"{seg.label} from {seg.p1.tolist()} to {seg.p2.tolist()}: {length:.6g} m is too "
+            f"short to go from {seg.v1:.6g} m/s to {seg.v2:.6g} m/s under the joint "
+            "acceleration limits"
+        )
+    return plan
+
+
+def _fit(seg: _Segment, runs: _Runs, v_line, bounds, b, limit):
+    """The first cut share whose middle piece fits (:func:`_assemble`), or None."""
     for eps in _CUT_SHARES:
-        plan = _assemble(seg, runs, v_line, bounds, b, 1.0 - eps)
+        plan = _assemble(seg, runs, v_line, bounds, b, 1.0 - eps, limit)
         if plan is not None:
             return plan
-    raise PlanningError(
-        f"{seg.label}: segment of {length:.6g} m is too short to go from {seg.v1:.6g} m/s to "
-        f"{seg.v2:.6g} m/s under the joint acceleration limits"
-    )
+    return None
 
 
-def _assemble(seg: _Segment, runs: _Runs, v_line, bounds, b, shrink):
-    """Cut the runs at ``shrink`` of their bounds and join them by a middle piece, or None."""
+def _assemble(seg: _Segment, runs: _Runs, v_line, bounds, b, shrink, limit):
+    """Cut the runs at ``shrink`` of their bounds and join them by a middle piece, or None.
+
+    With ``limit`` [m] a run is also cut before its deviation exceeds it.
+    """
     arm, u = seg.arm, seg.direction
     sb, qp_b, qpp_b = bounds
 
     def cap_f(sq):
         return np.minimum(v_line, shrink * np.sqrt(np.maximum(np.interp(sq, sb, b), 0.0)))
 
-    f_cut = _cut(runs.fwd, runs.prof_f, cap_f, seg) if seg.v1 < v_line else runs.fwd.truncated(0)
-    if f_cut is None:
-        return None
+    if seg.v1 < v_line:
+        cut = _cut(runs.fwd, runs.prof_f, cap_f, seg, limit)
+        if cut is None:
+            return None
+        f_cut, f_left = cut
+    else:
+        f_cut, f_left = runs.fwd.truncated(0), False
     q_f, qd_f = _end_state(f_cut, False)
     x_f = arm.forward(q_f)
     s_f = float((x_f - seg.p1) @ u)
@@ -473,15 +547,21 @@ def _assemble(seg: _Segment, runs: _Runs, v_line, bounds, b, shrink):
         reach = np.sqrt(np.maximum(np.interp(sq, sr, fr, left=0.0), 0.0))
         return np.minimum(v_line, shrink * reach)
 
-    b_cut = _cut(runs.bwd, runs.prof_b, cap_r, seg) if seg.v2 < v_line else runs.bwd.truncated(0)
-    if b_cut is None:
-        return None
+    if seg.v2 < v_line:
+        cut = _cut(runs.bwd, runs.prof_b, cap_r, seg, limit)
+        if cut is None:
+            return None
+        b_cut, b_left = cut
+    else:
+        b_cut, b_left = runs.bwd.truncated(0), False
     q_r, qd_r = _end_state(b_cut, True)
     x_r = arm.forward(q_r)
     if (x_r - x_f) @ u <= 1e-9:
         return None
     v_r = float(np.linalg.norm(arm.velocity(q_r, qd_r)))
-    middle = _middle(seg, x_f, x_r, q_f, qd_f, q_r, qd_r, v_f, v_r, v_line)
+    left = tuple(end for end, flag in (("forward", f_left), ("reverse", b_left)) if flag)
+    spacing = _FALLBACK_GRID if left else _GRID
+    middle = _middle(seg, x_f, x_r, q_f, qd_f, q_r, qd_r, v_f, v_r, v_line, spacing)
     if middle is None:
         return None
     piece, profile, blend_dev = middle
@@ -495,13 +575,14 @@ def _assemble(seg: _Segment, runs: _Runs, v_line, bounds, b, shrink):
         pieces,
         float(profile.speed.max()),
         float(runs.via_spacing),
-        runs.via_deviation,
+        max(_kept_deviation(f_cut, runs.prof_f), _kept_deviation(b_cut, runs.prof_b)),
         blend_dev,
         profile,
+        left,
     )
 
 
-def _middle(seg, x_f, x_r, q_f, qd_f, q_r, qd_r, v_f, v_r, v_line):
+def _middle(seg, x_f, x_r, q_f, qd_f, q_r, qd_r, v_f, v_r, v_line, spacing):
     """Plan the middle piece from ``(x_f, v_f)`` to ``(x_r, v_r)`` and its blends (or None)."""
     arm = seg.arm
     span = float(np.linalg.norm(x_r - x_f))
@@ -513,7 +594,7 @@ def _middle(seg, x_f, x_r, q_f, qd_f, q_r, qd_r, v_f, v_r, v_line):
     free = _BLEND_SHARE * seg.limits.static
     tau_f = max(float(np.max(8.0 * np.abs(e_f) / free)), 1e-6)
     tau_r = max(float(np.max(8.0 * np.abs(e_r) / free)), 1e-6)
-    s = grid(span, _GRID)
+    s = grid(span, spacing)
     h = span / (s.size - 1)
     mid = 0.5 * (s[:-1] + s[1:])
     reach_f = 1.5 * max(v_f, 1e-3) * tau_f + 2 * h

@@ -25,7 +25,10 @@ Handling of the cases the chapter does not discuss
   admit there, and they give the lines their end speeds.  With
   ``corner_speed = "auto"`` ``v_t`` is replaced by ``v_r``.
 * *Lines*: the middle pieces' speed varies too, within (5) and ``v_r``
-  (:mod:`~mk3s_control.planner.lines`, departure 2).  If a line cannot go
+  (:mod:`~mk3s_control.planner.lines`, departure 2).  Where a via-point
+  run would leave the tube even at the finest via spacing (a joint that
+  must turn back), the middle piece takes over before it does
+  (departure 5); :attr:`ProposedPlan.fallbacks` lists where.  If a line cannot go
   between the speeds its neighbouring arcs hand it (a short line between
   fast arcs), those arcs' end speeds are halved and the line planned again
   (up to 4 times).
@@ -110,6 +113,31 @@ class ProposedPlan:
     def duration(self) -> float:
         """Motion time: the sum of the piece durations [s]."""
         return float(sum(p.duration for p in self.pieces))
+
+    @property
+    def fallbacks(self) -> tuple[str, ...]:
+        """Via-point runs cut where they would leave the tube, e.g. ``("line2/reverse",)``.
+
+        The middle piece of each such line covers the rest of it, planned
+        by the time-optimal pass (:mod:`~mk3s_control.planner.lines`,
+        departure 5); empty when every via piece stays within 1 % of rho.
+        """
+        geo = self.path_pieces[0::2]  # the lines (walk() alternates line, arc, line, ...)
+        return tuple(
+            f"{piece.label}/{end}"
+            for piece, line in zip(geo, self.lines, strict=True)
+            for end in line.fallback
+        )
+
+    def sample(self) -> Trajectory:
+        """Merge the pieces and sample them every ``t_s`` (what :func:`plan_proposed` returns).
+
+        Returns
+        -------
+        Trajectory
+            See :func:`plan_proposed`.
+        """
+        return merge_pieces(self.pieces, self.problem.planner.sample_time, self.problem.arm)
 
 
 def _drop_collinear(points, rho):
@@ -346,5 +374,4 @@ def plan_proposed(
     >>> str(traj.labels[0]), str(traj.labels[-2])
     ('line1/forward', 'line2/reverse')
     """
-    plan = _build(PlanningProblem(path, robot, planner, limits))
-    return merge_pieces(plan.pieces, planner.sample_time, plan.problem.arm)
+    return _build(PlanningProblem(path, robot, planner, limits)).sample()

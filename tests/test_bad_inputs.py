@@ -112,21 +112,25 @@ def test_valid_but_hard_plans_succeed(tmp_path, capsys, text):
 
 
 @pytest.mark.parametrize(
-    "text, names",
+    "text, names, absent",
     [
-        # once "via step 936: eq. (12) acceleration over the limit": a 1 nm tube leaves the
-        # via-point pieces no room; the refusal names the keys that give it room
-        ("[planner]\ntolerance = 1e-9\n", ("planner.tolerance", "planner.via_spacing")),
+        # once "via step 936: eq. (12) acceleration over the limit", then "the via-point
+        # pieces deviate": a 1 nm tube leaves the via-point pieces no room, and the
+        # time-optimal fallback plans the lines (issue 22); the servo's own error is then
+        # more than the tube, and the refusal names the key that gives it room, and no
+        # other (the default compensator is the model inverse: none lags less)
+        ("[planner]\ntolerance = 1e-9\n", ("planner.tolerance",), ("via_spacing", "kind")),
         # Goto with a regulator pole at -1 rad/s lags the arcs by ~14 mm: no plan within rho
         (
             '[compensator]\nkind = "goto"\nregulator_poles = [-1, -60]\n',
-            ("planner.tolerance",),
+            ("planner.tolerance", 'compensator.kind = "inverse"'),
+            ("via_spacing",),
         ),
     ],
     ids=["tolerance=1e-9", "slow Goto poles"],
 )
 def test_plans_that_cannot_be_made_are_one_line_naming_what_to_change(
-    tmp_path, capsys, text, names
+    tmp_path, capsys, text, names, absent
 ):
     cfg = tmp_path / "c.toml"
     cfg.write_text(text)
@@ -135,6 +139,8 @@ def test_plans_that_cannot_be_made_are_one_line_naming_what_to_change(
     assert err.count("\n") == 1 and err.startswith("mk3s-control: error: no plan:"), err
     for name in names:
         assert name in err, err
+    for name in absent:  # advice that would not work is not given
+        assert name not in err, err
     assert not (tmp_path / "out" / "trajectory.csv").exists()
 
 

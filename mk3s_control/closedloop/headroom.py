@@ -589,9 +589,8 @@ def plan_closed_loop(
                 raise PlanningError(
                     f"the servo's tracking error leaves no room for the path: it needs "
                     f"{share:.0%} of the tolerance rho = {rho:g} m (simulated error "
-                    f"{check.error_ratio * target:.3g} m); raise planner.tolerance, or use a "
-                    'servo chain that lags less (compensator.kind = "inverse", or faster Goto '
-                    "poles)"
+                    f"{check.error_ratio * target:.3g} m); raise planner.tolerance"
+                    + _LAGS_LESS.get(compensator, "")
                 )
             planner = planner.replace(tolerance=rho * (1.0 - share))
     raise PlanningError(_refusal(check, limits, model, planner))
@@ -599,6 +598,13 @@ def plan_closed_loop(
 
 #: Largest share of rho the servo may take before the path has no room left.
 MAX_SERVO_SHARE = 0.9
+#: Advice on a servo chain that lags less, by compensator; none where none is known to
+#: lag less (the model inverse has T = 1; ZPETC's error is a gain, not a lag).
+_LAGS_LESS = {
+    "goto": ', or use a servo chain that lags less (compensator.kind = "inverse", or faster '
+    "Goto poles)",
+    "none": ', or compensate the servo\'s lag (compensator.kind = "inverse")',
+}
 
 
 def _slower(planner: PlannerParams, check: ClosedLoopCheck, gain: float) -> PlannerParams:

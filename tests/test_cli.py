@@ -248,3 +248,43 @@ def test_outputs_get_ordinary_permissions(tmp_path):
 
     f = atomic_write_text(tmp_path / "x.txt", "hello")
     assert stat.S_IMODE(f.stat().st_mode) == 0o666 & ~mask
+
+
+#: Issue 22's path: joint 2 turns back early on line 2.  It was refused ("the via-point
+#: pieces deviate 0.0305 m from the line ... raise planner.tolerance or lower
+#: planner.via_spacing") with the default settings and with both headrooms "none".
+ISSUE_22 = [[0.3501, -0.1307, 0.1864], [0.2029, -0.0019, 0.1525], [0.1696, 0.0421, 0.0339]]
+
+
+def test_the_issue_22_path_simulates_within_rho_without_saturation(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f"[path]\npoints = {ISSUE_22}\n")
+    out = tmp_path / "out"
+    assert main(["simulate", str(cfg), "-o", str(out), "--no-compare"]) == 0
+    assert capsys.readouterr().err == ""
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["within_constraints"] is True, metrics["constraint_violations"]
+    assert metrics["max_contour_error_m"] <= 1e-3
+    assert metrics["saturated_fraction"] == [0.0, 0.0, 0.0]
+    assert max(metrics["max_demand_over_limit"]) <= 1.0 + 1e-9
+    # the via pieces stay on the line: no fallback was needed
+    assert metrics["plan"]["via_fallbacks"] == 0 and metrics["plan"]["via_fallback_runs"] == []
+
+
+def test_the_time_optimal_fallback_is_counted_in_the_plan_report(tmp_path, capsys):
+    # a 10 m via spacing: every via-point run leaves the 10 um budget from its first
+    # sub-step, so every line is one time-optimal middle piece (planner.lines, departure 5)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[planner]\nvia_spacing = 10.0\n")
+    assert main(["plan", str(cfg), "-o", str(tmp_path / "plan")]) == 0
+    out = capsys.readouterr().out
+    runs = [f"line{k}/{end}" for k in (1, 2, 3) for end in ("forward", "reverse")]
+    assert "time-optimal fallback for 6 via-point run(s) that would have left the tube: " in out
+    assert ", ".join(runs) in out
+    assert main(["simulate", str(cfg), "-o", str(tmp_path / "sim"), "--no-compare"]) == 0
+    metrics = json.loads((tmp_path / "sim" / "metrics.json").read_text())
+    assert metrics["plan"]["via_fallbacks"] == 6 and metrics["plan"]["via_fallback_runs"] == runs
+    assert metrics["within_constraints"] is True, metrics["constraint_violations"]
+    head, rows = _read(tmp_path / "sim" / "trajectory.csv")
+    labels = {r[head.index("segment")] for r in rows}
+    assert not any(label.endswith(("/forward", "/reverse")) for label in labels), labels

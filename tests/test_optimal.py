@@ -227,6 +227,30 @@ def test_random_polylines(random_comparisons, index):
     assert cmp.optimal.violations.speed_ratio <= 1 + 1e-12
 
 
+#: Issue 22's path (joint 2 turns back early on line 2), once refused by the planner.
+ISSUE_22 = [[0.3501, -0.1307, 0.1864], [0.2029, -0.0019, 0.1525], [0.1696, 0.0421, 0.0339]]
+
+
+def test_issue_22_path_is_within_two_percent_of_the_optimum(toppra):
+    from mk3s_control.closedloop.experiment import run_experiment
+    from mk3s_control.config import default_config
+    from mk3s_control.optimal import compare_with_optimal, time_optimal
+
+    path = ObjectivePath(ISSUE_22)
+    cmp = compare_with_optimal(path, ROBOT, PLANNER, gridpoints=2000)
+    fine = time_optimal(path, ROBOT, PLANNER, gridpoints=4000, plan=cmp.plan)
+    t_star, err = _extrapolated(cmp.optimal_time, fine.duration)
+    assert cmp.plan.fallbacks == ()
+    # the planner alone at the true limits (measured 1.00004 T*)
+    assert t_star - 2 * err <= cmp.planner_time <= PLANNER_RATIO * t_star
+    # and the closed loop with the default settings, whose headroom plans below the limits
+    # so that the servo does not saturate (measured 1.0167 T*)
+    res = run_experiment(default_config().replace(points=ISSUE_22))
+    assert max(res.metrics.saturated_fraction) == 0.0
+    assert res.metrics.max_contour_error_m <= PLANNER.tolerance
+    assert res.metrics.motion_time_s <= PLANNER_RATIO * t_star
+
+
 # --------------------------------------------------------------------------- errors
 def test_missing_toppra_is_reported(monkeypatch):
     from mk3s_control import optimal

@@ -170,9 +170,56 @@ def test_plan_line_pieces_are_continuous_and_within_limits(p1, p2, v1, v2, short
     np.testing.assert_allclose(forward_kinematics(q1, LINKS), p2, atol=1e-12)
 
 
+@pytest.mark.parametrize(
+    "tolerance, via_spacing, fallback, labels",
+    [
+        # 6 halvings of 0.1 m leave 1.56 mm, where the forward run still goes over its 1 um
+        # budget (1 % of rho): it is cut where it would, and the middle piece starts there
+        (1e-4, 0.1, ("forward",), ["forward", "middle", "reverse"]),
+        # a 5 m spacing: two via steps, off the line from the first sub-step; the middle
+        # piece is the whole line, from rest to rest
+        (1e-3, 10.0, ("forward", "reverse"), ["middle"]),
+    ],
+    ids=["forward run cut", "whole line"],
+)
+def test_via_runs_that_would_leave_the_tube_give_way_to_the_middle_piece(
+    tolerance, via_spacing, fallback, labels
+):
+    # departure 5 of planner.lines: the time-optimal fallback
+    p1, p2 = np.array([0.35, 0, 0.1]), np.array([0.41, 0.1, 0.15])
+    args = dict(LINE, tolerance=tolerance, via_spacing=via_spacing)
+    plan = plan_line(p1, p2, 0.0, 0.0, label="line1", **args)
+    assert plan.fallback == fallback
+    assert [p.label for p in plan.pieces] == [f"line1/{name}" for name in labels]
+    assert plan.via_deviation <= 0.01 * tolerance
+    u = (p2 - p1) / np.linalg.norm(p2 - p1)
+    samples = _sample(plan)
+    for p, q, qd, qdd in samples:
+        assert np.all(np.abs(qdd) <= AMAX * (1 + 1e-9)), p.label
+        w = forward_kinematics(q, LINKS) - p1
+        dev = np.linalg.norm(w - np.outer(w @ u, u), axis=1)
+        assert dev.max() <= 0.011 * tolerance, p.label
+        speed = np.linalg.norm(np.einsum("nij,nj->ni", jacobian(q, LINKS), qd), axis=1)
+        assert speed.max() <= 0.15 * (1 + 1e-6)
+    for (pa, qa, qda, _), (_pb, qb, qdb, _) in zip(samples[:-1], samples[1:], strict=True):
+        np.testing.assert_allclose(qa[-1], qb[0], atol=1e-12, err_msg=pa.label)
+        np.testing.assert_allclose(qda[-1], qdb[0], atol=1e-12, err_msg=pa.label)
+    q0, qd0 = plan.pieces[0].start()
+    q1, qd1 = plan.pieces[-1].end()
+    np.testing.assert_allclose(forward_kinematics(q0, LINKS), p1, atol=1e-12)
+    np.testing.assert_allclose(forward_kinematics(q1, LINKS), p2, atol=1e-12)
+    np.testing.assert_allclose(np.concatenate([qd0, qd1]), 0.0, atol=1e-12)
+    # the fallback is time-optimal along the line: within 1 % of the via pieces at 1 mm
+    # (measured 0.17 % and 0.95 %: the middle piece's grid is first order in time)
+    duration = sum(p.duration for p in plan.pieces)
+    reference = plan_line(p1, p2, 0.0, 0.0, label="line1", **dict(args, via_spacing=1e-3))
+    assert reference.fallback == ()
+    assert duration <= 1.01 * sum(p.duration for p in reference.pieces)
+
+
 def test_plan_line_too_short_to_change_speed():
     # 0.1 mm cannot take the end effector from rest to 0.1 m/s at 0.72 rad/s^2
-    with pytest.raises(PlanningError, match="line7"):
+    with pytest.raises(PlanningError, match=r"line7 from \[0\.35, 0\.0, 0\.1\] to \[0\.3501"):
         plan_line(
             np.array([0.35, 0, 0.1]),
             np.array([0.3501, 0, 0.1]),

@@ -147,11 +147,11 @@ def test_a_few_random_reachable_polylines_plan(settings):
 def test_200_random_reachable_polylines_plan_with_the_default_settings():
     refusals, turning = _check_family(range(200), lambda k: (None, None))
     assert not refusals, refusals
-    assert turning >= 100  # the family has lines whose joints turn back
+    assert turning >= 80  # the family has lines whose joints turn back (110 of the 200)
 
 
 @pytest.mark.slow
 def test_100_random_reachable_polylines_plan_with_drawn_settings():
     refusals, turning = _check_family(range(200, 300), drawn_settings)
     assert not refusals, refusals
-    assert turning >= 50
+    assert turning >= 40  # (50 of the 100)

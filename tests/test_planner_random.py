@@ -24,8 +24,12 @@ from test_planner_proposed import assert_continuous
 
 from mk3s_control import RobotParams, inverse_kinematics
 from mk3s_control.exceptions import Mk3sError
-from mk3s_control.planner import ObjectivePath, PlannerParams, build_proposed_plan
-from mk3s_control.planner import check_constraints
+from mk3s_control.planner import (
+    ObjectivePath,
+    PlannerParams,
+    build_proposed_plan,
+    check_constraints,
+)
 
 #: The path of issue 22: joint 2 turns back early on line 2 (-0.600, -0.603, then -0.261).
 ISSUE_22 = [[0.3501, -0.1307, 0.1864], [0.2029, -0.0019, 0.1525], [0.1696, 0.0421, 0.0339]]

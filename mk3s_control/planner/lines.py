@@ -500,7 +500,7 @@ def _plan(seg: _Segment) -> LinePlan:
 
 
 def _fit(seg: _Segment, runs: _Runs, v_line, bounds, b, limit):
-    """The first cut share whose middle piece fits (:func:`_assemble`), or None."""
+    """Return the plan of the first cut share whose middle piece fits, or None."""
     for eps in _CUT_SHARES:
         plan = _assemble(seg, runs, v_line, bounds, b, 1.0 - eps, limit)
         if plan is not None:

@@ -39,7 +39,10 @@ class PlannerParams:
         Distance between the via points of the forward and reverse pieces
         (section 3.3.1) [m].  **Assumption**: not in the chapter.  The
         planner halves it on a segment whose joint-space pieces would
-        deviate from the straight line by more than 1 % of ``tolerance``.
+        deviate from the straight line by more than 1 % of ``tolerance``,
+        while halving helps; where it does not, the middle piece replaces
+        them before they would (the time-optimal fallback of
+        :mod:`~mk3s_control.planner.lines`, departure 5).
 
     Raises
     ------

@@ -233,6 +233,18 @@ def test_uncoverable_g_names_a_coverable_one(monkeypatch):
     import mk3s_control.closedloop.robust as robust
 
     monkeypatch.setattr(robust, "RESOLUTION", 0.05)  # fewer probes: the test stays ~1 min
+    # g = 0.4 was refused because a re-plan at a low rated speed hit issue 22 (the via-point
+    # pieces "deviated" past their cut); since then the planner covers it (46.9 s of motion
+    # at 11.5 mm/s), and even g = 0.8 (326 s).  A box above 0.3 stands in for one that
+    # cannot be covered: the refusal's bisection is what is tested.
+    cover = robust.plan_in_box
+
+    def covers_up_to_0_3(*args, **kwargs):
+        if args[5] > 0.3:
+            raise PlanningError(f"line2: no plan covers the box g = {args[5]:g} (a stand-in)")
+        return cover(*args, **kwargs)
+
+    monkeypatch.setattr(robust, "plan_in_box", covers_up_to_0_3)
     with pytest.raises(PlanningError, match=r"gain_uncertainty = 0\.4\b") as info:
         plan_experiment(_with_g(0.4))
     message = str(info.value)
@@ -240,7 +252,7 @@ def test_uncoverable_g_names_a_coverable_one(monkeypatch):
     found = re.search(r"the largest that can be covered is ([0-9.]+)", message)
     assert found, message
     best = float(found.group(1))
-    assert 0.0 < best < 0.4
+    assert 0.25 <= best <= 0.3
     plan = plan_experiment(_with_g(best))  # it plans, and its check covers the box
     assert plan.check.ok
     assert len(plan.check.runs) == 65

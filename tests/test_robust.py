@@ -254,15 +254,27 @@ def test_largest_coverable_bisects_to_the_resolution():
         )
 
 
-# slow: planning for g = 0.4 fails only after the refinements run out, and the bisection
-# then plans g = 0, 0.2, 0.3 and 0.25 (about 40 CPU s); a g that fails sooner does not make
-# the planner refuse a box, which is the case to prove
+# slow: the bisection plans whole robust configurations, g = 0, 0.2, 0.3 and 0.25 (about
+# 40 CPU s); a smaller box or a shorter path would not exercise the refusal's bisection over
+# real robust plans, which is the case to prove
 @pytest.mark.slow
 def test_uncoverable_g_names_a_coverable_one(monkeypatch):
     import mk3s_control.closedloop.experiment as experiment
     import mk3s_control.closedloop.robust as robust
 
     monkeypatch.setattr(robust, "RESOLUTION", 0.05)  # fewer probes: the test stays ~1 min
+    # g = 0.4 was refused because a re-plan at a low rated speed hit issue 22 (the via-point
+    # pieces "deviated" past their cut); since then the planner covers it (46.9 s of motion
+    # at 11.5 mm/s), and even g = 0.8 (326 s).  A box above 0.3 stands in for one that
+    # cannot be covered: the refusal's bisection is what is tested.
+    cover = robust.plan_in_box
+
+    def covers_up_to_0_3(*args, **kwargs):
+        if args[5] > 0.3:
+            raise PlanningError(f"line2: no plan covers the box g = {args[5]:g} (a stand-in)")
+        return cover(*args, **kwargs)
+
+    monkeypatch.setattr(robust, "plan_in_box", covers_up_to_0_3)
     # the plans the bisection's probes made (it plans through experiment.plan_experiment)
     probes = {}
     real_plan = experiment.plan_experiment
@@ -280,7 +292,7 @@ def test_uncoverable_g_names_a_coverable_one(monkeypatch):
     found = re.search(r"the largest that can be covered is ([0-9.]+)", message)
     assert found, message
     best = float(found.group(1))
-    assert 0.0 < best < 0.4
+    assert 0.25 <= best <= 0.3
     # it plans, and its check covers the box: the probe's plan for exactly that g (the same
     # call as plan_experiment(_with_g(best))), else planned here
     plan = probes[best] if best in probes else real_plan(_with_g(best))

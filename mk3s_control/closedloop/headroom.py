@@ -56,7 +56,7 @@ import numpy as np
 from mk3s_control.closedloop.loop import ClosedLoopResult
 from mk3s_control.exceptions import PlanningError
 from mk3s_control.params import CompensatorPoles, RobotParams, built
-from mk3s_control.planner import AccelLimits, ObjectivePath, PlannerParams, plan_proposed
+from mk3s_control.planner import AccelLimits, ObjectivePath, PlannerParams, build_proposed_plan
 from mk3s_control.slack import SIM_RTOL, within
 
 if TYPE_CHECKING:
@@ -463,6 +463,9 @@ class HeadroomPlan:
     search : BoxSearch or None
         The search between a gain box's corners
         (:func:`~mk3s_control.closedloop.robust.plan_in_box`); None without one.
+    fallbacks : tuple of str
+        The plan's via-point runs cut where they would have left the tube
+        (:attr:`~mk3s_control.planner.proposed.ProposedPlan.fallbacks`).
     """
 
     trajectory: object
@@ -471,6 +474,7 @@ class HeadroomPlan:
     check: ClosedLoopCheck | None
     refinements: int
     search: object = None
+    fallbacks: tuple = ()
 
 
 def plan_closed_loop(
@@ -548,9 +552,10 @@ def plan_closed_loop(
     v_r, v_t = constraints.rated_speed, constraints.corner_speed_limit
     checking = refine_accel or refine_speed or refine_error
     for n in range(MAX_REFINEMENTS + 1):
-        traj = plan_proposed(path, model, planner, limits)
+        plan = build_proposed_plan(path, model, planner, limits)
+        traj, fallbacks = plan.sample(), plan.fallbacks
         if not checking:
-            return HeadroomPlan(traj, limits, planner, None, 0)
+            return HeadroomPlan(traj, limits, planner, None, 0, fallbacks=fallbacks)
         check = check_closed_loop(
             traj,
             path,
@@ -583,7 +588,7 @@ def plan_closed_loop(
         # a plan that saturates by choice (accel_headroom not "auto") is what was asked
         # for: a saturated servo's speed and error say nothing about the planned ones
         if not failed or (not refine_accel and not check.demand_ok):
-            return HeadroomPlan(traj, limits, planner, check, n)
+            return HeadroomPlan(traj, limits, planner, check, n, fallbacks=fallbacks)
         if n == MAX_REFINEMENTS:
             break
         gain = 1.0 + n
@@ -601,9 +606,8 @@ def plan_closed_loop(
                 raise PlanningError(
                     f"the servo's tracking error leaves no room for the path: it needs "
                     f"{share:.0%} of the tolerance rho = {rho:g} m (simulated error "
-                    f"{check.error_ratio * target:.3g} m); raise planner.tolerance, or use a "
-                    'servo chain that lags less (compensator.kind = "inverse", or faster Goto '
-                    "poles)"
+                    f"{check.error_ratio * target:.3g} m); raise planner.tolerance"
+                    + _LAGS_LESS.get(compensator, "")
                 )
             planner = planner.derive(tolerance=rho * (1.0 - share))
     raise PlanningError(_refusal(check, limits, model, planner))
@@ -611,6 +615,13 @@ def plan_closed_loop(
 
 #: Largest share of rho the servo may take before the path has no room left.
 MAX_SERVO_SHARE = 0.9
+#: Advice on a servo chain that lags less, by compensator; none where none is known to
+#: lag less (the model inverse has T = 1; ZPETC's error is a gain, not a lag).
+_LAGS_LESS = {
+    "goto": ', or use a servo chain that lags less (compensator.kind = "inverse", or faster '
+    "Goto poles)",
+    "none": ', or compensate the servo\'s lag (compensator.kind = "inverse")',
+}
 
 
 def _slower(planner: PlannerParams, check: ClosedLoopCheck, gain: float) -> PlannerParams:

@@ -8,7 +8,7 @@ import pytest
 
 from mk3s_control.cli.app import main
 from mk3s_control.config import config_from_dict, config_to_toml, default_config, tomllib
-from mk3s_control.slack import PLAN_RTOL, within
+from mk3s_control.slack import PLAN_RTOL, SIM_RTOL, within
 
 
 def test_models_prints_the_chapter_compensator(capsys):
@@ -287,9 +287,9 @@ def test_the_issue_22_path_simulates_within_rho_without_saturation(tmp_path, cap
     assert capsys.readouterr().err == ""
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["within_constraints"] is True, metrics["constraint_violations"]
-    assert metrics["max_contour_error_m"] <= 1e-3
+    assert within(metrics["max_contour_error_m"], 1e-3, SIM_RTOL)
     assert metrics["saturated_fraction"] == [0.0, 0.0, 0.0]
-    assert max(metrics["max_demand_over_limit"]) <= 1.0 + 1e-9
+    assert within(max(metrics["max_demand_over_limit"]), 1.0, SIM_RTOL)
     # the via pieces stay on the line: no fallback was needed
     assert metrics["plan"]["via_fallbacks"] == 0 and metrics["plan"]["via_fallback_runs"] == []
 

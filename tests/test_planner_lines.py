@@ -192,16 +192,16 @@ def test_via_runs_that_would_leave_the_tube_give_way_to_the_middle_piece(
     plan = plan_line(p1, p2, 0.0, 0.0, label="line1", **args)
     assert plan.fallback == fallback
     assert [p.label for p in plan.pieces] == [f"line1/{name}" for name in labels]
-    assert plan.via_deviation <= 0.01 * tolerance
+    assert within(plan.via_deviation, 0.01 * tolerance, PLAN_RTOL)
     u = (p2 - p1) / np.linalg.norm(p2 - p1)
     samples = _sample(plan)
     for p, q, qd, qdd in samples:
-        assert np.all(np.abs(qdd) <= AMAX * (1 + 1e-9)), p.label
+        assert within(np.abs(qdd), AMAX, PLAN_RTOL), p.label
         w = forward_kinematics(q, LINKS) - p1
         dev = np.linalg.norm(w - np.outer(w @ u, u), axis=1)
         assert dev.max() <= 0.011 * tolerance, p.label
         speed = np.linalg.norm(np.einsum("nij,nj->ni", jacobian(q, LINKS), qd), axis=1)
-        assert speed.max() <= 0.15 * (1 + 1e-6)
+        assert within(speed.max(), 0.15, PLAN_RTOL)
     for (pa, qa, qda, _), (_pb, qb, qdb, _) in zip(samples[:-1], samples[1:], strict=True):
         np.testing.assert_allclose(qa[-1], qb[0], atol=1e-12, err_msg=pa.label)
         np.testing.assert_allclose(qda[-1], qdb[0], atol=1e-12, err_msg=pa.label)

@@ -30,6 +30,7 @@ from mk3s_control.planner import (
     build_proposed_plan,
     check_constraints,
 )
+from mk3s_control.slack import PLAN_RTOL, within
 
 #: The path of issue 22: joint 2 turns back early on line 2 (-0.600, -0.603, then -0.261).
 ISSUE_22 = [[0.3501, -0.1307, 0.1864], [0.2029, -0.0019, 0.1525], [0.1696, 0.0421, 0.0339]]
@@ -113,7 +114,7 @@ def plan_or_refusal(points, robot=None, planner=None):
     np.testing.assert_array_equal(traj.qd[[0, -1]], 0.0)
     np.testing.assert_allclose(traj.x[-1], points[-1], atol=1e-12)
     for line in plan.lines:
-        assert line.via_deviation <= 0.01 * planner.tolerance * (1 + 1e-12)
+        assert within(line.via_deviation, 0.01 * planner.tolerance, PLAN_RTOL)
     return None
 
 

@@ -45,8 +45,12 @@ def test_notebook_committed_without_outputs(path):
 
 
 # slow: a notebook runs only by running it, in a kernel (6-40 s each); .ci/run runs this tier
-# with MK3S_EXECUTED_NOTEBOOKS set, so the documentation build reuses what it executed
+# with MK3S_EXECUTED_NOTEBOOKS set, so the documentation build reuses what it executed.
+# One xdist worker runs them all, one kernel at a time: twice a kernel started beside another
+# one sat idle while its client waited for a reply (two kernels picking their ports at once
+# can take the same one; jupyter_client binds and releases each before the kernel binds it).
 @pytest.mark.slow
+@pytest.mark.xdist_group("kernels")
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_notebook_runs(path, monkeypatch):
     monkeypatch.setenv("MPLBACKEND", "Agg")

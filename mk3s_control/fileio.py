@@ -48,6 +48,8 @@ __all__ = [
     "json_value",
     "pid_alive",
     "prepare_output_folder",
+    "read_manifest",
+    "record_output",
 ]
 
 #: Fault injection for the tests: ``MK3S_CONTROL_KILL_AT=<point>`` kills this process with
@@ -376,9 +378,22 @@ def check_writable(path: str | os.PathLike[str], *, what: str = "output director
     return target
 
 
-def _read_manifest(folder: Path) -> dict | None:
-    """``{file: command}`` of the manifest; None without one; ``{}`` for an old-style marker."""
-    f = folder / MARKER
+def read_manifest(folder: str | os.PathLike[str]) -> dict | None:
+    """Return which command wrote each file of a folder, from its manifest (:data:`MARKER`).
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The folder.
+
+    Returns
+    -------
+    dict or None
+        ``{file name: command}``; None without a manifest; ``{}`` for the
+        plain-text marker of earlier versions (the whole folder was written
+        by mk3s-control).
+    """
+    f = Path(folder) / MARKER
     if not f.is_file():
         return None
     try:
@@ -387,6 +402,45 @@ def _read_manifest(folder: Path) -> dict | None:
         return {str(k): str(v) for k, v in files.items()}
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return {}  # the plain-text marker of earlier versions: the whole folder was ours
+
+
+@contextmanager
+def _manifest_lock(folder: Path) -> Iterator[None]:
+    """Hold an exclusive flock on the folder itself while its manifest is read and rewritten."""
+    try:
+        import fcntl
+
+        fd = os.open(folder, os.O_RDONLY)
+    except (ImportError, OSError):  # pragma: no cover - not POSIX: unlocked, as before
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)  # short: a read and an atomic rewrite
+        yield
+    finally:
+        os.close(fd)
+
+
+def record_output(folder: str | os.PathLike[str], name: str, command: str) -> None:
+    """Record in a folder's manifest that ``command`` wrote its file ``name``.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The folder of the file (existing).
+    name : str
+        The file's name in it.
+    command : str
+        The command that wrote it, e.g. ``"export"``.
+    """
+    folder = Path(folder)
+    with _manifest_lock(folder):
+        manifest = read_manifest(folder)
+        if manifest == {}:  # an old-style marker: the whole folder is ours already
+            return
+        files = dict(manifest or {})
+        files[name] = command
+        _write_manifest(folder, files)
 
 
 def _write_manifest(folder: Path, files: dict) -> None:
@@ -422,11 +476,12 @@ def _recover_stages(folder: Path) -> None:
 def _commit(folder: Path, stage: Path) -> None:
     """Move a completed stage's files into ``folder`` and update the manifest."""
     plan = json.loads((stage / _COMMIT).read_text(encoding="utf-8"))
-    manifest = _read_manifest(folder) or {}
-    for name in plan["remove"]:
-        manifest.pop(name, None)
-    manifest.update(plan["files"])
-    _write_manifest(folder, manifest)  # before the moves: a file in place is always listed
+    with _manifest_lock(folder):
+        manifest = read_manifest(folder) or {}
+        for name in plan["remove"]:
+            manifest.pop(name, None)
+        manifest.update(plan["files"])
+        _write_manifest(folder, manifest)  # before the moves: a file in place is always listed
     for name in plan["files"]:
         src = stage / name
         if not src.exists():
@@ -570,7 +625,7 @@ def prepare_output_folder(
                 f"output directory {str(given)!r} holds a folder named {dirs[0]}, where this "
                 f"{command} writes a file; rename it or use another -o DIR"
             )
-        manifest = _read_manifest(target)
+        manifest = read_manifest(target)
         ours = set(files) | set(invalidates) if manifest == {} else set(manifest or ())
         foreign = [
             f

@@ -119,7 +119,7 @@ def test_identify_refuses_a_run_at_rest_and_a_tiny_excitation(tmp_path, capsys):
     _refused(capsys, ["identify", str(tiny), "-o", str(tmp_path / "f.toml")], "joint 1")
     assert not (tmp_path / "f.toml").exists()
     # the log itself is not overwritten
-    _refused(capsys, ["identify", str(tiny), "-o", str(tiny)], "run log itself")
+    _refused(capsys, ["identify", str(tiny), "-o", str(tiny)], "is its input")
 
 
 def test_identify_refuses_a_log_of_another_sample_time(tmp_path, capsys):

@@ -146,9 +146,9 @@ def test_a_lost_sample_makes_the_time_base_non_uniform(tmp_path):
     one_line_error(path, r"time base t is not uniform: t\[50\]")
 
 
-def test_time_running_backwards_is_not_uniform(tmp_path):
+def test_time_running_backwards_is_refused_as_not_increasing(tmp_path):
     rows = table(sample_log())[::-1]
-    one_line_error(write_rows(tmp_path / "r.csv", REQUIRED_COLUMNS, rows), "not uniform")
+    one_line_error(write_rows(tmp_path / "r.csv", REQUIRED_COLUMNS, rows), "does not increase")
 
 
 def test_a_too_short_log_states_the_minimum_and_why(tmp_path):

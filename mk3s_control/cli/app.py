@@ -189,9 +189,10 @@ def _parser() -> argparse.ArgumentParser:
         "-o",
         "--output",
         help="PDF file (default: CONFIG's name with .pdf beside it; ./mk3s-report.pdf for "
-        "several; reports/seed-experiment.pdf without CONFIG)",
+        "several; reports/seed-experiment.pdf without CONFIG); - for standard output",
     )
     _max_samples(rep)
+    _force(rep, "replace an input, a file another command wrote or one not of mk3s-control")
     rep.set_defaults(func=report.cmd_report)
 
     sw = sub.add_parser(
@@ -266,7 +267,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     ex.add_argument("trajectory", help="trajectory CSV file (of plan or simulate)")
     ex.add_argument("--format", choices=EXPORT_FORMATS, required=True, help="output format")
-    ex.add_argument("-o", "--output", required=True, help="output file")
+    ex.add_argument("-o", "--output", required=True, help="output file; - for standard output")
     ex.add_argument(
         "--signal",
         choices=SIGNALS,
@@ -274,6 +275,11 @@ def _parser() -> argparse.ArgumentParser:
         "loop) or the taught data u (for the configured servo model)",
     )
     ex.add_argument("--joint-names", help="three comma-separated joint names (joint1,...)")
+    _force(
+        ex,
+        "replace an input or another command's file, and write a trajectory beyond its "
+        "limits (5)-(6) or not continuous",
+    )
     ex.set_defaults(func=export.cmd_export)
 
     ide = sub.add_parser(
@@ -285,10 +291,23 @@ def _parser() -> argparse.ArgumentParser:
     ide.add_argument(
         "config", nargs="?", help="TOML configuration of the run (default: chapter's)"
     )
-    ide.add_argument("-o", "--output", required=True, help="the fitted configuration (TOML)")
+    ide.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        help="the fitted configuration (TOML); - for standard output",
+    )
     ide.add_argument(
         "--max-delay", type=_positive_int, default=10, help="largest delay searched [samples] (10)"
     )
+    ide.add_argument(
+        "--max-rows",
+        type=_positive_int,
+        default=identify.DEFAULT_MAX_ROWS,
+        metavar="N",
+        help="refuse a longer log, before reading it whole (100000: ~3.5 min of fitting)",
+    )
+    _force(ide, "replace an input or a file another command wrote")
     ide.set_defaults(func=identify.cmd_identify)
     return parser
 

@@ -23,11 +23,19 @@ def cmd_export(args: argparse.Namespace) -> int:
     int
         The exit status (:data:`~mk3s_control.cli.app.EXIT_CODES`).
     """
+    import sys
+
+    from mk3s_control.outputs.destination import STDOUT
     from mk3s_control.outputs.export import export_trajectory
 
     names = args.joint_names.split(",") if args.joint_names else None
     out = export_trajectory(
-        args.trajectory, args.output, fmt=args.format, signal=args.signal, joint_names=names
+        args.trajectory,
+        args.output,
+        fmt=args.format,
+        signal=args.signal,
+        joint_names=names,
+        force=args.force,
     )
-    print(out)
+    print(out, file=sys.stderr if args.output == STDOUT else sys.stdout)
     return 0

@@ -19,7 +19,6 @@ and a parameter the log does not identify
 from __future__ import annotations
 
 import os
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -33,7 +32,21 @@ if TYPE_CHECKING:
     from mk3s_control.io.runlog import RunLog
     from mk3s_control.realarm.identify import ServoFit
 
-__all__ = ["cmd_identify", "fit_config", "fit_lines", "identify_file", "rest_lead_in"]
+__all__ = [
+    "DEFAULT_MAX_ROWS",
+    "cmd_identify",
+    "fit_config",
+    "fit_lines",
+    "identify_file",
+    "rest_lead_in",
+]
+
+#: ``identify --max-rows``'s default.  Measured (benchmarks/bench_identify_rows.py, this
+#: 2-core machine): the fit costs about 2.1 ms a row (6 249 rows 11.4 s, 25 000 rows 53 s,
+#: 150-185 MB), linear in the rows, so 100 000 rows (100 s of a run at 1 ms, 15 times the
+#: chapter's experiment) is a run of about 3.5 minutes; a longer log is refused before it
+#: is read whole.
+DEFAULT_MAX_ROWS = 100_000
 
 #: ``[real_servo]`` keys that are RobotParams fields and fall back to ``[servo]``.
 _REAL_KEYS = ("position_gain", "velocity_gain", "max_joint_accel", "input_delay")
@@ -217,7 +230,9 @@ def identify_file(
     output: str | os.PathLike[str] = "fit.toml",
     *,
     max_delay: int = 10,
-) -> tuple[Path, list[str]]:
+    max_rows: int = DEFAULT_MAX_ROWS,
+    force: bool = False,
+) -> tuple[str, list[str]]:
     """Identify the servos of a run log file and write the fitted configuration (the command).
 
     Parameters
@@ -228,14 +243,21 @@ def identify_file(
     config_path : str or os.PathLike, optional
         TOML configuration the run was made with; default the chapter's.
     output : str or os.PathLike, default "fit.toml"
-        The configuration to write (atomically); not the log itself.
+        The configuration to write (atomically), ``"-"`` for standard
+        output; the rule of :mod:`mk3s_control.outputs.destination`, checked
+        before any work (not an input, not another command's file).
     max_delay : int, keyword-only, default 10
         Largest input delay searched [samples].
+    max_rows : int, keyword-only, default :data:`DEFAULT_MAX_ROWS`
+        A longer log is refused, after reading that many rows.
+    force : bool, keyword-only, default False
+        Replace an input or another command's file.
 
     Returns
     -------
-    tuple of (pathlib.Path, list of str)
-        The file written and the lines of :func:`fit_lines`.
+    tuple of (str, list of str)
+        The file written (``"standard output"`` for ``-``) and the lines of
+        :func:`fit_lines`.
 
     Raises
     ------
@@ -252,20 +274,17 @@ def identify_file(
     :func:`fit_config`: a complete configuration, eq. (4)'s servos fitted.
     """
     from mk3s_control.config import config_to_toml, default_config, load_config
-    from mk3s_control.fileio import atomic_write_text, check_writable
     from mk3s_control.io.runlog import read_run_log
+    from mk3s_control.outputs.destination import prepare_file
     from mk3s_control.realarm.identify import identify_servos
 
-    out = Path(output)
-    if out.exists() and Path(log_path).exists() and out.resolve() == Path(log_path).resolve():
-        raise ParameterError(f"the output {str(out)!r} is the run log itself; choose another")
-    check_writable(out.parent if str(out.parent) else Path("."), what="output folder")
+    out = prepare_file(output, command="identify", inputs=(log_path, config_path), force=force)
     config = default_config() if config_path is None else load_config(config_path)
-    log = read_run_log(log_path)
+    log = read_run_log(log_path, max_rows=max_rows)
     _check_sample_time(log.sample_time, config)
     fit = identify_servos(rest_lead_in(log, max_delay + 2), max_delay=max_delay)
     text = config_to_toml(fit_config(fit, config))
-    return atomic_write_text(out, text), fit_lines(fit, config)
+    return out.write_text(text), fit_lines(fit, config)
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
@@ -281,8 +300,20 @@ def cmd_identify(args: argparse.Namespace) -> int:
     int
         The exit status (:data:`~mk3s_control.cli.app.EXIT_CODES`).
     """
-    out, lines = identify_file(args.log, args.config, args.output, max_delay=args.max_delay)
-    print(f"identified from {args.log}:")
-    print("\n".join(lines))
-    print(f"wrote {out}")
+    import sys
+
+    from mk3s_control.outputs.destination import STDOUT
+
+    out, lines = identify_file(
+        args.log,
+        args.config,
+        args.output,
+        max_delay=args.max_delay,
+        max_rows=args.max_rows,
+        force=args.force,
+    )
+    status = sys.stderr if args.output == STDOUT else sys.stdout
+    print(f"identified from {args.log}:", file=status)
+    print("\n".join(lines), file=status)
+    print(f"wrote {out}", file=status)
     return 0

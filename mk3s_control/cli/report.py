@@ -48,10 +48,12 @@ def cmd_report(args: argparse.Namespace) -> int:
     int
         The exit status (:data:`~mk3s_control.cli.app.EXIT_CODES`).
     """
+    import tempfile
     from pathlib import Path
 
     from mk3s_control.config import load_config
-    from mk3s_control.fileio import check_writable, clean_stale_temporaries
+    from mk3s_control.exceptions import Mk3sError
+    from mk3s_control.outputs.destination import STDOUT, prepare_file
     from mk3s_control.reporting.report import (
         build_comparison_report,
         build_report,
@@ -60,14 +62,21 @@ def cmd_report(args: argparse.Namespace) -> int:
     )
 
     path = Path(args.output) if args.output else default_report_path(args.config)
-    if path.suffix.lower() != ".pdf":
+    dest = prepare_file(
+        path, command="report", inputs=args.config, force=args.force, create_folder=True
+    )
+    if dest.kind == "file" and path.suffix.lower() != ".pdf":
         raise ParameterError(f"report path must end in .pdf, got {str(path)!r}")
-    folder = check_writable(path.parent if str(path.parent) else Path("."), what="report folder")
-    clean_stale_temporaries(folder, path.name)
     configs: dict[str | None, Config]  # one unlabelled configuration: the chapter's
     if len(args.config) > 1:
         labels = file_labels(args.config)
-        configs = {k: load_config(c) for k, c in zip(labels, args.config, strict=True)}
+        configs = {}
+        for k, c in zip(labels, args.config, strict=True):
+            try:
+                configs[k] = load_config(c)
+            except Mk3sError as exc:  # name the file among several
+                text = str(exc)
+                raise type(exc)(text if str(c) in text else f"{c}: {text}") from None
     else:
         args.config = args.config[0] if args.config else None
         label = Path(args.config).name if args.config else None
@@ -77,14 +86,18 @@ def cmd_report(args: argparse.Namespace) -> int:
         estimate(config, "conventional")
     step, bar = _report_progress(args)
     try:
-        if len(configs) > 1:
-            # file_labels gives every configuration a str label
-            out = build_comparison_report(cast("dict[str, Config]", configs), path, progress=step)
-        else:
-            ((label, config),) = configs.items()
-            out = build_report(config, path, progress=step, label=label)
+        with tempfile.TemporaryDirectory(prefix=".mk3s-report.") as tmp:
+            pdf = Path(tmp) / "report.pdf"
+            if len(configs) > 1:
+                # file_labels gives every configuration a str label
+                build_comparison_report(cast("dict[str, Config]", configs), pdf, progress=step)
+            else:
+                ((label, config),) = configs.items()
+                build_report(config, pdf, progress=step, label=label)
+            data = pdf.read_bytes()
     finally:
         if bar is not None:
             bar.close()
-    print(out)
+    out = dest.write_bytes(data)
+    print(out, file=sys.stderr if str(path) == STDOUT else sys.stdout)
     return 0

@@ -40,6 +40,8 @@ from numpy.typing import ArrayLike
 from mk3s_control.exceptions import ParameterError
 
 __all__ = [
+    "MAX_FIELD",
+    "MAX_MAGNITUDE",
     "MIN_SAMPLES",
     "REQUIRED_COLUMNS",
     "RunLog",
@@ -128,8 +130,8 @@ class RunLog:
         if not step > 0 or np.any(np.abs(dt - step) > UNIFORM_RTOL * step):
             k = int(np.argmax(np.abs(dt - step))) if step > 0 else 0
             raise RunLogError(
-                f"the time base t is not uniform: t[{k + 1}] - t[{k}] = {dt[k]!r} s against "
-                f"the mean step {step!r} s"
+                f"the time base t is not uniform: t[{k + 1}] - t[{k}] = {float(dt[k])!r} s "
+                f"against the mean step {float(step)!r} s"
             )
         arrays = {}
         for name in ("u", "theta"):
@@ -215,7 +217,7 @@ def _finite(name: str, value: ArrayLike) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------ files
-def read_run_log(path: str | os.PathLike[str]) -> RunLog:
+def read_run_log(path: str | os.PathLike[str], *, max_rows: int | None = None) -> RunLog:
     """Read and validate a run log CSV.
 
     Parameters
@@ -223,6 +225,9 @@ def read_run_log(path: str | os.PathLike[str]) -> RunLog:
     path : str or os.PathLike
         CSV file with a header row holding (at least) the columns
         :data:`REQUIRED_COLUMNS`; other columns are ignored.
+    max_rows : int, optional, keyword-only
+        Refuse a log of more data rows, after reading at most that many
+        (the file is never read whole first; ``identify --max-rows``).
 
     Returns
     -------
@@ -231,52 +236,122 @@ def read_run_log(path: str | os.PathLike[str]) -> RunLog:
     Raises
     ------
     RunLogError
-        One line naming the file and the problem: the file is missing or
-        empty; a required column is missing (naming a column that looks
-        like a mistyped one) or appears twice; a row has the wrong number
-        of cells; a cell is not a finite number (line and column named);
-        or the log fails the checks of :class:`RunLog`.
+        One line naming the file and the problem, before any work on it:
+        the file is missing, empty, not UTF-8 text (a binary file), holds a
+        NUL byte or a cell longer than :data:`MAX_FIELD` characters, or has
+        more than ``max_rows`` rows; a required column is missing (naming a
+        column that looks like a mistyped one) or appears twice; a row has
+        the wrong number of cells; a cell is not a finite number or is
+        beyond :data:`MAX_MAGNITUDE` (line and column named); the time does
+        not increase; or the log fails the checks of :class:`RunLog`.
 
     Notes
     -----
     The ``u`` and ``theta`` of Fig. 1 (section 2.1); see the module
-    docstring for the format.
+    docstring for the format.  Rows are parsed one at a time into a float
+    buffer (8 bytes a value), so memory is bounded by ``max_rows``.
     """
+    from array import array
+
     path = Path(path)
     where = f"run log {str(path)!r}"
     if not path.is_file():
         raise RunLogError(f"{where} does not exist or is not a file")
-    with open(path, newline="", encoding="utf-8-sig") as fh:
-        rows = [row for row in csv.reader(fh) if row and any(c.strip() for c in row)]
-    if not rows:
-        raise RunLogError(f"{where} is empty")
-    header = [c.strip() for c in rows[0]]
-    index = _column_index(header, where)
-    body = rows[1:]
-    data = np.empty((len(body), len(REQUIRED_COLUMNS)))
-    for k, row in enumerate(body):
-        line = k + 2
-        if len(row) != len(header):
-            raise RunLogError(
-                f"{where} line {line} has {len(row)} cells, the header has {len(header)}"
-            )
-        for i, name in enumerate(REQUIRED_COLUMNS):
-            cell = row[index[name]].strip()
-            try:
-                val = float(cell)
-            except ValueError:
-                raise RunLogError(
-                    f"{where} line {line}, column {name}: {cell!r} is not a number"
-                ) from None
-            if not np.isfinite(val):
-                raise RunLogError(
-                    f"{where} line {line}, column {name}: {cell!r} is not a finite number"
-                )
-            data[k, i] = val
+    if max_rows is not None and (
+        isinstance(max_rows, bool) or int(max_rows) != max_rows or max_rows < 1
+    ):
+        raise RunLogError(f"max_rows must be an integer >= 1, got {max_rows!r}")
+    data = array("d")
+    rows = 0
+    line = 0
     try:
-        return RunLog(data[:, 0], data[:, 1:4], data[:, 4:7])
+        with open(path, newline="", encoding="utf-8-sig") as fh:
+            reader = csv.reader(_limited_lines(fh, where))
+            header = None
+            index: dict[str, int] = {}
+            for row in reader:
+                line = reader.line_num
+                if not row or not any(c.strip() for c in row):
+                    continue
+                if header is None:
+                    header = [c.strip() for c in row]
+                    index = _column_index(header, where)
+                    continue
+                rows += 1
+                if max_rows is not None and rows > max_rows:
+                    raise RunLogError(
+                        f"{where} has more than {max_rows:,} rows (the limit --max-rows); "
+                        "give a larger --max-rows, or a shorter log"
+                    )
+                if len(row) != len(header):
+                    raise RunLogError(
+                        f"{where} line {line} has {len(row)} cells, the header has {len(header)}"
+                    )
+                for name in REQUIRED_COLUMNS:
+                    data.append(_cell(row[index[name]], where, line, name))
+    except UnicodeDecodeError as exc:
+        raise RunLogError(
+            f"{where} is not UTF-8 text (byte {exc.start} of a line after line {line}): a "
+            "binary file?"
+        ) from None
+    except csv.Error as exc:
+        raise RunLogError(f"{where} line {line + 1} is not CSV: {exc}") from None
+    if header is None:
+        raise RunLogError(f"{where} is empty")
+    arr = np.frombuffer(data, dtype=float).reshape(-1, len(REQUIRED_COLUMNS))
+    t = arr[:, 0]
+    if t.shape[0] > 1 and not np.all(np.diff(t) > 0):
+        k = int(np.argmax(~(np.diff(t) > 0)))
+        raise RunLogError(
+            f"{where}: the time t does not increase: t = {float(t[k + 1])!r} s on data row "
+            f"{k + 2} after {float(t[k])!r} s (reversed or repeated rows?)"
+        )
+    try:
+        return RunLog(t, arr[:, 1:4], arr[:, 4:7])
     except RunLogError as exc:
         raise RunLogError(f"{where}: {exc}") from None
+
+
+#: Longest cell [characters] of a run log (a number needs a few dozen).
+MAX_FIELD = 1000
+#: Largest magnitude of a run log's value: an angle [rad] or a time [s].  Beyond it a value
+#: is no measurement (1e6 rad is 160 000 turns) and its squares would near the float range.
+MAX_MAGNITUDE = 1e6
+
+
+def _limited_lines(fh, where):
+    """Yield the file's lines, refusing a NUL byte or one longer than a log's row can be."""
+    limit = 64 * MAX_FIELD
+    for k, text in enumerate(iter(lambda: fh.readline(limit + 1), ""), start=1):
+        if len(text) > limit:
+            raise RunLogError(f"{where} line {k} is longer than {limit:,} characters")
+        if "\x00" in text:
+            raise RunLogError(f"{where} line {k} holds a NUL byte: a binary file?")
+        yield text
+
+
+def _cell(text, where, line, name):
+    cell = text.strip()
+    if len(cell) > MAX_FIELD:
+        raise RunLogError(
+            f"{where} line {line}, column {name}: a cell of {len(cell):,} characters, at "
+            f"most {MAX_FIELD} are read"
+        )
+    try:
+        val = float(cell)
+    except ValueError:
+        shown = cell if len(cell) <= 40 else cell[:37] + "..."
+        raise RunLogError(
+            f"{where} line {line}, column {name}: {shown!r} is not a number"
+        ) from None
+    if not np.isfinite(val):
+        raise RunLogError(f"{where} line {line}, column {name}: {cell!r} is not a finite number")
+    if abs(val) > MAX_MAGNITUDE:
+        raise RunLogError(
+            f"{where} line {line}, column {name}: {cell!r} is beyond {MAX_MAGNITUDE:g} in "
+            "magnitude, no angle [rad] or time [s] of a run"
+        )
+    return val
 
 
 def _normalise(name: str) -> str:

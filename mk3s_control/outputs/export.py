@@ -37,11 +37,13 @@ from mk3s_control.outputs.metadata import (
 )
 
 if TYPE_CHECKING:
+    from mk3s_control.config import Config
     from mk3s_control.trajectory import Trajectory
 
 __all__ = [
     "EXPORT_FORMATS",
     "SIGNALS",
+    "check_trajectory",
     "export_trajectory",
     "joint_trajectory",
     "read_npz",
@@ -159,22 +161,27 @@ def joint_trajectory(
     }
 
 
+#: How far [m] a trajectory's ``x`` may lie from the forward kinematics of its ``q``
+#: (the planner's positions agree to ~1e-15 m; the CSV keeps 17 digits).
+_FK_ATOL = 1e-9
+
 _NPZ_ARRAYS = ("t", "q", "qd", "qdd", "x", "speed", "labels")
 
 
 def write_npz(
-    path: str | os.PathLike[str],
+    path: str | os.PathLike[str] | None,
     trajectory: Trajectory,
     *,
     taught: ArrayLike | None = None,
     metadata: dict | None = None,
-) -> Path:
+) -> Path | bytes:
     """Write a trajectory (and its taught data) to a numpy ``.npz`` file, atomically.
 
     Parameters
     ----------
-    path : str or os.PathLike
-        Destination; its folder must exist.
+    path : str or os.PathLike or None
+        Destination; its folder must exist.  None: return the file's bytes
+        instead of writing them.
     trajectory : Trajectory
         The trajectory.
     taught : array_like, shape (n, 3), optional, keyword-only
@@ -185,8 +192,8 @@ def write_npz(
 
     Returns
     -------
-    pathlib.Path
-        The path written.
+    pathlib.Path or bytes
+        The path written; the bytes for ``path=None``.
 
     Raises
     ------
@@ -205,10 +212,11 @@ def write_npz(
     from mk3s_control import validation as v
     from mk3s_control.fileio import atomic_write_bytes
 
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise ParameterError(f"path directory does not exist: {str(folder)!r}")
+    if path is not None:
+        path = Path(path)
+        folder = path.parent if str(path.parent) else Path(".")
+        if not folder.is_dir():
+            raise ParameterError(f"path directory does not exist: {str(folder)!r}")
     # Any: np.savez_compressed's stubs type **kwds like its allow_pickle (bool)
     arrays: dict[str, Any] = {name: np.asarray(getattr(trajectory, name)) for name in _NPZ_ARRAYS}
     arrays["labels"] = arrays["labels"].astype(str)
@@ -226,6 +234,8 @@ def write_npz(
     arrays["metadata"] = np.array(json.dumps(json_value(meta), sort_keys=True))
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
+    if path is None:
+        return buf.getvalue()
     return atomic_write_bytes(path, buf.getvalue())
 
 
@@ -299,7 +309,8 @@ def export_trajectory(
     fmt: str = "joint-trajectory",
     signal: str | None = None,
     joint_names: Sequence[str] | None = None,
-) -> Path:
+    force: bool = False,
+) -> str:
     """Convert a ``trajectory.csv`` to npz or a ROS JointTrajectory JSON file (``export``).
 
     Parameters
@@ -308,9 +319,12 @@ def export_trajectory(
         A trajectory CSV file (:meth:`Trajectory.to_csv`, the
         ``trajectory.csv`` of ``plan`` and ``simulate``).  Its sidecar (the
         same name with ``.json``), if present, is carried into the npz
-        metadata and gives the default joint names.
+        metadata and gives the default joint names and the configuration
+        the trajectory is checked against (:func:`check_trajectory`).
     output : str or os.PathLike
-        The file to write (atomically); its folder must exist.
+        The file to write (atomically), ``"-"`` for standard output, or a
+        FIFO or character device to write into; the rule of
+        :mod:`mk3s_control.outputs.destination` (checked before any work).
     fmt : {"joint-trajectory", "npz"}, keyword-only
         Output format.
     signal : {"plan", "taught"}, optional, keyword-only
@@ -318,35 +332,40 @@ def export_trajectory(
         default ``"plan"``).  The npz file holds both, so a signal is refused there.
     joint_names : sequence of 3 str, optional, keyword-only
         Joint names; default the sidecar's, else :data:`JOINT_NAMES`.
+    force : bool, keyword-only, default False
+        Replace an input or another command's file, and write a trajectory
+        that fails :func:`check_trajectory`.
 
     Returns
     -------
-    pathlib.Path
-        The file written.
+    str
+        The file written (``"standard output"`` for ``-``).
 
     Raises
     ------
     ParameterError
-        For a bad source file, format, signal or names.
+        For a bad source file, format, signal, names or output, or a
+        trajectory a robot must not run.
     """
-    from mk3s_control.fileio import atomic_write_text
+    from mk3s_control.outputs.destination import prepare_file
     from mk3s_control.trajectory import Trajectory, read_taught_data
 
     if fmt not in EXPORT_FORMATS:
         raise ParameterError(f"format must be one of {EXPORT_FORMATS}, got {fmt!r}")
-    source, output = Path(source), Path(output)
+    if fmt == "npz" and signal is not None:
+        raise ParameterError(
+            "--signal applies to joint-trajectory; an npz file holds both q and u"
+        )
+    source = Path(source)
+    side = source.with_suffix(".json")
+    dest = prepare_file(output, command="export", inputs=(source, side), force=force)
     traj = Trajectory.from_csv(source)
-    sidecar = _read_sidecar(source.with_suffix(".json"))
+    sidecar = _read_sidecar(side)
+    if not force:
+        check_trajectory(traj, _sidecar_config(sidecar, side), source=str(source))
     names = joint_names or (sidecar or {}).get("joint_names") or JOINT_NAMES
     names = check_joint_names(names)
-    folder = output.parent if str(output.parent) else Path(".")
-    if not folder.is_dir():
-        raise ParameterError(f"output directory does not exist: {str(folder)!r}")
     if fmt == "npz":
-        if signal is not None:
-            raise ParameterError(
-                "--signal applies to joint-trajectory; an npz file holds both q and u"
-            )
         try:
             taught = read_taught_data(source)
         except ParameterError:
@@ -354,11 +373,109 @@ def export_trajectory(
         meta = trajectory_sidecar(traj, taught=taught is not None, joint_names=names)
         if sidecar is not None:
             meta["source_sidecar"] = sidecar
-        return write_npz(output, traj, taught=taught, metadata=meta)
+        data = write_npz(None, traj, taught=taught, metadata=meta)
+        return dest.write_bytes(data)
     signal = "plan" if signal is None else signal
     taught = read_taught_data(source) if signal == "taught" else None
     msg = joint_trajectory(traj, taught=taught, signal=signal, joint_names=names)
-    return atomic_write_text(output, json.dumps(msg, separators=(",", ":")) + "\n")
+    return dest.write_text(json.dumps(msg, separators=(",", ":")) + "\n")
+
+
+def _sidecar_config(sidecar, path):
+    from mk3s_control.config import config_from_dict, default_config
+    from mk3s_control.exceptions import Mk3sError
+
+    doc = (sidecar or {}).get("configuration")
+    if doc is None:
+        return default_config()
+    try:
+        return config_from_dict(doc)
+    except (Mk3sError, TypeError, ValueError, KeyError) as exc:
+        raise ParameterError(
+            f"sidecar {str(path)!r}: its configuration is invalid: {exc}"
+        ) from None
+
+
+def check_trajectory(traj: Trajectory, config: Config, *, source: str = "trajectory") -> None:
+    """Refuse a trajectory a robot must not run: over the limits (5)-(6), or not continuous.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        The trajectory (read from a file, perhaps edited by hand).
+    config : Config
+        The configuration it claims to be planned with (its sidecar's;
+        the chapter's without one).
+    source : str, keyword-only
+        The file, for the message.
+
+    Raises
+    ------
+    ParameterError
+        One line naming the file, the sample and the check it fails.
+
+    Notes
+    -----
+    Constraint (5), ``|qdd_j| <= qdd_j^max``, and (6), the speed ``v <=
+    v_r``, each within :data:`~mk3s_control.slack.PLAN_RTOL`.  Continuity:
+    a motion whose acceleration stays within ``qdd^max`` changes its joint
+    velocity by at most ``qdd^max t_s`` in a sample, and its angle by
+    ``t_s (qd[k] + qd[k+1]) / 2`` within ``qdd^max t_s^2 / 4`` (the
+    trapezoid rule's error for a velocity of slope at most ``qdd^max``);
+    and the end-effector positions ``x`` are the forward kinematics of
+    ``q`` (so a joint offset by a constant is caught).  A plan of the
+    planner meets all of them to rounding.
+    """
+    from mk3s_control.models.kinematics import forward_kinematics
+    from mk3s_control.slack import PLAN_RTOL, within
+
+    robot = config.robot_params
+    amax = np.asarray(robot.max_joint_accel, dtype=float)
+    ts = traj.sample_time
+    rated = config.planner.rated_speed
+
+    def refuse(k, what):
+        raise ParameterError(
+            f"{source}: sample {int(k)} (t = {float(traj.t[k]):.6g} s) {what}; a robot must not "
+            "run it (export --force writes it anyway)"
+        )
+
+    ratio = np.abs(traj.qdd) / amax
+    if not within(float(ratio.max()), 1.0, PLAN_RTOL):
+        k, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+        refuse(
+            k,
+            f"has joint {j + 1} acceleration {float(traj.qdd[k, j]):.6g} rad/s^2 beyond "
+            f"its limit {float(amax[j]):.6g} (constraint 5)",
+        )
+    if not within(float(traj.speed.max()), rated, PLAN_RTOL):
+        k = int(np.argmax(traj.speed))
+        refuse(
+            k,
+            f"has speed {float(traj.speed[k]):.6g} m/s beyond the rated {rated:.6g} m/s "
+            "(constraint 6)",
+        )
+    if len(traj) > 1:
+        dqd = np.abs(np.diff(traj.qd, axis=0)) / (amax * ts)
+        mid = 0.5 * ts * (traj.qd[1:] + traj.qd[:-1])
+        scale = 1.0 + np.abs(traj.q[1:])
+        dq = np.abs(np.diff(traj.q, axis=0) - mid) / (amax * ts**2 / 4 + 1e-12 * scale)
+        for name, r in (("velocity", dqd), ("angle", dq)):
+            if not within(float(r.max()), 1.0, 1e-6):
+                k, j = np.unravel_index(int(np.argmax(r)), r.shape)
+                refuse(
+                    k + 1,
+                    f"jumps in joint {j + 1}'s {name} by {float(r[k, j]):.3g} x what "
+                    f"its acceleration limit allows in one sample (not continuous)",
+                )
+    err = np.linalg.norm(forward_kinematics(traj.q, robot.link_lengths) - traj.x, axis=1)
+    if not within(float(err.max()) / _FK_ATOL, 1.0, PLAN_RTOL):
+        k = int(np.argmax(err))
+        refuse(
+            k,
+            f"has x, y, z {float(err[k]) * 1e3:.3g} mm from the forward kinematics of its "
+            "joint angles (edited q or x)",
+        )
 
 
 def _read_sidecar(path):

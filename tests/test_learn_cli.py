@@ -226,8 +226,8 @@ def _one_line_exit_2(result, match):
     [
         (["--trials", "2", "--log", "LOG"], "not allowed with argument"),
         ([], "one of the arguments --log --trials is required"),
-        (["--trials", "0"], "must be a whole number >= 1"),
-        (["--trials", "two"], "must be a whole number >= 1"),
+        (["--trials", "0"], "must be a whole number from 1 to"),
+        (["--trials", "two"], "must be a whole number from 1 to"),
     ],
 )
 def test_bad_modes_are_one_line_exit_2(tmp_path, capsys, good_log, argv, match):

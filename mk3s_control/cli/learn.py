@@ -38,7 +38,27 @@ from mk3s_control.slack import SIM_RTOL, within
 if TYPE_CHECKING:
     from mk3s_control.realarm.trials import TrialRecord
 
-__all__ = ["LEARNING_COLUMNS", "TAUGHT_COLUMNS", "add_arguments", "cmd_learn", "learning_csv"]
+__all__ = [
+    "FOLLOW_SHARE",
+    "LEARNING_COLUMNS",
+    "MAX_TRIALS",
+    "SECONDS_PER_SAMPLE",
+    "TAUGHT_COLUMNS",
+    "add_arguments",
+    "cmd_learn",
+    "learning_csv",
+    "not_followed",
+]
+
+#: Most trials of ``learn --trials``: a trial of the chapter's experiment costs about 0.5-1.2 s
+#: (measured, this 2-core machine), so 1000 trials are 10-20 minutes.
+MAX_TRIALS = 1000
+#: Measured wall time of a trial per sample of its run (simulation and learning step): 0.5-1.2 s
+#: for the chapter's ~6 000 samples (``learning.csv``'s ``seconds``), the estimate of ``-v``.
+SECONDS_PER_SAMPLE = 1.5e-4
+#: An arm whose largest tracking error of a joint is this share of the joint's planned motion
+#: (or more) did not follow the plan: its distance from the path says nothing.
+FOLLOW_SHARE = 0.5
 
 #: Columns of ``learning.csv``: name, unit, meaning.
 LEARNING_COLUMNS = (
@@ -60,9 +80,14 @@ def _trials(text: str) -> int:
     try:
         n = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"must be a whole number from 1 to {MAX_TRIALS}, got {text!r}"
+        ) from None
+    if n < 1 or n > MAX_TRIALS:
+        raise argparse.ArgumentTypeError(
+            f"must be a whole number from 1 to {MAX_TRIALS} (a trial takes about a second), "
+            f"got {text!r}"
+        )
     return n
 
 
@@ -139,9 +164,13 @@ def _document(config, extra) -> dict:
     )
 
 
-def _broken(records, rho) -> list:
+def _broken(records, rho, q) -> list:
     """Return what the trials broke of the learning's promises (saturation, the tolerance)."""
     out = []
+    lost = [r.trial for r in records if not_followed(r.metrics.max_tracking_error_rad, q)]
+    if lost:
+        which = "trial" if len(lost) == 1 else "trials"
+        out.append(f"the arm did not follow the plan in {which} {', '.join(map(str, lost))}")
     sat = [r.trial for r in records if r.metrics.saturated]
     if sat:
         which = "trial" if len(sat) == 1 else "trials"
@@ -154,9 +183,47 @@ def _broken(records, rho) -> list:
     return out
 
 
-def _line(record, trials, rho) -> str:
+def not_followed(tracking_error: Sequence[float], q: np.ndarray) -> str | None:
+    """Say whether an arm did not follow its plan at all (no motion, an error of its size).
+
+    Parameters
+    ----------
+    tracking_error : sequence of 3 float
+        Largest ``|q_j - theta_j|`` per joint over the run [rad].
+    q : ndarray, shape (n, 3)
+        The planned joint angles [rad].
+
+    Returns
+    -------
+    str or None
+        None when the arm followed; else a phrase naming the joint, its
+        error and its planned motion: the arm's distance from the path is
+        then no measure of the run (an arm at rest at the path's start lies
+        on the path).
+
+    Notes
+    -----
+    Not followed: some joint's tracking error is at least
+    :data:`FOLLOW_SHARE` of that joint's planned motion ``max q - min q``.
+    """
+    motion = np.ptp(np.asarray(q, dtype=float), axis=0)
+    err = np.asarray(tracking_error, dtype=float)
+    share = np.where(motion > 0, err / np.where(motion > 0, motion, 1.0), 0.0)
+    if not np.any(share >= FOLLOW_SHARE):
+        return None
+    j = int(np.argmax(share))
+    return (
+        f"the arm did not follow the plan: joint {j + 1}'s tracking error {float(err[j]):.3g} "
+        f"rad is {100 * float(share[j]):.0f} % of its planned motion of {float(motion[j]):.3g} rad"
+    )
+
+
+def _line(record, trials, rho, q) -> str:
     m = record.metrics
     sat = "saturated" if m.saturated else "no saturation"
+    lost = not_followed(m.max_tracking_error_rad, q)
+    if lost is not None:
+        return f"trial {record.trial} ({record.trial + 1}/{trials}): {lost}, {sat}"
     return (
         f"trial {record.trial} ({record.trial + 1}/{trials}): from the plan "
         f"{1e3 * m.max_path_deviation_m:.4f} mm "
@@ -186,7 +253,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
         For a bad configuration, log or output folder (one line).
     """
     from mk3s_control.config import load_config
-    from mk3s_control.fileio import prepare_output_folder
+    from mk3s_control.outputs.destination import prepare_folder
 
     config = load_config(args.config)
     args.loaded_config = config
@@ -195,22 +262,45 @@ def cmd_learn(args: argparse.Namespace) -> int:
         files = ("taught.csv", "learning.json")
     else:
         files = ("learning.csv", "learning.json", "taught.csv", "last_trial.csv")
-    out = prepare_output_folder(args.output, files, command="learn", force=args.force)
+    out = prepare_folder(
+        args.output, files, command="learn", inputs=(args.config, args.log), force=args.force
+    )
     if args.log is not None:
         return _from_log(args, config, out)
     return _run_trials(args, config, out)
 
 
 def _from_log(args, config, out) -> int:
+    from mk3s_control.exceptions import ParameterError, PlanningError
     from mk3s_control.io.runlog import read_run_log
-    from mk3s_control.realarm.learning import log_shows_saturation
+    from mk3s_control.realarm.learning import DEMAND_MARGIN, log_shows_saturation
     from mk3s_control.realarm.trial_metrics import learning_metrics
-    from mk3s_control.realarm.trials import learning_step, trial_setup
+    from mk3s_control.realarm.trials import learning_room, learning_step, trial_setup
 
     run = read_run_log(args.log)
     setup = trial_setup(config)
-    step, t = learning_step(config, run, setup=setup)
     pre = int(round(-run.t[0] / setup.sample_time))
+    plan_q = setup.plan.trajectory.q
+    i0, p0 = max(pre, 0), max(-pre, 0)  # the log's and the plan's first common sample
+    n = min(len(plan_q) - p0, run.theta.shape[0] - i0)
+    err = np.max(np.abs(run.theta[i0 : i0 + n] - plan_q[p0 : p0 + n]), axis=0) if n > 0 else None
+    lost = None if err is None else not_followed(err, plan_q)
+    if lost is not None:
+        raise ParameterError(
+            f"run log {str(args.log)!r}: {lost}; nothing to learn from (servos off, another "
+            "plan's log, or theta not the measured angle?)"
+        )
+    try:
+        step, t = learning_step(config, run, setup=setup)
+    except PlanningError as exc:
+        if learning_room(config, setup=setup).max() > DEMAND_MARGIN:
+            raise  # the plan's own data leaves no room: the advice is the cause
+        raise ParameterError(
+            f"run log {str(args.log)!r}: its taught data u are no trial of this plan's learning: "
+            "on the model servo they demand more than the joint limit, where the plan's own "
+            f"data keep within it ({str(exc).split(';')[0]}); another plan's log, or absurd "
+            "values?"
+        ) from None
     model = config.robot_params
     sat = log_shows_saturation(
         run.u, run.theta, setup.sample_time, model, input_delay=model.input_delay
@@ -256,11 +346,23 @@ def _run_trials(args, config, out) -> int:
 
     rho = config.planner.tolerance
 
+    from mk3s_control.closedloop.limits import check_work
+
+    est = check_work(config)
+    log.info(
+        "learn: %d trials of >= %s samples each: estimated >= %.0f s (%.3g ms a sample, measured)",
+        args.trials,
+        f"{est.samples:,}",
+        args.trials * est.samples * SECONDS_PER_SAMPLE,
+        1e3 * SECONDS_PER_SAMPLE,
+    )
+    setup = trial_setup(config)
+    plan_q = setup.plan.trajectory.q
+
     def progress(record, trials):
         if not args.quiet:
-            print(_line(record, trials, rho), file=sys.stderr, flush=True)
+            print(_line(record, trials, rho, plan_q), file=sys.stderr, flush=True)
 
-    setup = trial_setup(config)
     room = learning_room(config, setup=setup)
     if room.max() > DEMAND_MARGIN:
         j = int(np.argmax(room))
@@ -273,14 +375,16 @@ def _run_trials(args, config, out) -> int:
             DEMAND_MARGIN,
         )
     records = run_trials(config, args.trials, progress=progress, setup=setup)
-    broken = _broken(records, rho)
+    broken = _broken(records, rho, plan_q)
     doc = _document(
         config,
         {
             "trials": [
                 dict(trial=r.trial, seconds=r.seconds, **r.metrics.to_dict()) for r in records
             ],
-            "real_servo_is_model": config.real_robot_params is None,
+            "real_servo_is_model": (
+                config.real_robot_params is None and config.real_servo_effects is None
+            ),
             "plan_demand_share_of_limit": room.tolist(),
             "kept_promises": not broken,
             "broken_promises": broken,
@@ -293,12 +397,16 @@ def _run_trials(args, config, out) -> int:
         (tmp / "taught.csv").write_text(_taught_csv(last.t, last.u), encoding="utf-8")
         write_run_log(tmp / "last_trial.csv", last)
     m = records[-1].metrics
-    print(
-        f"{len(records)} trials: the last {1e3 * m.max_path_deviation_m:.4f} mm from the plan "
-        f"({m.max_path_deviation_m / rho:.3f} rho), contour error "
-        f"{1e3 * m.max_contour_error_m:.4f} mm (rho {1e3 * rho:g} mm) -> "
-        f"{args.output}/learning.csv"
-    )
+    lost = not_followed(m.max_tracking_error_rad, plan_q)
+    if lost is not None:
+        print(f"{len(records)} trials: in the last {lost} -> {args.output}/learning.csv")
+    else:
+        print(
+            f"{len(records)} trials: the last {1e3 * m.max_path_deviation_m:.4f} mm from the plan "
+            f"({m.max_path_deviation_m / rho:.3f} rho), contour error "
+            f"{1e3 * m.max_contour_error_m:.4f} mm (rho {1e3 * rho:g} mm) -> "
+            f"{args.output}/learning.csv"
+        )
     if broken:
         print(f"mk3s-control: learning broke its promise: {'; '.join(broken)}", file=sys.stderr)
         return 1

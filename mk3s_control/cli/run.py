@@ -108,14 +108,15 @@ def cmd_plan(args: argparse.Namespace) -> int:
         The exit status (:data:`~mk3s_control.cli.app.EXIT_CODES`).
     """
     from mk3s_control.closedloop.experiment import plan_experiment
-    from mk3s_control.fileio import prepare_output_folder
+    from mk3s_control.outputs.destination import prepare_folder
 
     config = load(args)
     method = method_of(args, config)
-    out = prepare_output_folder(
+    out = prepare_folder(
         args.output,
         ("trajectory.csv", "trajectory.json"),
         command="plan",
+        inputs=(args.config,),
         force=args.force,
         invalidates=("response.csv", "metrics.json"),
     )
@@ -158,13 +159,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """
     from mk3s_control.closedloop.experiment import run_experiment
     from mk3s_control.closedloop.promises import promise_violations
-    from mk3s_control.fileio import prepare_output_folder
+    from mk3s_control.outputs.destination import prepare_folder
     from mk3s_control.outputs.metadata import metrics_document, response_csv
 
     config = load(args)
     method = method_of(args, config)
     files = ("trajectory.csv", "trajectory.json", "response.csv", "metrics.json")
-    out = prepare_output_folder(args.output, files, command="simulate", force=args.force)
+    out = prepare_folder(
+        args.output, files, command="simulate", inputs=(args.config,), force=args.force
+    )
     other = "conventional" if method == "proposed" else "proposed"
     methods = (method,) if args.no_compare else (method, other)
     for m in methods:

@@ -24,6 +24,10 @@ def _on_signal(signum, frame):
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, signal.SIG_IGN)
     what = "terminated" if signum == signal.SIGTERM else "interrupted"
+    try:  # after the run (its handlers restored to these): keep what it printed
+        sys.stdout.flush()
+    except (OSError, ValueError, RuntimeError):  # a reentrant flush, a closed pipe
+        pass
     os.write(2, f"mk3s-control: {what}\n".encode())
     os._exit(128 + signum)
 
@@ -41,7 +45,13 @@ def main() -> int:
         signal.signal(s, _on_signal)
     from mk3s_control.cli.app import main as cli_main  # installs its own handlers
 
-    return cli_main()
+    status = cli_main()  # restores these: a signal from here to the exit is one line too
+    try:
+        sys.stdout.flush()  # the exit's own flush, here, while the handlers still stand
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141 if status == 0 else status
+    return status
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -53,16 +53,22 @@ __all__ = [
 ]
 
 #: Fault injection for the tests: ``MK3S_CONTROL_KILL_AT=<point>`` kills this process with
-#: SIGKILL at that point of a write (``file-written``, ``stage-written``, ``stage-marked``,
-#: ``first-moved``), as a crash or kill -9 there would.
+#: SIGKILL at that point of a write (``file-written``, ``file-replaced``, ``stage-written``,
+#: ``stage-marked``, ``first-moved``, ``committed``), as a crash or kill -9 there would;
+#: ``<point>:TERM`` or ``<point>:INT`` sends it that signal instead (and goes on).
 _KILL_AT = "MK3S_CONTROL_KILL_AT"
 
 
 def _fault_point(name: str) -> None:
-    if os.environ.get(_KILL_AT) == name:  # pragma: no cover - the process dies here
-        import signal
+    where = os.environ.get(_KILL_AT)
+    if where is None or where.split(":")[0] != name:
+        return
+    import signal  # pragma: no cover - the fault injection of the tests
 
-        os.kill(os.getpid(), signal.SIGKILL)
+    how = where.partition(":")[2]
+    os.kill(
+        os.getpid(), getattr(signal, f"SIG{how}") if how in ("TERM", "INT") else signal.SIGKILL
+    )
 
 
 #: Manifest of an output folder: which files mk3s-control wrote there (JSON).
@@ -278,6 +284,7 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
         _fault_point("file-written")
         os.replace(tmp, target)
         _fsync_dir(folder)
+        _fault_point("file-replaced")
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
@@ -499,6 +506,7 @@ def _commit(folder: Path, stage: Path) -> None:
             dst.unlink()
     _fsync_dir(folder)
     shutil.rmtree(stage, ignore_errors=True)
+    _fault_point("committed")
 
 
 def _named(exc: OSError, path: Path) -> OSError:

@@ -26,7 +26,7 @@ from mk3s_control.choices import METHODS
 from mk3s_control.cli import export, identify, path, report, run, sweep
 from mk3s_control.cli import learn as learn_cli
 from mk3s_control.cli.console import SIGNAL as _SIGNAL
-from mk3s_control.cli.console import install_signals, log, setup_logging
+from mk3s_control.cli.console import finish_logging, install_signals, log, setup_logging
 from mk3s_control.exceptions import Mk3sError, PlanningError
 from mk3s_control.outputs.export import EXPORT_FORMATS, SIGNALS
 
@@ -382,6 +382,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         start = time.perf_counter()
         status = args.func(args)
         log.debug("%s: done in %.2f s, exit %s", args.command, time.perf_counter() - start, status)
+        finish_logging(status in (0, 1))
         return status
     except KeyboardInterrupt:
         for s in (signal.SIGINT, signal.SIGTERM):
@@ -430,6 +431,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"mk3s-control: error: {exc.strerror or exc}{name}", file=sys.stderr)
         return 3
     finally:
+        finish_logging(False)  # an error's or a signal's one line stands alone
         for s, h in previous.items():
             signal.signal(s, h)
         if restore is not None:

@@ -16,7 +16,7 @@ import signal
 import sys
 from collections.abc import Callable
 
-__all__ = ["SIGNAL", "install_signals", "log", "setup_logging"]
+__all__ = ["SIGNAL", "finish_logging", "install_signals", "log", "setup_logging"]
 
 #: The package's logger; the command line sends it to stderr as ``mk3s-control: ...``.
 log = logging.getLogger("mk3s_control")
@@ -50,8 +50,44 @@ def install_signals() -> dict:
         return {}
 
 
+class _Deferred(logging.Handler):
+    """Hold warning lines until the run ends: shown after a run that ran, dropped on a refusal."""
+
+    def __init__(self, target: logging.Handler) -> None:
+        super().__init__()
+        self.target = target
+        self.held: list[logging.LogRecord] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.held.append(record)
+
+    def show_held(self, show: bool) -> None:
+        held, self.held = self.held, []
+        if show:
+            for record in held:
+                self.target.handle(record)
+
+
+def finish_logging(show: bool) -> None:
+    """End the run's logging: show the warnings held back, or drop them (a refused run).
+
+    Parameters
+    ----------
+    show : bool
+        True when the run ran (exit 0 or 1): its warnings follow its output;
+        False for a refusal, whose one line is then the only one (``-v``
+        shows the notes as they come).
+    """
+    for handler in log.handlers:
+        if isinstance(handler, _Deferred):
+            handler.show_held(show)
+
+
 def setup_logging(quiet: bool = False, verbose: int = 0) -> Callable[[], None]:
     """Send the package's log and Python warnings to stderr, one line each.
+
+    Without ``-v`` the warnings and notes are held until the run ends
+    (:func:`finish_logging`): a refused run prints its one line only.
 
     Parameters
     ----------
@@ -69,8 +105,9 @@ def setup_logging(quiet: bool = False, verbose: int = 0) -> Callable[[], None]:
 
     levels = (logging.WARNING, logging.INFO, logging.DEBUG)
     level = logging.ERROR if quiet else levels[min(int(verbose), 2)]
-    handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter("mk3s-control: %(message)s"))
+    stream = logging.StreamHandler(sys.stderr)
+    stream.setFormatter(logging.Formatter("mk3s-control: %(message)s"))
+    handler: logging.Handler = stream if verbose else _Deferred(stream)
     log.handlers[:] = [handler]
     log.setLevel(level)
     log.propagate = False

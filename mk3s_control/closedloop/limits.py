@@ -197,7 +197,6 @@ def _check_sampling(config) -> None:
                 f"planner.sample_time = {nyquist:.3g} rad/s: the held taught data would "
                 "saturate the servo at every sample; lower the gains or the sample time"
             )
-    _check_settling(config)
     if config.compensator.kind != "goto":
         return
     c = config.compensator
@@ -218,21 +217,38 @@ def _check_sampling(config) -> None:
 _SETTLE = 40.0
 
 
-def _check_settling(config) -> None:
-    """Refuse servo or compensator poles so slow that the loop cannot settle within the limit."""
+def _check_settling(config, method=None) -> None:
+    """Refuse servo or compensator poles so slow that the loop cannot settle within the limit.
+
+    With ``[planner] gain_uncertainty = g`` (the proposed method) the plan must hold on the
+    box's slowest servo, ``(1 - g)`` times the gains: its poles are checked too, so a box
+    that no plan within the limit covers (``g`` near 1) is refused at once.
+    """
     limit_s = _max_samples(config) * config.planner.sample_time
     poles = []
-    for table, params in (
-        ("servo", config.robot_params),
-        ("real_servo", config.real_robot_params),
+    g = config.planner.gain_uncertainty
+    box = (
+        not isinstance(g, str) and (method or config.planner.method) == "proposed" and float(g) > 0
+    )
+    for table, params, scale in (
+        ("servo", config.robot_params, 1.0),
+        ("real_servo", config.real_robot_params, 1.0),
+        ("box", config.robot_params if box else None, 1.0 - float(g) if box else 1.0),
     ):
         if params is None:
             continue
         for j, (kp, kv) in enumerate(
             zip(params.position_gain, params.velocity_gain, strict=True), 1
         ):
+            kp, kv = scale * kp, scale * kv
             slow = float(np.min(np.abs(np.roots([1.0, kv, kp * kv]).real)))
-            poles.append((slow, f"{table}.position_gain/velocity_gain of joint {j}"))
+            name = f"{table}.position_gain/velocity_gain of joint {j}"
+            if table == "box":
+                name = (
+                    f"planner.gain_uncertainty = {float(g):g} (the box's slowest servo, joint "
+                    f"{j} at Kp, Kv = {kp:.3g}, {kv:.3g} 1/s, which the plan must hold on)"
+                )
+            poles.append((slow, name))
     if config.compensator.kind == "goto":
         c = config.compensator
         poles.append(
@@ -244,8 +260,9 @@ def _check_settling(config) -> None:
         raise LimitError(
             f"{name} put a pole at -{slow:.3g} rad/s, whose response settles only after "
             f"{_SETTLE / slow:.3g} s (40 / |pole|), longer than simulation.max_samples x "
-            f"planner.sample_time = {limit_s:.3g} s; choose faster poles or raise "
-            "--max-samples"
+            f"planner.sample_time = {limit_s:.3g} s; "
+            + ("lower planner.gain_uncertainty" if "gain_unc" in name else "choose faster poles")
+            + " or raise --max-samples"
         )
 
 
@@ -286,6 +303,7 @@ def check_work(config: Config, method: str | None = None) -> WorkEstimate:
             f"{_SAMPLES_PER_POINT} x the points to allow it"
         )
     _check_sampling(config)
+    _check_settling(config, method)
     est = estimate_work(config, method)
     p, sim = config.planner, config.simulation
     settle = sim.settle_time / p.sample_time

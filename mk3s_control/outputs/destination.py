@@ -167,10 +167,11 @@ class OutputFile:
             finally:
                 os.close(fd)
         else:
-            Path(os.path.realpath(self.path)).parent.mkdir(parents=True, exist_ok=True)
-            atomic_write_bytes(self.path, data)
             real = Path(os.path.realpath(self.path))
+            real.parent.mkdir(parents=True, exist_ok=True)
+            # listed before it is in place, as a folder's files are: a file there is listed
             record_output(real.parent, real.name, self.command)
+            atomic_write_bytes(self.path, data)
         return self.name()
 
     def write_text(self, text: str) -> str:

@@ -86,8 +86,8 @@ class Trajectory:
         if step <= 0 or np.any(np.abs(dt - step) > _UNIFORM_RTOL * step):
             k = int(np.argmax(np.abs(dt - step)))
             raise ParameterError(
-                f"t must be uniformly increasing, got step t[{k + 1}] - t[{k}] = {dt[k]!r} "
-                f"against the mean step {step!r}"
+                f"t must be uniformly increasing, got step t[{k + 1}] - t[{k}] = {float(dt[k])!r} "
+                f"against the mean step {float(step)!r}"
             )
         object.__setattr__(self, "t", _frozen(t))
         for name in _VEC_FIELDS:
@@ -100,7 +100,9 @@ class Trajectory:
             raise ParameterError(f"speed must have shape ({n},), got shape {speed.shape}")
         if np.any(speed < 0):
             k = int(np.argmax(speed < 0))
-            raise ParameterError(f"speed must be non-negative, got speed[{k}] = {speed[k]!r}")
+            raise ParameterError(
+                f"speed must be non-negative, got speed[{k}] = {float(speed[k])!r}"
+            )
         object.__setattr__(self, "speed", _frozen(speed))
         labels = np.asarray(self.labels)
         if labels.shape != (n,):
@@ -319,13 +321,19 @@ def _read_csv(path):
     path = Path(path)
     if not path.is_file():
         raise ParameterError(f"path is not a file: {str(path)!r}")
-    with open(path, newline="", encoding="utf-8") as fh:
-        rows = list(csv.reader(fh))
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except UnicodeDecodeError:
+        raise ParameterError(f"{str(path)!r} is not UTF-8 text: a binary file?") from None
+    except csv.Error as exc:  # a NUL byte, a cell beyond the csv module's field limit
+        raise ParameterError(f"{str(path)!r} is not a trajectory CSV file: {exc}") from None
     header = rows[0] if rows else []
     if header not in (_header(False), _header(True)):
+        got = ",".join(header)
         raise ParameterError(
             f"{str(path)!r} does not have the trajectory header {','.join(_header(True))} "
-            f"(u1..u3 optional), got {','.join(header)!r}"
+            f"(u1..u3 optional), got {got if len(got) <= 80 else got[:77] + '...'!r}"
         )
     body = rows[1:]
     ncol = len(header)

@@ -26,7 +26,7 @@ from mk3s_control.choices import METHODS
 from mk3s_control.cli import export, identify, path, report, run, sweep
 from mk3s_control.cli import learn as learn_cli
 from mk3s_control.cli.console import SIGNAL as _SIGNAL
-from mk3s_control.cli.console import finish_logging, install_signals, log, setup_logging
+from mk3s_control.cli.console import finish_logging, install_signals, log, plain, setup_logging
 from mk3s_control.exceptions import Mk3sError, PlanningError
 from mk3s_control.outputs.export import EXPORT_FORMATS, SIGNALS
 
@@ -398,10 +398,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"mk3s-control: {text}", file=sys.stderr)
         return 128 + int(signum)
     except PlanningError as exc:
-        print(f"mk3s-control: error: no plan: {exc}", file=sys.stderr)
+        print(f"mk3s-control: error: no plan: {plain(str(exc))}", file=sys.stderr)
         return 1
     except Mk3sError as exc:
-        print(f"mk3s-control: error: {exc}", file=sys.stderr)
+        print(f"mk3s-control: error: {plain(str(exc))}", file=sys.stderr)
         return 2
     except MemoryError:
         print(
@@ -411,7 +411,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return 2
     except (np.linalg.LinAlgError, FloatingPointError, OverflowError) as exc:
-        msg = " ".join(str(exc).split())
+        msg = plain(str(exc))
         print(
             f"mk3s-control: error: numerical breakdown ({type(exc).__name__}: {msg}) running "
             f"{_input_text(args)}; its values are too extreme to compute",

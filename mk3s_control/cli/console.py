@@ -12,11 +12,41 @@ an interrupt during the first second's imports is one line too.
 from __future__ import annotations
 
 import logging
+import re
 import signal
 import sys
 from collections.abc import Callable
 
-__all__ = ["SIGNAL", "finish_logging", "install_signals", "log", "setup_logging"]
+__all__ = ["SIGNAL", "finish_logging", "install_signals", "log", "plain", "setup_logging"]
+
+#: A numpy scalar's repr inside a message (numpy >= 2): ``np.float64(-0.0089)``.
+_NUMPY_REPR = re.compile(
+    r"\bnp\.(?:float|int|uint|complex|bool)\w*\(([^()]*)\)|\bnp\.(True|False)_"
+)
+
+
+def plain(text: str) -> str:
+    r"""Return a message on one line with numpy scalar reprs as plain numbers.
+
+    Parameters
+    ----------
+    text : str
+        A message (an error's, a warning's).
+
+    Returns
+    -------
+    str
+        ``np.float64(-0.0089)`` as ``-0.0089``, ``np.True_`` as ``True``;
+        whitespace runs (newlines included) as one space.
+
+    Examples
+    --------
+    >>> plain("step np.float64(-0.001) s,\n  ok np.True_")
+    'step -0.001 s, ok True'
+    """
+    out = _NUMPY_REPR.sub(lambda m: m.group(1) if m.group(1) is not None else m.group(2), text)
+    return " ".join(out.split())
+
 
 #: The package's logger; the command line sends it to stderr as ``mk3s-control: ...``.
 log = logging.getLogger("mk3s_control")
@@ -114,7 +144,7 @@ def setup_logging(quiet: bool = False, verbose: int = 0) -> Callable[[], None]:
     previous = warnings.showwarning
 
     def show(message, category, filename, lineno, file=None, line=None):
-        log.warning("warning: %s: %s", category.__name__, " ".join(str(message).split()))
+        log.warning("warning: %s: %s", category.__name__, plain(str(message)))
 
     warnings.showwarning = show
 

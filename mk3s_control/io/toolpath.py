@@ -335,6 +335,13 @@ def load_toolpath(
             "points: .csv, .npy)"
         )
     placed = place(pts, scale=scale, rotation_deg=rotation_deg, offset=offset)
+    far = np.flatnonzero(~(np.abs(placed) <= _MAX_COORDINATE).all(axis=1))
+    if far.size:
+        raise ParameterError(
+            f"{p}: point {int(far[0])} = {placed[far[0]].tolist()} is beyond "
+            f"{_MAX_COORDINATE:g} m of the origin: no toolpath of an arm (its lengths and "
+            "squares would overflow)"
+        )
     if preprocess_path:
         kept, dups, lines = preprocess(placed, rho)
     else:
@@ -348,6 +355,11 @@ def load_toolpath(
         preprocessing=Preprocessing(len(pts), dups, lines, len(kept)),
         arcs=arcs,
     )
+
+
+#: Largest coordinate [m] of a toolpath: beyond it a point is no place an arm reaches, and the
+#: path's lengths and squares (near 1e308) would overflow.
+_MAX_COORDINATE = 1e6
 
 
 def _check_file(p: Path) -> None:

@@ -443,8 +443,9 @@ def _rounded(k, acc, need, dq, w, t):
         slack = _ROUNDING_ULPS * _EPS * (abs(dq[j]) + abs(w[j]) * t) / (t * t)
         if abs(acc[j]) > need[j] * (1.0 + PLAN_RTOL) + slack:
             raise PlanningError(
-                f"via step {k}: eq. (12) acceleration {acc[j]!r} rad/s^2 of joint {j + 1} over "
-                f"its limit {need[j]!r} (a defect; try another planner.via_spacing)"
+                f"via step {k}: eq. (12) acceleration {float(acc[j])!r} rad/s^2 of joint "
+                f"{j + 1} over its limit {float(need[j])!r} (a defect; try another "
+                "planner.via_spacing)"
             )
         out[j] = math.copysign(need[j], acc[j])
     return out

@@ -89,7 +89,8 @@ class _Deferred(logging.Handler):
         self.held: list[logging.LogRecord] = []
 
     def emit(self, record: logging.LogRecord) -> None:
-        self.held.append(record)
+        if not any(r.getMessage() == record.getMessage() for r in self.held):
+            self.held.append(record)  # a warning repeated by a re-check is shown once
 
     def show_held(self, show: bool) -> None:
         held, self.held = self.held, []
@@ -137,6 +138,16 @@ def setup_logging(quiet: bool = False, verbose: int = 0) -> Callable[[], None]:
     level = logging.ERROR if quiet else levels[min(int(verbose), 2)]
     stream = logging.StreamHandler(sys.stderr)
     stream.setFormatter(logging.Formatter("mk3s-control: %(message)s"))
+    seen: set = set()
+
+    def once(record: logging.LogRecord) -> bool:  # a warning repeated by a re-check, once
+        if record.levelno < logging.WARNING:
+            return True
+        new = record.getMessage() not in seen
+        seen.add(record.getMessage())
+        return new
+
+    stream.addFilter(once)
     handler: logging.Handler = stream if verbose else _Deferred(stream)
     log.handlers[:] = [handler]
     log.setLevel(level)

@@ -35,6 +35,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TextIO
 
 from mk3s_control.exceptions import ParameterError
 from mk3s_control.fileio import (
@@ -127,7 +128,7 @@ class OutputFile:
         return self.kind == "stdout"
 
     @property
-    def status(self):
+    def status(self) -> TextIO:
         """file: Where the command's status line goes (stderr when the output is stdout)."""
         return sys.stderr if self.streams else sys.stdout
 

@@ -169,19 +169,18 @@ _NPZ_ARRAYS = ("t", "q", "qd", "qdd", "x", "speed", "labels")
 
 
 def write_npz(
-    path: str | os.PathLike[str] | None,
+    path: str | os.PathLike[str],
     trajectory: Trajectory,
     *,
     taught: ArrayLike | None = None,
     metadata: dict | None = None,
-) -> Path | bytes:
+) -> Path:
     """Write a trajectory (and its taught data) to a numpy ``.npz`` file, atomically.
 
     Parameters
     ----------
-    path : str or os.PathLike or None
-        Destination; its folder must exist.  None: return the file's bytes
-        instead of writing them.
+    path : str or os.PathLike
+        Destination; its folder must exist.
     trajectory : Trajectory
         The trajectory.
     taught : array_like, shape (n, 3), optional, keyword-only
@@ -192,8 +191,8 @@ def write_npz(
 
     Returns
     -------
-    pathlib.Path or bytes
-        The path written; the bytes for ``path=None``.
+    pathlib.Path
+        The path written.
 
     Raises
     ------
@@ -209,14 +208,19 @@ def write_npz(
     str.  No pickled objects: ``numpy.load(path)`` reads it with
     ``allow_pickle=False``; :func:`read_npz` returns the Trajectory.
     """
-    from mk3s_control import validation as v
     from mk3s_control.fileio import atomic_write_bytes
 
-    if path is not None:
-        path = Path(path)
-        folder = path.parent if str(path.parent) else Path(".")
-        if not folder.is_dir():
-            raise ParameterError(f"path directory does not exist: {str(folder)!r}")
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise ParameterError(f"path directory does not exist: {str(folder)!r}")
+    return atomic_write_bytes(path, _npz_bytes(trajectory, taught, metadata))
+
+
+def _npz_bytes(trajectory, taught, metadata) -> bytes:
+    """Return the bytes of :func:`write_npz`'s file."""
+    from mk3s_control import validation as v
+
     # Any: np.savez_compressed's stubs type **kwds like its allow_pickle (bool)
     arrays: dict[str, Any] = {name: np.asarray(getattr(trajectory, name)) for name in _NPZ_ARRAYS}
     arrays["labels"] = arrays["labels"].astype(str)
@@ -234,9 +238,7 @@ def write_npz(
     arrays["metadata"] = np.array(json.dumps(json_value(meta), sort_keys=True))
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
-    if path is None:
-        return buf.getvalue()
-    return atomic_write_bytes(path, buf.getvalue())
+    return buf.getvalue()
 
 
 def _load_npz(path):
@@ -373,8 +375,7 @@ def export_trajectory(
         meta = trajectory_sidecar(traj, taught=taught is not None, joint_names=names)
         if sidecar is not None:
             meta["source_sidecar"] = sidecar
-        data = write_npz(None, traj, taught=taught, metadata=meta)
-        return dest.write_bytes(data)
+        return dest.write_bytes(_npz_bytes(traj, taught, meta))
     signal = "plan" if signal is None else signal
     taught = read_taught_data(source) if signal == "taught" else None
     msg = joint_trajectory(traj, taught=taught, signal=signal, joint_names=names)
@@ -427,7 +428,7 @@ def check_trajectory(traj: Trajectory, config: Config, *, source: str = "traject
     planner meets all of them to rounding.
     """
     from mk3s_control.models.kinematics import forward_kinematics
-    from mk3s_control.slack import PLAN_RTOL, within
+    from mk3s_control.slack import PLAN_RTOL, SIM_RTOL, within
 
     robot = config.robot_params
     amax = np.asarray(robot.max_joint_accel, dtype=float)
@@ -449,10 +450,10 @@ def check_trajectory(traj: Trajectory, config: Config, *, source: str = "traject
             f"its limit {float(amax[j]):.6g} (constraint 5)",
         )
     if not within(float(traj.speed.max()), rated, PLAN_RTOL):
-        k = int(np.argmax(traj.speed))
+        fast = int(np.argmax(traj.speed))
         refuse(
-            k,
-            f"has speed {float(traj.speed[k]):.6g} m/s beyond the rated {rated:.6g} m/s "
+            fast,
+            f"has speed {float(traj.speed[fast]):.6g} m/s beyond the rated {rated:.6g} m/s "
             "(constraint 6)",
         )
     if len(traj) > 1:
@@ -461,7 +462,7 @@ def check_trajectory(traj: Trajectory, config: Config, *, source: str = "traject
         scale = 1.0 + np.abs(traj.q[1:])
         dq = np.abs(np.diff(traj.q, axis=0) - mid) / (amax * ts**2 / 4 + 1e-12 * scale)
         for name, r in (("velocity", dqd), ("angle", dq)):
-            if not within(float(r.max()), 1.0, 1e-6):
+            if not within(float(r.max()), 1.0, SIM_RTOL):
                 k, j = np.unravel_index(int(np.argmax(r)), r.shape)
                 refuse(
                     k + 1,
@@ -470,10 +471,10 @@ def check_trajectory(traj: Trajectory, config: Config, *, source: str = "traject
                 )
     err = np.linalg.norm(forward_kinematics(traj.q, robot.link_lengths) - traj.x, axis=1)
     if not within(float(err.max()) / _FK_ATOL, 1.0, PLAN_RTOL):
-        k = int(np.argmax(err))
+        far = int(np.argmax(err))
         refuse(
-            k,
-            f"has x, y, z {float(err[k]) * 1e3:.3g} mm from the forward kinematics of its "
+            far,
+            f"has x, y, z {float(err[far]) * 1e3:.3g} mm from the forward kinematics of its "
             "joint angles (edited q or x)",
         )
 

@@ -305,7 +305,7 @@ def _parser() -> argparse.ArgumentParser:
         type=_positive_int,
         default=identify.DEFAULT_MAX_ROWS,
         metavar="N",
-        help="refuse a longer log, before reading it whole (100000: ~3.5 min of fitting)",
+        help="refuse a longer log, before reading it whole (100000: 2-5 min of fitting)",
     )
     _force(ide, "replace an input or a file another command wrote")
     ide.set_defaults(func=identify.cmd_identify)

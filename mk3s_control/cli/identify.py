@@ -41,11 +41,11 @@ __all__ = [
     "rest_lead_in",
 ]
 
-#: ``identify --max-rows``'s default.  Measured (benchmarks/bench_identify_rows.py, this
-#: 2-core machine): the fit costs about 2.1 ms a row (6 249 rows 11.4 s, 25 000 rows 53 s,
-#: 150-185 MB), linear in the rows, so 100 000 rows (100 s of a run at 1 ms, 15 times the
-#: chapter's experiment) is a run of about 3.5 minutes; a longer log is refused before it
-#: is read whole.
+#: ``identify --max-rows``'s default.  Measured (benchmarks/bench_identify_rows.py, a shared
+#: 2-core machine): the fit costs 1.3-2.9 ms a row (2 000 rows 2.5 s, 6 000 rows 9 s, 12 000
+#: rows 35 s, 25 000 rows 53 s, 150-185 MB), so 100 000 rows (100 s of a run at 1 ms, 15
+#: times the chapter's experiment) is a run of 2-5 minutes; a longer log is refused after
+#: reading that many rows, before it is read whole or fitted.
 DEFAULT_MAX_ROWS = 100_000
 
 #: ``[real_servo]`` keys that are RobotParams fields and fall back to ``[servo]``.

@@ -141,12 +141,13 @@ def test_kill_9_before_a_file_is_renamed_keeps_the_old_and_the_next_write_cleans
 
 def test_kill_9_of_report_during_the_computation_keeps_the_old_pdf(tmp_path):
     pdf = tmp_path / "r.pdf"
-    pdf.write_bytes(b"%PDF old")
+    old = b"%PDF-1.4 old report /Creator (mk3s_control)"  # report's: it may be replaced
+    pdf.write_bytes(old)
     proc = subprocess.Popen([sys.executable, "-m", "mk3s_control", "report", "-o", str(pdf), "-q"])
     time.sleep(3.0)
     proc.kill()
     proc.wait()
-    assert pdf.read_bytes() == b"%PDF old"
+    assert pdf.read_bytes() == old
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.pdf"]
 
 

@@ -353,3 +353,40 @@ def test_prepare_file_rules():
         prepare_file("", command="export")
     assert prepare_file("-", command="export").streams
     assert MARKER.startswith(".")
+
+
+def test_sweep_refuses_dash_and_its_spec_as_an_output(tmp_path, capsys):
+    spec = Path(__file__).parents[1] / "examples" / "sweep_poles.toml"
+    err = _one_line(capsys, ["sweep", str(spec), "-o", "-"])
+    assert "standard output" in err and not Path("-").exists()
+    out = tmp_path / "sw"
+    out.mkdir()
+    (out / "results.csv").write_bytes(spec.read_bytes())
+    err = _one_line(capsys, ["sweep", str(out / "results.csv"), "-o", str(out)])
+    assert "is its input" in err and (out / "results.csv").read_bytes() == spec.read_bytes()
+
+
+def test_identify_out_of_memory_names_its_own_bound(tmp_path, capsys, monkeypatch):
+    import mk3s_control.io.runlog as runlog
+
+    def no_memory(*a, **k):
+        raise MemoryError
+
+    monkeypatch.setattr(runlog, "read_run_log", no_memory)
+    log = _log(tmp_path, 64)
+    err = _one_line(capsys, ["identify", str(log), "-o", str(tmp_path / "f.toml")])
+    assert "--max-rows" in err and "max_samples" not in err
+
+
+def test_an_earlier_report_is_recognised_by_its_creator(tmp_path):
+    # the PDFs of before the manifest recorded single files (reports/seed-experiment.pdf)
+    ours = tmp_path / "r.pdf"
+    ours.write_bytes(b"%PDF-1.4 ... /Creator (mk3s_control) ...")
+    theirs = tmp_path / "t.pdf"
+    theirs.write_bytes(b"%PDF-1.4 ... /Creator (LaTeX) ...")
+    assert written_by(ours) == "report" and written_by(theirs) is None
+    assert prepare_file(ours, command="report").kind == "file"
+    with pytest.raises(ParameterError, match="not written by mk3s-control"):
+        prepare_file(theirs, command="report")
+    with pytest.raises(ParameterError, match="written by report"):
+        prepare_file(ours, command="export")

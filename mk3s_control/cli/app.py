@@ -404,11 +404,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"mk3s-control: error: {plain(str(exc))}", file=sys.stderr)
         return 2
     except MemoryError:
-        print(
-            f"mk3s-control: error: out of memory running {_input_text(args)}; lower "
-            "[simulation] max_samples (or the sample count) and rerun",
-            file=sys.stderr,
-        )
+        if getattr(args, "command", None) == "identify":  # its bound is the log's rows
+            advice = f"of run log {args.log!r}; lower --max-rows"
+        else:
+            advice = (
+                f"running {_input_text(args)}; lower [simulation] max_samples (or the sample "
+                "count)"
+            )
+        print(f"mk3s-control: error: out of memory {advice} and rerun", file=sys.stderr)
         return 2
     except (np.linalg.LinAlgError, FloatingPointError, OverflowError) as exc:
         msg = plain(str(exc))

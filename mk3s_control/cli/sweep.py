@@ -27,10 +27,18 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         The exit status (:data:`~mk3s_control.cli.app.EXIT_CODES`).
     """
     from mk3s_control.fileio import check_writable
+    from mk3s_control.outputs.destination import check_folder_inputs
     from mk3s_control.sweep import SweepInterrupted, load_sweep_spec, run_sweep, summary_lines
 
     if args.scheduler is not None and args.workers is not None:
         raise ParameterError("give --workers or --scheduler, not both")
+    check_folder_inputs(
+        args.output,
+        ("results.csv", "summary.pdf", "sweep.json"),
+        command="sweep",
+        inputs=(args.spec,),
+        force=args.force,
+    )
     check_writable(args.output)
     spec = load_sweep_spec(args.spec, max_settings=args.max_settings)
     try:

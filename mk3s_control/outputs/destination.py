@@ -47,7 +47,14 @@ from mk3s_control.fileio import (
     record_output,
 )
 
-__all__ = ["STDOUT", "OutputFile", "prepare_file", "prepare_folder", "written_by"]
+__all__ = [
+    "STDOUT",
+    "OutputFile",
+    "check_folder_inputs",
+    "prepare_file",
+    "prepare_folder",
+    "written_by",
+]
 
 #: The output name that means standard output.
 STDOUT = "-"
@@ -280,6 +287,44 @@ def prepare_file(
     return OutputFile(Path(given), "file", command)
 
 
+def check_folder_inputs(
+    path: str | os.PathLike[str],
+    files: Sequence[str],
+    *,
+    command: str,
+    inputs: _PathList = (),
+    force: bool = False,
+) -> None:
+    """Refuse a folder command's output that is one of its inputs, or ``-`` (before any work).
+
+    For the commands with their own folder logic (``sweep``); the others use
+    :func:`prepare_folder`, which does this too.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The output folder.
+    files : sequence of str
+        The files the command writes into it.
+    command : str, keyword-only
+        The command.
+    inputs : sequence of path, keyword-only
+        The files it reads (None entries are skipped).
+    force : bool, keyword-only
+        Allow an input to be replaced.
+
+    Raises
+    ------
+    ParameterError
+        For ``-`` or an input among the outputs (without ``force``).
+    """
+    if str(path) == STDOUT:
+        raise ParameterError(f"{command} writes a folder of files; -o - (standard output) is one")
+    if not force:
+        for f in files:
+            _refuse_input(str(Path(path) / f), inputs, command, False)
+
+
 def prepare_folder(
     path: str | os.PathLike[str],
     files: Sequence[str],
@@ -319,12 +364,9 @@ def prepare_folder(
     ParameterError
         One line naming the file and, for another command's, that command.
     """
-    if str(path) == STDOUT:
-        raise ParameterError(f"{command} writes a folder of files; -o - (standard output) is one")
+    check_folder_inputs(path, files, command=command, inputs=inputs, force=force)
     target = Path(os.path.realpath(path)) if str(path).strip() else None
     if target is not None and target.is_dir() and not force:
-        for f in files:
-            _refuse_input(str(Path(path) / f), inputs, command, False)
         manifest = read_manifest(target) or {}
         for f in files:
             by = manifest.get(f)

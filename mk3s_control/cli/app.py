@@ -405,7 +405,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except MemoryError:
         if getattr(args, "command", None) == "identify":  # its bound is the log's rows
-            advice = f"of run log {args.log!r}; lower --max-rows"
+            advice = f"of run log {getattr(args, 'log', None)!r}; lower --max-rows"
         else:
             advice = (
                 f"running {_input_text(args)}; lower [simulation] max_samples (or the sample "

@@ -390,3 +390,28 @@ def test_an_earlier_report_is_recognised_by_its_creator(tmp_path):
         prepare_file(theirs, command="report")
     with pytest.raises(ParameterError, match="written by report"):
         prepare_file(ours, command="export")
+
+
+def test_concurrent_records_keep_every_file_in_the_manifest(tmp_path):
+    from mk3s_control.fileio import read_manifest, record_output
+
+    names = [f"f{k}.json" for k in range(16)]
+    threads = [threading.Thread(target=record_output, args=(tmp_path, n, "export")) for n in names]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert read_manifest(tmp_path) == dict.fromkeys(names, "export")
+
+
+@pytest.mark.slow  # one identification of the chapter's run (~10 s)
+def test_identify_dash_streams_the_fit(folder, tmp_path, capsys, monkeypatch):
+    from mk3s_control.config import load_config
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["identify", str(folder / "response.csv"), "-o", "-"]) == 0
+    cap = capsys.readouterr()
+    (tmp_path / "fit.toml").write_text(cap.out)
+    fit = load_config(tmp_path / "fit.toml")
+    np.testing.assert_allclose(fit.servo.position_gain, [15.0] * 3, rtol=1e-3)
+    assert "wrote standard output" in cap.err and not (tmp_path / "-").exists()

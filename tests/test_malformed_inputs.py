@@ -146,6 +146,7 @@ def test_a_malformed_file_is_one_line_exit_2_and_changes_nothing(
     assert _tree(tmp_path) == before
 
 
+@pytest.mark.slow  # a real process (~2-6 s): the in-process table above is the fast check
 @pytest.mark.skipif(
     not Path(sys.executable).with_name("mk3s-control").exists(), reason="no installed script"
 )

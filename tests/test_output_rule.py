@@ -33,11 +33,20 @@ def _one_line(capsys, argv, status=2):
     return err
 
 
+#: A short path (one corner, ~1.5 s of motion): the chapter's experiment at a quarter the cost.
+SHORT = ((0.35, 0.0, 0.1), (0.38, 0.05, 0.15), (0.33, 0.0, 0.2))
+
+
+def _short():
+    return default_config().replace_key("path.points", [list(p) for p in SHORT])
+
+
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    """A simulate folder (trajectory.csv/json, response.csv, metrics.json)."""
+    """A simulate folder (trajectory.csv/json, response.csv, metrics.json) of a short path."""
     d = tmp_path_factory.mktemp("run")
-    assert main(["simulate", "--no-compare", "-o", str(d / "run"), "-q"]) == 0
+    (d / "short.toml").write_text(config_to_toml(_short()))
+    assert main(["simulate", str(d / "short.toml"), "--no-compare", "-o", str(d / "run")]) == 0
     return d / "run"
 
 
@@ -187,7 +196,7 @@ def _edit(src: Path, dst: Path, column: str, rows: slice, change):
     [
         ("q2", slice(500, 501), lambda q: q + 0.5, "not continuous"),  # a 0.5 rad spike
         ("q1", slice(None), lambda q: q + 100.0, "forward kinematics"),  # 100 rad added
-        ("q1", slice(3000, None), lambda q: q + 0.01, "not continuous"),  # a step
+        ("q1", slice(1500, None), lambda q: q + 0.01, "not continuous"),  # a step
         ("qdd3", slice(300, 301), lambda a: 5.0, "constraint 5"),  # 5 rad/s^2 > 0.72
         ("speed", slice(300, 301), lambda v: 0.3, "constraint 6"),  # 0.3 m/s > v_r
     ],
@@ -199,15 +208,16 @@ def test_export_refuses_an_edited_trajectory_unless_forced(
     out = tmp_path / "bad.npz"
     err = _one_line(capsys, ["export", str(bad), "--format", "npz", "-o", str(out)])
     assert match in err and not out.exists()
-    assert main(["export", str(bad), "--format", "npz", "-o", str(out), "--force", "-q"]) == 0
-    assert zipfile.is_zipfile(out)
+    if column == "q2":  # --force writes it anyway (once: the same path for every edit)
+        assert main(["export", str(bad), "--format", "npz", "-o", str(out), "--force"]) == 0
+        assert zipfile.is_zipfile(out)
 
 
 def test_the_planners_own_trajectory_passes_the_checks(folder):
     from mk3s_control.outputs.export import check_trajectory
     from mk3s_control.trajectory import Trajectory
 
-    check_trajectory(Trajectory.from_csv(folder / "trajectory.csv"), default_config())
+    check_trajectory(Trajectory.from_csv(folder / "trajectory.csv"), _short())
 
 
 def _log(tmp_path, n, name="log.csv"):
@@ -257,7 +267,7 @@ def test_run_log_cells_are_checked(tmp_path, cell, match):
 
 
 def _learn_config(tmp_path, **real):
-    text = config_to_toml(default_config())
+    text = config_to_toml(_short())
     text = text.replace('accel_headroom = "auto"', "accel_headroom = 1.2")
     for key, value in real.items():
         text = text.replace(f"{key} = [0.0, 0.0, 0.0]", f"{key} = [{value}, {value}, {value}]", 1)

@@ -425,3 +425,20 @@ def test_identify_dash_streams_the_fit(folder, tmp_path, capsys, monkeypatch):
     fit = load_config(tmp_path / "fit.toml")
     np.testing.assert_allclose(fit.servo.position_gain, [15.0] * 3, rtol=1e-3)
     assert "wrote standard output" in cap.err and not (tmp_path / "-").exists()
+
+
+@pytest.mark.parametrize(
+    "error, followed",
+    [
+        ([1e-3, 1e-3, 1e-3], True),  # an ordinary tracking error
+        ([0.0, 0.0, 0.9], False),  # joint 3 never moved (its motion is 1 rad)
+        ([0.04, 1e-4, 1e-3], True),  # joint 1 hardly moves (1e-4 rad): no share of that
+        ([0.06, 1e-4, 1e-3], False),  # 0.06 rad is over half of a tenth of 1 rad
+    ],
+)
+def test_not_followed_compares_the_error_with_the_motion(error, followed):
+    from mk3s_control.cli.learn import not_followed
+
+    q = np.zeros((3, 3))
+    q[1] = [1e-4, 0.5, 1.0]
+    assert (not_followed(error, q) is None) == followed

@@ -204,11 +204,15 @@ def not_followed(tracking_error: Sequence[float], q: np.ndarray) -> str | None:
     Notes
     -----
     Not followed: some joint's tracking error is at least
-    :data:`FOLLOW_SHARE` of that joint's planned motion ``max q - min q``.
+    :data:`FOLLOW_SHARE` of that joint's planned motion ``max q - min q``
+    (or of a tenth of the largest joint's, whichever is larger).
     """
     motion = np.ptp(np.asarray(q, dtype=float), axis=0)
     err = np.asarray(tracking_error, dtype=float)
-    share = np.where(motion > 0, err / np.where(motion > 0, motion, 1.0), 0.0)
+    # a joint that hardly moves is measured against a tenth of the largest motion, so that
+    # its ordinary tracking error is no "error of the order of its motion"
+    scale = np.maximum(motion, 0.1 * float(motion.max()))
+    share = np.where(scale > 0, err / np.where(scale > 0, scale, 1.0), 0.0)
     if not np.any(share >= FOLLOW_SHARE):
         return None
     j = int(np.argmax(share))

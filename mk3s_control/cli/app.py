@@ -26,7 +26,7 @@ from mk3s_control.choices import METHODS
 from mk3s_control.cli import export, identify, path, report, run, sweep
 from mk3s_control.cli import learn as learn_cli
 from mk3s_control.cli.console import SIGNAL as _SIGNAL
-from mk3s_control.cli.console import install_signals, log, setup_logging
+from mk3s_control.cli.console import finish_logging, install_signals, log, plain, setup_logging
 from mk3s_control.exceptions import Mk3sError, PlanningError
 from mk3s_control.outputs.export import EXPORT_FORMATS, SIGNALS
 
@@ -189,9 +189,10 @@ def _parser() -> argparse.ArgumentParser:
         "-o",
         "--output",
         help="PDF file (default: CONFIG's name with .pdf beside it; ./mk3s-report.pdf for "
-        "several; reports/seed-experiment.pdf without CONFIG)",
+        "several; reports/seed-experiment.pdf without CONFIG); - for standard output",
     )
     _max_samples(rep)
+    _force(rep, "replace an input, a file another command wrote or one not of mk3s-control")
     rep.set_defaults(func=report.cmd_report)
 
     sw = sub.add_parser(
@@ -266,7 +267,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     ex.add_argument("trajectory", help="trajectory CSV file (of plan or simulate)")
     ex.add_argument("--format", choices=EXPORT_FORMATS, required=True, help="output format")
-    ex.add_argument("-o", "--output", required=True, help="output file")
+    ex.add_argument("-o", "--output", required=True, help="output file; - for standard output")
     ex.add_argument(
         "--signal",
         choices=SIGNALS,
@@ -274,6 +275,11 @@ def _parser() -> argparse.ArgumentParser:
         "loop) or the taught data u (for the configured servo model)",
     )
     ex.add_argument("--joint-names", help="three comma-separated joint names (joint1,...)")
+    _force(
+        ex,
+        "replace an input or another command's file, and write a trajectory beyond its "
+        "limits (5)-(6) or not continuous",
+    )
     ex.set_defaults(func=export.cmd_export)
 
     ide = sub.add_parser(
@@ -285,10 +291,23 @@ def _parser() -> argparse.ArgumentParser:
     ide.add_argument(
         "config", nargs="?", help="TOML configuration of the run (default: chapter's)"
     )
-    ide.add_argument("-o", "--output", required=True, help="the fitted configuration (TOML)")
+    ide.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        help="the fitted configuration (TOML); - for standard output",
+    )
     ide.add_argument(
         "--max-delay", type=_positive_int, default=10, help="largest delay searched [samples] (10)"
     )
+    ide.add_argument(
+        "--max-rows",
+        type=_positive_int,
+        default=identify.DEFAULT_MAX_ROWS,
+        metavar="N",
+        help="refuse a longer log, before reading it whole (100000: 2-5 min of fitting)",
+    )
+    _force(ide, "replace an input or a file another command wrote")
     ide.set_defaults(func=identify.cmd_identify)
     return parser
 
@@ -363,6 +382,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         start = time.perf_counter()
         status = args.func(args)
         log.debug("%s: done in %.2f s, exit %s", args.command, time.perf_counter() - start, status)
+        finish_logging(status in (0, 1))
         return status
     except KeyboardInterrupt:
         for s in (signal.SIGINT, signal.SIGTERM):
@@ -378,20 +398,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"mk3s-control: {text}", file=sys.stderr)
         return 128 + int(signum)
     except PlanningError as exc:
-        print(f"mk3s-control: error: no plan: {exc}", file=sys.stderr)
+        print(f"mk3s-control: error: no plan: {plain(str(exc))}", file=sys.stderr)
         return 1
     except Mk3sError as exc:
-        print(f"mk3s-control: error: {exc}", file=sys.stderr)
+        print(f"mk3s-control: error: {plain(str(exc))}", file=sys.stderr)
         return 2
     except MemoryError:
-        print(
-            f"mk3s-control: error: out of memory running {_input_text(args)}; lower "
-            "[simulation] max_samples (or the sample count) and rerun",
-            file=sys.stderr,
-        )
+        if getattr(args, "command", None) == "identify":  # its bound is the log's rows
+            advice = f"of run log {getattr(args, 'log', None)!r}; lower --max-rows"
+        else:
+            advice = (
+                f"running {_input_text(args)}; lower [simulation] max_samples (or the sample "
+                "count)"
+            )
+        print(f"mk3s-control: error: out of memory {advice} and rerun", file=sys.stderr)
         return 2
     except (np.linalg.LinAlgError, FloatingPointError, OverflowError) as exc:
-        msg = " ".join(str(exc).split())
+        msg = plain(str(exc))
         print(
             f"mk3s-control: error: numerical breakdown ({type(exc).__name__}: {msg}) running "
             f"{_input_text(args)}; its values are too extreme to compute",
@@ -411,6 +434,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"mk3s-control: error: {exc.strerror or exc}{name}", file=sys.stderr)
         return 3
     finally:
+        finish_logging(False)  # an error's or a signal's one line stands alone
         for s, h in previous.items():
             signal.signal(s, h)
         if restore is not None:

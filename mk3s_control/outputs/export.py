@@ -37,11 +37,13 @@ from mk3s_control.outputs.metadata import (
 )
 
 if TYPE_CHECKING:
+    from mk3s_control.config import Config
     from mk3s_control.trajectory import Trajectory
 
 __all__ = [
     "EXPORT_FORMATS",
     "SIGNALS",
+    "check_trajectory",
     "export_trajectory",
     "joint_trajectory",
     "read_npz",
@@ -159,6 +161,10 @@ def joint_trajectory(
     }
 
 
+#: How far [m] a trajectory's ``x`` may lie from the forward kinematics of its ``q``
+#: (the planner's positions agree to ~1e-15 m; the CSV keeps 17 digits).
+_FK_ATOL = 1e-9
+
 _NPZ_ARRAYS = ("t", "q", "qd", "qdd", "x", "speed", "labels")
 
 
@@ -202,13 +208,19 @@ def write_npz(
     str.  No pickled objects: ``numpy.load(path)`` reads it with
     ``allow_pickle=False``; :func:`read_npz` returns the Trajectory.
     """
-    from mk3s_control import validation as v
     from mk3s_control.fileio import atomic_write_bytes
 
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise ParameterError(f"path directory does not exist: {str(folder)!r}")
+    return atomic_write_bytes(path, _npz_bytes(trajectory, taught, metadata))
+
+
+def _npz_bytes(trajectory, taught, metadata) -> bytes:
+    """Return the bytes of :func:`write_npz`'s file."""
+    from mk3s_control import validation as v
+
     # Any: np.savez_compressed's stubs type **kwds like its allow_pickle (bool)
     arrays: dict[str, Any] = {name: np.asarray(getattr(trajectory, name)) for name in _NPZ_ARRAYS}
     arrays["labels"] = arrays["labels"].astype(str)
@@ -226,7 +238,7 @@ def write_npz(
     arrays["metadata"] = np.array(json.dumps(json_value(meta), sort_keys=True))
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
-    return atomic_write_bytes(path, buf.getvalue())
+    return buf.getvalue()
 
 
 def _load_npz(path):
@@ -299,7 +311,8 @@ def export_trajectory(
     fmt: str = "joint-trajectory",
     signal: str | None = None,
     joint_names: Sequence[str] | None = None,
-) -> Path:
+    force: bool = False,
+) -> str:
     """Convert a ``trajectory.csv`` to npz or a ROS JointTrajectory JSON file (``export``).
 
     Parameters
@@ -308,9 +321,12 @@ def export_trajectory(
         A trajectory CSV file (:meth:`Trajectory.to_csv`, the
         ``trajectory.csv`` of ``plan`` and ``simulate``).  Its sidecar (the
         same name with ``.json``), if present, is carried into the npz
-        metadata and gives the default joint names.
+        metadata and gives the default joint names and the configuration
+        the trajectory is checked against (:func:`check_trajectory`).
     output : str or os.PathLike
-        The file to write (atomically); its folder must exist.
+        The file to write (atomically), ``"-"`` for standard output, or a
+        FIFO or character device to write into; the rule of
+        :mod:`mk3s_control.outputs.destination` (checked before any work).
     fmt : {"joint-trajectory", "npz"}, keyword-only
         Output format.
     signal : {"plan", "taught"}, optional, keyword-only
@@ -318,35 +334,40 @@ def export_trajectory(
         default ``"plan"``).  The npz file holds both, so a signal is refused there.
     joint_names : sequence of 3 str, optional, keyword-only
         Joint names; default the sidecar's, else :data:`JOINT_NAMES`.
+    force : bool, keyword-only, default False
+        Replace an input or another command's file, and write a trajectory
+        that fails :func:`check_trajectory`.
 
     Returns
     -------
-    pathlib.Path
-        The file written.
+    str
+        The file written (``"standard output"`` for ``-``).
 
     Raises
     ------
     ParameterError
-        For a bad source file, format, signal or names.
+        For a bad source file, format, signal, names or output, or a
+        trajectory a robot must not run.
     """
-    from mk3s_control.fileio import atomic_write_text
+    from mk3s_control.outputs.destination import prepare_file
     from mk3s_control.trajectory import Trajectory, read_taught_data
 
     if fmt not in EXPORT_FORMATS:
         raise ParameterError(f"format must be one of {EXPORT_FORMATS}, got {fmt!r}")
-    source, output = Path(source), Path(output)
+    if fmt == "npz" and signal is not None:
+        raise ParameterError(
+            "--signal applies to joint-trajectory; an npz file holds both q and u"
+        )
+    source = Path(source)
+    side = source.with_suffix(".json")
+    dest = prepare_file(output, command="export", inputs=(source, side), force=force)
     traj = Trajectory.from_csv(source)
-    sidecar = _read_sidecar(source.with_suffix(".json"))
+    sidecar = _read_sidecar(side)
+    if not force:
+        check_trajectory(traj, _sidecar_config(sidecar, side), source=str(source))
     names = joint_names or (sidecar or {}).get("joint_names") or JOINT_NAMES
     names = check_joint_names(names)
-    folder = output.parent if str(output.parent) else Path(".")
-    if not folder.is_dir():
-        raise ParameterError(f"output directory does not exist: {str(folder)!r}")
     if fmt == "npz":
-        if signal is not None:
-            raise ParameterError(
-                "--signal applies to joint-trajectory; an npz file holds both q and u"
-            )
         try:
             taught = read_taught_data(source)
         except ParameterError:
@@ -354,11 +375,108 @@ def export_trajectory(
         meta = trajectory_sidecar(traj, taught=taught is not None, joint_names=names)
         if sidecar is not None:
             meta["source_sidecar"] = sidecar
-        return write_npz(output, traj, taught=taught, metadata=meta)
+        return dest.write_bytes(_npz_bytes(traj, taught, meta))
     signal = "plan" if signal is None else signal
     taught = read_taught_data(source) if signal == "taught" else None
     msg = joint_trajectory(traj, taught=taught, signal=signal, joint_names=names)
-    return atomic_write_text(output, json.dumps(msg, separators=(",", ":")) + "\n")
+    return dest.write_text(json.dumps(msg, separators=(",", ":")) + "\n")
+
+
+def _sidecar_config(sidecar, path):
+    from mk3s_control.config import config_from_dict, default_config
+    from mk3s_control.exceptions import Mk3sError
+
+    doc = (sidecar or {}).get("configuration")
+    if doc is None:
+        return default_config()
+    try:
+        return config_from_dict(doc)
+    except (Mk3sError, TypeError, ValueError, KeyError) as exc:
+        raise ParameterError(
+            f"sidecar {str(path)!r}: its configuration is invalid: {exc}"
+        ) from None
+
+
+def check_trajectory(traj: Trajectory, config: Config, *, source: str = "trajectory") -> None:
+    """Refuse a trajectory a robot must not run: over the limits (5)-(6), or not continuous.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        The trajectory (read from a file, perhaps edited by hand).
+    config : Config
+        The configuration it claims to be planned with (its sidecar's;
+        the chapter's without one).
+    source : str, keyword-only
+        The file, for the message.
+
+    Raises
+    ------
+    ParameterError
+        One line naming the file, the sample and the check it fails.
+
+    Notes
+    -----
+    Constraint (5), ``|qdd_j| <= qdd_j^max``, and (6), the speed ``v <=
+    v_r``, each within :data:`~mk3s_control.slack.PLAN_RTOL`.  Continuity:
+    a motion whose acceleration stays within ``qdd^max`` changes its joint
+    velocity by at most ``qdd^max t_s`` in a sample, and its angle by
+    ``t_s (qd[k] + qd[k+1]) / 2`` within ``qdd^max t_s^2 / 4`` (the
+    trapezoid rule's error for a velocity of slope at most ``qdd^max``);
+    and the end-effector positions ``x`` are the forward kinematics of
+    ``q`` (so a joint offset by a constant is caught).  A plan of the
+    planner meets all of them to rounding.
+    """
+    from mk3s_control.models.kinematics import forward_kinematics
+    from mk3s_control.slack import PLAN_RTOL, SIM_RTOL, within
+
+    robot = config.robot_params
+    amax = np.asarray(robot.max_joint_accel, dtype=float)
+    ts = traj.sample_time
+    rated = config.planner.rated_speed
+
+    def refuse(k, what):
+        raise ParameterError(
+            f"{source}: sample {int(k)} (t = {float(traj.t[k]):.6g} s) {what}; a robot must not "
+            "run it (export --force writes it anyway)"
+        )
+
+    ratio = np.abs(traj.qdd) / amax
+    if not within(float(ratio.max()), 1.0, PLAN_RTOL):
+        k, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+        refuse(
+            k,
+            f"has joint {j + 1} acceleration {float(traj.qdd[k, j]):.6g} rad/s^2 beyond "
+            f"its limit {float(amax[j]):.6g} (constraint 5)",
+        )
+    if not within(float(traj.speed.max()), rated, PLAN_RTOL):
+        fast = int(np.argmax(traj.speed))
+        refuse(
+            fast,
+            f"has speed {float(traj.speed[fast]):.6g} m/s beyond the rated {rated:.6g} m/s "
+            "(constraint 6)",
+        )
+    if len(traj) > 1:
+        dqd = np.abs(np.diff(traj.qd, axis=0)) / (amax * ts)
+        mid = 0.5 * ts * (traj.qd[1:] + traj.qd[:-1])
+        scale = 1.0 + np.abs(traj.q[1:])
+        dq = np.abs(np.diff(traj.q, axis=0) - mid) / (amax * ts**2 / 4 + 1e-12 * scale)
+        for name, r in (("velocity", dqd), ("angle", dq)):
+            if not within(float(r.max()), 1.0, SIM_RTOL):
+                k, j = np.unravel_index(int(np.argmax(r)), r.shape)
+                refuse(
+                    k + 1,
+                    f"jumps in joint {j + 1}'s {name} by {float(r[k, j]):.3g} x what "
+                    f"its acceleration limit allows in one sample (not continuous)",
+                )
+    err = np.linalg.norm(forward_kinematics(traj.q, robot.link_lengths) - traj.x, axis=1)
+    if not within(float(err.max()) / _FK_ATOL, 1.0, PLAN_RTOL):
+        far = int(np.argmax(err))
+        refuse(
+            far,
+            f"has x, y, z {float(err[far]) * 1e3:.3g} mm from the forward kinematics of its "
+            "joint angles (edited q or x)",
+        )
 
 
 def _read_sidecar(path):

@@ -10,6 +10,7 @@ from __future__ import annotations
 __all__ = [
     "BUDGET_MODES",
     "COMPENSATOR_KINDS",
+    "CORNER_CRITERIA",
     "ELBOWS",
     "ENGINES",
     "HEADROOM_MODES",
@@ -31,3 +32,5 @@ HEADROOM_MODES = ("auto", "none")
 BUDGET_MODES = ("none", "auto")
 #: Named modes of ``[planner] gain_uncertainty`` (besides a relative gain error).
 UNCERTAINTY_MODES = ("none",)
+#: Corner criteria of the proposed planner: the chapter's tube (7) alone, or also every vertex.
+CORNER_CRITERIA = ("path", "vertex")

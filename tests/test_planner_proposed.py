@@ -183,35 +183,25 @@ def test_collinear_points_are_one_line():
     assert path.distance(traj.x).max() <= 0.011e-3
 
 
-@pytest.mark.parametrize("deg", [15.0, 1.0, 0.01])
-def test_sharp_corners_get_small_slow_arcs(deg):
-    # the arc is reduced to 80 % of the 0.1 m segment: r = 0.08 tan(beta/2); the corner speed
-    # follows from (5) (centripetal joint accelerations), so it falls with the radius
+@pytest.mark.parametrize("deg", [15.0, 1.0, 0.01, 0.0])
+def test_sharp_corners_and_reversals_are_stop_points(deg):
+    # a tube-sized arc would miss the vertex by rho / sin(beta/2) (3.8 rho at 15 deg) or,
+    # reduced to 80 % of the segment, sit tens of mm back from it: the arm stops there instead
     b = math.radians(deg)
     a, c = np.array([0.25, 0, 0.2]), np.array([0.40, 0, 0.2])
     path = ObjectivePath([a, c, c + 0.1 * np.array([-math.cos(b), math.sin(b), 0])])
     robot, planner = RobotParams(), PlannerParams()
     plan = build_proposed_plan(path, robot, planner)
-    corner = plan.corners[0]
-    s = math.sin(b / 2)
-    assert corner.radius == pytest.approx(min(1e-3 / (1 - s), 0.08 * math.tan(b / 2)), rel=1e-12)
-    traj = plan_proposed(path, robot, planner)
-    # time-optimal on the arc: where it runs below v_t, some joint is at its limit, less the
-    # twice-the-bulge margin that keeps (5) between grid points (topp.py): 0.3 % measured,
-    # 2.4 % on the 7 um arc of the 0.01 deg corner, whose joint path bends sharply
-    on = traj.labels == "corner1"
-    assert traj.speed[on].min() < planner.corner_speed
-    slow = on & (traj.speed < 0.99 * planner.corner_speed)
-    ratio = np.abs(traj.qdd[slow]) / np.asarray(robot.max_joint_accel)
-    assert slow.any() and ratio.max() >= 1 - 5e-2
+    assert plan.corners == [] and plan.stops == (1,) and plan.vertex_misses.tolist() == [0.0]
+    traj = plan.sample()
+    assert "corner1" not in traj.labels
+    # the plan reaches the vertex: at rest there, the nearest sample is within a
+    # sample's travel at the joint limits (a t_s^2 ~ 1e-7 m)
+    x = traj.x
+    k = int(np.argmin(np.linalg.norm(x - c, axis=1)))
+    assert np.linalg.norm(x[k] - c) < 1e-6 and traj.speed[k] < 1e-3
     assert check_constraints(traj, path, robot, planner).ok
     assert_continuous(traj, np.asarray(robot.max_joint_accel))
-
-
-def test_reversal_is_a_planning_error():
-    path = ObjectivePath([(0.3, 0, 0.1), (0.4, 0, 0.1), (0.35, 0, 0.1)])
-    with pytest.raises(PlanningError, match="corner1"):
-        plan_proposed(path)
 
 
 def test_overlapping_arcs_are_reduced():

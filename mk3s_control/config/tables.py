@@ -13,6 +13,7 @@ from typing import Any
 from mk3s_control.choices import (
     BUDGET_MODES,
     COMPENSATOR_KINDS,
+    CORNER_CRITERIA,
     ELBOWS,
     ENGINES,
     HEADROOM_MODES,
@@ -256,6 +257,14 @@ class PlannerConfig:
         "distance between via points on the lines (section 3.3.1)",
         bound=POSITIVE,
         assumption=True,
+    )
+    corner_criterion: str = key(
+        _PLANNER.corner_criterion,
+        "choice",
+        "",
+        'rounded corners keep the path within rho ("path", the chapter\'s tube) or also '
+        'every vertex ("vertex": smaller arcs); sharp corners are stop points in both',
+        choices=CORNER_CRITERIA,
     )
 
     def check(self) -> None:

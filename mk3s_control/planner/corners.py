@@ -21,6 +21,36 @@ arcs at a kink (a joint velocity jump) and would run along the edge of the
 tolerance, leaving no room for the deviation of the joint-space pieces of
 section 3.3.  The tangent arc keeps every straight piece on the objective
 line; the planned path touches the tolerance only at ``R``.
+
+Stop points and the corner criterion (not in the chapter)
+---------------------------------------------------------
+A rounded corner misses its vertex ``B`` by ``|BR| = r (1 - sin(beta/2)) /
+sin(beta/2)``: ``rho / sin(beta/2)`` at full size, about ``rho / (beta/2)``
+at a sharp corner (10 rho at an 11 degree spike), and at a reversal
+(``beta = 0``) no arc fits at all.  A near-reversal's arc, reduced to fit
+on its segments, sits tens of mm back from the vertex: the stroke is
+shortened.  :func:`round_corners` decides, for all corners at once:
+
+* a corner whose tube-sized arc (``"path"``) would miss its vertex by more
+  than :data:`STOP_MISS` ``rho`` (``beta`` below 47.2 degrees at full size,
+  a reversal, a reduced near-reversal) is a **stop point**: the arm comes
+  to rest at the vertex and leaves along the new direction (the planner's
+  lines end and start at rest there), so the vertex is reached exactly;
+* ``corner_criterion = "path"`` rounds the other corners as the tube
+  allows (:meth:`CornerGeometry.tangent`); the chapter's corners (55 and
+  54 degrees) miss their vertices by 2.15 and 2.19 ``rho``, below
+  :data:`STOP_MISS`, and stay rounded as in the chapter;
+* ``"vertex"`` rounds them with the arc that passes within
+  :data:`VERTEX_SHARE` ``rho`` of the vertex, ``r = 0.99 rho sin(beta/2) /
+  (1 - sin(beta/2))``: smaller than the tube's arc (by ``sin(beta/2)``), so
+  slower under (5), and still within the tube.
+
+Why 2.5 ``rho`` rather than the tube's own ``rho``: the length of a segment
+that a full-size arc leaves more than ``rho`` from the path is above
+``rho`` already below 68 degrees, which would turn the chapter's corners into
+stops; 2.5 ``rho`` keeps them rounded and stops at the corners whose tips a
+user would miss (reversals, spikes, letter tips).  ``"vertex"`` keeps every
+tip.
 """
 
 from __future__ import annotations
@@ -37,7 +67,11 @@ from mk3s_control.exceptions import ParameterError
 from mk3s_control.planner.geometry import Arc, ArcPiece, StraightPiece, angle_at, unit
 
 __all__ = [
+    "STOP_MISS",
+    "VERTEX_SHARE",
     "CornerGeometry",
+    "CornerRounding",
+    "round_corners",
     "CornerSampling",
     "corner_angle",
     "chapter_corner",
@@ -46,6 +80,99 @@ __all__ = [
     "arc_points",
     "walk",
 ]
+
+
+#: A corner whose tube-sized arc would miss its vertex by more than this many rho is a stop.
+STOP_MISS = 2.5
+#: In "vertex" mode each arc passes within this share of rho of its vertex: the rest is room
+#: for the sampling (a sample is up to half a step from the arc's midpoint R).
+VERTEX_SHARE = 0.99
+#: Corners sharper than this [rad] are reversals: no arc, always a stop.
+MIN_BETA = 1e-9
+
+
+def _tangent_radius(s, t, rho, max_tangent_length):
+    """Radius of the tangent arc through ``R`` at ``rho``, reduced to fit ``max_tangent_length``.
+
+    ``s = sin(beta/2)``, ``t = tan(beta/2)`` (floats or arrays): ``min(rho / (1 - s), tl t)``.
+    """
+    return np.minimum(rho / (1.0 - s), max_tangent_length * t)
+
+
+@dataclass(frozen=True, eq=False)
+class CornerRounding:
+    """How the proposed planner treats each corner of a path (:func:`round_corners`).
+
+    Attributes
+    ----------
+    beta : ndarray, shape (n,)
+        Corner angles [rad], in [0, pi].
+    stop : ndarray of bool, shape (n,)
+        Stop points: the arm comes to rest at the vertex.
+    radius : ndarray, shape (n,)
+        Arc radius [m]; 0 at a stop.
+    rho_arc : ndarray, shape (n,)
+        The tolerance the arc is constructed for [m] (``rho``, or in
+        ``"vertex"`` mode ``0.99 rho sin(beta/2)``); 0 at a stop.
+    vertex_miss : ndarray, shape (n,)
+        Distance from each vertex to its corner's planned path [m]:
+        ``r (1 - sin(beta/2)) / sin(beta/2)`` for an arc, 0 at a stop.
+    """
+
+    beta: np.ndarray
+    stop: np.ndarray
+    radius: np.ndarray
+    rho_arc: np.ndarray
+    vertex_miss: np.ndarray
+
+
+def round_corners(
+    beta: np.ndarray, rho: float, max_tangent_length: np.ndarray, criterion: str
+) -> CornerRounding:
+    """Decide stop points and arc radii of all corners at once (checked inputs).
+
+    Parameters
+    ----------
+    beta : ndarray, shape (n,)
+        Corner angles [rad], in [0, pi].
+    rho : float
+        Tolerance [m], > 0.
+    max_tangent_length : ndarray, shape (n,)
+        Upper bound on each arc's ``DB = EB`` [m] (its share of the segments).
+    criterion : {"path", "vertex"}
+        ``corner_criterion`` (see the module docstring).
+
+    Returns
+    -------
+    CornerRounding
+
+    Notes
+    -----
+    Section 3.2's tangent construction (eq. 8 on the inner half of the
+    tube): ``r = min(rho / (1 - sin(beta/2)), tl_max tan(beta/2))``; the
+    arc's midpoint ``R`` lies ``r / sin(beta/2) - r`` from the vertex.  A
+    corner is a stop when that distance would exceed :data:`STOP_MISS`
+    ``rho`` with the tube's arc, or ``beta < 1e-9``.
+    """
+    beta = np.asarray(beta, dtype=float)
+    half = 0.5 * beta
+    s, t = np.sin(half), np.tan(half)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r_path = _tangent_radius(s, t, rho, max_tangent_length)
+        miss_path = r_path * (1.0 - s) / s
+    stop = ~(beta >= MIN_BETA) | ~(miss_path <= STOP_MISS * rho)
+    rho_arc = np.full(beta.shape, float(rho)) if criterion == "path" else VERTEX_SHARE * rho * s
+    with np.errstate(divide="ignore", invalid="ignore"):
+        radius = _tangent_radius(s, t, rho_arc, max_tangent_length)
+        miss = radius * (1.0 - s) / s
+    zero = np.zeros(beta.shape)
+    return CornerRounding(
+        beta,
+        stop,
+        np.where(stop, zero, radius),
+        np.where(stop, zero, rho_arc),
+        np.where(stop, zero, miss),
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,6 +240,15 @@ class CornerGeometry:
         return Arc(g, r, (self.D - g) / r, unit(self.B_prime - self.D), self.angle)
 
     @property
+    def vertex_miss(self) -> float:
+        """Distance from the vertex ``B`` to the arc, ``|BR|`` [m].
+
+        ``R`` is the point of the arc nearest to ``B``: the arc's centre lies
+        on the bisector beyond ``R``.
+        """
+        return float(np.linalg.norm(self.B - self.R))
+
+    @property
     def max_deviation(self) -> float:
         """Largest distance of the arc from the objective lines ``AB, BC`` [m].
 
@@ -159,7 +295,7 @@ class CornerGeometry:
         u1, u2 = unit(a - b), unit(c - b)
         s = math.sin(beta / 2)
         t = math.tan(beta / 2)
-        r = min(rho / (1.0 - s), max_tangent_length * t)
+        r = float(_tangent_radius(s, t, rho, max_tangent_length))
         centre = b + bis * (r / s)
         big_r = centre - bis * r
         tl = r / t
@@ -490,7 +626,7 @@ def arc_points(
 
 
 def walk(
-    points: np.ndarray, corners: Sequence[CornerGeometry]
+    points: np.ndarray, corners: Sequence[CornerGeometry | None]
 ) -> tuple[StraightPiece | ArcPiece, ...]:
     """Walk the planned path: its pieces in order, ``line1, corner1, line2, ...``.
 
@@ -499,22 +635,27 @@ def walk(
     points : ndarray, shape (m, 3)
         The path's points [m] (the proposed planner's, after dropping
         collinear interior points).
-    corners : sequence of CornerGeometry
-        The ``m - 2`` rounded corners, in order.
+    corners : sequence of CornerGeometry or None
+        The ``m - 2`` corners, in order: a rounded corner, or None for a
+        stop point (:func:`round_corners`).
 
     Returns
     -------
     tuple of StraightPiece and ArcPiece
-        ``2 m - 3`` pieces: line ``k`` from ``points[0]`` (``k = 0``) or
-        corner ``k - 1``'s ``E`` to ``points[-1]`` (last line) or corner
-        ``k``'s ``D``; between them the arcs.
+        Line ``k`` from ``points[0]`` (``k = 0``), corner ``k - 1``'s ``E``
+        or its vertex (a stop) to ``points[-1]`` (last line), corner ``k``'s
+        ``D`` or its vertex; between them the arcs, ``corner<k+1>`` after
+        ``line<k+1>``: ``2 m - 3`` pieces without stops, one less per stop
+        (two lines meet at a stop's vertex).
     """
     n_seg = len(points) - 1
     out: list[StraightPiece | ArcPiece] = []
     for k in range(n_seg):
-        p1 = points[0] if k == 0 else corners[k - 1].E
-        p2 = points[-1] if k == n_seg - 1 else corners[k].D
+        before = corners[k - 1] if k > 0 else None
+        after = corners[k] if k < n_seg - 1 else None
+        p1 = points[k] if before is None else before.E
+        p2 = points[k + 1] if after is None else after.D
         out.append(StraightPiece(f"line{k + 1}", p1, p2))
-        if k < n_seg - 1:
-            out.append(ArcPiece(f"corner{k + 1}", corners[k].arc))
+        if after is not None:
+            out.append(ArcPiece(f"corner{k + 1}", after.arc))
     return tuple(out)

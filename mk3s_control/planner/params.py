@@ -9,6 +9,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from mk3s_control import validation as v
+from mk3s_control.choices import CORNER_CRITERIA
 from mk3s_control.exceptions import ParameterError
 from mk3s_control.params import derived, replaced
 
@@ -44,12 +45,22 @@ class PlannerParams:
         while halving helps; where it does not, the middle piece replaces
         them before they would (the time-optimal fallback of
         :mod:`~mk3s_control.planner.lines`, departure 5).
+    corner_criterion : {"path", "vertex"}, default "path"
+        ``"path"``: the rounded corners keep the path within ``tolerance``
+        (the chapter's tube, constraint 7), and miss their vertices by up
+        to ``tolerance / sin(beta/2)``.  ``"vertex"``: every arc also
+        passes within ``tolerance`` of its vertex (a smaller, slower arc
+        at an acute corner).  In both, a corner that rounding would miss
+        by more than :data:`~mk3s_control.planner.corners.STOP_MISS`
+        tolerances (a reversal, a spike) is a stop point
+        (:mod:`~mk3s_control.planner.corners`).
 
     Raises
     ------
     ParameterError
-        If a value is not a finite positive number, or ``corner_speed``
-        exceeds ``rated_speed``; the message names the field.
+        If a value is not a finite positive number, ``corner_speed``
+        exceeds ``rated_speed`` or ``corner_criterion`` is unknown; the
+        message names the field.
 
     Notes
     -----
@@ -70,10 +81,17 @@ class PlannerParams:
     sample_time: float = 0.001
     conventional_speed: float = 0.05
     via_spacing: float = 0.001
+    corner_criterion: str = "path"
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
+            if f.name == "corner_criterion":
+                if value not in CORNER_CRITERIA:
+                    raise ParameterError(
+                        f"corner_criterion must be one of {CORNER_CRITERIA}, got {value!r}"
+                    )
+                continue
             if f.name == "corner_speed" and isinstance(value, str):
                 if value != "auto":
                     raise ParameterError(

@@ -14,9 +14,14 @@ Handling of the cases the chapter does not discuss
   segment; a larger arc is reduced automatically (smaller radius, same
   tangency, deviation ``r (1 - sin(beta/2)) < rho``).  At least 20 % of
   every segment is left for its straight pieces.
-* *Sharp corners* (``beta`` near 0) therefore get small arcs, and the
-  corner speed follows from constraint (5) (below).  A reversal
-  (``beta < 1e-9`` rad) admits no arc and raises :class:`PlanningError`.
+* *Sharp corners and reversals are stop points*
+  (:func:`~mk3s_control.planner.corners.round_corners`): a corner whose
+  arc would miss its vertex by more than 2.5 ``rho`` (below 47 degrees, a
+  reversal, a near-reversal whose arc the shares above would push back
+  along its segments) gets no arc; the line before it ends at rest at the
+  vertex and the next starts from rest there, so no stroke is shortened.
+  ``corner_criterion = "vertex"`` also keeps every arc within ``rho`` of
+  its vertex (:attr:`ProposedPlan.vertex_misses`).
 * *Corner speed*: the chapter runs each arc at ``v_t`` (eq. 9), lowered
   "heuristically" to keep the centripetal joint accelerations within (5).
   Here each arc's speed varies along it, as fast as (5) and ``v <= v_t``
@@ -38,7 +43,7 @@ Handling of the cases the chapter does not discuss
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import cast
 
 import numpy as np
@@ -46,7 +51,7 @@ import numpy as np
 from mk3s_control.exceptions import PlanningError
 from mk3s_control.params import RobotParams
 from mk3s_control.planner.arcs import arc_profile, line_end_caps
-from mk3s_control.planner.corners import CornerGeometry, walk
+from mk3s_control.planner.corners import CornerGeometry, round_corners, walk
 from mk3s_control.planner.geometry import ArcPiece, StraightPiece, angle_at
 from mk3s_control.planner.limits import AccelLimits
 from mk3s_control.planner.lines import SPEED_MARGIN, LinePlan, plan_segment
@@ -66,8 +71,6 @@ _COLLINEAR_SHARE = 1e-3
 #: Largest share of an interior / an end segment one arc may use.
 _INTERIOR_SHARE = 0.4
 _END_SHARE = 0.8
-#: Corners sharper than this [rad] are reversals.
-_MIN_BETA = 1e-9
 #: Times a line's neighbouring arcs are slowed before a line that does not fit is refused.
 _MAX_SLOWDOWNS = 4
 #: Factor on sdot^2 at an arc's end each time (the speed halves).
@@ -83,7 +86,8 @@ class ProposedPlan:
     points : ndarray, shape (m, 3)
         The path's points after dropping collinear interior points [m].
     corners : list of CornerGeometry
-        One per remaining interior point, in order (``corner1`` first).
+        One per rounded interior point, in order (``corner1`` first; a stop
+        point has none).
     arc_profiles : list of SpeedProfile
         Speed along each arc (its arc length from ``D``).
     arc_speed_limit : float
@@ -98,6 +102,13 @@ class ProposedPlan:
         points and each arc, as functions of Cartesian arc length.
     problem : PlanningProblem
         The path, arm and planner settings the plan was built for.
+    stops : tuple of int
+        The stop points: indices into ``points`` of the interior points at
+        which the arm comes to rest (``corner_k`` of a rounded corner is
+        ``points[k]``).
+    vertex_misses : ndarray, shape (m - 2,)
+        Distance from each interior point of ``points`` to its corner's
+        planned path [m]: ``|BR|`` for an arc, 0 at a stop point.
     """
 
     points: np.ndarray
@@ -108,6 +119,8 @@ class ProposedPlan:
     pieces: list
     path_pieces: tuple
     problem: PlanningProblem
+    stops: tuple = ()
+    vertex_misses: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def duration(self) -> float:
@@ -122,7 +135,7 @@ class ProposedPlan:
         by the time-optimal pass (:mod:`~mk3s_control.planner.lines`,
         departure 5); empty when every via piece stays within 1 % of rho.
         """
-        geo = self.path_pieces[0::2]  # the lines (walk() alternates line, arc, line, ...)
+        geo = [p for p in self.path_pieces if isinstance(p, StraightPiece)]
         return tuple(
             f"{piece.label}/{end}"
             for piece, line in zip(geo, self.lines, strict=True)
@@ -145,7 +158,7 @@ def _drop_collinear(points, rho):
     for k in range(1, len(points) - 1):
         a, b, c = kept[-1], points[k], points[k + 1]
         ac = c - a
-        if ac @ ac == 0.0:  # the path returns to where it was: a reversal, kept to be reported
+        if ac @ ac == 0.0:  # the path returns to where it was: a reversal, kept (a stop point)
             kept.append(b)
             continue
         lam = np.clip((b - a) @ ac / (ac @ ac), 0.0, 1.0)
@@ -184,7 +197,7 @@ def build_proposed_plan(
     ParameterError
         For arguments of the wrong type or mismatched link lengths.
     PlanningError
-        For a reversal, or a segment too short for its speed changes.
+        For a segment too short for its speed changes.
     UnreachableError
         If an arc leaves the workspace.
 
@@ -199,23 +212,29 @@ def build_proposed_plan(
 
 
 def _corners(problem: PlanningProblem, pts):
-    """Construct the tangent corners of the interior points, each within its share."""
-    rho = problem.planner.tolerance
+    """Round the interior points (or stop at them), each arc within its share of its segments.
+
+    Returns ``(corners, rounding)``: one :class:`CornerGeometry` per interior
+    point, None at a stop point, and the :class:`CornerRounding` of them all.
+    """
+    planner = problem.planner
+    rho = planner.tolerance
     seg_len = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     n_seg = pts.shape[0] - 1
-    corners: list[CornerGeometry] = []
-    for i in range(1, n_seg):
-        a, b, c = pts[i - 1], pts[i], pts[i + 1]
-        share_in = _END_SHARE if i - 1 == 0 else _INTERIOR_SHARE
-        share_out = _END_SHARE if i == n_seg - 1 else _INTERIOR_SHARE
-        max_tl = min(share_in * seg_len[i - 1], share_out * seg_len[i])
-        beta = angle_at(a, b, c)
-        if beta < _MIN_BETA:
-            raise PlanningError(
-                f"corner{i} at {b.tolist()} reverses the path (beta = {beta:.3g} rad): no arc fits"
-            )
-        corners.append(CornerGeometry.tangent(a, b, c, rho, float(max_tl)))
-    return corners
+    share = np.full(n_seg, _INTERIOR_SHARE)
+    share[[0, -1]] = _END_SHARE
+    max_tl = np.minimum((share * seg_len)[:-1], (share * seg_len)[1:])
+    beta = np.array([angle_at(pts[i - 1], pts[i], pts[i + 1]) for i in range(1, n_seg)])
+    rounding = round_corners(beta.reshape(-1), rho, max_tl, planner.corner_criterion)
+    corners: list[CornerGeometry | None] = [
+        None
+        if rounding.stop[i]
+        else CornerGeometry.tangent(
+            pts[i], pts[i + 1], pts[i + 2], float(rounding.rho_arc[i]), float(max_tl[i])
+        )
+        for i in range(n_seg - 1)
+    ]
+    return corners, rounding
 
 
 def _theta1_refs(path_pieces):
@@ -235,42 +254,60 @@ def _piece_end(piece):
 def _build(problem: PlanningProblem) -> ProposedPlan:
     planner = problem.planner
     pts = _drop_collinear(np.asarray(problem.path.points), planner.tolerance)
-    corners = _corners(problem, pts)
+    corners, rounding = _corners(problem, pts)
     path_pieces = walk(pts, corners)
     refs = _theta1_refs(path_pieces)
-    # walk() alternates line, arc, line, ...: the even pieces are the lines, the odd the arcs
-    lines_geo = cast(tuple[StraightPiece, ...], path_pieces[0::2])
-    arcs_geo = cast(tuple[ArcPiece, ...], path_pieces[1::2])
+    lines_geo = [p for p in path_pieces if isinstance(p, StraightPiece)]
+    # the arcs by corner index (corner k joins line k and line k + 1; a stop has none)
+    at = {p.label: j for j, p in enumerate(path_pieces)}
+    arcs = {
+        k: cast(ArcPiece, path_pieces[at[f"corner{k + 1}"]])
+        for k, c in enumerate(corners)
+        if c is not None
+    }
+    line_ref = [refs[at[ln.label]] for ln in lines_geo]
     v_arc = min(planner.corner_speed_limit, planner.rated_speed * (1.0 - SPEED_MARGIN))
     # what each line admits at its start and end, and the arcs between them
-    caps = [line_end_caps(problem, ln, refs[2 * k]) for k, ln in enumerate(lines_geo)]
-    entry = [caps[k][1] for k in range(len(arcs_geo))]
-    exit_ = [caps[k + 1][0] for k in range(len(arcs_geo))]
+    caps = [line_end_caps(problem, ln, line_ref[k]) for k, ln in enumerate(lines_geo)]
+    entry = {k: caps[k][1] for k in arcs}
+    exit_ = {k: caps[k + 1][0] for k in arcs}
 
     def arc(k):
-        return arc_profile(problem, arcs_geo[k], refs[2 * k + 1], v_arc, entry[k], exit_[k])
+        return arc_profile(problem, arcs[k], refs[at[arcs[k].label]], v_arc, entry[k], exit_[k])
 
-    profiles = [arc(k) for k in range(len(arcs_geo))]
+    profiles = {k: arc(k) for k in arcs}
     slowdowns = [0] * len(lines_geo)
     # a slowdown re-plans only the lines whose end speeds or start angle changed
     done: dict = {}
     while True:
         try:
-            lines, pieces = _pieces(problem, lines_geo, arcs_geo, profiles, float(refs[0]), done)
+            lines, pieces = _pieces(problem, lines_geo, arcs, profiles, float(refs[0]), done)
         except _LineFailure as fail:
             k = fail.index
-            if slowdowns[k] == _MAX_SLOWDOWNS or not (0 < k or k < len(arcs_geo)):
+            near = [j for j in (k - 1, k) if j in arcs]
+            if slowdowns[k] == _MAX_SLOWDOWNS or not near:
                 raise fail.error from None
             slowdowns[k] += 1
             # the line cannot join its neighbouring arcs: slow their ends and start again
-            if k > 0:
+            if k - 1 in arcs:
                 exit_[k - 1] = _SLOWDOWN * profiles[k - 1].x[-1]
                 profiles[k - 1] = arc(k - 1)
-            if k < len(arcs_geo):
+            if k in arcs:
                 entry[k] = _SLOWDOWN * profiles[k].x[0]
                 profiles[k] = arc(k)
             continue
-        return ProposedPlan(pts, corners, profiles, v_arc, lines, pieces, path_pieces, problem)
+        return ProposedPlan(
+            pts,
+            [c for c in corners if c is not None],
+            [profiles[k] for k in sorted(arcs)],
+            v_arc,
+            lines,
+            pieces,
+            path_pieces,
+            problem,
+            tuple(int(k) + 1 for k in np.flatnonzero(rounding.stop)),
+            rounding.vertex_miss,
+        )
 
 
 class _LineFailure(Exception):
@@ -282,18 +319,21 @@ class _LineFailure(Exception):
         self.error = error
 
 
-def _pieces(problem, lines_geo, arcs_geo, profiles, theta1, done):
+def _pieces(problem, lines_geo, arcs, profiles, theta1, done):
     """Plan the lines between the arcs' end speeds; all pieces in time order.
 
-    ``done`` maps a line's index to ``((v1, v2, theta1), plan)`` from an earlier
-    pass: a line whose inputs are unchanged is not planned again, so a slowdown at
+    ``arcs`` and ``profiles`` map a corner's index ``k`` (between line ``k``
+    and line ``k + 1``) to its arc and speed profile; a line next to a stop
+    point (no arc) or at an end of the path ends at rest.  ``done`` maps a
+    line's index to ``((v1, v2, theta1), plan)`` from an earlier pass: a
+    line whose inputs are unchanged is not planned again, so a slowdown at
     one corner costs that corner's lines, not the whole path.
     """
     pieces: list[Piece] = []
     lines: list[LinePlan] = []
     for k, geo in enumerate(lines_geo):
-        v1 = 0.0 if k == 0 else float(profiles[k - 1].speed[-1])
-        v2 = 0.0 if k == len(arcs_geo) else float(profiles[k].speed[0])
+        v1 = float(profiles[k - 1].speed[-1]) if k - 1 in arcs else 0.0
+        v2 = float(profiles[k].speed[0]) if k in arcs else 0.0
         key = (v1, v2, theta1)
         if k in done and done[k][0] == key:
             line = done[k][1]
@@ -306,11 +346,11 @@ def _pieces(problem, lines_geo, arcs_geo, profiles, theta1, done):
         lines.append(line)
         pieces.extend(line.pieces)
         theta1 = float(line.pieces[-1].end()[0][0])
-        if k < len(arcs_geo):
+        if k in arcs:
             piece = CartesianPiece(
-                arcs_geo[k].label,
+                arcs[k].label,
                 profiles[k].duration,
-                profiles[k].motion(arcs_geo[k]),
+                profiles[k].motion(arcs[k]),
                 problem.arm,
                 problem.elbow,
                 theta1,
@@ -353,7 +393,7 @@ def plan_proposed(
     ParameterError
         For arguments of the wrong type or mismatched link lengths.
     PlanningError
-        For a reversal or a segment too short for its speed changes.
+        For a segment too short for its speed changes.
     UnreachableError
         If an arc leaves the workspace.
 

@@ -157,7 +157,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         The exit status (:data:`~mk3s_control.cli.app.EXIT_CODES`).
     """
     from mk3s_control.closedloop.experiment import run_experiment
-    from mk3s_control.closedloop.promises import promise_violations
+    from mk3s_control.closedloop.promises import promise_violations, vertex_warnings
     from mk3s_control.fileio import prepare_output_folder
     from mk3s_control.outputs.metadata import metrics_document, response_csv
 
@@ -172,9 +172,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     results = [run_experiment(config, method=m) for m in methods]
     res = results[0]
     broken = promise_violations(res)
+    missed = vertex_warnings(res)
     metrics = metrics_document(
         results,
-        extra={"within_constraints": not broken, "constraint_violations": list(broken)},
+        extra={
+            "within_constraints": not broken,
+            "constraint_violations": list(broken),
+            "shortened_strokes": list(missed),
+        },
     )
     with out.write() as tmp:
         taught = res.closed_loop.u[: len(res.trajectory)]
@@ -184,6 +189,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         (tmp / "metrics.json").write_text(json_text(metrics), encoding="utf-8")
     if broken:
         log.warning("warning: the %s run broke its constraints: %s", method, "; ".join(broken))
+    if missed:
+        log.warning(
+            'warning: the %s run shortens strokes: %s (corner_criterion = "vertex" keeps every '
+            "vertex within rho)",
+            method,
+            "; ".join(missed),
+        )
     if args.json:
         print_json(metrics)
         return 0

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mk3s_control.exceptions import ParameterError
+from mk3s_control.models.kinematics import Arm
 from mk3s_control.runs import true_runs
 
 if TYPE_CHECKING:
@@ -27,6 +28,7 @@ __all__ = [
     "plan_marks",
     "summary_table",
     "true_runs",
+    "vertex_misses",
 ]
 
 
@@ -81,6 +83,13 @@ class Metrics:
         of the run [m].
     saturation_intervals : tuple of Interval
         Runs of saturation, marked S1, S2, ... in time order.
+    vertex_misses_m : tuple of float
+        Distance from each interior point of the objective path (each
+        corner's vertex) to the planned path [m] (:func:`vertex_misses` on
+        the planned samples): 0 at a stop point, ``|BR|`` at a rounded
+        corner.
+    max_vertex_miss_m : float
+        The largest of them [m] (0 for a path without corners).
     """
 
     motion_time_s: float
@@ -94,12 +103,15 @@ class Metrics:
     max_speed_m_per_s: float
     final_error_m: float
     saturation_intervals: tuple
+    vertex_misses_m: tuple = ()
+    max_vertex_miss_m: float = 0.0
 
     def __repr__(self) -> str:
         from mk3s_control.display import short_repr
 
         fields = {f: getattr(self, f) for f in self.__dataclass_fields__}
         fields["saturation_intervals"] = f"<{len(self.saturation_intervals)} intervals>"
+        fields["vertex_misses_m"] = f"<{len(self.vertex_misses_m)} corners>"
         return short_repr("Metrics", fields)
 
     def _repr_html_(self) -> str:
@@ -139,6 +151,51 @@ def _max_or_nan(values) -> float:
     return float(values.max()) if values.size else float("nan")
 
 
+def vertex_misses(x: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """Distance from each vertex to the polyline through sampled positions [m].
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, 3)
+        Positions along a path, in order [m] (the planned samples), ``n >= 1``.
+    vertices : ndarray, shape (k, 3)
+        The points to measure [m].
+
+    Returns
+    -------
+    ndarray, shape (k,)
+        For each vertex, the distance to the chords of ``x`` on both sides
+        of its nearest sample.
+
+    Notes
+    -----
+    The nearest sample is found with a k-d tree (``O((n + k) log n)``); a
+    chord elsewhere can be nearer only by less than the half chord, a
+    sample's travel (0.01 mm at 0.02 m/s and 1 ms).  The whole path
+    counts: another stroke passing over a vertex hides its miss (the
+    planner's own value, :attr:`~mk3s_control.planner.ProposedPlan.vertex_misses`,
+    is its corner's).
+    """
+    from scipy.spatial import cKDTree
+
+    x = np.asarray(x, dtype=float)
+    vertices = np.asarray(vertices, dtype=float).reshape(-1, 3)
+    if vertices.shape[0] == 0:
+        return np.zeros(0)
+    dist, idx = cKDTree(x).query(vertices)
+    best = np.asarray(dist, dtype=float)
+    n = x.shape[0]
+    for lo in (np.maximum(idx - 1, 0), idx):
+        hi = np.minimum(lo + 1, n - 1)
+        a, ab = x[lo], x[hi] - x[lo]
+        den = np.einsum("ij,ij->i", ab, ab)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            lam = np.where(den > 0, np.einsum("ij,ij->i", vertices - a, ab) / den, 0.0)
+        foot = a + np.clip(lam, 0.0, 1.0)[:, None] * ab
+        best = np.minimum(best, np.linalg.norm(vertices - foot, axis=1))
+    return best
+
+
 def compute_metrics(result: ClosedLoopResult, path: ObjectivePath) -> Metrics:
     """Compute the metrics of a closed-loop run.
 
@@ -175,6 +232,8 @@ def compute_metrics(result: ClosedLoopResult, path: ObjectivePath) -> Metrics:
     labels = result.where.astype(str)  # where the robot is, not where the plan is
     is_corner = np.char.startswith(labels, "corner")
     is_line = np.char.startswith(labels, "line")
+    planned = Arm.of(path.link_lengths).forward(result.q[:n_plan])
+    misses = vertex_misses(planned, np.asarray(path.points)[1:-1])
     return Metrics(
         motion_time_s=float((n_plan - 1) * result.sample_time),
         max_contour_error_m=float(err.max()),
@@ -187,6 +246,8 @@ def compute_metrics(result: ClosedLoopResult, path: ObjectivePath) -> Metrics:
         max_speed_m_per_s=float(result.speed.max()),
         final_error_m=float(np.linalg.norm(result.x[-1] - path.points[-1])),
         saturation_intervals=_intervals(result.t, resp.saturated, "S"),
+        vertex_misses_m=tuple(float(m) for m in misses),
+        max_vertex_miss_m=_max_or_nan(misses) if misses.size else 0.0,
     )
 
 

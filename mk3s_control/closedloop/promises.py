@@ -17,12 +17,12 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
-from mk3s_control.slack import SIM_RTOL, within
+from mk3s_control.slack import PLAN_RTOL, SIM_RTOL, within
 
 if TYPE_CHECKING:
     from mk3s_control.closedloop.experiment import ExperimentResult
 
-__all__ = ["promise_violations"]
+__all__ = ["promise_violations", "vertex_warnings"]
 
 
 def promise_violations(result: ExperimentResult) -> tuple[str, ...]:
@@ -81,7 +81,61 @@ def promise_violations(result: ExperimentResult) -> tuple[str, ...]:
     v_t = p.corner_speed
     if not isinstance(v_t, str) and not math.isnan(corner) and not within(corner, v_t, SIM_RTOL):
         out.append(f"corner speed {_above(corner, v_t, 5)} m/s > v_t {v_t:g} m/s")
+    if p.corner_criterion == "vertex":
+        out.extend(_missed(m.vertex_misses_m, rho, "tolerance", 1.0))
     return tuple(out)
+
+
+def vertex_warnings(result: ExperimentResult) -> tuple[str, ...]:
+    """Return the vertices a proposed run in ``"path"`` mode misses by far (shortened strokes).
+
+    Parameters
+    ----------
+    result : ExperimentResult
+        A run of :func:`~mk3s_control.closedloop.experiment.run_experiment`.
+
+    Returns
+    -------
+    tuple of str
+        E.g. ``("vertex 2 missed by 9.81 mm > 2.5 x tolerance 1 mm",)``: the
+        corners whose planned path passes farther than
+        :data:`~mk3s_control.planner.corners.STOP_MISS` ``rho`` from their
+        vertex (the planner makes such corners stop points, so a miss this
+        large is a stroke shortened by something else); empty in
+        ``"vertex"`` mode (a miss there breaks a promise:
+        :func:`promise_violations`) and for the conventional method.
+
+    Notes
+    -----
+    Constraint (7) holds at such a corner (the arc is inside the tube);
+    what is lost is the stroke's tip.  The misses are
+    :attr:`~mk3s_control.closedloop.metrics.Metrics.vertex_misses_m`,
+    planned quantities kept within :data:`~mk3s_control.slack.PLAN_RTOL`.
+    """
+    from mk3s_control.planner.corners import STOP_MISS
+
+    p = result.config.planner
+    if result.method != "proposed" or p.corner_criterion != "path":
+        return ()
+    return tuple(
+        _missed(
+            result.metrics.vertex_misses_m, p.tolerance, f"{STOP_MISS:g} x tolerance", STOP_MISS
+        )
+    )
+
+
+def _missed(misses, rho: float, name: str, factor: float) -> list[str]:
+    """One phrase for the vertices missed by more than ``factor rho``, the worst named."""
+    bound = factor * rho
+    over = [k for k, miss in enumerate(misses, 1) if not within(miss, bound, PLAN_RTOL)]
+    if not over:
+        return []
+    worst = max(over, key=lambda k: misses[k - 1])
+    more = f" (and {len(over) - 1} more)" if len(over) > 1 else ""
+    return [
+        f"vertex {worst} missed by {_above(1e3 * misses[worst - 1], 1e3 * bound, 3)} mm > "
+        f"{name} {1e3 * rho:g} mm{more}"
+    ]
 
 
 def _above(value: float, bound: float, digits: int) -> str:

@@ -6,10 +6,13 @@ computed here by hand (floats, tuples), not by the code under test.
 """
 
 import math
+from pathlib import Path
 
 from mk3s_control.config import default_config
 
 OTHER_PATH = ((0.35, 0.0, 0.1), (0.30, 0.05, 0.2))
+#: A small G-code file (a 20 mm square) for the file key, by absolute name.
+TOOLPATH = str(Path(__file__).resolve().parent / "data" / "strokes_square.nc")
 
 
 def _numbers(k, default):
@@ -51,6 +54,12 @@ def valid_values(k):
     if k.kind == "pair":
         a, b = default
         return [([a, b], (a, b)), ([1.25 * a, 1.5 * b], (1.25 * a, 1.5 * b))]
+    if k.kind == "file":
+        return [(TOOLPATH, TOOLPATH)]
+    if k.kind == "flag":
+        return [(True, True), (False, False)]
+    if k.kind == "vector":  # small placements that keep the chapter's path in the workspace
+        return [([0, 0, 0], (0.0, 0.0, 0.0)), ([0.001, -0.002, 0.5], (0.001, -0.002, 0.5))]
     assert k.kind == "points", k.kind
     return [([list(p) for p in default], default), ([list(p) for p in OTHER_PATH], OTHER_PATH)]
 
@@ -61,6 +70,12 @@ def invalid_values(k):
         return [1, True, "nonsense", [k.choices[0]]]
     if k.kind == "points":
         return ["x", 1.0, [[0.35, 0.0, 0.1]], [[0.35, 0.0], [0.4, 0.1]], [[0.3, 0, 0.1], "p"]]
+    if k.kind == "file":
+        return [1, True, "", "  ", ["part.nc"]]
+    if k.kind == "flag":
+        return [1, 0, "true", [True]]
+    if k.kind == "vector":
+        return ["x", True, 1.0, [], [1.0, 2.0], [1.0, 2.0, 3.0, 4.0], [1.0, "a", 3.0]]
     bad = ["x", True, [], [[1.0]]]
     b = k.bound
     outside = [b.low if not b.closed_low else b.low - 0.5] if math.isfinite(b.low) else []

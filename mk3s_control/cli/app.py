@@ -234,9 +234,15 @@ def _parser() -> argparse.ArgumentParser:
     learn.set_defaults(func=learn_cli.cmd_learn)
 
     pa = sub.add_parser(
-        "path", parents=[common], help="describe a toolpath file (G-code, CSV or .npy points)"
+        "path",
+        parents=[common],
+        help="describe a toolpath file (G-code, CSV or .npy points) or a configuration's path",
     )
-    pa.add_argument("file", help="G-code (.nc, .ngc, .gcode, .tap) or points (.csv, .npy, m)")
+    pa.add_argument(
+        "file",
+        help="G-code (.nc, .ngc, .gcode, .tap), points (.csv, .npy, m) or a configuration "
+        "(.toml: its [path], placed and preprocessed as it says; the options do not apply)",
+    )
     pa.add_argument("--tolerance", type=_positive_float, default=1e-3, help="rho [m] (0.001)")
     pa.add_argument("--scale", type=_positive_float, default=1.0, help="scale factor (1)")
     pa.add_argument(
@@ -306,7 +312,7 @@ def _input_text(args) -> str:
             text += (
                 f" (estimated >= {est.samples:,} samples at planner.sample_time = "
                 f"{cfg.planner.sample_time:g} s, {est.via_points:,} via points, "
-                f"{len(cfg.path.points)} path points)"
+                f"{len(cfg.path_points)} path points)"
             )
         except Exception:  # noqa: BLE001 - only for the message
             pass

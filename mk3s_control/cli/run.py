@@ -129,12 +129,28 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"max path deviation {1e3 * res.constraints.max_deviation:.4f} mm "
         f"-> {args.output}/trajectory.csv"
     )
+    _print_toolpath(config)
     if res.fallbacks:
         print(
             f"time-optimal fallback for {len(res.fallbacks)} via-point run(s) that would have "
             f"left the tube: {', '.join(res.fallbacks)}"
         )
     return 0
+
+
+def _print_toolpath(config) -> None:
+    """One line on the toolpath file a run read, and what preprocessing changed (if a file)."""
+    tp = config.toolpath
+    if tp is None:
+        return
+    pre = tp.preprocessing
+    merged = (
+        f"{pre.duplicates_merged} duplicates and {pre.collinear_merged} points of short "
+        "straight runs merged"
+        if config.path.preprocess
+        else "preprocessing off"
+    )
+    print(f"path: {tp.source}: {pre.points_kept} points ({pre.points_read} read; {merged})")
 
 
 def _summary_table(results) -> str:
@@ -200,6 +216,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print_json(metrics)
         return 0
     results.sort(key=lambda r: r.method != "proposed")
+    _print_toolpath(config)
     print(
         f"compensator: {config.compensator.kind}, tolerance "
         f"{1e3 * config.planner.tolerance:g} mm; files for {method} in {args.output}/"

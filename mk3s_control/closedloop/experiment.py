@@ -365,7 +365,7 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     if method not in METHODS:
         raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
     check_work(config, method)  # refuses a run too large before anything is allocated
-    path = _objective_path(config.path.points, config.robot.link_lengths, config.robot.elbow)
+    path = _objective_path(config.path_points, config.robot.link_lengths, config.robot.elbow)
     if method == "conventional":
         traj = plan_conventional(path, config.robot_params, config.planner_params)
         limits, planner, share, check, refinements = None, config.planner_params, 0.0, None, 0

@@ -152,7 +152,7 @@ def estimate_work(config: Config, method: str | None = None) -> WorkEstimate:
     from mk3s_control.closedloop.headroom import accel_headroom
 
     method = config.planner.method if method is None else method
-    pts = np.asarray(config.path.points, dtype=float)
+    pts = np.asarray(config.path_points, dtype=float)
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     length = float(seg.sum())
     planner = config.planner
@@ -277,7 +277,7 @@ def check_work(config: Config, method: str | None = None) -> WorkEstimate:
     """
     _warn_clamped_speed(config)
     limit = _max_samples(config)
-    n_points = len(config.path.points)
+    n_points = len(config.path_points)
     point_limit = max(DEFAULT_MAX_PATH_POINTS, limit // _SAMPLES_PER_POINT)
     if n_points > point_limit:
         raise LimitError(

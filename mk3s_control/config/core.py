@@ -25,6 +25,7 @@ from mk3s_control.params import CompensatorPoles, RobotParams
 from mk3s_control.slack import PLAN_RTOL, within
 
 if TYPE_CHECKING:
+    from mk3s_control.io.toolpath import Toolpath
     from mk3s_control.models.real_servo import ServoEffects
     from mk3s_control.planner.params import PlannerParams
 
@@ -296,11 +297,72 @@ class Config:
         for name in TABLES:
             tab = getattr(self, name)
             out[name] = {
-                k: _plain(getattr(tab, k)) for k in tab.KEYS if getattr(tab, k) is not None
+                k: _plain(getattr(tab, k))
+                for k in tab.KEYS
+                if getattr(tab, k) is not None and not _given_way(tab, k)
             }
         return out
 
     # ----------------------------------------------------------- numeric layer
+
+    @cached_property
+    def toolpath(self) -> Toolpath | None:
+        """The toolpath of ``[path] file``, read, placed and preprocessed; None without a file.
+
+        Read once, when the configuration is built
+        (:func:`~mk3s_control.io.toolpath.load_toolpath` with ``[path]``'s
+        placement and ``planner.tolerance`` as ``rho``); a file that cannot
+        be read is a :class:`ConfigError` naming ``path.file``.
+        """
+        p = self.path
+        if p.file is None:
+            return None
+        from mk3s_control.exceptions import ParameterError
+        from mk3s_control.io.toolpath import load_toolpath
+
+        try:
+            return load_toolpath(
+                p.file,
+                tolerance=self.planner.tolerance,
+                scale=p.scale,
+                rotation_deg=p.rotation_deg,
+                offset=p.offset,
+                rapids=p.rapids,
+                preprocess_path=p.preprocess,
+            )
+        except ParameterError as exc:
+            raise ConfigError(f"path.file: {exc}") from None
+
+    @cached_property
+    def path_points(self) -> tuple:
+        """The objective path's corner points [m]: ``[path] points`` or the file's, placed.
+
+        A tuple of ``(x, y, z)`` tuples of float (hashable: runs cache on it).
+        """
+        tp = self.toolpath
+        p = self.path
+        if tp is not None:
+            pts = tp.points
+        elif (p.scale, p.rotation_deg, p.offset) == (1.0, (0.0,) * 3, (0.0,) * 3):
+            return p.points
+        else:
+            import numpy as np
+
+            from mk3s_control.io.toolpath import place
+
+            pts = place(
+                np.array(p.points), scale=p.scale, rotation_deg=p.rotation_deg, offset=p.offset
+            )
+        return tuple(tuple(float(c) for c in q) for q in pts.tolist())
+
+    @cached_property
+    def path_file_sha256(self) -> str | None:
+        """SHA-256 of ``[path] file``'s bytes (in the configuration's digest); None without."""
+        if self.path.file is None:
+            return None
+        import hashlib
+
+        return hashlib.sha256(Path(self.path.file).read_bytes()).hexdigest()
 
     @cached_property
     def robot_params(self) -> RobotParams:
@@ -373,7 +435,21 @@ class Config:
 
 
 #: The cached numeric views of a Config, built when it is.
-_VIEWS = ("robot_params", "real_robot_params", "real_servo_effects", "poles", "planner_params")
+_VIEWS = (
+    "robot_params",
+    "real_robot_params",
+    "real_servo_effects",
+    "poles",
+    "planner_params",
+    "toolpath",
+    "path_points",
+    "path_file_sha256",
+)
+
+
+def _given_way(tab: Any, key: str) -> bool:
+    """Whether a key yields to another in the file: ``[path] points`` to ``file``."""
+    return tab.TABLE == "path" and key == "points" and tab.file is not None
 
 
 def _plain(value: Any) -> Any:
@@ -426,6 +502,12 @@ def config_from_dict(data: dict[str, Any], base: Config | None = None) -> Config
             raise ConfigError(f"{name} must be a table, got {body!r}")
         for key in body:
             find_key(f"{name}.{key}")
+        if name == "path" and "file" in body and "points" in body:
+            raise ConfigError("path.file and path.points are exclusive: give one of them")
+        if name == "path" and "file" in body:  # the base's points give way to the file
+            body = {"points": PathConfig.__dataclass_fields__["points"].default, **body}
+        elif name == "path" and "points" in body:  # and its file to the points
+            body = {"file": None, **body}
         tables[name] = dataclasses.replace(getattr(base, name), **body)
     return base.replace(**tables)
 
@@ -447,6 +529,11 @@ def load_config(path: str | os.PathLike[str]) -> Config:
     ConfigError
         If the file is missing or unreadable, is not valid TOML, or has an
         unknown key, a wrong type or an invalid value.
+
+    Notes
+    -----
+    A relative ``[path] file`` is relative to the configuration file's
+    folder, and is stored joined to it.
     """
     path = Path(path)
     try:
@@ -459,4 +546,8 @@ def load_config(path: str | os.PathLike[str]) -> Config:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{str(path)!r} is not valid TOML: {exc}") from None
+    file = data.get("path", {}).get("file") if isinstance(data.get("path"), dict) else None
+    if isinstance(file, str) and file.strip() and not Path(file).is_absolute():
+        # relative to the configuration file's folder, not to where the command runs
+        data["path"]["file"] = str(path.parent / file)
     return config_from_dict(data)

@@ -42,8 +42,13 @@ def config_digest(config: Config) -> str:
     -------
     str
         The first 12 hex digits of the SHA-256 of its canonical JSON
-        (:func:`config_document`, keys sorted, floats in ``repr``): equal
-        configurations give equal digests, on any machine.
+        (:func:`config_document`, keys sorted, floats in ``repr``), with
+        the SHA-256 of ``[path] file``'s content when it has one (a changed
+        file is another run): equal configurations give equal digests, on
+        any machine.
     """
-    text = json.dumps(config_document(config), sort_keys=True, separators=(",", ":"))
+    doc = config_document(config)
+    if config.path_file_sha256 is not None:
+        doc["path_file_sha256"] = config.path_file_sha256
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:12]

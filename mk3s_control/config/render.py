@@ -18,13 +18,14 @@ _HEADER = (
 )
 
 
-def toml_value(value: float | str | tuple | list) -> str:
+def toml_value(value: float | str | bool | tuple | list) -> str:
     """Render a canonical configuration value as a TOML value.
 
     Parameters
     ----------
-    value : float, str, tuple or list
-        A value as a table holds it (points: a tuple of 3-tuples).
+    value : float, str, bool, tuple or list
+        A value as a table holds it (points: a tuple of 3-tuples; a flag:
+        a bool).
 
     Returns
     -------
@@ -47,7 +48,7 @@ def toml_value(value: float | str | tuple | list) -> str:
     if isinstance(value, complex):
         raise ConfigError(f"complex value {value!r} cannot be written to TOML")
     if isinstance(value, bool):
-        raise ConfigError(f"cannot write {value!r} to a configuration")
+        return "true" if value else "false"
     if isinstance(value, int):
         return str(value)
     return repr(float(value))
@@ -94,11 +95,16 @@ def config_to_toml(config: Config | None = None) -> str:
         lines += [f"# {line}" for line in _table_summary(cls)]
         for k in table_keys(cls).values():
             value = getattr(tab, k.name)
+            if value is None and k.kind == "file":  # no file: the key written commented out
+                lines.append(f'# {k.name} = "part.nc"   # {_comment(k)}')
+                continue
             try:
                 text = toml_value(config.get_key(k.path))
             except ConfigError:
                 raise ConfigError(f"{k.path}: {k.kind} values cannot be written to TOML") from None
-            prefix = "# " if value is None else ""
+            yields = k.path == "path.points" and tab.file is not None  # the file gives them
+            prefix = "# " if value is None or yields else ""
+            text = text.replace("\n", "\n" + prefix)  # every line of a list commented out
             lines.append(f"{prefix}{k.name} = {text}   # {_comment(k)}")
     return "\n".join(lines) + "\n"
 
@@ -159,6 +165,10 @@ def config_lines(config: Config, width: int = 125) -> list:
 
 
 def _short(value) -> str:
+    if value is None:
+        return "none"
+    if isinstance(value, bool):
+        return "true" if value else "false"
     if isinstance(value, tuple):
         return "(" + ", ".join(_short(v) for v in value) + ")"
     if isinstance(value, str):
@@ -198,7 +208,10 @@ def configuration_reference() -> str:
         out += ["| key | default | unit | values | description |", "| --- " * 5 + "|"]
         for k in table_keys(cls).values():
             value = getattr(getattr(cfg, name), k.name)
-            default = f"`{_md_value(value)}`" if value is not None else f"`{k.fallback}`"
+            if value is not None:
+                default = f"`{_md_value(value)}`"
+            else:
+                default = f"`{k.fallback}`" if k.fallback else "none"
             notes = []
             if k.per_joint:
                 notes.append("per joint")

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, TypeVar
@@ -55,8 +56,10 @@ __all__ = [
 
 #: Kinds of value: a number (possibly with named modes such as "auto"), one
 #: number per joint (a number or a list of 3), one of a few strings, a pair of
-#: poles (a list of 2 numbers; complex-conjugate from Python), a list of points.
-KINDS = ("number", "per_joint", "choice", "pair", "points")
+#: poles (a list of 2 numbers; complex-conjugate from Python), a list of points,
+#: a file name (a string; None: no file), a flag (true or false), a vector of 3
+#: numbers (x, y, z; not per joint).
+KINDS = ("number", "per_joint", "choice", "pair", "points", "file", "flag", "vector")
 
 _UNIT_SUFFIX = {
     "": "",
@@ -69,6 +72,7 @@ _UNIT_SUFFIX = {
     "rad/s^2": "rad_per_s2",
     "rev/min": "rpm",
     "rad": "rad",
+    "deg": "deg",
     "samples": "samples",
 }
 
@@ -126,7 +130,7 @@ class Key:
 
     Parameters
     ----------
-    kind : {"number", "per_joint", "choice", "pair", "points"}
+    kind : {"number", "per_joint", "choice", "pair", "points", "file", "flag", "vector"}
         What the value is (see :data:`KINDS`).
     unit : str
         SI unit as printed, e.g. ``"m/s"``; ``"-"`` for a pure number,
@@ -134,7 +138,7 @@ class Key:
     doc : str
         One-line description (the TOML comment and the reference).
     bound : Bound, optional
-        Allowed numbers (kinds number, per_joint, pair: the real parts).
+        Allowed numbers (kinds number, per_joint, vector; pair: the real parts).
     choices : tuple of str
         The allowed strings of a ``choice``; for a number, named modes
         allowed besides numbers (e.g. ``("auto", "none")``).
@@ -177,17 +181,21 @@ class Key:
     @property
     def numeric(self) -> bool:
         """Whether the value is made of numbers (so it can be drawn or scaled)."""
-        return self.kind in ("number", "per_joint", "pair")
+        return self.kind in ("number", "per_joint", "pair", "vector")
 
     @property
     def width(self) -> int:
-        """Numbers in a full value: 3 per joint, 2 for a pair, else 1."""
-        return {"per_joint": 3, "pair": 2}.get(self.kind, 1)
+        """Numbers in a full value: 3 per joint or in a vector, 2 for a pair, else 1."""
+        return {"per_joint": 3, "pair": 2, "vector": 3}.get(self.kind, 1)
 
     @property
     def labels(self) -> tuple:
-        """Names of the entries of a vector value (``j1..j3``, ``mu1, mu2``)."""
-        return {"per_joint": ("j1", "j2", "j3"), "pair": ("mu1", "mu2")}.get(self.kind, ())
+        """Names of the entries of a vector value (``j1..j3``, ``mu1, mu2``, ``x, y, z``)."""
+        return {
+            "per_joint": ("j1", "j2", "j3"),
+            "pair": ("mu1", "mu2"),
+            "vector": ("x", "y", "z"),
+        }.get(self.kind, ())
 
     @property
     def suffix(self) -> str:
@@ -320,6 +328,12 @@ def _type_text(k: Key) -> str:
         text = "sequence of 2 float or complex"
     elif k.kind == "points":
         text = "sequence of (x, y, z)"
+    elif k.kind == "file":
+        return "str or None"
+    elif k.kind == "flag":
+        text = "bool"
+    elif k.kind == "vector":
+        text = "sequence of 3 float"
     else:
         text = " or ".join([*(f'"{c}"' for c in k.choices), "float"])
     return text + (" or None" if k.fallback else "")
@@ -366,6 +380,12 @@ def describe(k: Key) -> str:
         return f"{noun}{bound} or a list of 3 {noun.split(' ', 1)[1]}s{bound}"
     if k.kind == "pair":
         return f"a list of 2 numbers{bound} (from Python also a complex-conjugate pair)"
+    if k.kind == "file":
+        return "a file name (relative to the configuration file's folder)"
+    if k.kind == "flag":
+        return "true or false"
+    if k.kind == "vector":
+        return f"a list of 3 numbers{bound}"
     return "a list of at least 2 [x, y, z] points (finite numbers)"
 
 
@@ -428,9 +448,10 @@ def normalize(k: Key, value: object) -> Any:
     Returns
     -------
     object
-        A float, a str, a tuple of floats (3 per joint, 2 for a pair; complex
-        for a complex pair), a tuple of 3-tuples of floats, or ``None`` for a
-        key with a fallback.
+        A float, a str, a bool, a tuple of floats (3 per joint or in a
+        vector, 2 for a pair; complex for a complex pair), a tuple of
+        3-tuples of floats, or ``None`` for a key with a fallback or a file
+        key left out.
 
     Raises
     ------
@@ -447,8 +468,18 @@ _BAD = object()
 
 
 def _normalize(k: Key, value):
-    if value is None and k.fallback:
+    if value is None and (k.fallback or k.kind == "file"):
         return None
+    if k.kind == "file":
+        if isinstance(value, os.PathLike):
+            value = os.fspath(value)
+        return value if isinstance(value, str) and value.strip() else _BAD
+    if k.kind == "flag":
+        return bool(value) if isinstance(value, (bool, np.bool_)) else _BAD
+    if k.kind == "vector":
+        seq = _sequence(value, 3)
+        vals = None if seq is None else [_real(x, k.bound) for x in seq]
+        return _BAD if vals is None or None in vals else tuple(vals)
     if k.kind == "choice":
         return value if isinstance(value, str) and value in k.choices else _BAD
     if k.kind == "number":

@@ -166,9 +166,51 @@ class CompensatorConfig:
 
 @table("path")
 class PathConfig:
-    """``[path]``: the objective path O(s), corner points, start first (section 4.1)."""
+    """``[path]``: the objective path O(s), corner points, start first (section 4.1).
+
+    ``points`` gives the corner points; ``file`` reads them from a toolpath
+    instead (:func:`~mk3s_control.io.toolpath.load_toolpath`: G-code in
+    its own units, G20 inches or G21 millimetres, or a ``.csv`` or ``.npy``
+    of points in metres), placed by ``scale``, ``rotation_deg`` (extrinsic
+    x-y-z about the origin) and ``offset``, and preprocessed (duplicates and
+    short straight runs merged) unless ``preprocess = false``.  The
+    placement applies to ``points`` too; ``rapids`` and ``preprocess`` to a
+    file only.
+    """
 
     points: tuple = key(CHAPTER_POINTS, "points", "m", "corner points of the objective path")
+    file: str | None = key(
+        None,
+        "file",
+        "",
+        "toolpath file to read instead of points: G-code (.nc, .ngc, .gcode, .tap, .cnc, .g) "
+        "or points in metres (.csv, .npy)",
+    )
+    scale: float = key(
+        1.0, "number", "-", "scale factor on the path's coordinates", bound=POSITIVE
+    )
+    rotation_deg: tuple = key(
+        (0.0, 0.0, 0.0),
+        "vector",
+        "deg",
+        "rotation of the path about the fixed x, y, z axes, in that order, after scaling",
+    )
+    offset: tuple = key(
+        (0.0, 0.0, 0.0), "vector", "m", "shift of the path after scaling and rotating"
+    )
+    rapids: bool = key(True, "flag", "", "keep a G-code file's rapid moves (G0) as path segments")
+    preprocess: bool = key(
+        True,
+        "flag",
+        "",
+        "merge a file's duplicate points and short straight runs (within rho / 10); "
+        "points are taken as given",
+    )
+
+    def check(self) -> None:
+        """Check that ``file`` and ``points`` are not both given."""
+        if self.file is not None and self.points != CHAPTER_POINTS:
+            raise ConfigError("path.file and path.points are exclusive: give one of them")
 
 
 @table("planner")

@@ -51,6 +51,7 @@ __all__ = [
     "metrics_document",
     "models_document",
     "response_csv",
+    "toolpath_document",
     "trajectory_sidecar",
 ]
 
@@ -165,7 +166,40 @@ def trajectory_sidecar(
     if config is not None:
         doc["config_digest"] = config_digest(config)
         doc["configuration"] = config_document(config)
+        if config.toolpath is not None:
+            doc["toolpath"] = toolpath_document(config)
     return doc
+
+
+def toolpath_document(config: Config) -> dict[str, Any] | None:
+    """Describe a configuration's ``[path] file``: what was read and what preprocessing changed.
+
+    Parameters
+    ----------
+    config : Config
+        The configuration.
+
+    Returns
+    -------
+    dict or None
+        JSON-ready: ``file``, ``sha256`` (of its bytes), ``points_read``,
+        ``duplicates_merged``, ``collinear_merged``, ``points_kept``,
+        ``arcs`` and ``preprocess`` (whether it was on); None without a file.
+    """
+    tp = config.toolpath
+    if tp is None:
+        return None
+    pre = tp.preprocessing
+    return {
+        "file": tp.source,
+        "sha256": config.path_file_sha256,
+        "points_read": pre.points_read,
+        "duplicates_merged": pre.duplicates_merged,
+        "collinear_merged": pre.collinear_merged,
+        "points_kept": pre.points_kept,
+        "arcs": tp.arcs,
+        "preprocess": config.path.preprocess,
+    }
 
 
 def response_csv(result: ExperimentResult) -> str:
@@ -246,7 +280,8 @@ def metrics_document(
         with units in their names, ``plan``: the plan against (5)-(7) and
         ``via_fallbacks``, how many via-point runs were cut where they would
         have left the tube, named in ``via_fallback_runs``), then
-        ``methods`` (an entry per run, by method), ``tolerance_m``, ``package``,
+        ``methods`` (an entry per run, by method), ``toolpath``
+        (:func:`toolpath_document`, None without a file), ``tolerance_m``, ``package``,
         ``config_digest`` and ``configuration``.
 
     Raises
@@ -266,6 +301,7 @@ def metrics_document(
         {
             **main,
             "methods": entries,
+            "toolpath": toolpath_document(config),
             "tolerance_m": config.planner.tolerance,
             "package": {"name": "mk3s_control", "version": _version()},
             "config_digest": config_digest(config),

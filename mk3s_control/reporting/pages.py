@@ -305,7 +305,7 @@ def optimal_lines(
     from mk3s_control.slack import format_excess as excess
 
     # ObjectivePath's points field is its checked array; it converts the tuple itself
-    points = cast(np.ndarray, config.path.points)
+    points = cast(np.ndarray, config.path_points)
     path = ObjectivePath(points, config.robot.link_lengths, elbow=config.robot.elbow)
     lines = []
     plan_params = config.planner_params if plan_params is None else plan_params

@@ -122,8 +122,9 @@ def _grid_value(where, k, x, joint, relative):
             return tuple(_finite_num(f"{where}: factor", v) for v in x)
         return _finite_num(f"{where}: value", x, "a finite number (a factor)")
     try:
-        if joint is not None or (k.width > 1 and is_real(x)):
-            # one joint, or a scalar for all joints (mu1 = mu2 for the regulator poles)
+        if joint is not None or (k.width > 1 and is_real(x) and k.kind != "vector"):
+            # one joint, or a scalar for all joints (mu1 = mu2 for the regulator poles); a
+            # vector (x, y, z) has no such shorthand
             if not is_real(x):
                 raise SweepError(f"{where}: a value for joint {joint} is one number, got {x!r}")
             return normalize(k, [x] * k.width)[0]

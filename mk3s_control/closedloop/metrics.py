@@ -172,9 +172,10 @@ def vertex_misses(x: np.ndarray, vertices: np.ndarray) -> np.ndarray:
     The nearest sample is found with a k-d tree (``O((n + k) log n)``); a
     chord elsewhere can be nearer only by less than the half chord, a
     sample's travel (0.01 mm at 0.02 m/s and 1 ms).  The whole path
-    counts: another stroke passing over a vertex hides its miss (the
-    planner's own value, :attr:`~mk3s_control.planner.ProposedPlan.vertex_misses`,
-    is its corner's).
+    counts: a vertex that another stroke passes over is drawn (the
+    planner's own value,
+    :attr:`~mk3s_control.planner.ProposedPlan.vertex_misses`, is its
+    corner's alone, so it can be larger).
     """
     from scipy.spatial import cKDTree
 

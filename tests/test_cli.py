@@ -161,10 +161,11 @@ BAD_CASES = [
     ("[compensator]\nobserver_pole = 5.0\n", "compensator.observer_pole"),
     ("x = = 3\n", "is not valid TOML"),
     ("[planner]\ntolerance = -1\n", "planner.tolerance must be a number > 0, got -1"),
-    # an infeasible plan: the path turns back on itself, no arc fits the corner
+    # an infeasible plan: the servo's error alone needs more than the tolerance (a path that
+    # turns back on itself was the example here; it now plans, with a stop point, issue 20)
     (
-        "[path]\npoints = [[0.35, 0, 0.1], [0.41, 0.1, 0.15], [0.35, 0, 0.1]]\n",
-        "reverses the path",
+        '[planner]\nerror_budget = "auto"\n[real_servo]\nposition_gain = [12, 15, 18]\n',
+        "leaves no room for the path",
     ),
 ]
 
@@ -176,7 +177,7 @@ def test_bad_config_is_one_line_and_writes_nothing(tmp_path, capsys, text, match
     cfg.write_text(text)
     out = tmp_path / "out"
     # exit 1: a valid configuration that admits no plan; 2: bad input
-    expected = 1 if "reverses" in match else 2
+    expected = 1 if "no room" in match else 2
     assert main([command, str(cfg), "-o", str(out)]) == expected
     err = capsys.readouterr().err
     assert match in err and err.count("\n") == 1, err

@@ -8,11 +8,13 @@ out-and-back strokes, G20 inches).
 
 import json
 import math
+import re
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from printed import assert_same_printout, matches_printed
 
 import mk3s_control as mk
 from mk3s_control.cli.app import main
@@ -345,3 +347,55 @@ def test_simulate_on_a_file_reports_the_preprocessing(tmp_path, capsys):
         assert doc["points_read"] == 8 and doc["duplicates_merged"] == 1
         assert doc["points_kept"] == 7 and doc["collinear_merged"] == 0
     assert metrics["shortened_strokes"] == [] and len(metrics["vertex_misses_m"]) == 5
+
+
+# ----------------------------------------------------------------- the README's numbers
+README = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _block(command):
+    m = re.search(r"```text\n\$ " + re.escape(command) + r"\n(.*?)```", README, re.S)
+    assert m, f"README has no example output of {command!r}"
+    return m.group(1)
+
+
+def test_the_readme_s_toolpath_examples_are_what_the_commands_print(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(ROOT)  # the example's file names are relative to the repository
+    assert main(["path", "examples/letters.toml"]) == 0
+    assert_same_printout(
+        capsys.readouterr().out, _block("mk3s-control path examples/letters.toml")
+    )
+    out = tmp_path / "letters"
+    assert main(["simulate", "examples/letters.toml", "--no-compare", "-o", str(out)]) == 0
+    printed = capsys.readouterr().out.replace(str(out), "results/letters")
+    command = "mk3s-control simulate examples/letters.toml --no-compare -o results/letters"
+    assert_same_printout(printed, _block(command))
+
+
+def test_the_readme_s_corner_numbers():
+    text = " ".join(README.split())
+    path, vertex = (
+        mk.run_experiment(mk.Config(corner_criterion=c)).metrics for c in ("path", "vertex")
+    )
+    said = re.search(
+        r"miss their vertices by ([\d.]+) and ([\d.]+) mm \(with `\"vertex\"`: ([\d.]+) mm, in "
+        r"([\d.]+) s of motion instead of ([\d.]+) s\)",
+        text,
+    )
+    assert said, "README's corner sentence changed"
+    for value, printed in zip(
+        (
+            *(1e3 * np.asarray(path.vertex_misses_m)),
+            1e3 * vertex.max_vertex_miss_m,
+            vertex.motion_time_s,
+            path.motion_time_s,
+        ),
+        said.groups(),
+        strict=True,
+    ):
+        assert matches_printed(value, printed), (value, printed)
+    nudged = mk.run_experiment(mk.Config().replace_key("path.points", NUDGED)).metrics
+    assert "50 mm out and back (vertex missed by < 1e-6 m, 2.254 s, no saturation)" in text
+    assert nudged.vertex_misses_m[0] < 1e-6 and matches_printed(nudged.motion_time_s, "2.254")
+    assert max(nudged.saturated_fraction) == 0.0

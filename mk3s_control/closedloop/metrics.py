@@ -13,6 +13,7 @@ import numpy as np
 
 from mk3s_control.exceptions import ParameterError
 from mk3s_control.models.kinematics import Arm
+from mk3s_control.params import built
 from mk3s_control.runs import true_runs
 
 if TYPE_CHECKING:
@@ -233,7 +234,7 @@ def compute_metrics(result: ClosedLoopResult, path: ObjectivePath) -> Metrics:
     labels = result.where.astype(str)  # where the robot is, not where the plan is
     is_corner = np.char.startswith(labels, "corner")
     is_line = np.char.startswith(labels, "line")
-    planned = Arm.of(path.link_lengths).forward(result.q[:n_plan])
+    planned = built(Arm, link_lengths=path.link_lengths).forward(result.q[:n_plan])
     misses = vertex_misses(planned, np.asarray(path.points)[1:-1])
     return Metrics(
         motion_time_s=float((n_plan - 1) * result.sample_time),

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PLAN_RTOL", "ROUNDOFF", "SIM_RTOL", "format_excess", "within"]
+__all__ = ["PLAN_RTOL", "ROUNDOFF", "SIM_RTOL", "beyond", "format_excess", "within"]
 
 #: Relative slack of planned quantities: rounding only.
 PLAN_RTOL = 1e-12
@@ -75,6 +75,34 @@ def within(value: Any, bound: Any, rtol: float) -> bool:
     if isinstance(value, (int, float)) and isinstance(bound, (int, float)):
         return bool(value <= bound * (1.0 + rtol))  # the planner's inner loops: no arrays
     return bool(np.all(np.asarray(value) <= np.asarray(bound) * (1.0 + rtol)))
+
+
+def beyond(value: Any, bound: Any, rtol: float) -> np.ndarray:
+    """Return where computed values break their bound past the slack, element by element.
+
+    Parameters
+    ----------
+    value : array_like
+        The computed values, same units as ``bound``.
+    bound : array_like
+        The bounds, ``>= 0``, broadcast against ``value``.
+    rtol : float
+        The relative slack: :data:`PLAN_RTOL` or :data:`SIM_RTOL`.
+
+    Returns
+    -------
+    ndarray of bool
+        ``value > bound (1 + rtol)``: the complement of :func:`within` at
+        each element (a NaN value is not beyond: test for it first).  For
+        masks such as a simulation's saturation flags, so that a demand at
+        ``1 + 5e-7`` times the limit is not counted as saturation.
+
+    Examples
+    --------
+    >>> beyond([0.0200000067, 0.0201], 0.02, SIM_RTOL).tolist()
+    [False, True]
+    """
+    return np.asarray(value) > np.asarray(bound) * (1.0 + rtol)
 
 
 def format_excess(excess: float) -> str:

@@ -204,6 +204,32 @@ def test_sharp_corners_and_reversals_are_stop_points(deg):
     assert_continuous(traj, np.asarray(robot.max_joint_accel))
 
 
+@pytest.mark.parametrize("deg", [50.0, 60.0])
+def test_acute_corners_get_small_slow_arcs_in_vertex_mode(deg):
+    # corner_criterion = "vertex": r = 0.99 rho sin(beta/2) / (1 - sin(beta/2)), within 0.99 rho
+    # of the vertex; the corner speed follows from (5) (centripetal joint accelerations), so
+    # it falls with the radius
+    b = math.radians(deg)
+    a, c = np.array([0.25, 0, 0.2]), np.array([0.40, 0, 0.2])
+    path = ObjectivePath([a, c, c + 0.1 * np.array([-math.cos(b), math.sin(b), 0])])
+    robot, planner = RobotParams(), PlannerParams(corner_criterion="vertex")
+    plan = build_proposed_plan(path, robot, planner)
+    corner = plan.corners[0]
+    s = math.sin(b / 2)
+    assert corner.radius == pytest.approx(0.99e-3 * s / (1 - s), rel=1e-12)
+    assert corner.vertex_miss == pytest.approx(0.99e-3, rel=1e-9)
+    traj = plan.sample()
+    # time-optimal on the arc: where it runs below v_t, some joint is at its limit, less the
+    # twice-the-bulge margin that keeps (5) between grid points (topp.py)
+    on = traj.labels == "corner1"
+    assert traj.speed[on].min() < planner.corner_speed
+    slow = on & (traj.speed < 0.99 * planner.corner_speed)
+    ratio = np.abs(traj.qdd[slow]) / np.asarray(robot.max_joint_accel)
+    assert slow.any() and ratio.max() >= 1 - 5e-2
+    assert check_constraints(traj, path, robot, planner).ok
+    assert_continuous(traj, np.asarray(robot.max_joint_accel))
+
+
 def test_overlapping_arcs_are_reduced():
     # 60 deg zig-zag with 4 mm interior segments: full arcs (DB = 3 mm at rho = 2 mm) would
     # overlap; each arc is limited to 40 % of the shared segment

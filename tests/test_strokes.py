@@ -36,7 +36,7 @@ from mk3s_control.planner.corners import (
     round_corners,
     tangent_corner,
 )
-from mk3s_control.slack import PLAN_RTOL, SIM_RTOL, within
+from mk3s_control.slack import PLAN_RTOL, SIM_RTOL, beyond, within
 
 DATA = Path(__file__).resolve().parent / "data"
 RHO = 1e-3
@@ -399,3 +399,15 @@ def test_the_readme_s_corner_numbers():
     assert "50 mm out and back (vertex missed by < 1e-6 m, 2.254 s, no saturation)" in text
     assert nudged.vertex_misses_m[0] < 1e-6 and matches_printed(nudged.motion_time_s, "2.254")
     assert max(nudged.saturated_fraction) == 0.0
+
+
+def test_beyond_is_the_complement_of_within_element_by_element():
+    rng = np.random.default_rng(1)
+    bound = rng.uniform(0.1, 2.0, 200)
+    value = bound * (1 + rng.choice([-1e-3, -1e-9, 0, 5e-7, 2e-6, 1e-3], 200))
+    mask = beyond(value, bound, SIM_RTOL)
+    assert mask.tolist() == [
+        not within(float(x), float(b), SIM_RTOL) for x, b in zip(value, bound, strict=True)
+    ]
+    # a simulated demand at 1 + 5e-7 times its limit is not saturation
+    assert not beyond(1 + 5e-7, 1.0, SIM_RTOL) and beyond(1 + 2e-6, 1.0, SIM_RTOL)

@@ -24,6 +24,7 @@ from mk3s_control.models.compensator import compensate_plan
 from mk3s_control.models.kinematics import Arm
 from mk3s_control.models.real_servo import ServoEffects, run_real_servos
 from mk3s_control.params import CompensatorPoles, RobotParams
+from mk3s_control.slack import SIM_RTOL, beyond
 
 if TYPE_CHECKING:
     import control
@@ -501,7 +502,7 @@ def _real_response(drive, dt, real, x0, effects, lag, prior):
         demand=run.demand,
         demand_end=run.demand_end,
         peak_demand=peak,
-        saturated=peak > amax,
+        saturated=beyond(peak, amax, SIM_RTOL),
     )
     return resp, run.measured
 

@@ -55,6 +55,7 @@ from mk3s_control.closedloop.reference import reference_engine
 from mk3s_control.exceptions import ParameterError
 from mk3s_control.models.servo import joint_transition, joint_zoh, late_input
 from mk3s_control.params import RobotParams
+from mk3s_control.slack import SIM_RTOL, beyond
 
 if TYPE_CHECKING:
     import control
@@ -95,7 +96,8 @@ class ServoResponse:
         its two ends and, where the joint is linear at both, the demand's
         extremum between them (:func:`interval_peak_demand`) [rad/s^2].
     saturated : ndarray of bool, shape (n, 3)
-        True where ``peak_demand`` exceeds the joint's limit: the joint
+        True where ``peak_demand`` exceeds the joint's limit past the
+        simulation's slack (:func:`~mk3s_control.slack.beyond`, ``SIM_RTOL``): the joint
         saturates at some instant of the sample interval.
     """
 
@@ -327,7 +329,7 @@ def _simulate(u, dt, kp, kv, amax, x0, engine, substeps, delay, prior) -> ServoR
         demand=demand,
         demand_end=demand_end,
         peak_demand=peak,
-        saturated=peak > amax,
+        saturated=beyond(peak, amax, SIM_RTOL),
     )
 
 

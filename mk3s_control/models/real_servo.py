@@ -66,6 +66,7 @@ from mk3s_control import validation as v
 from mk3s_control.exceptions import ParameterError
 from mk3s_control.models.servo import late_input
 from mk3s_control.params import RobotParams
+from mk3s_control.slack import SIM_RTOL, beyond
 
 __all__ = [
     "FRICTION_VELOCITY",
@@ -171,7 +172,8 @@ class RealServoResponse:
         (its held input, the next sample's state); the last row repeats
         ``demand``.
     saturated : ndarray of bool, shape (n, 3)
-        True where ``|demand|`` or ``|demand_end|`` exceeds the limit.
+        True where ``|demand|`` or ``|demand_end|`` exceeds the limit past
+        the simulation's slack (:func:`~mk3s_control.slack.beyond`, ``SIM_RTOL``).
     """
 
     t: np.ndarray
@@ -369,7 +371,8 @@ def _run(applied, dt, kp, kv, amax, effects, seed, x0, substeps) -> RealServoRes
         applied=applied,
         demand=demand,
         demand_end=demand_end,
-        saturated=(np.abs(demand) > amax) | (np.abs(demand_end) > amax),
+        saturated=beyond(np.abs(demand), amax, SIM_RTOL)
+        | beyond(np.abs(demand_end), amax, SIM_RTOL),
     )
 
 

@@ -144,6 +144,7 @@ from mk3s_control.realarm.demand_limit import (
     second_difference,
     step_toward_limit,
 )
+from mk3s_control.slack import SIM_RTOL, beyond
 
 if TYPE_CHECKING:
     from mk3s_control.params import RobotParams
@@ -618,5 +619,5 @@ def log_shows_saturation(
         demand = DemandPrediction(
             u_sent[:, j], theta[:, j], dt, kp, kv, delays[j], lags[j], wc, amax, frictions[j]
         )
-        out[j] = bool(np.any(np.abs(demand(u_sent[:, j])) > robot.max_joint_accel[j]))
+        out[j] = bool(np.any(beyond(np.abs(demand(u_sent[:, j])), amax, SIM_RTOL)))
     return out

@@ -411,3 +411,21 @@ def test_beyond_is_the_complement_of_within_element_by_element():
     ]
     # a simulated demand at 1 + 5e-7 times its limit is not saturation
     assert not beyond(1 + 5e-7, 1.0, SIM_RTOL) and beyond(1 + 2e-6, 1.0, SIM_RTOL)
+
+
+def test_toppra_rests_at_the_stop_points_too():
+    # the time-optimal comparison on the same path: at a stop point two lines meet without
+    # an arc (q'(s) jumps), so toppra must come to rest there as the planner does
+    pytest.importorskip("toppra")
+    from mk3s_control.optimal import compare_with_optimal
+
+    c = compare_with_optimal(ObjectivePath(NUDGED))
+    r = c.optimal
+    stops = r.geometry.stop_points
+    assert stops.size == 1
+    at = np.isclose(r.gridpoints, stops[0], rtol=0, atol=1e-12)
+    assert at.sum() == 1 and r.path_velocity[at][0] <= 1e-6  # at rest (1 um/s for toppra)
+    assert within(r.violations.accel_ratio, 1.0, 1e-6)
+    # toppra's time converges from above at first order in the grid (2000 intervals here):
+    # the planner is within 1.02 of it (issue 20's target) and not far below it
+    assert 0.99 <= c.planner_time / c.optimal_time <= 1.02

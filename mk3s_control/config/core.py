@@ -6,7 +6,7 @@ import dataclasses
 import os
 import sys
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -317,21 +317,21 @@ class Config:
         p = self.path
         if p.file is None:
             return None
-        from mk3s_control.exceptions import ParameterError
-        from mk3s_control.io.toolpath import load_toolpath
-
         try:
-            return load_toolpath(
-                p.file,
-                tolerance=self.planner.tolerance,
-                scale=p.scale,
-                rotation_deg=p.rotation_deg,
-                offset=p.offset,
-                rapids=p.rapids,
-                preprocess_path=p.preprocess,
-            )
-        except ParameterError as exc:
-            raise ConfigError(f"path.file: {exc}") from None
+            stat = os.stat(p.file)
+            key = (stat.st_mtime_ns, stat.st_size)
+        except OSError:
+            key = None  # load_toolpath names the problem
+        return _toolpath(
+            p.file,
+            key,
+            self.planner.tolerance,
+            p.scale,
+            p.rotation_deg,
+            p.offset,
+            p.rapids,
+            p.preprocess,
+        )
 
     @cached_property
     def path_points(self) -> tuple:
@@ -360,9 +360,8 @@ class Config:
         """SHA-256 of ``[path] file``'s bytes (in the configuration's digest); None without."""
         if self.path.file is None:
             return None
-        import hashlib
-
-        return hashlib.sha256(Path(self.path.file).read_bytes()).hexdigest()
+        stat = os.stat(self.path.file)  # read already by toolpath, which names a problem
+        return _file_sha256(self.path.file, stat.st_mtime_ns, stat.st_size)
 
     @cached_property
     def robot_params(self) -> RobotParams:
@@ -445,6 +444,37 @@ _VIEWS = (
     "path_points",
     "path_file_sha256",
 )
+
+
+@lru_cache(maxsize=16)
+def _toolpath(file, stamp, rho, scale, rotation_deg, offset, rapids, preprocess) -> Toolpath:
+    """Read a configuration's toolpath, cached by the file's name, time and size.
+
+    A sweep's settings and a configuration's replacements read the file once.
+    """
+    from mk3s_control.exceptions import ParameterError
+    from mk3s_control.io.toolpath import load_toolpath
+
+    try:
+        return load_toolpath(
+            file,
+            tolerance=rho,
+            scale=scale,
+            rotation_deg=rotation_deg,
+            offset=offset,
+            rapids=rapids,
+            preprocess_path=preprocess,
+        )
+    except ParameterError as exc:
+        raise ConfigError(f"path.file: {exc}") from None
+
+
+@lru_cache(maxsize=16)
+def _file_sha256(file: str, mtime_ns: int, size: int) -> str:
+    """SHA-256 of a file's bytes (cached by its name, time and size)."""
+    import hashlib
+
+    return hashlib.sha256(Path(file).read_bytes()).hexdigest()
 
 
 def _given_way(tab: Any, key: str) -> bool:

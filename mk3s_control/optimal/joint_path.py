@@ -86,6 +86,10 @@ class PlanPath:
         The arm's kinematics.
     accel_max : ndarray, shape (3,)
         The limits of constraint (5) [rad/s^2].
+    stop_points : ndarray, shape (k,)
+        Arc lengths of the plan's stop points [m]
+        (:attr:`~mk3s_control.planner.ProposedPlan.stops`), where the
+        motion must rest (:meth:`at_stop`).
 
     Raises
     ------
@@ -136,6 +140,10 @@ class PlanPath:
         self.pieces = tuple(pieces)
         self.length = s0
         self.boundaries = np.array([p.s0 for p in pieces] + [s0])
+        # stop points (plan.stops): two lines meet at a vertex, where the motion must rest
+        self.stop_points = np.array(
+            [b.s0 for a, b in zip(pieces, pieces[1:], strict=False) if a.kind == b.kind == "line"]
+        )
 
     # -- evaluation
     def _piece_eval(self, piece, sigma):
@@ -225,10 +233,31 @@ class PlanPath:
         Returns
         -------
         ndarray, shape (n,)
-            ``v_r`` on lines, the arc's speed bound on arcs [m/s].
+            ``v_r`` on lines, the arc's speed bound on arcs [m/s] (at a stop
+            point the speed must also be 0: :meth:`at_stop`).
         """
         bounds = np.array([p.speed_bound for p in self.pieces])
         return bounds[self.piece_index(s, side)]
+
+    def at_stop(self, s: ArrayLike) -> np.ndarray:
+        """Whether each arc length is a stop point (within 1e-12 m), where the motion rests.
+
+        Parameters
+        ----------
+        s : float or array_like, shape (n,)
+            Cartesian arc lengths along the plan [m].
+
+        Returns
+        -------
+        ndarray of bool, shape (n,)
+            True at :attr:`stop_points`: two lines meet there without an arc,
+            so ``q'(s)`` jumps and the speed must be 0.
+        """
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        if not self.stop_points.size:
+            return np.zeros(s.shape, dtype=bool)
+        near = np.isclose(s[:, None], self.stop_points[None, :], rtol=0, atol=1e-12)
+        return near.any(axis=1)
 
 
 @dataclass(frozen=True)

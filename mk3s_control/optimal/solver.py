@@ -119,7 +119,12 @@ def load_toppra() -> tuple[Any, type, type, type]:
             return a, b, np.zeros_like(a), np.vstack((eye, -eye)), g, None, None
 
     class PathSpeed(LinearConstraint):
-        """Constraint (6): ``sdot^2 <= bound(s)^2`` (``|dx/ds| = 1``); the lower bound at joins."""
+        """Constraint (6): ``sdot^2 <= bound(s)^2`` (``|dx/ds| = 1``); the lower bound at joins.
+
+        At a stop point (two lines meeting without an arc) ``sdot`` is
+        :data:`_STOP_SPEED` (1 um/s): the seidel solver finds a zero-width
+        bound uncontrollable; the time this adds is below a microsecond.
+        """
 
         def __init__(self, geometry):
             super().__init__()
@@ -131,10 +136,17 @@ def load_toppra() -> tuple[Any, type, type, type]:
             vb = np.minimum(
                 self.geometry.speed_bound(s, "left"), self.geometry.speed_bound(s, "right")
             )
+            vb = np.where(
+                self.geometry.at_stop(s), _STOP_SPEED, vb
+            )  # a stop point: (nearly) at rest
             xbound = np.column_stack((np.zeros_like(vb), vb**2))
             return None, None, None, None, None, None, xbound
 
     return toppra, JointPath, OneSidedAcceleration, PathSpeed
+
+
+#: Speed bound at a stop point [m/s]: at rest, but for a bound toppra can handle.
+_STOP_SPEED = 1e-6
 
 
 def _grid(geometry, n_intervals):

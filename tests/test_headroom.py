@@ -286,7 +286,8 @@ def test_the_plans_taught_data_is_its_own(kind):
 @pytest.mark.parametrize("deg", [5.0, 1.0])
 def test_sharp_slow_corners_plan_and_hold_5_to_7_in_closed_loop(kind, deg):
     # issue 13: paths with slow corners ended in "the headroom did not converge"; the corner
-    # speed follows from (5) there, so lowering v_t could not help.  Now they plan at once.
+    # speed follows from (5) there, so lowering v_t could not help.  Now they plan at once,
+    # and since issue 20 a corner this sharp is a stop point: no arc, so no corner speed
     import math
 
     b = math.radians(deg)
@@ -296,4 +297,4 @@ def test_sharp_slow_corners_plan_and_hold_5_to_7_in_closed_loop(kind, deg):
     m = res.metrics
     assert within(m.max_demand_over_limit, 1.0, SIM_RTOL)
     assert within(m.max_contour_error_m, 1e-3, SIM_RTOL)
-    assert within(m.max_corner_speed_m_per_s, 0.02, SIM_RTOL)
+    assert math.isnan(m.max_corner_speed_m_per_s) and m.max_vertex_miss_m < 1e-6

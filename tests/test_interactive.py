@@ -68,12 +68,13 @@ def test_sliders_drive_the_callback():
 
 
 def test_a_run_that_cannot_be_planned_is_shown_not_raised():
-    # a path that turns back on itself cannot be planned: the sliders show why and go on
-    cfg = default_config().replace_key(
-        "path.points", [[0.35, 0, 0.1], [0.41, 0.1, 0.15], [0.35, 0, 0.1]]
-    )
+    # servos whose error alone needs more than the tolerance cannot be planned for: the
+    # sliders show why and go on (a path that turns back on itself was the example; since
+    # issue 20 it plans, with a stop point)
+    cfg = default_config().replace(error_budget="auto")
+    cfg = cfg.replace_key("real_servo.position_gain", [12, 15, 18])
     a = analyse_poles(-60.0, -200.0, 15.0, 15.0, config=cfg)
-    assert a.metrics is None and "reverses the path" in a.error
+    assert a.metrics is None and "leaves no room for the path" in a.error
     assert any("not run" in line for line in a.lines())
 
 

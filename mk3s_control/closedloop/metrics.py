@@ -184,7 +184,8 @@ def vertex_misses(x: np.ndarray, vertices: np.ndarray) -> np.ndarray:
     vertices = np.asarray(vertices, dtype=float).reshape(-1, 3)
     if vertices.shape[0] == 0:
         return np.zeros(0)
-    dist, idx = cKDTree(x).query(vertices)
+    # an unbalanced tree builds in half the time (ordered samples split well at midpoints)
+    dist, idx = cKDTree(x, balanced_tree=False).query(vertices)
     best = np.asarray(dist, dtype=float)
     n = x.shape[0]
     for lo in (np.maximum(idx - 1, 0), idx):

@@ -130,12 +130,28 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"max path deviation {1e3 * res.constraints.max_deviation:.4f} mm "
         f"-> {args.output}/trajectory.csv"
     )
+    _print_toolpath(config)
     if res.fallbacks:
         print(
             f"time-optimal fallback for {len(res.fallbacks)} via-point run(s) that would have "
             f"left the tube: {', '.join(res.fallbacks)}"
         )
     return 0
+
+
+def _print_toolpath(config) -> None:
+    """One line on the toolpath file a run read, and what preprocessing changed (if a file)."""
+    tp = config.toolpath
+    if tp is None:
+        return
+    pre = tp.preprocessing
+    merged = (
+        f"{pre.duplicates_merged} duplicates and {pre.collinear_merged} points of short "
+        "straight runs merged"
+        if config.path.preprocess
+        else "preprocessing off"
+    )
+    print(f"path: {tp.source}: {pre.points_kept} points ({pre.points_read} read; {merged})")
 
 
 def _summary_table(results) -> str:
@@ -158,7 +174,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         The exit status (:data:`~mk3s_control.cli.app.EXIT_CODES`).
     """
     from mk3s_control.closedloop.experiment import run_experiment
-    from mk3s_control.closedloop.promises import promise_violations
+    from mk3s_control.closedloop.promises import promise_violations, vertex_warnings
     from mk3s_control.outputs.destination import prepare_folder
     from mk3s_control.outputs.metadata import metrics_document, response_csv
 
@@ -175,9 +191,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     results = [run_experiment(config, method=m) for m in methods]
     res = results[0]
     broken = promise_violations(res)
+    missed = vertex_warnings(res)
     metrics = metrics_document(
         results,
-        extra={"within_constraints": not broken, "constraint_violations": list(broken)},
+        extra={
+            "within_constraints": not broken,
+            "constraint_violations": list(broken),
+            "shortened_strokes": list(missed),
+        },
     )
     with out.write() as tmp:
         taught = res.closed_loop.u[: len(res.trajectory)]
@@ -187,10 +208,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         (tmp / "metrics.json").write_text(json_text(metrics), encoding="utf-8")
     if broken:
         log.warning("warning: the %s run broke its constraints: %s", method, "; ".join(broken))
+    if missed:
+        log.warning(
+            'warning: the %s run shortens strokes: %s (corner_criterion = "vertex" keeps every '
+            "vertex within rho)",
+            method,
+            "; ".join(missed),
+        )
     if args.json:
         print_json(metrics)
         return 0
     results.sort(key=lambda r: r.method != "proposed")
+    _print_toolpath(config)
     print(
         f"compensator: {config.compensator.kind}, tolerance "
         f"{1e3 * config.planner.tolerance:g} mm; files for {method} in {args.output}/"

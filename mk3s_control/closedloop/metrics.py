@@ -112,7 +112,7 @@ class Metrics:
 
         fields = {f: getattr(self, f) for f in self.__dataclass_fields__}
         fields["saturation_intervals"] = f"<{len(self.saturation_intervals)} intervals>"
-        fields["vertex_misses_m"] = f"<{len(self.vertex_misses_m)} corners>"
+        del fields["vertex_misses_m"]  # the largest says what matters; the list is long
         return short_repr("Metrics", fields)
 
     def _repr_html_(self) -> str:

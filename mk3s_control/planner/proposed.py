@@ -252,16 +252,22 @@ def _build(problem: PlanningProblem) -> ProposedPlan:
 
     profiles = [arc(k) for k in range(len(arcs_geo))]
     slowdowns = [0] * len(lines_geo)
-    # a slowdown re-plans only the lines whose end speeds or start angle changed
+    # a slowdown re-plans only the lines whose end speeds or start angle changed, and
+    # keeps the pieces before them (``chain``: one entry per line already joined)
     done: dict = {}
+    chain: list = []
     while True:
         try:
-            lines, pieces = _pieces(problem, lines_geo, arcs_geo, profiles, float(refs[0]), done)
+            lines, pieces = _pieces(
+                problem, lines_geo, arcs_geo, profiles, float(refs[0]), done, chain
+            )
         except _LineFailure as fail:
             k = fail.index
             if slowdowns[k] == _MAX_SLOWDOWNS or not (0 < k or k < len(arcs_geo)):
                 raise fail.error from None
             slowdowns[k] += 1
+            # arcs k - 1 and k change: line k - 1 (its end speed) and all after it re-join
+            del chain[max(k - 1, 0) :]
             # the line cannot join its neighbouring arcs: slow their ends and start again
             if k > 0:
                 exit_[k - 1] = _SLOWDOWN * profiles[k - 1].x[-1]
@@ -282,16 +288,20 @@ class _LineFailure(Exception):
         self.error = error
 
 
-def _pieces(problem, lines_geo, arcs_geo, profiles, theta1, done):
+def _pieces(problem, lines_geo, arcs_geo, profiles, theta1, done, chain):
     """Plan the lines between the arcs' end speeds; all pieces in time order.
 
     ``done`` maps a line's index to ``((v1, v2, theta1), plan)`` from an earlier
     pass: a line whose inputs are unchanged is not planned again, so a slowdown at
-    one corner costs that corner's lines, not the whole path.
+    one corner costs that corner's lines, not the whole path.  ``chain`` holds,
+    per line already joined, ``(line, arc piece or None, theta1 after them)``; the
+    pass continues after its last entry (the caller drops the entries a slowdown
+    changes), so a slowdown does not rebuild the pieces before it.
     """
-    pieces: list[Piece] = []
-    lines: list[LinePlan] = []
-    for k, geo in enumerate(lines_geo):
+    if chain:
+        theta1 = chain[-1][2]
+    for k in range(len(chain), len(lines_geo)):
+        geo = lines_geo[k]
         v1 = 0.0 if k == 0 else float(profiles[k - 1].speed[-1])
         v2 = 0.0 if k == len(arcs_geo) else float(profiles[k].speed[0])
         key = (v1, v2, theta1)
@@ -303,9 +313,8 @@ def _pieces(problem, lines_geo, arcs_geo, profiles, theta1, done):
             except PlanningError as exc:
                 raise _LineFailure(k, exc) from None
             done[k] = (key, line)
-        lines.append(line)
-        pieces.extend(line.pieces)
         theta1 = float(line.pieces[-1].end()[0][0])
+        piece = None
         if k < len(arcs_geo):
             piece = CartesianPiece(
                 arcs_geo[k].label,
@@ -315,8 +324,15 @@ def _pieces(problem, lines_geo, arcs_geo, profiles, theta1, done):
                 problem.elbow,
                 theta1,
             )
-            pieces.append(piece)
             theta1 = float(piece.end()[0][0])
+        chain.append((line, piece, theta1))
+    lines: list[LinePlan] = []
+    pieces: list[Piece] = []
+    for line, piece, _ in chain:
+        lines.append(line)
+        pieces.extend(line.pieces)
+        if piece is not None:
+            pieces.append(piece)
     return lines, pieces
 
 

@@ -14,9 +14,11 @@ from __future__ import annotations
 import logging
 import signal
 import sys
+import time
 from collections.abc import Callable
+from typing import TextIO
 
-__all__ = ["SIGNAL", "install_signals", "log", "setup_logging"]
+__all__ = ["SIGNAL", "ProgressBar", "install_signals", "log", "progress_bar", "setup_logging"]
 
 #: The package's logger; the command line sends it to stderr as ``mk3s-control: ...``.
 log = logging.getLogger("mk3s_control")
@@ -85,3 +87,87 @@ def setup_logging(quiet: bool = False, verbose: int = 0) -> Callable[[], None]:
         warnings.showwarning = previous
 
     return restore
+
+
+class ProgressBar:
+    """A one-line progress bar with an ETA, redrawn in place on a terminal.
+
+    Called as ``bar(done, total)`` (the planner's progress hook,
+    :func:`~mk3s_control.planner.build_proposed_plan`).  A ``done`` below the
+    last one starts a new pass (a closed-loop re-plan), counted in the line;
+    the ETA is that pass's elapsed time times ``(total - done) / done``.
+    Redraws at most 10 times a second.  Our own 40 lines rather than
+    ``tqdm``: what is needed (one line, an ETA, a TTY only) is small, and
+    the package keeps its runtime dependencies to the numeric stack.
+
+    Parameters
+    ----------
+    label : str
+        What is being done, e.g. ``"planning proposed"``.
+    stream : file object
+        Where to draw (stderr).
+    """
+
+    def __init__(self, label: str, stream: TextIO) -> None:
+        self.label = label
+        self.stream = stream
+        self.passes = 0
+        self._last = -1
+        self._start = 0.0
+        self._drawn = 0.0
+        self._width = 0
+
+    def __call__(self, done: int, total: int) -> None:
+        """Record that ``done`` of ``total`` lines are planned and redraw if due.
+
+        Parameters
+        ----------
+        done, total : int
+            Lines joined so far, lines in all.
+        """
+        now = time.monotonic()
+        if done < self._last or self.passes == 0:
+            self.passes += 1
+            self._start = now
+        self._last = done
+        if now - self._drawn < 0.1 and done < total:
+            return
+        self._drawn = now
+        share = done / max(total, 1)
+        elapsed = now - self._start
+        eta = elapsed * (total - done) / done if done else float("nan")
+        bar = "#" * int(24 * share)
+        text = (
+            f"mk3s-control: {self.label} (pass {self.passes}) [{bar:<24}] {done}/{total} lines, "
+            f"ETA {eta:4.0f} s"
+        )
+        self._width = max(self._width, len(text))
+        self.stream.write("\r" + text.ljust(self._width))
+        self.stream.flush()
+
+    def close(self) -> None:
+        """Erase the line (nothing is left on the terminal)."""
+        if self._width:
+            self.stream.write("\r" + " " * self._width + "\r")
+            self.stream.flush()
+
+
+def progress_bar(label: str, quiet: bool = False) -> ProgressBar | None:
+    """Return a :class:`ProgressBar` on stderr, or None when quiet or stderr is no terminal.
+
+    Parameters
+    ----------
+    label : str
+        What is being done.
+    quiet : bool
+        ``-q``: no bar.
+
+    Returns
+    -------
+    ProgressBar or None
+        None for no bar (pass it on as the progress hook: the planner then
+        calls nothing).
+    """
+    if quiet or not sys.stderr.isatty():
+        return None
+    return ProgressBar(label, sys.stderr)

@@ -10,7 +10,7 @@ if TYPE_CHECKING:
 import sys
 
 from mk3s_control.cli.common import estimate, json_text, load, method_of, print_json, write_sidecar
-from mk3s_control.cli.console import log
+from mk3s_control.cli.console import log, progress_bar
 from mk3s_control.exceptions import ParameterError
 
 __all__ = ["cmd_config", "cmd_models", "cmd_plan", "cmd_simulate"]
@@ -120,7 +120,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
         invalidates=("response.csv", "metrics.json"),
     )
     estimate(config, method)
-    res = plan_experiment(config, method=method)
+    bar = progress_bar(f"planning {method}", args.quiet)
+    try:
+        res = plan_experiment(config, method=method, progress=bar)
+    finally:
+        if bar is not None:
+            bar.close()
     with out.write() as tmp:
         res.trajectory.to_csv(tmp / "trajectory.csv", taught=res.taught)
         write_sidecar(tmp, res)
@@ -169,7 +174,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     methods = (method,) if args.no_compare else (method, other)
     for m in methods:
         estimate(config, m)
-    results = [run_experiment(config, method=m) for m in methods]
+    results = []
+    for m in methods:
+        bar = progress_bar(f"planning {m}", args.quiet)
+        try:
+            results.append(run_experiment(config, method=m, progress=bar))
+        finally:
+            if bar is not None:
+                bar.close()
     res = results[0]
     broken = promise_violations(res)
     metrics = metrics_document(

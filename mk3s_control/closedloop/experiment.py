@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
@@ -329,7 +330,12 @@ class PlanResult:
         )
 
 
-def plan_experiment(config: Config | None = None, method: str | None = None) -> PlanResult:
+def plan_experiment(
+    config: Config | None = None,
+    method: str | None = None,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+) -> PlanResult:
     """Plan one configuration and compute its taught data (no simulation).
 
     Parameters
@@ -338,6 +344,10 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
         Default: the chapter's experiment.
     method : {"proposed", "conventional"}, optional
         Overrides ``config.planner.method``.
+    progress : callable, optional
+        ``progress(done, total)`` after each straight line of each plan and
+        re-plan of the proposed planner (the command line's progress bar);
+        never called by the conventional planner.
 
     Returns
     -------
@@ -364,6 +374,8 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
     method = config.planner.method if method is None else method
     if method not in METHODS:
         raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
+    if progress is not None and not callable(progress):
+        raise ParameterError(f"progress must be callable or None, got {progress!r}")
     check_work(config, method)  # refuses a run too large before anything is allocated
     path = _objective_path(config.path.points, config.robot.link_lengths, config.robot.elbow)
     if method == "conventional":
@@ -372,7 +384,9 @@ def plan_experiment(config: Config | None = None, method: str | None = None) -> 
         fallbacks: tuple = ()
         constraints = check_constraints(traj, path, config.robot_params, planner)
     else:
-        traj, limits, planner, share, check, refinements, fallbacks = _plan_proposed(config, path)
+        traj, limits, planner, share, check, refinements, fallbacks = _plan_proposed(
+            config, path, progress
+        )
         constraints = check_constraints(traj, path, config.robot_params, planner, limits)
     robot_plan = config.robot_params
     if limits is not None:
@@ -413,7 +427,7 @@ def _objective_path(points, link_lengths, elbow):
     return ObjectivePath(points, link_lengths, elbow=elbow)
 
 
-def _plan_proposed(config: Config, path: ObjectivePath) -> tuple:
+def _plan_proposed(config: Config, path: ObjectivePath, progress=None) -> tuple:
     """Plan with the configured headroom and error budget, checked in closed loop if "auto".
 
     Returns ``(trajectory, limits, planner, servo_share, check, refinements, fallbacks)``.
@@ -437,7 +451,9 @@ def _plan_proposed(config: Config, path: ObjectivePath) -> tuple:
     if p.error_budget == "none":
         share = 0.0
     elif p.error_budget == "auto":
-        first = plan_proposed(path, config.robot_params, config.planner_params, limits)
+        first = plan_proposed(
+            path, config.robot_params, config.planner_params, limits, progress=progress
+        )
         estimate = max(_budget_estimate(config, first, s) for s in [None] + servos[1:]) / rho
         share = min(estimate + _BUDGET_MARGIN, _MAX_SERVO_SHARE)
         target = (1.0 - _BUDGET_MARGIN) * rho
@@ -462,6 +478,7 @@ def _plan_proposed(config: Config, path: ObjectivePath) -> tuple:
         error_target=target,
         settle_time=config.simulation.settle_time,
         engine=config.simulation.engine,
+        progress=progress,
     )
     if g is None:
         res = plan_closed_loop(*args, **kwargs)
@@ -536,7 +553,12 @@ def servo_error_estimate(config: Config, trajectory: Trajectory) -> float:
     )
 
 
-def run_experiment(config: Config | None = None, method: str | None = None) -> ExperimentResult:
+def run_experiment(
+    config: Config | None = None,
+    method: str | None = None,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+) -> ExperimentResult:
     """Plan, compensate, simulate and measure one configuration.
 
     Parameters
@@ -545,6 +567,8 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
         Default: the chapter's experiment (:func:`~mk3s_control.config.default_config`).
     method : {"proposed", "conventional"}, optional
         Overrides ``config.planner.method``.
+    progress : callable, optional
+        ``progress(done, total)`` while planning (:func:`plan_experiment`).
 
     Returns
     -------
@@ -568,7 +592,7 @@ def run_experiment(config: Config | None = None, method: str | None = None) -> E
     :func:`~mk3s_control.models.real_servo.simulate_real_servos`.
     """
     start = time.perf_counter()
-    plan = plan_experiment(config, method)
+    plan = plan_experiment(config, method, progress=progress)
     _log.debug(
         "%s: planned %d samples (%.3f s of motion) in %.2f s",
         method,

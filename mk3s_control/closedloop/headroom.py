@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import TYPE_CHECKING
@@ -493,6 +493,7 @@ def plan_closed_loop(
     error_target: float | None = None,
     settle_time: float = 0.5,
     engine: str = "fast",
+    progress: Callable[[int, int], None] | None = None,
 ) -> HeadroomPlan:
     """Plan, check on the servos, and re-plan with lower limits until the check holds.
 
@@ -524,6 +525,9 @@ def plan_closed_loop(
         Time simulated after the plan [s].
     engine : {"fast", "control"}, default "fast"
         Simulation engine.
+    progress : callable, optional
+        ``progress(done, total)`` after each line of each (re-)plan
+        (:func:`~mk3s_control.planner.build_proposed_plan`).
 
     Returns
     -------
@@ -552,7 +556,7 @@ def plan_closed_loop(
     v_r, v_t = constraints.rated_speed, constraints.corner_speed_limit
     checking = refine_accel or refine_speed or refine_error
     for n in range(MAX_REFINEMENTS + 1):
-        plan = build_proposed_plan(path, model, planner, limits)
+        plan = build_proposed_plan(path, model, planner, limits, progress=progress)
         traj, fallbacks = plan.sample(), plan.fallbacks
         if not checking:
             return HeadroomPlan(traj, limits, planner, None, 0, fallbacks=fallbacks)

@@ -38,12 +38,13 @@ Handling of the cases the chapter does not discuss
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
 
-from mk3s_control.exceptions import PlanningError
+from mk3s_control.exceptions import ParameterError, PlanningError
 from mk3s_control.params import RobotParams
 from mk3s_control.planner.arcs import arc_profile, line_end_caps
 from mk3s_control.planner.corners import CornerGeometry, walk
@@ -59,6 +60,8 @@ from mk3s_control.trajectory import Trajectory
 __all__ = ["ProposedPlan", "build_proposed_plan", "plan_proposed"]
 
 _DEFAULT_ROBOT = RobotParams()
+#: A progress hook: ``progress(done, total)`` (lines joined, lines in all).
+Progress = Callable[[int, int], None]
 _DEFAULT_PLANNER = PlannerParams()
 
 #: Interior points closer than this share of rho to their neighbours' chord are collinear.
@@ -160,6 +163,8 @@ def build_proposed_plan(
     robot: RobotParams = _DEFAULT_ROBOT,
     planner: PlannerParams = _DEFAULT_PLANNER,
     limits: AccelLimits | None = None,
+    *,
+    progress: Progress | None = None,
 ) -> ProposedPlan:
     """Plan corners and straight lines of ``path`` (section 3), without sampling.
 
@@ -174,6 +179,10 @@ def build_proposed_plan(
     limits : AccelLimits, optional
         The acceleration limits to plan to, derated from
         ``robot.max_joint_accel``; default constraint (5) itself.
+    progress : callable, optional
+        Called as ``progress(done, total)`` each time a straight line is
+        joined to the plan (``total`` lines); for a progress bar.  Not
+        called when None.
 
     Returns
     -------
@@ -195,7 +204,9 @@ def build_proposed_plan(
     :func:`~.lines.plan_line` (eq. 10-15).  See the module docstring for
     the cases the chapter does not treat.
     """
-    return _build(PlanningProblem(path, robot, planner, limits))
+    if progress is not None and not callable(progress):
+        raise ParameterError(f"progress must be callable or None, got {progress!r}")
+    return _build(PlanningProblem(path, robot, planner, limits), progress)
 
 
 def _corners(problem: PlanningProblem, pts):
@@ -232,7 +243,7 @@ def _piece_end(piece):
     return arc.points(np.array([arc.angle]))[0][0]
 
 
-def _build(problem: PlanningProblem) -> ProposedPlan:
+def _build(problem: PlanningProblem, progress: Progress | None = None) -> ProposedPlan:
     planner = problem.planner
     pts = _drop_collinear(np.asarray(problem.path.points), planner.tolerance)
     corners = _corners(problem, pts)
@@ -259,7 +270,7 @@ def _build(problem: PlanningProblem) -> ProposedPlan:
     while True:
         try:
             lines, pieces = _pieces(
-                problem, lines_geo, arcs_geo, profiles, float(refs[0]), done, chain
+                problem, lines_geo, arcs_geo, profiles, float(refs[0]), done, chain, progress
             )
         except _LineFailure as fail:
             k = fail.index
@@ -288,7 +299,7 @@ class _LineFailure(Exception):
         self.error = error
 
 
-def _pieces(problem, lines_geo, arcs_geo, profiles, theta1, done, chain):
+def _pieces(problem, lines_geo, arcs_geo, profiles, theta1, done, chain, progress):
     """Plan the lines between the arcs' end speeds; all pieces in time order.
 
     ``done`` maps a line's index to ``((v1, v2, theta1), plan)`` from an earlier
@@ -326,6 +337,8 @@ def _pieces(problem, lines_geo, arcs_geo, profiles, theta1, done, chain):
             )
             theta1 = float(piece.end()[0][0])
         chain.append((line, piece, theta1))
+        if progress is not None:
+            progress(k + 1, len(lines_geo))
     lines: list[LinePlan] = []
     pieces: list[Piece] = []
     for line, piece, _ in chain:
@@ -341,6 +354,8 @@ def plan_proposed(
     robot: RobotParams = _DEFAULT_ROBOT,
     planner: PlannerParams = _DEFAULT_PLANNER,
     limits: AccelLimits | None = None,
+    *,
+    progress: Progress | None = None,
 ) -> Trajectory:
     """Realizable trajectory ``P(s)`` of the proposed method (section 3), sampled at ``t_s``.
 
@@ -356,6 +371,8 @@ def plan_proposed(
         The acceleration limits to plan to, derated from
         ``robot.max_joint_accel`` (possibly with the joint speed); default
         constraint (5) itself.
+    progress : callable, optional
+        ``progress(done, total)`` after each line (:func:`build_proposed_plan`).
 
     Returns
     -------
@@ -390,4 +407,6 @@ def plan_proposed(
     >>> str(traj.labels[0]), str(traj.labels[-2])
     ('line1/forward', 'line2/reverse')
     """
-    return _build(PlanningProblem(path, robot, planner, limits)).sample()
+    if progress is not None and not callable(progress):
+        raise ParameterError(f"progress must be callable or None, got {progress!r}")
+    return _build(PlanningProblem(path, robot, planner, limits), progress).sample()

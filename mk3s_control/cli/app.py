@@ -168,6 +168,15 @@ def _parser() -> argparse.ArgumentParser:
             ),
         )
         _max_samples(p)
+        p.add_argument(
+            "--format",
+            choices=run.OUTPUT_FORMATS,
+            default="csv",
+            dest="output_format",
+            help="csv (default) or npz: trajectory.npz"
+            + (" and response.npz" if name == "simulate" else "")
+            + " instead of the CSV text (for runs of about a million samples and more)",
+        )
         if name == "simulate":
             p.add_argument(
                 "--no-compare", action="store_true", help="do not run the other method too"

@@ -13,7 +13,36 @@ from mk3s_control.cli.common import estimate, json_text, load, method_of, print_
 from mk3s_control.cli.console import log, progress_bar
 from mk3s_control.exceptions import ParameterError
 
-__all__ = ["cmd_config", "cmd_models", "cmd_plan", "cmd_simulate"]
+__all__ = [
+    "LARGE_RUN_SAMPLES",
+    "OUTPUT_FORMATS",
+    "cmd_config",
+    "cmd_models",
+    "cmd_plan",
+    "cmd_simulate",
+]
+
+#: ``--format`` of ``plan`` and ``simulate``: CSV text, or numpy ``.npz`` in its place.
+OUTPUT_FORMATS = ("csv", "npz")
+#: Samples from which a CSV run notes that ``--format npz`` is faster: at about 24 bytes a
+#: value the CSV files of a million samples hold 0.5 GB of text and take about a minute to
+#: format; the npz files hold 8 bytes a value and are written in seconds.
+LARGE_RUN_SAMPLES = 1_000_000
+
+
+def _files(fmt: str, names: tuple[str, ...]) -> tuple[str, ...]:
+    """Return the output names for ``--format``: ``trajectory.csv`` becomes ``.npz``."""
+    if fmt == "csv":
+        return names
+    return tuple(n.replace(".csv", ".npz") for n in names)
+
+
+def _note_large(fmt: str, samples: int) -> None:
+    if fmt == "csv" and samples >= LARGE_RUN_SAMPLES:
+        log.info(
+            "%d samples: --format npz writes them in a fraction of the time and space of CSV",
+            samples,
+        )
 
 
 def cmd_models(args: argparse.Namespace) -> int:
@@ -112,12 +141,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     config = load(args)
     method = method_of(args, config)
+    fmt = args.output_format
     out = prepare_output_folder(
         args.output,
-        ("trajectory.csv", "trajectory.json"),
+        _files(fmt, ("trajectory.csv", "trajectory.json")),
         command="plan",
         force=args.force,
-        invalidates=("response.csv", "metrics.json"),
+        invalidates=("response.csv", "response.npz", "metrics.json"),
     )
     estimate(config, method)
     bar = progress_bar(f"planning {method}", args.quiet)
@@ -126,13 +156,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
+    _note_large(fmt, len(res.trajectory))
     with out.write() as tmp:
-        res.trajectory.to_csv(tmp / "trajectory.csv", taught=res.taught)
+        _write_trajectory(tmp, fmt, res, res.taught)
         write_sidecar(tmp, res)
     print(
         f"{method}: {len(res.trajectory)} samples, motion time {res.trajectory.duration:.3f} s, "
         f"max path deviation {1e3 * res.constraints.max_deviation:.4f} mm "
-        f"-> {args.output}/trajectory.csv"
+        f"-> {args.output}/trajectory.{fmt}"
     )
     if res.fallbacks:
         print(
@@ -140,6 +171,18 @@ def cmd_plan(args: argparse.Namespace) -> int:
             f"left the tube: {', '.join(res.fallbacks)}"
         )
     return 0
+
+
+def _write_trajectory(folder, fmt: str, res, taught) -> None:
+    """Stage ``trajectory.csv`` or ``trajectory.npz`` (with the sidecar's metadata)."""
+    if fmt == "csv":
+        res.trajectory.to_csv(folder / "trajectory.csv", taught=taught)
+        return
+    from mk3s_control.outputs.export import write_npz
+    from mk3s_control.outputs.metadata import trajectory_sidecar
+
+    meta = trajectory_sidecar(res.trajectory, config=res.config, method=res.method)
+    write_npz(folder / "trajectory.npz", res.trajectory, taught=taught, metadata=meta)
 
 
 def _summary_table(results) -> str:
@@ -164,11 +207,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from mk3s_control.closedloop.experiment import run_experiment
     from mk3s_control.closedloop.promises import promise_violations
     from mk3s_control.fileio import prepare_output_folder
-    from mk3s_control.outputs.metadata import metrics_document, response_csv
+    from mk3s_control.outputs.metadata import metrics_document, response_csv, response_npz
 
     config = load(args)
     method = method_of(args, config)
-    files = ("trajectory.csv", "trajectory.json", "response.csv", "metrics.json")
+    fmt = args.output_format
+    files = _files(fmt, ("trajectory.csv", "trajectory.json", "response.csv", "metrics.json"))
     out = prepare_output_folder(args.output, files, command="simulate", force=args.force)
     other = "conventional" if method == "proposed" else "proposed"
     methods = (method,) if args.no_compare else (method, other)
@@ -188,11 +232,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         results,
         extra={"within_constraints": not broken, "constraint_violations": list(broken)},
     )
+    _note_large(fmt, len(res.closed_loop.t))
     with out.write() as tmp:
         taught = res.closed_loop.u[: len(res.trajectory)]
-        res.trajectory.to_csv(tmp / "trajectory.csv", taught=taught)
+        _write_trajectory(tmp, fmt, res, taught)
         write_sidecar(tmp, res)
-        (tmp / "response.csv").write_text(response_csv(res), encoding="utf-8")
+        if fmt == "npz":
+            (tmp / "response.npz").write_bytes(response_npz(res))
+        else:
+            (tmp / "response.csv").write_text(response_csv(res), encoding="utf-8")
         (tmp / "metrics.json").write_text(json_text(metrics), encoding="utf-8")
     if broken:
         log.warning("warning: the %s run broke its constraints: %s", method, "; ".join(broken))

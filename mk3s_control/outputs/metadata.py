@@ -50,7 +50,9 @@ __all__ = [
     "json_value",
     "metrics_document",
     "models_document",
+    "response_arrays",
     "response_csv",
+    "response_npz",
     "trajectory_sidecar",
 ]
 
@@ -168,6 +170,29 @@ def trajectory_sidecar(
     return doc
 
 
+def response_arrays(result: ExperimentResult) -> dict[str, np.ndarray]:
+    """Return the columns of ``response.csv`` by name (:data:`RESPONSE_COLUMNS`).
+
+    Parameters
+    ----------
+    result : ExperimentResult
+        A run of :func:`~mk3s_control.closedloop.experiment.run_experiment`.
+
+    Returns
+    -------
+    dict of str to ndarray
+        Each column, shape (n,), in SI units (``t`` [s], ``u1`` [rad], ...,
+        ``contour_error`` [m]), in the order of :data:`RESPONSE_COLUMNS`.
+    """
+    loop = result.closed_loop
+    r = loop.response
+    cols = [loop.t]
+    for arr in (loop.u, loop.measured_theta, r.thetad, r.thetadd, r.saturated.astype(float)):
+        cols += [arr[:, j] for j in range(3)]
+    cols += [loop.x[:, 0], loop.x[:, 1], loop.x[:, 2], loop.speed, loop.contour_error]
+    return {name: np.asarray(c) for (name, _, _), c in zip(RESPONSE_COLUMNS, cols, strict=True)}
+
+
 def response_csv(result: ExperimentResult) -> str:
     """Render a closed-loop run as the text of ``response.csv`` (columns :data:`RESPONSE_COLUMNS`).
 
@@ -187,13 +212,32 @@ def response_csv(result: ExperimentResult) -> str:
     """
     from mk3s_control.fileio import csv_text
 
-    loop = result.closed_loop
-    r = loop.response
-    cols = [loop.t]
-    for arr in (loop.u, loop.measured_theta, r.thetad, r.thetadd, r.saturated.astype(float)):
-        cols += [arr[:, j] for j in range(3)]
-    cols += [loop.x[:, 0], loop.x[:, 1], loop.x[:, 2], loop.speed, loop.contour_error]
-    return csv_text([c for c, _, _ in RESPONSE_COLUMNS], cols)
+    arrays = response_arrays(result)
+    return csv_text(list(arrays), list(arrays.values()))
+
+
+def response_npz(result: ExperimentResult) -> bytes:
+    """Render a closed-loop run as an uncompressed numpy ``.npz`` (``response.npz``).
+
+    Parameters
+    ----------
+    result : ExperimentResult
+        A run of :func:`~mk3s_control.closedloop.experiment.run_experiment`.
+
+    Returns
+    -------
+    bytes
+        The file: one float64 array per column of :data:`RESPONSE_COLUMNS`
+        (the names of ``response.csv``), no pickled objects.  Uncompressed:
+        at a million samples it is written in a fraction of the time the
+        CSV text takes (8 bytes a value against about 24), and read back
+        exactly.
+    """
+    import io
+
+    buf = io.BytesIO()
+    np.savez(buf, **response_arrays(result))
+    return buf.getvalue()
 
 
 def _method_entry(result: ExperimentResult) -> dict[str, Any]:

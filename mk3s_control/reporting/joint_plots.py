@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from mk3s_control.reporting.decimate import thin
 from mk3s_control.reporting.plots import COLORS, labelled_results
 
 if TYPE_CHECKING:
@@ -58,11 +59,12 @@ def plot_joint_motion(results: dict[str, ExperimentResult]) -> Figure:
         n = len(traj)
         for j in range(3):
             a_ang, a_vel, a_err = axes[:, j]
-            a_ang.plot(traj.t, traj.q[:, j], color=color, lw=0.9, ls="--")
-            a_ang.plot(loop.t, resp.theta[:, j], color=color, lw=1.0, label=label)
-            a_vel.plot(traj.t, traj.qd[:, j], color=color, lw=0.9, ls="--")
-            a_vel.plot(loop.t, resp.thetad[:, j], color=color, lw=1.0)
-            a_err.plot(loop.t, 1e3 * (resp.theta[:, j] - loop.q[:, j]), color=color, lw=1.0)
+            a_ang.plot(*thin(traj.t, traj.q[:, j]), color=color, lw=0.9, ls="--")
+            a_ang.plot(*thin(loop.t, resp.theta[:, j]), color=color, lw=1.0, label=label)
+            a_vel.plot(*thin(traj.t, traj.qd[:, j]), color=color, lw=0.9, ls="--")
+            a_vel.plot(*thin(loop.t, resp.thetad[:, j]), color=color, lw=1.0)
+            lag = 1e3 * (resp.theta[:, j] - loop.q[:, j])
+            a_err.plot(*thin(loop.t, lag), color=color, lw=1.0)
             a_err.axvline(traj.t[n - 1], color=COLORS["plan"], lw=0.6, ls=":")
     for j in range(3):
         axes[0, j].set_title(f"joint {j + 1}")
@@ -109,16 +111,14 @@ def plot_taught_data(results: dict[str, ExperimentResult]) -> Figure:
         kind = res.config.compensator.kind
         for j, ax in enumerate(axes):
             ax.plot(
-                loop.t,
-                1e3 * (loop.u[:, j] - loop.q[:, j]),
+                *thin(loop.t, 1e3 * (loop.u[:, j] - loop.q[:, j])),
                 color=color,
                 lw=0.9,
                 ls=":",
                 label=f"{label}: u - q ({kind})" if j == 0 else None,
             )
             ax.plot(
-                loop.t,
-                1e3 * (loop.response.theta[:, j] - loop.q[:, j]),
+                *thin(loop.t, 1e3 * (loop.response.theta[:, j] - loop.q[:, j])),
                 color=color,
                 lw=1.1,
                 label=f"{label}: theta - q" if j == 0 else None,

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mk3s_control.closedloop.metrics import plan_marks
+from mk3s_control.reporting.decimate import thin
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -130,8 +131,8 @@ def plot_fig6(results: Mapping[str, ExperimentResult]) -> Figure:
     for c, (method, res, color) in enumerate(cols):
         loop, traj, cfg = res.closed_loop, res.trajectory, res.config
         ax = axes[0, c]
-        ax.plot(loop.t, loop.speed, color=color, lw=1.2, label="robot (simulated)")
-        ax.plot(traj.t, traj.speed, color=COLORS["plan"], lw=0.9, ls="--", label="plan")
+        ax.plot(*thin(loop.t, loop.speed), color=color, lw=1.2, label="robot (simulated)")
+        ax.plot(*thin(traj.t, traj.speed), color=COLORS["plan"], lw=0.9, ls="--", label="plan")
         ax.axhline(cfg.planner.rated_speed, color="k", ls=":", lw=0.8)
         ax.text(loop.t[-1], cfg.planner.rated_speed, " $v_r$", va="center", ha="left", fontsize=8)
         ax.set_ylabel("speed [m/s]")
@@ -142,8 +143,8 @@ def plot_fig6(results: Mapping[str, ExperimentResult]) -> Figure:
         marks = plan_marks(res.constraints) if res.method == "proposed" else ()
         for j in range(3):
             ax = axes[j + 1, c]
-            ax.plot(traj.t, traj.qdd[:, j], color=COLORS["plan"], lw=0.9, ls="--")
-            ax.plot(loop.t, loop.response.thetadd[:, j], color=color, lw=1.0)
+            ax.plot(*thin(traj.t, traj.qdd[:, j]), color=COLORS["plan"], lw=0.9, ls="--")
+            ax.plot(*thin(loop.t, loop.response.thetadd[:, j]), color=color, lw=1.0)
             for sgn in (1, -1):
                 ax.axhline(sgn * limits[j], color="k", ls=":", lw=0.8)
             ax.set_ylim(-1.45 * limits[j], 1.45 * limits[j])
@@ -221,7 +222,8 @@ def plot_fig7(
         if not _same_points(res.path, path):
             curves.append((f"objective ({method})", 1e3 * res.path.points, color, 1.0, "--"))
         curves.append((method, 1e3 * res.closed_loop.x, color, 1.0, "-"))
-    for name, xyz, color, lw, ls in curves:
+    for name, full, color, lw, ls in curves:
+        (xyz,) = thin(full)
         ax3.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], color=color, lw=lw, ls=ls, label=name)
         for ax, (i, k) in ((axy, (0, 1)), (ayz, (1, 2)), (azx, (2, 0))):
             ax.plot(xyz[:, i], xyz[:, k], color=color, lw=lw, ls=ls, label=name)

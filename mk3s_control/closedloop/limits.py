@@ -56,6 +56,8 @@ __all__ = [
     "DEFAULT_MAX_SAMPLES",
     "DEFAULT_MAX_SETTINGS",
     "LONG_RUN_SAMPLES",
+    "PLANNING_BUDGET_S",
+    "PLANNING_S_PER_POINT",
     "WorkEstimate",
     "check_finite_response",
     "check_plan_size",
@@ -64,12 +66,18 @@ __all__ = [
     "estimate_work",
 ]
 
-#: Default bound on the corner points of a path.  Planning and simulating grow linearly in
-#: the points (benchmarks/bench_large_paths.py: about 0.1 s and 1000 samples per point of
-#: 4 cm segments, times the closed-loop re-plans, at most ``MAX_REFINEMENTS + 1``); the
-#: samples are bounded separately by ``max_samples``, which at its default admits about
-#: 2000 points of 4 cm segments.
-DEFAULT_MAX_PATH_POINTS = 10_000
+#: CPU time one run may plan for at the default limits [s]: 15 minutes.
+PLANNING_BUDGET_S = 900.0
+#: Measured CPU time of planning per path point, upper end [s]: 30-50 ms in all (all of a
+#: run's plans: the error budget's, then 2-4 checked ones), growing linearly in the points
+#: (benchmarks/bench_toolpaths.py on real toolpaths, benchmarks/bench_large_paths.py on
+#: random 4 cm polylines, on the 2-core CI machine); simulation and metrics add 2-5 %.
+PLANNING_S_PER_POINT = 0.045
+#: Default bound on the corner points of a path: the points planned within
+#: :data:`PLANNING_BUDGET_S` at :data:`PLANNING_S_PER_POINT`, 20,000 (a 19,851-point print
+#: layer runs; a 100,000-point path is refused before any work, naming the key to raise).
+#: The samples are bounded separately by ``max_samples``.
+DEFAULT_MAX_PATH_POINTS = int(PLANNING_BUDGET_S / PLANNING_S_PER_POINT)
 #: ``max_samples`` per path point above which the path-point limit grows with it.
 _SAMPLES_PER_POINT = 200
 #: Default bound on the settings of a sweep.
@@ -282,8 +290,9 @@ def check_work(config: Config, method: str | None = None) -> WorkEstimate:
     if n_points > point_limit:
         raise LimitError(
             f"path.points has {n_points} points, more than the limit {point_limit:,} (planning "
-            "takes about 0.1 s per point, times its re-plans); raise simulation.max_samples to "
-            f"{_SAMPLES_PER_POINT} x the points to allow it"
+            f"takes about {PLANNING_S_PER_POINT:g} s of CPU per point: "
+            f"{n_points * PLANNING_S_PER_POINT / 60:.0f} min); raise simulation.max_samples to "
+            f"{_SAMPLES_PER_POINT} x the points ({_SAMPLES_PER_POINT * n_points:,}) to allow it"
         )
     _check_sampling(config)
     est = estimate_work(config, method)

@@ -51,7 +51,11 @@ __all__ = [
 
 #: Default ``[simulation] max_samples``: bound on the samples of one run (planned motion +
 #: settling), and on its via points: 2,000,000 samples at the default 1 ms are 33 min of
-#: motion, 300 times the chapter's experiment, about 3 GB of memory.
+#: motion, 300 times the chapter's experiment, about 3 GB of memory (1500 bytes a sample,
+#: ``closedloop.limits.BYTES_PER_SAMPLE``): within the 4 GB of the machine a 20,000-point
+#: path must run on.  Such a path of 2 mm segments, its corners at ``v_t`` = 0.02 m/s,
+#: moves for about 2000 s, 2,000,000 samples; its simulation costs a few seconds against
+#: the 15 min of planning of ``closedloop.limits.DEFAULT_MAX_PATH_POINTS``.
 DEFAULT_MAX_SAMPLES = 2_000_000
 
 #: The chapter's objective path (section 4.1) [m].

@@ -21,7 +21,8 @@ Each file then runs in a fresh process (so that its peak memory is its own):
   planning (with its closed-loop check and re-plans) and the rest
   (simulation and metrics); ``pts/s`` points over the whole time, ``cpu/s``
   over its CPU time (the machine may be shared: compare these);
-* ``peak MB``: the process's peak resident memory (``ru_maxrss``);
+* ``peak MB``: the process's peak resident memory (``ru_maxrss``) after the
+  run, before toppra's solve (imports and the warm-up included, about 240 MB);
 * ``motion``: the closed-loop run's motion time [s];
 * ``/toppra``: the planner alone at the true limits (``build_proposed_plan``)
   over toppra's optimum on the same geometry and limits (``2 T(2N) - T(N)``,
@@ -145,11 +146,15 @@ def _run(pts: np.ndarray, toppra: bool, queue) -> None:
             "miss": _vertex_miss(np.asarray(plan.path.points), np.asarray(plan.trajectory.x)),
             "ok": "yes" if not broken else "; ".join(broken),
         }
+        row["peak_mb"] = _peak_mb()  # the run's, before toppra's
         row["ratio"] = _toppra_ratio(pts) if toppra else float("nan")
     except Exception as exc:  # a refused file prints its one-line error
-        row = {"error": f"{type(exc).__name__}: {exc}"}
-    row["peak_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3
+        row = {"error": f"{type(exc).__name__}: {exc}", "peak_mb": _peak_mb()}
     queue.put(row)
+
+
+def _peak_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3
 
 
 def main(argv: list[str]) -> None:

@@ -322,7 +322,8 @@ def test_random_polylines_plan_within_the_constraints_or_raise_a_documented_erro
 @pytest.mark.bitwise  # two plans compared bit for bit (see .ci/run)
 def test_a_slowdown_replans_only_the_changed_lines(monkeypatch):
     # short segments whose lines cannot join their arcs (two slowdowns): keeping the lines
-    # whose end speeds and start angle did not change gives the same plan as re-planning all
+    # whose end speeds and start angle did not change, and the pieces joined before the
+    # slowdown, gives the same plan as re-planning and re-joining all
     import mk3s_control.planner.proposed as proposed
     from mk3s_control import Config, plan_experiment
 
@@ -361,7 +362,12 @@ def test_a_slowdown_replans_only_the_changed_lines(monkeypatch):
         def __setitem__(self, key, value):
             pass
 
-    monkeypatch.setattr(proposed, "_pieces", lambda *a: counting_pieces(*a[:-1], Forgetful()))
+    # neither the lines planned (done) nor the pieces joined before the slowdown (chain) kept:
+    # every pass re-plans and re-joins the whole path, as before either was kept
+    def forgetful_pieces(problem, lines, arcs, profiles, theta1, done, chain, progress):
+        return counting_pieces(problem, lines, arcs, profiles, theta1, Forgetful(), [], progress)
+
+    monkeypatch.setattr(proposed, "_pieces", forgetful_pieces)
     calls["lines"] = 0
     again = plan_experiment(cfg).trajectory
     assert calls["lines"] > kept_lines

@@ -236,7 +236,9 @@ def response_npz(result: ExperimentResult) -> bytes:
     import io
 
     buf = io.BytesIO()
-    np.savez(buf, **response_arrays(result))
+    # Any: np.savez's stubs type **kwds like its allow_pickle (bool)
+    arrays: dict[str, Any] = response_arrays(result)
+    np.savez(buf, **arrays)
     return buf.getvalue()
 
 

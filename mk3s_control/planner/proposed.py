@@ -43,12 +43,13 @@ Handling of the cases the chapter does not discuss
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import cast
 
 import numpy as np
 
-from mk3s_control.exceptions import PlanningError
+from mk3s_control.exceptions import ParameterError, PlanningError
 from mk3s_control.params import RobotParams
 from mk3s_control.planner.arcs import arc_profile, line_end_caps
 from mk3s_control.planner.corners import CornerGeometry, round_corners, walk
@@ -64,6 +65,8 @@ from mk3s_control.trajectory import Trajectory
 __all__ = ["ProposedPlan", "build_proposed_plan", "plan_proposed"]
 
 _DEFAULT_ROBOT = RobotParams()
+#: A progress hook: ``progress(done, total)`` (lines joined, lines in all).
+Progress = Callable[[int, int], None]
 _DEFAULT_PLANNER = PlannerParams()
 
 #: Interior points closer than this share of rho to their neighbours' chord are collinear.
@@ -173,6 +176,8 @@ def build_proposed_plan(
     robot: RobotParams = _DEFAULT_ROBOT,
     planner: PlannerParams = _DEFAULT_PLANNER,
     limits: AccelLimits | None = None,
+    *,
+    progress: Progress | None = None,
 ) -> ProposedPlan:
     """Plan corners and straight lines of ``path`` (section 3), without sampling.
 
@@ -187,6 +192,10 @@ def build_proposed_plan(
     limits : AccelLimits, optional
         The acceleration limits to plan to, derated from
         ``robot.max_joint_accel``; default constraint (5) itself.
+    progress : callable, optional
+        Called as ``progress(done, total)`` each time a straight line is
+        joined to the plan (``total`` lines); for a progress bar.  Not
+        called when None.
 
     Returns
     -------
@@ -208,7 +217,9 @@ def build_proposed_plan(
     :func:`~.lines.plan_line` (eq. 10-15).  See the module docstring for
     the cases the chapter does not treat.
     """
-    return _build(PlanningProblem(path, robot, planner, limits))
+    if progress is not None and not callable(progress):
+        raise ParameterError(f"progress must be callable or None, got {progress!r}")
+    return _build(PlanningProblem(path, robot, planner, limits), progress)
 
 
 def _corners(problem: PlanningProblem, pts):
@@ -251,7 +262,7 @@ def _piece_end(piece):
     return arc.points(np.array([arc.angle]))[0][0]
 
 
-def _build(problem: PlanningProblem) -> ProposedPlan:
+def _build(problem: PlanningProblem, progress: Progress | None = None) -> ProposedPlan:
     planner = problem.planner
     pts = _drop_collinear(np.asarray(problem.path.points), planner.tolerance)
     corners, rounding = _corners(problem, pts)
@@ -277,17 +288,23 @@ def _build(problem: PlanningProblem) -> ProposedPlan:
 
     profiles = {k: arc(k) for k in arcs}
     slowdowns = [0] * len(lines_geo)
-    # a slowdown re-plans only the lines whose end speeds or start angle changed
+    # a slowdown re-plans only the lines whose end speeds or start angle changed, and
+    # keeps the pieces before them (``chain``: one entry per line already joined)
     done: dict = {}
+    chain: list = []
     while True:
         try:
-            lines, pieces = _pieces(problem, lines_geo, arcs, profiles, float(refs[0]), done)
+            lines, pieces = _pieces(
+                problem, lines_geo, arcs, profiles, float(refs[0]), done, chain, progress
+            )
         except _LineFailure as fail:
             k = fail.index
             near = [j for j in (k - 1, k) if j in arcs]
             if slowdowns[k] == _MAX_SLOWDOWNS or not near:
                 raise fail.error from None
             slowdowns[k] += 1
+            # arcs k - 1 and k change: line k - 1 (its end speed) and all after it re-join
+            del chain[max(k - 1, 0) :]
             # the line cannot join its neighbouring arcs: slow their ends and start again
             if k - 1 in arcs:
                 exit_[k - 1] = _SLOWDOWN * profiles[k - 1].x[-1]
@@ -319,7 +336,7 @@ class _LineFailure(Exception):
         self.error = error
 
 
-def _pieces(problem, lines_geo, arcs, profiles, theta1, done):
+def _pieces(problem, lines_geo, arcs, profiles, theta1, done, chain, progress):
     """Plan the lines between the arcs' end speeds; all pieces in time order.
 
     ``arcs`` and ``profiles`` map a corner's index ``k`` (between line ``k``
@@ -327,11 +344,16 @@ def _pieces(problem, lines_geo, arcs, profiles, theta1, done):
     point (no arc) or at an end of the path ends at rest.  ``done`` maps a
     line's index to ``((v1, v2, theta1), plan)`` from an earlier pass: a
     line whose inputs are unchanged is not planned again, so a slowdown at
-    one corner costs that corner's lines, not the whole path.
+    one corner costs that corner's lines, not the whole path.  ``chain``
+    holds, per line already joined, ``(line, arc piece or None, theta1 after
+    them)``; the pass continues after its last entry (the caller drops the
+    entries a slowdown changes), so a slowdown does not rebuild the pieces
+    before it.
     """
-    pieces: list[Piece] = []
-    lines: list[LinePlan] = []
-    for k, geo in enumerate(lines_geo):
+    if chain:
+        theta1 = chain[-1][2]
+    for k in range(len(chain), len(lines_geo)):
+        geo = lines_geo[k]
         v1 = float(profiles[k - 1].speed[-1]) if k - 1 in arcs else 0.0
         v2 = float(profiles[k].speed[0]) if k in arcs else 0.0
         key = (v1, v2, theta1)
@@ -343,9 +365,8 @@ def _pieces(problem, lines_geo, arcs, profiles, theta1, done):
             except PlanningError as exc:
                 raise _LineFailure(k, exc) from None
             done[k] = (key, line)
-        lines.append(line)
-        pieces.extend(line.pieces)
         theta1 = float(line.pieces[-1].end()[0][0])
+        piece = None
         if k in arcs:
             piece = CartesianPiece(
                 arcs[k].label,
@@ -355,8 +376,17 @@ def _pieces(problem, lines_geo, arcs, profiles, theta1, done):
                 problem.elbow,
                 theta1,
             )
-            pieces.append(piece)
             theta1 = float(piece.end()[0][0])
+        chain.append((line, piece, theta1))
+        if progress is not None:
+            progress(k + 1, len(lines_geo))
+    lines: list[LinePlan] = []
+    pieces: list[Piece] = []
+    for line, piece, _ in chain:
+        lines.append(line)
+        pieces.extend(line.pieces)
+        if piece is not None:
+            pieces.append(piece)
     return lines, pieces
 
 
@@ -365,6 +395,8 @@ def plan_proposed(
     robot: RobotParams = _DEFAULT_ROBOT,
     planner: PlannerParams = _DEFAULT_PLANNER,
     limits: AccelLimits | None = None,
+    *,
+    progress: Progress | None = None,
 ) -> Trajectory:
     """Realizable trajectory ``P(s)`` of the proposed method (section 3), sampled at ``t_s``.
 
@@ -380,6 +412,8 @@ def plan_proposed(
         The acceleration limits to plan to, derated from
         ``robot.max_joint_accel`` (possibly with the joint speed); default
         constraint (5) itself.
+    progress : callable, optional
+        ``progress(done, total)`` after each line (:func:`build_proposed_plan`).
 
     Returns
     -------
@@ -414,4 +448,6 @@ def plan_proposed(
     >>> str(traj.labels[0]), str(traj.labels[-2])
     ('line1/forward', 'line2/reverse')
     """
-    return _build(PlanningProblem(path, robot, planner, limits)).sample()
+    if progress is not None and not callable(progress):
+        raise ParameterError(f"progress must be callable or None, got {progress!r}")
+    return _build(PlanningProblem(path, robot, planner, limits), progress).sample()

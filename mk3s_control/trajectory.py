@@ -83,7 +83,10 @@ class Trajectory:
         n = t.shape[0]
         dt = np.diff(t)
         step = (t[-1] - t[0]) / (n - 1)
-        if step <= 0 or np.any(np.abs(dt - step) > _UNIFORM_RTOL * step):
+        # a time k * t_s is stored to its own roundoff: at 8e6 samples of 1 ms the steps of a
+        # uniform grid differ by 1.8e-12 s (the spacing of doubles near 8192 s), 1.8e-9 of t_s
+        slack = max(_UNIFORM_RTOL * step, 16.0 * np.spacing(max(abs(t[0]), abs(t[-1]))))
+        if step <= 0 or np.any(np.abs(dt - step) > slack):
             k = int(np.argmax(np.abs(dt - step)))
             raise ParameterError(
                 f"t must be uniformly increasing, got step t[{k + 1}] - t[{k}] = {float(dt[k])!r} "

@@ -69,13 +69,14 @@ CONFIG_ROWS = [
     # a 10 s sample time cannot resolve the 15 rad/s servo: refused, naming the key
     ("sample_time=10", "[planner]\nsample_time = 10\n", [], 2, "planner.sample_time"),
     (
-        "10001 points",
+        # one point over the limit (closedloop.limits.DEFAULT_MAX_PATH_POINTS, 20,000)
+        "20001 points",
         "[path]\npoints = ["
-        + ", ".join(f"[{0.3 + 0.05 * (i % 2)}, {0.00001 * i}, 0.2]" for i in range(10_001))
+        + ", ".join(f"[{0.3 + 0.05 * (i % 2)}, {0.00001 * i}, 0.2]" for i in range(20_001))
         + "]\n",
         [],
         2,
-        "path.points has 10001 points",
+        "path.points has 20001 points",
     ),
 ]
 

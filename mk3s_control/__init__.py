@@ -92,6 +92,7 @@ __all__ = [
     "PlanningError",
     "Trajectory",
     "check_constraints",
+    "commission",
     "plan_conventional",
     "plan_experiment",
     "plan_proposed",
@@ -124,3 +125,28 @@ __all__ = [
     "singularity_measure",
     "tracking_tf",
 ]
+
+
+def __getattr__(name: str) -> object:
+    """Import the lazy exports on first use (``commission``: the real-arm layer).
+
+    Parameters
+    ----------
+    name : str
+        The attribute asked for.
+
+    Returns
+    -------
+    object
+        :func:`mk3s_control.realarm.commission.commission` for ``"commission"``.
+
+    Raises
+    ------
+    AttributeError
+        For any other name.
+    """
+    if name == "commission":
+        from mk3s_control.realarm.commission import commission
+
+        return commission
+    raise AttributeError(f"module 'mk3s_control' has no attribute {name!r}")

@@ -23,6 +23,7 @@ from collections.abc import Sequence
 from typing import Any, NoReturn
 
 from mk3s_control.choices import METHODS
+from mk3s_control.cli import commission as commission_cli
 from mk3s_control.cli import export, identify, path, report, run, sweep
 from mk3s_control.cli import learn as learn_cli
 from mk3s_control.cli.console import SIGNAL as _SIGNAL
@@ -35,7 +36,8 @@ __all__ = ["EXIT_CODES", "main"]
 #: Exit status of ``mk3s-control`` -> meaning.
 EXIT_CODES = {
     0: "success",
-    1: "a plan that cannot be made (PlanningError), or learning trials that broke a promise",
+    1: "a plan that cannot be made (PlanningError), or learning trials or a commissioning "
+    "that broke a promise",
     2: "bad input or usage",
     3: "an output could not be written (e.g. disk full)",
     130: "interrupted (Ctrl-C)",
@@ -232,6 +234,15 @@ def _parser() -> argparse.ArgumentParser:
     learn_cli.add_arguments(learn)
     _force(learn, "replace files of the same names not written by mk3s-control")
     learn.set_defaults(func=learn_cli.cmd_learn)
+
+    com = sub.add_parser(
+        "commission",
+        parents=[common],
+        help="commission an arm from its data sheet: safe trial, identify, re-plan, learn",
+    )
+    commission_cli.add_arguments(com)
+    _force(com, "replace files of the same names not written by mk3s-control")
+    com.set_defaults(func=commission_cli.cmd_commission)
 
     pa = sub.add_parser(
         "path", parents=[common], help="describe a toolpath file (G-code, CSV or .npy points)"

@@ -90,7 +90,9 @@ class StepPending(Exception):  # noqa: N818  (a state, not a failure)
         self.trial, self.taught, self.log = trial, taught, log
 
 
-def check_log_matches(log: RunLog, t: np.ndarray, u: np.ndarray, *, where: str = "the log") -> None:
+def check_log_matches(
+    log: RunLog, t: np.ndarray, u: np.ndarray, *, where: str = "the log"
+) -> None:
     """Refuse a run log that does not belong to the trial whose data was ``(t, u)``.
 
     Parameters

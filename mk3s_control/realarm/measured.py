@@ -1,0 +1,284 @@
+"""What the commissioning measures of an arm: its servo, its accelerations, its demand.
+
+:func:`fit_model` identifies the servos of eq. (4) from a trial's log
+(:mod:`mk3s_control.realarm.identify`), :func:`available_acceleration`
+estimates the acceleration each joint has per direction along the path,
+:func:`demand_ratio` the peak demand of a trial against the estimated
+limit, and :func:`carry_correction` moves a learned correction to a
+retimed plan of the same path.  Used by
+:mod:`mk3s_control.realarm.commission`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from mk3s_control.io.runlog import RunLog
+
+if TYPE_CHECKING:
+    from mk3s_control.params import RobotParams
+    from mk3s_control.realarm.identify import ServoFit
+    from mk3s_control.realarm.learning import ModelUncertainty
+    from mk3s_control.realarm.trials import TrialSetup
+
+__all__ = [
+    "FITTED_UNCERTAINTY",
+    "AvailableAccel",
+    "ServoModel",
+    "available_acceleration",
+    "carry_correction",
+    "demand_ratio",
+    "fit_model",
+]
+
+#: Uncertainty of the learning law after a fit (issue 10: the gains within 3-5 %, the
+#: delay exact or a sample off, a few ms of lag left in it).
+FITTED_UNCERTAINTY = (0.05, 1, 5e-3)
+
+
+@dataclass(frozen=True)
+class AvailableAccel:
+    """Acceleration each joint has, per direction [rad/s^2], and where the numbers come from.
+
+    Attributes
+    ----------
+    up, down : tuple of 3 float
+        Largest acceleration in the positive and (as a magnitude) the
+        negative direction, the worst along the path.
+    source : str
+        How they were found.
+    """
+
+    up: tuple
+    down: tuple
+    source: str
+
+    @property
+    def limit(self) -> tuple:
+        """The symmetric limit the planner gets: the smaller direction per joint."""
+        return tuple(min(a, b) for a, b in zip(self.up, self.down, strict=True))
+
+
+@dataclass(frozen=True)
+class ServoModel:
+    """What the commissioning knows of the servos: eq. (4) fitted, and its nuisances.
+
+    Attributes
+    ----------
+    robot : RobotParams
+        Gains, input delays (and the data sheet's limits).
+    actuator_lag, coulomb_friction : tuple of 3 float
+        Nuisances of the fit [s], [rad/s^2].
+    uncertainty : ModelUncertainty
+        What the learning law covers.
+    source : str
+        ``"data sheet"`` or ``"identified from trial K"``.
+    """
+
+    robot: RobotParams
+    actuator_lag: tuple
+    coulomb_friction: tuple
+    uncertainty: ModelUncertainty
+    source: str
+
+
+def available_acceleration(log: RunLog, model: ServoModel, data_sheet: tuple) -> AvailableAccel:
+    """Estimate each joint's available acceleration per direction from a linear trial.
+
+    Parameters
+    ----------
+    log : RunLog
+        A trial that did not saturate.
+    model : ServoModel
+        The fitted servos.
+    data_sheet : tuple of 3 float
+        The data sheet's limits on the demand [rad/s^2].
+
+    Returns
+    -------
+    AvailableAccel
+        ``up = A + min d``, ``down = A - max d`` with ``A`` the data sheet's
+        limit and ``d`` the low-passed difference between the measured
+        acceleration and the fitted model's demand along the path (what a
+        repeatable disturbance, friction or a gravity error, adds to the
+        drive): the drive's demand stays within ``A``.
+
+    Notes
+    -----
+    A stand-in behind this one function until the estimate of helper
+    ``arms`` lands: a linear trial cannot show the drive's limit itself, so
+    ``A`` is the data sheet's.  The demand is eq. (4)'s on the fitted model
+    (:class:`~mk3s_control.realarm.demand_limit.DemandPrediction`'s
+    correction term is the same difference).
+    """
+    from mk3s_control.models import joint_model as jm
+    from mk3s_control.realarm.demand_limit import lowpass, second_difference
+
+    dt = log.sample_time
+    up, down = [], []
+    r = model.robot
+    for j in range(3):
+        kp, kv = r.position_gain[j], r.velocity_gain[j]
+        wc = math.sqrt(kp * kv)
+        resp = jm.joint_response(
+            log.u[:, j], dt, kp, kv, delay=r.input_delay[j], lag=model.actuator_lag[j]
+        )
+        y = lowpass(log.theta[:, j : j + 1], wc, dt)[:, 0]
+        meas = second_difference(y, dt)
+        d = lowpass((meas - lowpass(resp.demand[:, None], wc, dt)[:, 0])[:, None], wc, dt)[:, 0]
+        moving = np.abs(np.gradient(y, dt)) > 5e-3
+        dd = d[moving] if moving.any() else d
+        up.append(float(data_sheet[j] + min(0.0, dd.min())))
+        down.append(float(data_sheet[j] - max(0.0, dd.max())))
+    return AvailableAccel(
+        up=tuple(up),
+        down=tuple(down),
+        source="data sheet's limit less the disturbance seen in the safe trial",
+    )
+
+
+def fit_model(log: RunLog, base: RobotParams, trial: int) -> tuple[ServoModel, ServoFit | None]:
+    """Identify the servos from a trial's log; the data sheet's model where it cannot tell.
+
+    Parameters
+    ----------
+    log : RunLog
+        The trial's log (the arm at rest at its first row).
+    base : RobotParams
+        The data sheet's robot.
+    trial : int
+        The trial's number (for the model's source).
+
+    Returns
+    -------
+    tuple of (ServoModel, ServoFit or None)
+        The fitted model, with the learning law's uncertainty after a fit,
+        and the fit; the data sheet's model with its uncertainty and None
+        when the log cannot tell a parameter
+        (:class:`~mk3s_control.realarm.identify.IdentificationError`).
+
+    Notes
+    -----
+    :func:`~mk3s_control.realarm.identify.identify_servos`: eq. (4)'s gains
+    and delay, the lag and the Coulomb friction as nuisances.
+    """
+    from mk3s_control.realarm.identify import IdentificationError, identify_servos
+    from mk3s_control.realarm.learning import DATA_SHEET, ModelUncertainty
+
+    try:
+        fit = identify_servos(log)
+    except IdentificationError:
+        return ServoModel(base, (0.0,) * 3, (0.0,) * 3, DATA_SHEET, "data sheet"), None
+    robot = base.replace(
+        position_gain=fit.position_gain,
+        velocity_gain=fit.velocity_gain,
+        input_delay=fit.input_delay,
+    )
+    lag = tuple(j.actuator_lag for j in fit.joints)
+    fric = tuple(j.coulomb_friction for j in fit.joints)
+    unc = ModelUncertainty(*FITTED_UNCERTAINTY)
+    return ServoModel(robot, lag, fric, unc, f"identified from trial {trial}"), fit
+
+
+def demand_ratio(log: RunLog, model: ServoModel, limits: tuple) -> tuple:
+    """Peak estimated demand of a trial over the estimated limit, per joint.
+
+    Parameters
+    ----------
+    log : RunLog
+        The trial's log.
+    model : ServoModel
+        The fitted servos.
+    limits : tuple of 3 float
+        The estimated limits [rad/s^2].
+
+    Returns
+    -------
+    tuple of 3 float
+        ``max |demand| / limit``, the demand estimated as the learning law
+        does (:class:`~mk3s_control.realarm.demand_limit.DemandPrediction`:
+        the model's demand of the data sent, the friction, and what the
+        model got wrong about the measured acceleration).
+
+    Notes
+    -----
+    Eq. (4)'s demand against constraint (5)'s limit.
+    """
+    from mk3s_control.realarm.demand_limit import DemandPrediction
+    from mk3s_control.realarm.learning import learning_cutoff
+
+    r, dt = model.robot, log.sample_time
+    out = []
+    for j in range(3):
+        kp, kv, d = r.position_gain[j], r.velocity_gain[j], r.input_delay[j]
+        wc = learning_cutoff(kp, kv, dt, delay=d, uncertainty=model.uncertainty)
+        pred = DemandPrediction(
+            log.u[:, j],
+            log.theta[:, j],
+            dt,
+            kp,
+            kv,
+            d,
+            model.actuator_lag[j],
+            wc,
+            limits[j],
+            model.coulomb_friction[j],
+        )
+        out.append(float(np.abs(pred(log.u[:, j])).max() / limits[j]))
+    return tuple(out)
+
+
+def carry_correction(old: TrialSetup, u_old: np.ndarray, new: TrialSetup) -> np.ndarray:
+    """Carry a learned correction to a retimed plan of the same path, along the path.
+
+    Parameters
+    ----------
+    old : TrialSetup
+        The plan the correction was learned on.
+    u_old : ndarray, shape (m, 3)
+        Its learned taught data [rad] (``old.rows`` rows or fewer).
+    new : TrialSetup
+        The retimed plan.
+
+    Returns
+    -------
+    ndarray, shape (new.rows, 3)
+        ``new``'s compensator data plus the old correction ``u_old - base``
+        taken at the same point of the path (the end effector's arc length
+        along the plan): in the pre-roll at the same time before the start,
+        after the plan at the same time after its end.
+
+    Notes
+    -----
+    A repeatable disturbance (gravity, friction) depends on where the arm
+    is, not when: the correction at a point of the path is a good start
+    for the retimed plan's learning (eq. 4's gain error, which scales with
+    the speed, is learned again).
+    """
+    u_old = old.held(u_old)
+    b_old = old.held(old.base)
+    delta = u_old - b_old
+
+    def arc(setup):
+        x = np.asarray(setup.plan.trajectory.x)
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(x, axis=0), axis=1))])
+        return s
+
+    s_old, s_new = arc(old), arc(new)
+    n_old, n_new = len(s_old), len(s_new)
+    out = new.held(new.base).copy()
+    po, pn = old.preroll, new.preroll
+    # pre-roll: the same time before the start (the old pre-roll's first row where longer)
+    for k in range(pn):
+        out[k] += delta[max(0, po - (pn - k))]
+    # the plan: the same arc length (the first sample where the arm rests at a point)
+    idx = np.searchsorted(s_old, s_new, side="left").clip(0, n_old - 1)
+    out[pn : pn + n_new] += delta[po + idx]
+    # after the plan: the same time after its end
+    for k in range(pn + n_new, new.rows):
+        out[k] += delta[min(po + n_old + (k - pn - n_new), old.rows - 1)]
+    return out

@@ -95,6 +95,7 @@ __all__ = [
     "CommissionTrial",
     "commission",
     "commission_setup",
+    "model_room",
     "plan_headroom",
     "safe_config",
 ]
@@ -107,7 +108,7 @@ SAFE_SPEED_FRACTION = 0.5
 PREROLL_TIME = 0.3
 #: Peak demand of a stage's compensator data on the fitted model, as a share of the
 #: estimated limit: the first re-plan, then the retimed ones (below the learning law's 0.95).
-DEMAND_TARGETS = (0.85, 0.91)
+DEMAND_TARGETS = (0.88, 0.93, 0.95)
 #: A stage has converged when its trial is within this share of 0.05 rho of the plan.
 CONVERGED_SHARE = 0.8
 #: Peak estimated demand over the estimated limit above which a trial counts as saturated.
@@ -299,24 +300,74 @@ def _with_model(config: Config, model: ServoModel, limits: tuple) -> Config:
     return out.replace_key("planner.error_budget", 0.05)
 
 
-def plan_headroom(config: Config, target: float, friction: tuple = (0.0, 0.0, 0.0)) -> float:
+def model_room(setup: TrialSetup, model: ServoModel, limits: tuple) -> np.ndarray:
+    """Peak demand of a plan's compensator data on the fitted model, per joint limit.
+
+    Parameters
+    ----------
+    setup : TrialSetup
+        The plan on the trials' time base.
+    model : ServoModel
+        The fitted servos (gains, delays, lag, friction).
+    limits : tuple of 3 float
+        The estimated limits [rad/s^2].
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        ``(max |Kv (Kp (u - theta) - thetad)| + c) / limit`` per joint over
+        the trial's data (both ends of every sample, the fitted delay and
+        lag, no limit), ``c`` the fitted Coulomb friction the drive supplies
+        on top.
+
+    Notes
+    -----
+    :func:`~mk3s_control.realarm.trials.learning_room` with the fitted lag
+    and friction, on the fast joint model
+    (:func:`~mk3s_control.models.joint_model.joint_response`): the demand of
+    eq. (4) against constraint (5).
+    """
+    from mk3s_control.models import joint_model as jm
+
+    u = setup.held(setup.base)
+    r = model.robot
+    out = np.empty(3)
+    for j in range(3):
+        resp = jm.joint_response(
+            u[:, j],
+            setup.sample_time,
+            r.position_gain[j],
+            r.velocity_gain[j],
+            lag=model.actuator_lag[j],
+            delay=r.input_delay[j],
+        )
+        peak = max(np.abs(resp.demand).max(), np.abs(resp.demand_end).max())
+        out[j] = (peak + model.coulomb_friction[j]) / limits[j]
+    return out
+
+
+def plan_headroom(
+    config: Config, model: ServoModel, limits: tuple, target: float
+) -> tuple[float, TrialSetup]:
     """Smallest ``accel_headroom`` whose plan leaves the learning law its room.
 
     Parameters
     ----------
     config : Config
         The configuration with the fitted ``[servo]`` at the estimated limits.
+    model : ServoModel
+        The fitted servos.
+    limits : tuple of 3 float
+        The estimated limits [rad/s^2].
     target : float
-        Largest peak demand of the compensator's data on the model, as a
-        share of the limit, in (0, 1).
-    friction : tuple of 3 float, default no friction
-        The fitted Coulomb friction [rad/s^2]: the drive supplies it on top.
+        Largest peak demand of the compensator's data on the model
+        (:func:`model_room`), as a share of the limit, in (0, 1).
 
     Returns
     -------
-    float
-        The headroom, in [1, :data:`MAX_HEADROOM`], found by bisection to
-        0.5 % (eight halvings of the bracket, each one plan).
+    tuple of (float, TrialSetup)
+        The headroom, in [1, :data:`MAX_HEADROOM`], within about 0.5 % of the
+        smallest that meets the target, and its plan.
 
     Raises
     ------
@@ -325,33 +376,41 @@ def plan_headroom(config: Config, target: float, friction: tuple = (0.0, 0.0, 0.
 
     Notes
     -----
-    :func:`~mk3s_control.realarm.trials.learning_room`: the demand of eq. (4)
-    against constraint (5).  The learning law keeps its data within 0.95
-    of the limit; the learned data demands about what the compensator's
-    does on the model (the plan's acceleration, the held data's ripple), so
-    a target below 0.95 leaves the rest for what the model got wrong.
+    The learning law keeps its data within 0.95 of the limit; the learned
+    data demands about what the compensator's does on the model (the
+    plan's acceleration, the held data's ripple), so a target below 0.95
+    leaves the rest for what the model got wrong.  The peak demand is
+    about affine in ``1 / h`` (the plan's acceleration plus the ripple): a
+    secant search on ``1 / h`` finds the headroom in 3-5 plans.  Eq. (4)'s
+    demand against constraint (5).
     """
-    from mk3s_control.realarm.trials import learning_room
+    cache: dict[float, tuple[float, TrialSetup]] = {}
 
-    amax = np.asarray(config.servo.max_joint_accel, dtype=float)
-    share = target - np.asarray(friction, dtype=float) / amax
+    def room(h: float) -> float:
+        if h not in cache:
+            setup = commission_setup(config.replace_key("planner.accel_headroom", h))
+            cache[h] = (float(model_room(setup, model, limits).max()), setup)
+        return cache[h][0]
 
-    def ok(h: float) -> bool:
-        room = learning_room(config.replace_key("planner.accel_headroom", h))
-        return bool(np.all(room <= share))
-
-    lo, hi = 1.0, MAX_HEADROOM
-    if ok(lo):
-        return lo
-    if not ok(hi):
-        raise PlanningError(
-            f"no accel_headroom up to {MAX_HEADROOM:g} keeps the demand within {target:g} of "
-            "the estimated limits"
-        )
-    while hi / lo > 1.005:
-        mid = math.sqrt(lo * hi)
-        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
-    return hi
+    if room(1.0) <= target:
+        return 1.0, cache[1.0][1]
+    x0, x1 = 1.0, 1.0 / 1.3  # secant on x = 1 / h
+    for _ in range(6):
+        r0, r1 = room(1.0 / x0), room(1.0 / x1)
+        if abs(r1 - target) <= 0.005 * target or r1 == r0:
+            break
+        x2 = x1 + (target - r1) * (x1 - x0) / (r1 - r0)
+        x0, x1 = x1, min(1.0, max(x2, 1.0 / MAX_HEADROOM))
+    h = 1.0 / x1
+    while room(h) > target:
+        h *= 1.005
+        if h > MAX_HEADROOM:
+            raise PlanningError(
+                f"no accel_headroom up to {MAX_HEADROOM:g} keeps the demand within "
+                f"{target:g} of the estimated limits"
+            )
+    h = min(k for k, (r, _) in cache.items() if r <= target)
+    return h, cache[h][1]
 
 
 # ---------------------------------------------------------------------- the loop
@@ -504,13 +563,12 @@ class _Commissioning:
             t0 = time.perf_counter()
             base_cfg = _with_model(config, model, limits)
             try:
-                h = plan_headroom(base_cfg, target, model.coulomb_friction)
+                h, setup = plan_headroom(base_cfg, model, limits, target)
             except PlanningError:
                 if best is None:
                     raise
                 break
             cfg = base_cfg.replace_key("planner.accel_headroom", h)
-            setup = commission_setup(cfg)
             if (
                 best is not None
                 and setup.plan.trajectory.duration >= best[0].plan.trajectory.duration * 0.999

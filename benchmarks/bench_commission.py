@@ -1,0 +1,97 @@
+"""Commissioning test arms from the data sheet: trials, motion time against the optimum, wall time.
+
+Plain script (needs the ``bench`` extra for toppra); prints one table, a row
+per test arm: the trials (kinds), the final trial's distance from its plan
+and from the objective path (in ``rho``), whether any trial saturated (the
+simulation's own flags), the final motion time against the time-optimal
+motion (toppra) at the arm's true limits, and the wall time of the run.
+
+The test arms are eq. (4) servos with the effects of ``[real_servo]``
+(:mod:`mk3s_control.models.real_servo`), numbers of this benchmark's own:
+gains up to 15 % off per joint, delays of 0-3 samples, amplifier lags up
+to 3 ms, Coulomb friction, a quantized, noisy encoder.  Their true limit
+in the direction of motion is the drive's less the Coulomb friction, and
+the optimum is taken at that.
+
+Run: python benchmarks/bench_commission.py [n_arms]
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from mk3s_control.config import default_config
+from mk3s_control.optimal import time_optimal
+from mk3s_control.realarm.arms import simulated_arm
+from mk3s_control.realarm.commission import commission
+
+#: The test arms: Kp and Kv factors per joint, delays, lag [s], Coulomb friction [rad/s^2].
+ARMS = (
+    ((0.90, 1.13, 0.87), (1.10, 0.87, 0.90), (1, 0, 2), 0.002, 0.01),
+    ((1.15, 0.85, 1.05), (0.85, 1.15, 1.00), (3, 1, 0), 0.0, 0.02),
+    ((0.85, 0.95, 1.15), (1.15, 1.05, 0.85), (0, 3, 1), 0.003, 0.005),
+    ((1.08, 1.12, 0.92), (0.93, 0.88, 1.14), (2, 2, 3), 0.001, 0.015),
+)
+
+
+def arm_config(index: int):
+    """The data sheet's configuration with test arm ``index`` as its ``[real_servo]``."""
+    kp, kv, delay, lag, fric = ARMS[index]
+    c = default_config()
+    model = c.robot_params
+    c = c.replace_key(
+        "real_servo.position_gain", [f * k for f, k in zip(kp, model.position_gain, strict=True)]
+    )
+    c = c.replace_key(
+        "real_servo.velocity_gain", [f * k for f, k in zip(kv, model.velocity_gain, strict=True)]
+    )
+    c = c.replace_key("real_servo.input_delay", list(delay))
+    c = c.replace_key("real_servo.actuator_lag", [lag] * 3)
+    c = c.replace_key("real_servo.coulomb_friction", [fric] * 3)
+    c = c.replace_key("real_servo.quantization", [1e-5] * 3)
+    c = c.replace_key("real_servo.noise_std", [1e-5] * 3)
+    return c.replace_key("real_servo.noise_seed", index)
+
+
+def optimum(config) -> float:
+    """Time-optimal motion [s] at the arm's true limits (drive less friction)."""
+    from mk3s_control.closedloop.experiment import plan_experiment
+
+    path = plan_experiment(config.replace_key("planner.accel_headroom", "none")).path
+    real = config.real_robot_params or config.robot_params
+    fric = config.real_servo_effects.coulomb_friction
+    limits = tuple(a - c for a, c in zip(real.max_joint_accel, fric, strict=True))
+    robot = config.robot_params.replace(max_joint_accel=limits)
+    return time_optimal(path, robot, config.planner_params).duration
+
+
+def main(n_arms: int = len(ARMS)) -> None:
+    """Commission the first ``n_arms`` test arms and print the table."""
+    print(
+        f"{'arm':>3} {'trials':<34} {'plan [rho]':>10} {'path [rho]':>10} {'sat':>4} "
+        f"{'T [s]':>7} {'T* [s]':>7} {'T/T*':>6} {'wall [s]':>9}"
+    )
+    for i in range(n_arms):
+        config = arm_config(i)
+        rho = config.planner.tolerance
+        arm = simulated_arm(config)
+        t0 = time.perf_counter()
+        res = commission(config, arm)
+        wall = time.perf_counter() - t0
+        t_opt = optimum(config)
+        final = res.trials[res.final_trial]
+        sat = any(bool(np.any(r.saturated)) for r in arm.runs)
+        kinds = ",".join(r.kind for r in res.trials)
+        print(
+            f"{i:>3} {kinds:<34} {final.path_error / rho:>10.4f} "
+            f"{final.contour_error / rho:>10.4f} {'yes' if sat else 'no':>4} "
+            f"{res.motion_time:>7.3f} {t_opt:>7.3f} {res.motion_time / t_opt:>6.3f} {wall:>9.1f}",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else len(ARMS))

@@ -32,7 +32,9 @@ Measured on the chapter's taught data with simulated servos
   ``tanh(thetad / 1e-3 rad/s)`` (the model's own velocity) being a
   regressor with a free coefficient ``c``; in the saturating model, where
   the loop opens and friction acts directly, as a disturbance fed into the
-  simulation with ``c`` a fitted parameter.  Where the measured joint moves
+  simulation with ``c`` a fitted parameter and the sign of the *measured*
+  speed (a central difference over +-5 ms): in saturation the linear
+  model's velocity is not the joint's.  Where the measured joint moves
   slower than 5 mrad/s (at rest, at a reversal) friction sticks and creeps
   as no Coulomb model predicts; those samples are left out of the residual.
 * **Actuator lag** ``tau`` (a first-order lag on the saturated demand, after
@@ -51,9 +53,15 @@ Measured on the chapter's taught data with simulated servos
   measured on 48 joints (gains +-30 %, lags 0-3 ms), 44 within 3 %, 4 at
   3.2-3.8 % (2-3 ms lags put into the delay), 1 delay a sample short.
 * **Encoder offset** ``b``: a constant added to the measured angle.
-* Viscous friction ``b_v`` cannot be told from ``Kv``: ``thetadd =
-  Kp Kv (u - theta) - (Kv + b_v) thetad``; the fit returns ``Kv + b_v``
-  (and ``Kp Kv / (Kv + b_v)``), which is the servo the compensator sees.
+* Viscous friction ``b_v`` cannot be told from ``Kv`` in the linear
+  model: ``thetadd = Kp Kv (u - theta) - (Kv + b_v) thetad``; the fit
+  returns ``Kv + b_v`` (and ``Kp Kv / (Kv + b_v)``), which is the servo the
+  compensator sees.  While the joint saturates the loop is open and
+  ``b_v thetad`` acts apart from the limit: the saturating model feeds
+  ``c sign + b_v thetad`` (the measured speed's) into the joint with
+  ``b_v`` fitted, and reports the same ``Kv + b_v``.  Unmodelled, it put
+  a 2-3 ms lag and one sample too few into the delay on the data-sheet
+  plan (issue 19).
 
 ``b`` (and ``c`` in the linear model) enter linearly and are eliminated by
 linear least squares inside the residual (variable projection); the gains,
@@ -359,8 +367,8 @@ def identify_joint(
 
 # ----------------------------------------------------------------------------- internals
 #: Parameter vector of the model: ln Kp, ln Kv, lag / t_s, ln limit.
-_KP, _KV, _LAG, _LIMIT, _COULOMB = 0, 1, 2, 3, 4
-_LOWER = np.array([math.log(1e-2), math.log(1e-2), 0.0, math.log(1e-4), -np.inf])
+_KP, _KV, _LAG, _LIMIT, _COULOMB, _VISCOUS = 0, 1, 2, 3, 4, 5
+_LOWER = np.array([math.log(1e-2), math.log(1e-2), 0.0, math.log(1e-4), -np.inf, -np.inf])
 _UPPER_GAIN = math.log(1e5)
 #: Lag [samples] below which the model has none; difference step of the lag [samples].
 _MIN_LAG = 1e-3
@@ -390,13 +398,20 @@ class _Fit:
         self.name = f"joint {joint}"
         self._ud = {}
         self.weight = _in_motion(y, dt)
+        # the saturating model's friction sign from the measured speed: nearly noise-free
+        # where the joint moves (the residual counts only those samples), and right in
+        # saturation, where the linear model's velocity is not the joint's
+        self.speed = _speed(y, dt)
+        self.sign = np.tanh(self.speed / FRICTION_SPEED)
         self.n = int(self.weight.sum())
         if self.n < 8:
             raise IdentificationError(
                 f"{self.name} is not excited: the measured angle never moves faster than "
                 f"{REST_SPEED:g} rad/s"
             )
-        self.upper = np.array([_UPPER_GAIN, _UPPER_GAIN, float(max_delay), _UPPER_GAIN, np.inf])
+        self.upper = np.array(
+            [_UPPER_GAIN, _UPPER_GAIN, float(max_delay), _UPPER_GAIN, np.inf, np.inf]
+        )
 
     # -- model -------------------------------------------------------------------------
     def delayed(self, d):
@@ -411,21 +426,25 @@ class _Fit:
         superposition: the response to ``sign(thetad)`` (the model's own
         velocity, regularised) is a regressor (coefficient ``c``) beside the
         offset.  With a limit the loop opens while the joint saturates, so
-        the friction ``c sign(thetad)`` (``x[_COULOMB]``, the sign from the
-        linear model's velocity) is fed into the saturating model itself and
-        only the offset is a regressor.
+        the friction ``c sign(thetad) + b_v thetad`` (``x[_COULOMB]``,
+        ``x[_VISCOUS]``, the measured speed's) is fed into the saturating
+        model itself and only the offset is a regressor.
         """
         kp, kv = math.exp(x[_KP]), math.exp(x[_KV])
         # a lag below a thousandth of a sample is no lag (and would make the model stiff)
         tau = float(x[_LAG]) * self.dt if x[_LAG] >= _MIN_LAG else 0.0
         ones = np.ones(self.y.shape[0])
         ud = self.delayed(d)
-        resp = jm.joint_response(ud, self.dt, kp, kv, lag=tau)
-        sign = np.tanh(resp.thetad / FRICTION_SPEED)
         if np.isfinite(x[_LIMIT]):
-            limit, push = math.exp(x[_LIMIT]), x[_COULOMB] * sign
+            sign = self.sign
+            # friction acts on the joint directly while the loop is open: Coulomb, and the
+            # viscous term that the linear model folds into Kv (the measured speed's)
+            limit = math.exp(x[_LIMIT])
+            push = x[_COULOMB] * sign + x[_VISCOUS] * self.speed
             resp = jm.joint_response(ud, self.dt, kp, kv, limit, lag=tau, disturbance=push)
             return resp, ones[:, None]
+        resp = jm.joint_response(ud, self.dt, kp, kv, lag=tau)
+        sign = np.tanh(resp.thetad / FRICTION_SPEED)
         fric = jm.disturbance_response(sign, self.dt, kp, kv, lag=tau)
         return resp, np.column_stack([ones, fric])
 
@@ -469,7 +488,12 @@ class _Fit:
 
         # a saturating model is piecewise: a larger difference step beats its switching noise
         step = 1e-4 if _LIMIT in free else 1e-6
-        sol = least_squares(fun, start, bounds=(lo, hi), diff_step=step)
+        # its simulation is the costly one (a sample-by-sample loop while saturated), and
+        # from the warm starts of the delay search a few Gauss-Newton steps reach the optimum
+        # within the noise: on the data-sheet plan (held-out servo arms) the
+        # gains and delays came out the same to 0.1 % as without the cap, in half the time
+        nfev = 8 * (len(idx) + 1) if _LIMIT in free else None
+        sol = least_squares(fun, start, bounds=(lo, hi), diff_step=step, max_nfev=nfev)
         x = x0.copy()
         x[idx] = sol.x
         return _Point(d, x, tuple(free), float(2.0 * sol.cost))
@@ -483,7 +507,7 @@ class _Fit:
                 e = (self.y - resp.theta) * self.weight
                 sse = float(np.sum((e - e.sum() / self.n * self.weight) ** 2))
                 if best is None or sse < best[0]:
-                    best = (sse, np.array([lkp, lkv, 0.0, np.inf, 0.0]))
+                    best = (sse, np.array([lkp, lkv, 0.0, np.inf, 0.0, 0.0]))
         assert best is not None  # the 9 x 9 grid is never empty
         return best[1]
 
@@ -500,11 +524,12 @@ class _Fit:
             x = best.x.copy()
             x[_COULOMB] = self.coulomb(best.x, best.delay)
             x[_LIMIT] = level
-            start = self.optimise(x, (_KP, _KV, _LIMIT, _COULOMB), best.delay)
-            # around the linear fit's delays: saturation moves them by about a sample
-            low, high = max(0, min(best.delay, d0) - 1), min(d0 + 1, self.max_delay)
+            start = self.optimise(x, (_KP, _KV, _LIMIT, _COULOMB, _VISCOUS), best.delay)
+            # the whole delay range again: a linear fit of a saturating log puts the missing
+            # acceleration into the gains and the delay, which can then be off by several
+            # samples (0 against 3 on the data-sheet plan), so its delay is no guide
             sat_best, sat_profile, sat_d0 = self.passes(
-                start.x, (_LIMIT, _COULOMB), high, d_min=low
+                start.x, (_LIMIT, _COULOMB, _VISCOUS), self.max_delay
             )
             resp, _ = self.simulate(sat_best.x, sat_best.delay)
             amax = math.exp(sat_best.x[_LIMIT])
@@ -646,10 +671,19 @@ class _Fit:
             intervals[i] = (low, high)
         resp, a = self.simulate(best.x, best.delay)
         res, coef = self.project(self.y - resp.theta, a)
+        kp, kv = math.exp(best.x[_KP]), math.exp(best.x[_KV])
+        if limit_shown:
+            # the saturating model fits the viscous friction b apart; report the servo the
+            # linear model (and the compensator) sees, Kv + b and Kp Kv / (Kv + b)
+            kv_eff = kv + float(best.x[_VISCOUS])
+            scale = (kp * kv / kv_eff) / kp, kv_eff / kv
+            kp, kv = kp * scale[0], kv_eff
+            intervals[_KP] = tuple(scale[0] * x for x in intervals[_KP])
+            intervals[_KV] = tuple(scale[1] * x for x in intervals[_KV])
         return JointFit(
             joint=self.joint,
-            position_gain=math.exp(best.x[_KP]),
-            velocity_gain=math.exp(best.x[_KV]),
+            position_gain=kp,
+            velocity_gain=kv,
             input_delay=int(best.delay),
             max_joint_accel=math.exp(best.x[_LIMIT]) if limit_shown else None,
             position_gain_interval=intervals[_KP],

@@ -352,7 +352,7 @@ class RigidArm:
 
     @staticmethod
     def _settle(q, target, jd, kp, kv, clip, ff, grav, model, data):
-        """Static equilibrium ``J Kv Kp (target - q) = (1 - ff) g(q)`` (the sag at rest)."""
+        """Return the equilibrium ``J Kv Kp (target - q) = (1 - ff) g(q)`` (the sag at rest)."""
         k = jd * kv * kp
         for _ in range(50):
             g = grav(model, data, q)
@@ -363,7 +363,7 @@ class RigidArm:
         return q
 
     def available_accel(self, run: RigidRun) -> np.ndarray:
-        """The acceleration each joint would have at full drive, in each direction, along a run.
+        """Return the acceleration each joint would have at full drive, per direction, along a run.
 
         Parameters
         ----------

@@ -110,7 +110,7 @@ class ServoArm:
         return tuple(self.robot.input_delay)
 
     def available_accel(self) -> np.ndarray:
-        """True acceleration each joint has in each direction, when it accelerates along its motion.
+        """Return the true acceleration of each joint per direction, accelerating along its motion.
 
         Returns
         -------

@@ -48,7 +48,8 @@ from mk3s_control.io.runlog import RunLog, RunLogError
 
 if TYPE_CHECKING:
     from mk3s_control.config import Config
-    from mk3s_control.models.real_servo import RealServoResponse
+    from mk3s_control.models.real_servo import RealServoResponse, ServoEffects
+    from mk3s_control.params import RobotParams
 
 __all__ = [
     "Arm",
@@ -198,6 +199,25 @@ class SimulatedArm:
         self.robot = config.real_robot_params or config.robot_params
         self.effects = config.real_servo_effects
         self.runs: list[RealServoResponse] = []
+
+    @classmethod
+    def from_params(cls, robot: RobotParams, effects: ServoEffects | None) -> SimulatedArm:
+        """Return the simulated arm of given servos and effects (no configuration).
+
+        Parameters
+        ----------
+        robot : RobotParams
+            The true servos: gains, limits, input delays.
+        effects : ServoEffects or None
+            Their lag, friction and encoder; None for eq. (4) itself.
+
+        Returns
+        -------
+        SimulatedArm
+        """
+        arm = cls.__new__(cls)
+        arm.robot, arm.effects, arm.runs = robot, effects, []
+        return arm
 
     def __call__(self, t: np.ndarray, u: np.ndarray) -> RunLog:
         """Run taught data on the simulated servos.

@@ -76,6 +76,7 @@ from mk3s_control.realarm.measured import (
     available_acceleration,
     carry_correction,
     demand_ratio,
+    drive_limits,
     fit_model,
 )
 
@@ -193,6 +194,8 @@ class CommissionResult:
         The fitted servos.
     available : AvailableAccel
         The estimated accelerations.
+    probe : RunLog or None
+        The limit probe's log (None without the probe).
     converged : bool
         Whether the final trial is within 0.05 rho of its plan and within
         rho of the objective path without saturating.
@@ -209,6 +212,7 @@ class CommissionResult:
     final_trial: int
     model: ServoModel
     available: AvailableAccel
+    probe: RunLog | None
     converged: bool
     provenance: dict = field(default_factory=dict)
 
@@ -420,6 +424,7 @@ def commission(
     *,
     max_trials: int = 8,
     progress: Callable[[CommissionTrial], Any] | None = None,
+    probe: bool = True,
 ) -> CommissionResult:
     """Commission an arm from its data sheet: no saturation, near its own time optimum.
 
@@ -434,6 +439,11 @@ def commission(
         Most trials, >= 3 (safe, identify, one learning step).
     progress : callable, optional, keyword-only
         Called with each :class:`CommissionTrial` as it is measured.
+    probe : bool, keyword-only, default True
+        Run the limit probe after the safe trial (a short run at the path's
+        start that takes each joint to its limit both ways, 15 mrad; not a
+        trial of the path): the drive's limits come from it instead of the
+        data sheet.
 
     Returns
     -------
@@ -460,14 +470,16 @@ def commission(
         raise ParameterError(f"arm must be a callable arm(t, u) -> RunLog, got {arm!r}")
     if isinstance(max_trials, bool) or not isinstance(max_trials, int) or max_trials < 3:
         raise ParameterError(f"max_trials must be a whole number >= 3, got {max_trials!r}")
-    return _Commissioning(config, arm, max_trials, progress).run()
+    return _Commissioning(config, arm, max_trials, progress, bool(probe)).run()
 
 
 class _Commissioning:
     """The state of one commissioning run (see :func:`commission`)."""
 
-    def __init__(self, config, arm, max_trials, progress):
+    def __init__(self, config, arm, max_trials, progress, probe):
         self.config, self.arm, self.max_trials, self.progress = config, arm, max_trials, progress
+        self.probe = probe
+        self.probe_log: RunLog | None = None
         self.rho = config.planner.tolerance
         self.trials: list[CommissionTrial] = []
         self.sent: list[np.ndarray] = []
@@ -552,7 +564,16 @@ class _Commissioning:
             time.perf_counter() - t0,
         )
         model, _ = fit_model(rec.log, ds, 0)
-        avail = available_acceleration(rec.log, model, ds_limits)
+        drive, source = ds_limits, "data sheet"
+        if self.probe:
+            from mk3s_control.realarm.arms import check_log_matches
+            from mk3s_control.realarm.capability import limit_probe
+
+            t, u = limit_probe(safe.q[0], model.robot, sample_time=safe.sample_time)
+            self.probe_log = self.arm(t, u)
+            check_log_matches(self.probe_log, t, u, where="the log of the limit probe")
+            drive, source = drive_limits(self.probe_log, model, ds_limits)
+        avail = available_acceleration(rec.log, model, drive, source)
         limits = avail.limit
         best = None  # (setup, u, trial index, stage config, headroom)
         prev = None  # (setup, learned u) of the last converged stage
@@ -626,6 +647,7 @@ class _Commissioning:
             final_trial=final,
             model=model,
             available=avail,
+            probe=self.probe_log,
             converged=self.converged(final_rec),
             provenance=provenance,
         )

@@ -32,12 +32,15 @@ __all__ = [
     "available_acceleration",
     "carry_correction",
     "demand_ratio",
+    "drive_limits",
     "fit_model",
 ]
 
 #: Uncertainty of the learning law after a fit (issue 10: the gains within 3-5 %, the
 #: delay exact or a sample off, a few ms of lag left in it).
 FITTED_UNCERTAINTY = (0.05, 1, 5e-3)
+#: Fewest samples at the limit per joint and direction for the probe to measure it.
+_PROBE_SAMPLES = 10
 
 
 @dataclass(frozen=True)
@@ -86,7 +89,9 @@ class ServoModel:
     source: str
 
 
-def available_acceleration(log: RunLog, model: ServoModel, data_sheet: tuple) -> AvailableAccel:
+def available_acceleration(
+    log: RunLog, model: ServoModel, data_sheet: tuple, source: str = "data sheet"
+) -> AvailableAccel:
     """Estimate each joint's available acceleration per direction from a linear trial.
 
     Parameters
@@ -96,7 +101,10 @@ def available_acceleration(log: RunLog, model: ServoModel, data_sheet: tuple) ->
     model : ServoModel
         The fitted servos.
     data_sheet : tuple of 3 float
-        The data sheet's limits on the demand [rad/s^2].
+        The drive's limits on the demand [rad/s^2]: the data sheet's, or
+        :func:`drive_limits` of a probe.
+    source : str, default "data sheet"
+        Where ``data_sheet`` came from (for :attr:`AvailableAccel.source`).
 
     Returns
     -------
@@ -137,7 +145,7 @@ def available_acceleration(log: RunLog, model: ServoModel, data_sheet: tuple) ->
     return AvailableAccel(
         up=tuple(up),
         down=tuple(down),
-        source="data sheet's limit less the disturbance seen in the safe trial",
+        source=f"drive limit ({source}) less the disturbance seen along the path in trial 0",
     )
 
 
@@ -282,3 +290,57 @@ def carry_correction(old: TrialSetup, u_old: np.ndarray, new: TrialSetup) -> np.
     for k in range(pn + n_new, new.rows):
         out[k] += delta[min(po + n_old + (k - pn - n_new), old.rows - 1)]
     return out
+
+
+def drive_limits(probe: RunLog, model: ServoModel, data_sheet: tuple) -> tuple[tuple, str]:
+    """Return the drive's acceleration limit per joint from a limit probe at a safe pose.
+
+    Parameters
+    ----------
+    probe : RunLog
+        The log of :func:`~mk3s_control.realarm.capability.limit_probe`'s
+        taught data.
+    model : ServoModel
+        The fitted servos.
+    data_sheet : tuple of 3 float
+        The data sheet's limits [rad/s^2], where the probe measured nothing.
+
+    Returns
+    -------
+    tuple of (tuple of 3 float, str)
+        Per joint the mean of the two directions' median acceleration at
+        the samples the probe held the joint at its limit, plus the fitted
+        Coulomb friction (which opposes the probe's motion both ways), at the
+        probe's pose (the disturbance there, gravity or
+        friction, adds to one direction what it takes from the other), the
+        data sheet's where a direction was not measured; and a line saying
+        which.
+
+    Notes
+    -----
+    :func:`~mk3s_control.realarm.capability.estimate_capability` (helper
+    ``arms``'s) finds the samples at the limit: eq. (4)'s demand against
+    what was achieved.  The median, not a low quantile: the probe holds
+    each joint at its limit for about ``(factor - 1) / Kv`` (133 ms), a
+    plateau the filter's smear (``1 / 60`` s) leaves flat;
+    :func:`available_acceleration` takes the friction off again along the
+    path.
+    """
+    from mk3s_control.realarm.capability import estimate_capability
+
+    robot = model.robot.replace(max_joint_accel=tuple(data_sheet))
+    capability = estimate_capability(probe, robot)
+    out, measured = [], []
+    for j in range(3):
+        sides = []
+        for sign in (1, -1):
+            sel = capability.limited[:, j] == sign
+            if sel.sum() >= _PROBE_SAMPLES:
+                sides.append(float(np.median(sign * capability.achieved[sel, j])))
+        if len(sides) == 2:
+            out.append(float(np.mean(sides)) + model.coulomb_friction[j])
+            measured.append(j + 1)
+        else:
+            out.append(float(data_sheet[j]))
+    which = ", ".join(f"j{j}" for j in measured) or "none"
+    return tuple(out), f"limit probe at the path's start (measured: {which}; else data sheet)"

@@ -203,12 +203,16 @@ def cmd_learn(args: argparse.Namespace) -> int:
 
 def _from_log(args, config, out) -> int:
     from mk3s_control.io.runlog import read_run_log
+    from mk3s_control.realarm.arms import read_taught_csv
     from mk3s_control.realarm.learning import log_shows_saturation
     from mk3s_control.realarm.trial_metrics import learning_metrics
-    from mk3s_control.realarm.trials import learning_step, trial_setup
+    from mk3s_control.realarm.trials import check_log_of_plan, learning_step, trial_setup
 
     run = read_run_log(args.log)
     setup = trial_setup(config)
+    last = out.target / "taught.csv"  # the data the last step here wrote, else the plan's
+    sent = read_taught_csv(last) if last.exists() else None
+    check_log_of_plan(setup, run, sent, where=str(args.log))  # a log of this plan's trial only
     step, t = learning_step(config, run, setup=setup)
     pre = int(round(-run.t[0] / setup.sample_time))
     model = config.robot_params

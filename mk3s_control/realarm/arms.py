@@ -59,6 +59,7 @@ __all__ = [
     "StepArm",
     "StepPending",
     "check_log_matches",
+    "read_taught_csv",
     "simulated_arm",
     "taught_csv",
 ]
@@ -133,7 +134,7 @@ def check_log_matches(
         )
     diff = np.abs(log.u - u)
     if diff.max() > LOG_U_ATOL:
-        k, j = np.unravel_index(int(np.argmax(diff)), diff.shape)
+        k, j = np.argwhere(diff > LOG_U_ATOL)[0]
         raise RunLogError(
             f"{where}: u{j + 1} on row {k + 2} (t = {t[k]:.6g} s) is {log.u[k, j]:.9g} rad, "
             f"the taught data sent {u[k, j]:.9g} rad: it is the log of another trial or plan"
@@ -157,6 +158,33 @@ def taught_csv(t: np.ndarray, u: np.ndarray) -> str:
     from mk3s_control.fileio import csv_text
 
     return csv_text(("t", "u1", "u2", "u3"), [t, *(u[:, j] for j in range(3))])
+
+
+def read_taught_csv(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Read taught data ``t,u1,u2,u3`` as :func:`taught_csv` writes it.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The CSV file.
+
+    Returns
+    -------
+    tuple of (ndarray, ndarray)
+        ``t`` (n,) [s] and ``u`` (n, 3) [rad].
+
+    Raises
+    ------
+    ParameterError
+        If the file cannot be read or is not four numeric columns.
+    """
+    try:
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except (OSError, ValueError) as err:
+        raise ParameterError(f"cannot read taught data {str(path)!r}: {err}") from None
+    if data.shape[1] != 4 or data.shape[0] < 2:
+        raise ParameterError(f"taught data {str(path)!r} must have columns t,u1,u2,u3")
+    return data[:, 0], data[:, 1:]
 
 
 def _checked_input(t, u) -> tuple[np.ndarray, np.ndarray]:

@@ -52,6 +52,7 @@ __all__ = [
     "PREROLL_MARGIN",
     "TrialRecord",
     "TrialSetup",
+    "check_log_of_plan",
     "learning_room",
     "learning_step",
     "real_servo_differs",
@@ -225,6 +226,54 @@ def _log_preroll(setup, log) -> int:
             f"{setup.plan.trajectory.duration:g} s: it must cover the plan"
         )
     return pre
+
+
+def check_log_of_plan(
+    setup: TrialSetup,
+    log: RunLog,
+    sent: tuple[np.ndarray, np.ndarray] | None = None,
+    *,
+    where: str = "the run log",
+) -> None:
+    """Refuse a run log that is not of this plan's trial.
+
+    Parameters
+    ----------
+    setup : TrialSetup
+        The plan (:func:`trial_setup`).
+    log : RunLog
+        The log to learn from.
+    sent : tuple of (ndarray, ndarray), optional
+        ``(t, u)`` of the taught data sent in that trial (the last learning
+        step's ``taught.csv``); default the plan's own taught data (trial
+        0): ``q[0]`` over the log's pre-roll, then the compensator's data,
+        its last row held.
+    where : str, keyword-only
+        How to name the log (its path) in the message.
+
+    Raises
+    ------
+    RunLogError
+        If the log's time base does not fit the plan, or its ``u`` columns
+        are not the data sent (:func:`~mk3s_control.realarm.arms.check_log_matches`;
+        for trial 0 over the log's own length, which may run past the plan).
+
+    Notes
+    -----
+    A log of another plan (or of another trial's data) would make the
+    learning law correct errors the plan never had.
+    """
+    from mk3s_control.realarm.arms import check_log_matches
+
+    if sent is not None:
+        check_log_matches(log, sent[0], sent[1], where=where)
+        return
+    pre = _log_preroll(setup, log)
+    q0 = np.asarray(setup.plan.trajectory.q)[:1]
+    base = np.vstack([np.repeat(q0, pre, axis=0), setup.plan.taught])
+    rows = len(log)
+    base = np.vstack([base, np.repeat(base[-1:], max(0, rows - base.shape[0]), axis=0)])
+    check_log_matches(log, log.t, base[:rows], where=f"{where} (against the plan's taught data)")
 
 
 def learning_step(

@@ -78,10 +78,17 @@ def test_good_values_accepted():
     assert _with_g(0.25).planner.gain_uncertainty == 0.25
 
 
-def test_needs_the_auto_headroom():
-    c = _with_g(0.1).replace_key("planner.accel_headroom", 1.5)
-    with pytest.raises(ConfigError, match=r"planner\.gain_uncertainty.*accel_headroom"):
-        plan_experiment(c)
+@pytest.mark.slow
+@pytest.mark.parametrize("headroom", [1.5])
+def test_combines_with_any_headroom(headroom):
+    """A numeric (or no) headroom is where the box's limits start; the box still holds."""
+    c = _with_g(0.05).replace_key("planner.accel_headroom", headroom)
+    res = plan_experiment(c)
+    assert res.check is not None and res.check.ok  # every servo of the box, in closed loop
+    start = 1.5 if headroom == 1.5 else 1.0
+    planned = np.asarray(res.planning_robot.max_joint_accel)
+    # the limits never rise above where the headroom put them
+    assert np.all(planned <= np.asarray(c.servo.max_joint_accel) / start * (1 + 1e-12))
 
 
 def test_gain_box_is_every_joint_corner_combination():

@@ -426,11 +426,9 @@ def _plan_proposed(config: Config, path: ObjectivePath) -> tuple:
     rho = p.tolerance
     g = gain_uncertainty(config)
     auto = p.accel_headroom == "auto"
-    if g is not None and not auto:
-        raise ConfigError(
-            'planner.gain_uncertainty needs planner.accel_headroom = "auto" (the closed-loop '
-            f"check on the gain box), got accel_headroom = {p.accel_headroom!r}"
-        )
+    # with a gain box any headroom is where the limits start: the box's closed-loop check
+    # lowers them further wherever a servo of the box would saturate (issue 19)
+    refine_accel = auto or (g is not None and g > 0)
     limits = planning_limits(config)
     target = rho
     servos = servo_variants(config)
@@ -456,7 +454,7 @@ def _plan_proposed(config: Config, path: ObjectivePath) -> tuple:
         compensator=config.compensator.kind,
         poles=config.poles,
         constraints=config.planner_params,
-        refine_accel=auto,
+        refine_accel=refine_accel,
         refine_speed=p.speed_headroom == "auto",
         refine_error=auto or p.error_budget == "auto",
         error_target=target,

@@ -183,7 +183,10 @@ class PlannerConfig:
     ``v_t``.  ``error_budget`` reserves a share of ``rho`` for the servo's
     error (see :mod:`mk3s_control.closedloop.experiment`).  ``gain_uncertainty = g``
     makes the plan hold for every servo whose gains lie within ``[1 - g, 1 +
-    g]`` times ``[servo]``'s, joint by joint (:mod:`mk3s_control.closedloop.robust`).
+    g]`` times ``[servo]``'s, joint by joint (:mod:`mk3s_control.closedloop.robust`),
+    with any ``accel_headroom``: a number (or ``"none"``) is where the limits
+    start, and the box's closed-loop check lowers them where a servo of the
+    box would saturate.
     """
 
     method: str = key("proposed", "choice", "", "trajectory planner", choices=METHODS)

@@ -93,7 +93,13 @@ def cmd_commission(args: argparse.Namespace) -> int:
     from mk3s_control.config import load_config
     from mk3s_control.fileio import check_writable, prepare_output_folder
     from mk3s_control.outputs.commission import COMMISSION_FILES, commission_files
-    from mk3s_control.realarm.arms import CommandArm, StepArm, StepPending, simulated_arm
+    from mk3s_control.realarm.arms import (
+        Arm,
+        CommandArm,
+        StepArm,
+        StepPending,
+        simulated_arm,
+    )
     from mk3s_control.realarm.commission import commission
     from mk3s_control.reporting.commission_page import write_commission_page
 
@@ -103,6 +109,7 @@ def cmd_commission(args: argparse.Namespace) -> int:
         args.output, COMMISSION_FILES, command="commission", force=args.force
     )
     folder = check_writable(args.output)
+    arm: Arm
     if args.step:
         arm = StepArm(folder)
     elif args.arm_cmd is not None:

@@ -612,7 +612,10 @@ class _Commissioning:
                     if fit is not None:
                         model = refit
                 t1 = time.perf_counter()
-                u = self.learn_step(setup, rec, model, limits)
+                try:
+                    u = self.learn_step(setup, rec, model, limits)
+                except PlanningError:
+                    break  # the plan leaves the learning no room: the stage fails
                 t_plan = time.perf_counter() - t1
                 kind = "learn"
             if stage_ok:

@@ -13,7 +13,11 @@ to 3 ms, Coulomb friction, a quantized, noisy encoder.  Their true limit
 in the direction of motion is the drive's less the Coulomb friction, and
 the optimum is taken at that.
 
-Run: python benchmarks/bench_commission.py [n_arms]
+The rigid-body arm (helper ``arms``'s, pinocchio; ``--rigid``) takes minutes a
+run; its true limits are the least, along the safe trial, of what full drive
+gives per direction (``RigidArm.available_accel``).
+
+Run: python benchmarks/bench_commission.py [n_arms] [--rigid]
 """
 
 from __future__ import annotations
@@ -56,42 +60,86 @@ def arm_config(index: int):
     return c.replace_key("real_servo.noise_seed", index)
 
 
-def optimum(config) -> float:
-    """Time-optimal motion [s] at the arm's true limits (drive less friction)."""
+def _row(name, config, arm, limits, runs_of) -> None:
+    """Commission one arm and print its row; ``limits`` are its true ones."""
     from mk3s_control.closedloop.experiment import plan_experiment
 
+    rho = config.planner.tolerance
+    t0 = time.perf_counter()
+    try:
+        res = commission(config, arm)
+    except Exception as err:  # a benchmark row, not a test: say why and go on
+        print(f"{name:>8} failed: {type(err).__name__}: {err}", flush=True)
+        return
+    wall = time.perf_counter() - t0
     path = plan_experiment(config.replace_key("planner.accel_headroom", "none")).path
-    real = config.real_robot_params or config.robot_params
-    fric = config.real_servo_effects.coulomb_friction
-    limits = tuple(a - c for a, c in zip(real.max_joint_accel, fric, strict=True))
-    robot = config.robot_params.replace(max_joint_accel=limits)
-    return time_optimal(path, robot, config.planner_params).duration
-
-
-def main(n_arms: int = len(ARMS)) -> None:
-    """Commission the first ``n_arms`` test arms and print the table."""
+    robot = config.robot_params.replace(max_joint_accel=tuple(limits))
+    t_opt = time_optimal(path, robot, config.planner_params).duration
+    final = res.trials[res.final_trial]
+    runs = runs_of()
+    trial_runs = [r for i, r in enumerate(runs) if not (res.probe is not None and i == 1)]
+    sat = any(bool(np.any(r.saturated)) for r in trial_runs)
+    kinds = ",".join(r.kind for r in res.trials)
     print(
-        f"{'arm':>3} {'trials':<34} {'plan [rho]':>10} {'path [rho]':>10} {'sat':>4} "
+        f"{name:>8} {kinds:<34} {final.path_error / rho:>10.4f} "
+        f"{final.contour_error / rho:>10.4f} {'yes' if sat else 'no':>4} "
+        f"{res.motion_time:>7.3f} {t_opt:>7.3f} {res.motion_time / t_opt:>6.3f} {wall:>9.1f}",
+        flush=True,
+    )
+
+
+def main(n_arms: int = len(ARMS), rigid: bool = False) -> None:
+    """Commission the test arms and print the table.
+
+    ``n_arms`` of this file's arms, two of helper ``arms``'s random servo arms
+    (seeds 1, 2) and, with ``rigid``, the rigid-body arm (light, heavy).
+    """
+    from mk3s_control.realarm.arms import SimulatedArm
+    from mk3s_control.realarm.servo_arms import random_servo_arm
+
+    print(
+        f"{'arm':>8} {'trials':<34} {'plan [rho]':>10} {'path [rho]':>10} {'sat':>4} "
         f"{'T [s]':>7} {'T* [s]':>7} {'T/T*':>6} {'wall [s]':>9}"
     )
+    ds = default_config()
     for i in range(n_arms):
         config = arm_config(i)
-        rho = config.planner.tolerance
         arm = simulated_arm(config)
-        t0 = time.perf_counter()
-        res = commission(config, arm)
-        wall = time.perf_counter() - t0
-        t_opt = optimum(config)
-        final = res.trials[res.final_trial]
-        sat = any(bool(np.any(r.saturated)) for r in arm.runs)
-        kinds = ",".join(r.kind for r in res.trials)
-        print(
-            f"{i:>3} {kinds:<34} {final.path_error / rho:>10.4f} "
-            f"{final.contour_error / rho:>10.4f} {'yes' if sat else 'no':>4} "
-            f"{res.motion_time:>7.3f} {t_opt:>7.3f} {res.motion_time / t_opt:>6.3f} {wall:>9.1f}",
-            flush=True,
-        )
+        real = config.real_robot_params
+        fric = config.real_servo_effects.coulomb_friction
+        limits = [a - c for a, c in zip(real.max_joint_accel, fric, strict=True)]
+        _row(f"table {i}", config, arm, limits, lambda arm=arm: arm.runs)
+    for seed in (1, 2):
+        true = random_servo_arm(seed)
+        sim = SimulatedArm.from_params(true.robot, true.effects)
+        limits = true.available_accel().min(axis=1)
+        _row(f"random {seed}", ds, sim, limits, lambda sim=sim: sim.runs)
+    if rigid:
+        from mk3s_control.realarm.rigid_arm import rigid_arm
+
+        for payload in ("light", "heavy"):
+            body = rigid_arm(payload)
+            runs: list = []
+
+            def arm(t, u, body=body, runs=runs):
+                run = body.run(t, u)
+                runs.append(run)
+                return run.log
+
+            probe = body.run(*_probe_data(ds))
+            limits = np.nanmin(body.available_accel(probe), axis=(0, 2))
+            _row(payload, ds, arm, limits, lambda runs=runs: runs)
+
+
+def _probe_data(config):
+    """Taught data that holds the path's start (the rigid arm's limits are read along it)."""
+    from mk3s_control.realarm.commission import commission_setup, safe_config
+
+    setup = commission_setup(safe_config(config))
+    u = setup.held(setup.base)
+    return setup.times(u.shape[0]), u
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else len(ARMS))
+    args = [a for a in sys.argv[1:] if a != "--rigid"]
+    main(int(args[0]) if args else len(ARMS), rigid="--rigid" in sys.argv)

@@ -282,16 +282,17 @@ def test_commission_step_mode_over_two_steps(tmp_path, capsys):
     config = load_config(cfg)
     arm = SimulatedArm(config)
     sent = np.loadtxt(out / "trial-0" / "taught.csv", delimiter=",", skiprows=1)
+    # a log of the wrong data is refused in one line, exit 2, before any work on it
+    write_run_log(out / "trial-0" / "log.csv", RunLog(sent[:, 0], sent[:, 1:] + 1e-3, sent[:, 1:]))
+    assert main(["commission", str(cfg), "-o", str(out), "--step", "-q"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "another trial or plan" in err and "\n" not in err
     write_run_log(out / "trial-0" / "log.csv", arm(sent[:, 0], sent[:, 1:]))
     assert main(["commission", str(cfg), "-o", str(out), "--step", "-q"]) == 0
     assert "trial 1: send" in capsys.readouterr().out  # the limit probe's data
     probe = np.loadtxt(out / "trial-1" / "taught.csv", delimiter=",", skiprows=1)
     assert probe.shape[1] == 4 and not (out / "commissioned.toml").exists()
-    # a log of the wrong data is refused in one line, exit 2
-    write_run_log(out / "trial-1" / "log.csv", RunLog(sent[:, 0], sent[:, 1:], sent[:, 1:]))
-    assert main(["commission", str(cfg), "-o", str(out), "--step", "-q"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "another trial or plan" in err and "\n" not in err
+    assert not arm.runs[0].saturated.any()  # the safe trial, on the arm of the config
 
 
 def test_commission_refuses_bad_arguments():

@@ -150,3 +150,14 @@ def __getattr__(name: str) -> object:
 
         return commission
     raise AttributeError(f"module 'mk3s_control' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    """List the package's names, the lazy exports included.
+
+    Returns
+    -------
+    list of str
+        The module's globals and ``commission``.
+    """
+    return sorted(set(globals()) | {"commission"})

@@ -11,7 +11,9 @@ Method
 * **Demand**: the servo's acceleration command of eq. (4),
   ``z = Kv (Kp (u(t - d t_s) - theta) - thetad)``, with the fitted (or
   data-sheet) ``Kp``, ``Kv`` and delay ``d``, and ``theta``, ``thetad`` from
-  the measured angle.
+  the measured angle, averaged over each held sample interval (theta at its
+  middle, thetad its difference) and then over the two intervals around a
+  sample, as the centred second difference averages the acceleration.
 * **Achieved**: the second difference of the measured angle
   (:func:`mk3s_control.realarm.demand_limit.second_difference`) after a
   zero-phase low-pass (:func:`~mk3s_control.realarm.demand_limit.lowpass`,
@@ -21,16 +23,19 @@ Method
 * **Limited**: a sample shows the joint at its limit in a direction when the
   demand exceeds half the data-sheet limit (``ASKED``), and asks for more
   than was achieved, less the slow gap a disturbance leaves (gravity sag,
-  friction: the median of ``z - a`` over 0.5 s windows of the samples
-  below ``ASKED``), by a margin
-  (``max(0.1 a_sheet, 5 sd)``, ``sd`` the noise of the achieved acceleration
+  friction: the median of ``z - a`` over the samples below ``ASKED``, for
+  each direction of motion apart), by a margin
+  (``max(0.2 a_sheet, 5 sd)``, ``sd`` the noise of the achieved acceleration
   estimated from the log), the achieved acceleration has the demand's sign,
-  and it stays so for ``MIN_RUN`` samples; the first and last ``2 / w_c``
-  of each run are dropped (the filter's smear).  At those samples the
+  and it stays so for a run of samples; the first and last ``3 / w_c`` of
+  each run are dropped (the zero-phase filter smears a jump of the
+  acceleration over about that), and a run must keep ``MIN_RUN`` samples.  At those samples the
   achieved acceleration *is* the available one, along the path.
 * **Statement** per joint and direction: ``"measured"`` (limited on at least
-  ``MIN_SAMPLES`` samples; the value is the 10 % quantile of the achieved
-  acceleration there, the worst the path met, with its spread); ``"lower
+  ``MIN_SAMPLES`` samples; the value is the smallest over the runs of the
+  run's median achieved acceleration: the worst the path met, each run's
+  median robust to the noise and to what is left of the smear at its
+  ends); ``"lower
   bound"`` (never limited: the arm achieved at least the largest
   acceleration it was asked for, which is no limit); ``"not excited"``.
 
@@ -46,6 +51,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.signal
 from numpy.typing import ArrayLike
 
 from mk3s_control import validation as v
@@ -56,14 +62,17 @@ from mk3s_control.realarm.demand_limit import lowpass, second_difference
 
 __all__ = ["AccelEstimate", "Capability", "estimate_capability", "limit_probe"]
 
-#: Fewest consecutive limited samples for a run to count (before trimming).
+#: Gap between demand and achieved acceleration, as a share of the data-sheet limit, above
+#: which a sample counts as limited.  Short of the limit, eq. (4)'s servos with friction
+#: and a lag left gaps of up to 0.09 rad/s^2 (0.125 of 0.72) on the data-sheet plan, where
+#: the demand changes by a sample's jerk; at the limit the gap is 0.3-1 rad/s^2.
+MARGIN = 0.2
+#: Fewest limited samples a run must keep after its ends are trimmed.
 MIN_RUN = 10
 #: Fewest limited samples for a "measured" statement.
-MIN_SAMPLES = 10
+MIN_SAMPLES = 20
 #: Share of the data-sheet limit a demand must exceed for the sample to count as asking for it.
 ASKED = 0.5
-#: Quantile of the achieved acceleration at limited samples that is reported.
-QUANTILE = 0.1
 _DIRECTIONS = ("positive", "negative")
 
 
@@ -79,7 +88,7 @@ class AccelEstimate:
         ``"positive"`` or ``"negative"`` (the sign of the acceleration).
     value : float or None
         Available acceleration magnitude [rad/s^2]: for ``"measured"`` the
-        10 % quantile at the limited samples, for ``"lower bound"`` the
+        smallest run median at the limited samples, for ``"lower bound"`` the
         largest achieved, None when not excited.
     kind : str
         ``"measured"``, ``"lower bound"`` or ``"not excited"``.
@@ -162,7 +171,12 @@ class Capability:
 
 
 def estimate_capability(
-    log: RunLog, robot: RobotParams, *, offset: ArrayLike = 0.0, cutoff: float = 60.0
+    log: RunLog,
+    robot: RobotParams,
+    *,
+    offset: ArrayLike = 0.0,
+    actuator_lag: ArrayLike = 0.0,
+    cutoff: float = 60.0,
 ) -> Capability:
     """Estimate, per joint and direction, the acceleration the arm has, from a run log.
 
@@ -179,6 +193,12 @@ def estimate_capability(
         Encoder offset [rad] to take off the measured angle (the fit's
         :attr:`~mk3s_control.realarm.identify.JointFit.offset`): an offset
         ``b`` shifts the demand by ``Kp Kv b``.
+    actuator_lag : float or array_like, shape (3,), keyword-only, default 0
+        The drive's lag [s] (the fit's
+        :attr:`~mk3s_control.realarm.identify.JointFit.actuator_lag`): the
+        achieved acceleration follows the demand through it, which opens a
+        gap of ``tau dz/dt`` (0.14 rad/s^2 at 1.6 ms on the data-sheet plan)
+        that is no limit; the demand is passed through the same lag.
     cutoff : float, keyword-only, default 60
         Cut-off of the low-pass before the second difference [rad/s].
 
@@ -208,22 +228,37 @@ def estimate_capability(
     y = lowpass(log.theta - off, wc, dt)
     n = y.shape[0]
     achieved = np.column_stack([second_difference(y[:, j], dt) for j in range(3)])
-    thetad = np.gradient(y, dt, axis=0)
     kp, kv = np.asarray(robot.position_gain), np.asarray(robot.velocity_gain)
     ud = np.empty_like(log.u)
     for j, d in enumerate(robot.input_delay):
         ud[:, j] = (
             np.concatenate([np.full(d, log.u[0, j]), log.u[: n - d, j]]) if d else log.u[:, j]
         )
-    demand = kv * (kp * (ud - y) - thetad)
-    trim = max(1, math.ceil(1.0 / (wc * dt)))
+    # the demand averaged as the centred second difference averages the acceleration: over
+    # each held interval (u held, theta and thetad at the interval's middle), then over the
+    # two intervals around the sample.  Within one interval the demand drifts by
+    # Kv (Kp thetad + thetadd) t_s (0.09 rad/s^2 at 0.4 rad/s), as much as a margin.
+    mid = kv * (kp * (ud[:-1] - 0.5 * (y[1:] + y[:-1])) - np.diff(y, axis=0) / dt)
+    mid = np.vstack([mid, mid[-1:]])
+    demand = np.vstack([mid[:1], 0.5 * (mid[1:] + mid[:-1])])
+    tau = np.broadcast_to(v.finite_array("actuator_lag", actuator_lag), (3,))
+    for j in range(3):
+        if tau[j] > 0:  # the drive follows the demand with its lag (exact for held steps)
+            alpha = 1.0 - math.exp(-dt / float(tau[j]))
+            zi = [(1.0 - alpha) * demand[0, j]]
+            demand[:, j] = scipy.signal.lfilter([alpha], [1.0, alpha - 1.0], demand[:, j], zi=zi)[
+                0
+            ]
+    trim = max(1, math.ceil(3.0 / (wc * dt)))
     limited = np.zeros((n, 3), dtype=int)
     estimates = []
     for j in range(3):
         noise = _noise(log.theta[:, j], y[:, j], wc, dt)
         sheet = float(robot.max_joint_accel[j])
-        margin = max(0.1 * sheet, 5.0 * noise)
-        gap = demand[:, j] - achieved[:, j] - _baseline(demand[:, j], achieved[:, j], sheet, dt)
+        margin = max(MARGIN * sheet, 5.0 * noise)
+        speed = np.gradient(y[:, j], dt)
+        base = _baseline(demand[:, j], achieved[:, j], speed, sheet)
+        gap = demand[:, j] - achieved[:, j] - base
         for side, sign in enumerate((1.0, -1.0)):
             z, a = sign * demand[:, j], sign * achieved[:, j]
             flag = (sign * gap > margin) & (a > 0) & (z > ASKED * sheet)
@@ -238,7 +273,7 @@ def _statement(joint, direction, z, a, mask, noise) -> AccelEstimate:
     if count >= MIN_SAMPLES:
         vals = a[mask]
         return AccelEstimate(
-            joint, direction, float(np.quantile(vals, QUANTILE)), "measured", count,
+            joint, direction, _worst_run(a, mask), "measured", count,
             float(np.std(vals)), noise,
         )  # fmt: skip
     asked = z > 5.0 * noise
@@ -248,29 +283,24 @@ def _statement(joint, direction, z, a, mask, noise) -> AccelEstimate:
     return AccelEstimate(joint, direction, None, "not excited", count, 0.0, noise)
 
 
-def _baseline(z, a, sheet, dt) -> np.ndarray:
-    """Return the slow part of ``z - a`` where the joint is far from its limit.
+def _baseline(z, a, speed, sheet) -> np.ndarray:
+    """Return the gap ``z - a`` a disturbance leaves where the joint is far from its limit.
 
     A disturbance the drive does not cancel (gravity sag, friction) opens a
-    gap between demand and achieved acceleration that is no limit; it
-    changes with the pose, slowly.  Its median over 0.5 s windows of the
-    samples far from the limit, interpolated over the others.
+    gap between demand and achieved acceleration that is no limit.
+    Friction's part flips with the direction of motion: the median of the
+    gap over the samples far from the limit (``|z| < ASKED a_sheet``), for
+    each sign of the measured speed apart; each sample takes its own sign's.
+    (Medians over shorter windows, to follow gravity along the path, were
+    tried and interpolated badly across long stretches at the limit.)
     """
+    out = np.zeros_like(z)
     calm = np.abs(z) < ASKED * sheet
-    if not calm.any():
-        return np.zeros_like(z)
-    idx = np.flatnonzero(calm)
-    gap = (z - a)[idx]
-    width = max(1, round(0.5 / dt))
-    centres, values = [], []
-    for start in range(0, len(z), width):
-        sel = (idx >= start) & (idx < start + width)
+    for moving in (speed >= 0, speed < 0):
+        sel = calm & moving
         if sel.sum() >= 10:
-            centres.append(float(np.median(idx[sel])))
-            values.append(float(np.median(gap[sel])))
-    if not centres:
-        return np.full_like(z, float(np.median(gap)))
-    return np.interp(np.arange(len(z)), centres, values)
+            out[moving] = float(np.median((z - a)[sel]))
+    return out
 
 
 def _noise(raw, smooth, wc, dt) -> float:
@@ -280,12 +310,18 @@ def _noise(raw, smooth, wc, dt) -> float:
     return sigma * wc**2 * math.sqrt(wc * dt / math.pi)
 
 
+def _worst_run(a, mask) -> float:
+    """The smallest, over the runs of ``mask``, of the median of ``a`` in the run."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(int), [0]])))
+    return float(min(np.median(a[i:k]) for i, k in zip(edges[::2], edges[1::2], strict=True)))
+
+
 def _runs(flag, min_run, trim) -> np.ndarray:
     """``flag`` kept only in runs of at least ``min_run`` samples, ``trim`` off each end."""
     out = np.zeros_like(flag)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], flag.astype(int), [0]])))
     for start, stop in zip(edges[::2], edges[1::2], strict=True):
-        if stop - start >= min_run and stop - start > 2 * trim:
+        if stop - start - 2 * trim >= min_run:
             out[start + trim : stop - trim] = True
     return out
 
@@ -295,8 +331,9 @@ def limit_probe(
     robot: RobotParams,
     *,
     sample_time: float = 1e-3,
-    factor: float = 3.0,
-    hold: float = 0.4,
+    factor: float = 1.5,
+    bang: float = 0.2,
+    hold: float = 0.3,
     pre_roll: float = 0.3,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Taught data that asks each joint, in each direction, for a bit more than its limit.
@@ -311,9 +348,11 @@ def limit_probe(
     sample_time : float, keyword-only, default 1e-3
         [s].
     factor : float, keyword-only, default 1.5
-        The bang's initial demand as a multiple of the data-sheet limit, > 1.
-    hold : float, keyword-only, default 0.4
-        Time each step is held [s].
+        The acceleration asked, as a multiple of the data-sheet limit, > 1.
+    bang : float, keyword-only, default 0.2
+        Duration of each bang [s].
+    hold : float, keyword-only, default 0.3
+        Time at rest between the moves [s].
     pre_roll : float, keyword-only, default 0.3
         Time at rest at the pose first [s].
 
@@ -322,9 +361,9 @@ def limit_probe(
     t : ndarray, shape (n,)
         Time base [s], from 0.
     u : ndarray, shape (n, 3)
-        Taught data [rad]: per joint a step of ``factor a_max / (Kp Kv)``
-        away from the pose, back, the same the other way, back; one joint
-        at a time.
+        Taught data [rad]: one joint at a time, a bang-bang move of
+        ``+-factor a_max`` away from the pose and the same back, each held
+        at rest for ``hold``.
 
     Raises
     ------
@@ -333,27 +372,36 @@ def limit_probe(
 
     Notes
     -----
-    Under eq. (4) a step ``Delta`` from rest demands ``Kp Kv Delta`` at
-    once; the demand then falls as the joint moves, staying above ``a_max``
-    for about ``(factor - 1) / Kv`` s (33 ms at ``Kv = 15``, factor 1.5).
-    Each joint moves by ``factor a_max / (Kp Kv)`` (5 mrad at the data
-    sheet), a safe excursion.
+    The reference ``theta_r`` accelerates at ``A = factor a_max`` for
+    ``bang``, decelerates for ``bang`` (then at rest ``A bang^2`` away: 43
+    mrad at the data sheet's 0.72 rad/s^2, factor 1.5, 0.2 s), and returns
+    the same way; the taught data is eq. (4)'s inverse ``u = theta_r +
+    thetad_r / Kp + thetadd_r / (Kp Kv)``.  A joint whose limit is below
+    ``A`` falls behind and stays at its limit through each bang, in both
+    directions, from rest.
     """
     q0 = v.finite_array("pose", pose)
     if q0.shape != (3,):
         raise ParameterError(f"pose must have shape (3,), got {q0.shape}")
     dt = v.sample_time("sample_time", sample_time)
-    if not factor > 1 or not math.isfinite(factor):
+    if not (isinstance(factor, (int, float)) and math.isfinite(factor) and factor > 1):
         raise ParameterError(f"factor must be a finite number > 1, got {factor!r}")
+    nb = max(2, round(v.positive_scalar("bang", bang) / dt))
     nh = max(2, round(v.positive_scalar("hold", hold) / dt))
     npre = max(1, math.ceil(v.positive_scalar("pre_roll", pre_roll) / dt - 1e-9))
     kp, kv = np.asarray(robot.position_gain), np.asarray(robot.velocity_gain)
-    step = factor * np.asarray(robot.max_joint_accel, float) / (kp * kv)
+    amax = np.asarray(robot.max_joint_accel, float)
     rows = [np.repeat(q0[None], npre, axis=0)]
     for j in range(3):
-        for sign in (1.0, -1.0):
-            away = q0.copy()
-            away[j] += sign * step[j]
-            rows += [np.repeat(away[None], nh, axis=0), np.repeat(q0[None], nh, axis=0)]
+        big = factor * amax[j]
+        acc = np.concatenate(
+            [np.full(nb, big), np.full(nb, -big), np.zeros(nh)]
+            + [np.full(nb, -big), np.full(nb, big), np.zeros(nh)]
+        )
+        vel = np.concatenate([[0.0], np.cumsum(acc) * dt])[:-1]
+        pos = np.concatenate([[0.0], np.cumsum(vel * dt + 0.5 * acc * dt**2)])[:-1]
+        block = np.repeat(q0[None], acc.shape[0], axis=0)
+        block[:, j] += pos + vel / kp[j] + acc / (kp[j] * kv[j])
+        rows.append(block)
     u = np.vstack(rows)
     return np.arange(u.shape[0]) * dt, u

@@ -309,9 +309,9 @@ def drive_limits(probe: RunLog, model: ServoModel, data_sheet: tuple) -> tuple[t
     -------
     tuple of (tuple of 3 float, str)
         Per joint the mean of the two directions' median acceleration at
-        the samples the probe held the joint at its limit, plus the fitted
-        Coulomb friction (which opposes the probe's motion both ways), at the
-        probe's pose (the disturbance there, gravity or
+        the samples the probe held the joint at its limit (its bang-bang
+        moves accelerate with the friction against them and brake with it,
+        so the median is the drive's own), at the probe's pose (the disturbance there, gravity or
         friction, adds to one direction what it takes from the other), the
         data sheet's where a direction was not measured; and a line saying
         which.
@@ -321,10 +321,9 @@ def drive_limits(probe: RunLog, model: ServoModel, data_sheet: tuple) -> tuple[t
     :func:`~mk3s_control.realarm.capability.estimate_capability` (helper
     ``arms``'s) finds the samples at the limit: eq. (4)'s demand against
     what was achieved.  The median, not a low quantile: the probe holds
-    each joint at its limit for about ``(factor - 1) / Kv`` (133 ms), a
-    plateau the filter's smear (``1 / 60`` s) leaves flat;
-    :func:`available_acceleration` takes the friction off again along the
-    path.
+    each joint at its limit through each bang (0.2 s), a plateau the
+    filter's smear (``1 / 60`` s) leaves flat; :func:`available_acceleration`
+    takes the friction off along the path.
     """
     from mk3s_control.realarm.capability import estimate_capability
 
@@ -338,7 +337,7 @@ def drive_limits(probe: RunLog, model: ServoModel, data_sheet: tuple) -> tuple[t
             if sel.sum() >= _PROBE_SAMPLES:
                 sides.append(float(np.median(sign * capability.achieved[sel, j])))
         if len(sides) == 2:
-            out.append(float(np.mean(sides)) + model.coulomb_friction[j])
+            out.append(float(np.mean(sides)))
             measured.append(j + 1)
         else:
             out.append(float(data_sheet[j]))

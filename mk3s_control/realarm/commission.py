@@ -31,21 +31,25 @@ plan's samples, then ``[simulation] settle_time`` of the last row held.
    margin of 1.47 (2.1 for gains within 15 %).
 2. **identify**: the servo is fitted to the safe trial's log
    (:func:`~mk3s_control.realarm.identify.identify_servos`: gains, delay,
-   lag and friction as nuisances), and the acceleration the arm actually
-   has is estimated per direction along the path from the demand the
-   fitted servo asked for and what it achieved
-   (:func:`available_acceleration`).  The path is re-planned with the
+   lag and friction as nuisances).  A *limit probe* (not a trial of the
+   path: :func:`~mk3s_control.realarm.capability.limit_probe`, bang-bang
+   moves of about 40 mrad at the path's start, one joint at a time) takes
+   each joint to its limit both ways, and gives the drive's limit
+   (:func:`~mk3s_control.realarm.measured.drive_limits`); the acceleration
+   the arm has along the path is that less the disturbance the safe trial
+   showed (:func:`~mk3s_control.realarm.measured.available_acceleration`:
+   measured acceleration against the fitted servo's demand).  The path is re-planned with the
    fitted servo at the estimated limits, with the smallest headroom the
    learning law needs (:func:`plan_headroom`: the compensator's data on the
-   fitted model demands at most :data:`DEMAND_TARGETS` ``[0]`` of the
-   limit, below the law's own margin of 0.95), and run.
+   fitted model demands at most :data:`DEMAND_TARGETS` ``[0]`` = 0.88 of
+   the limit, below the law's own margin of 0.95), and run.
 3. **learn**: :func:`~mk3s_control.realarm.learning.next_taught_data` on
    the fitted model (its delay, lag and friction, the uncertainty left
    after the fit) until the trial runs within :data:`CONVERGED_SHARE` of
    ``0.05 rho`` of its plan.
 4. **retime**: the path planned again at the next, tighter target of
-   :data:`DEMAND_TARGETS` (shorter), started from the last plan's learned
-   correction carried over along the path (:func:`carry_correction`), and
+   :data:`DEMAND_TARGETS` (0.93, then 0.95: shorter), started from the last plan's learned
+   correction carried over along the path (:func:`~mk3s_control.realarm.measured.carry_correction`), and
    learned; a stage that saturates, or does not converge within the trials
    left, is dropped and the last converged stage is the result.
 
@@ -54,8 +58,12 @@ motion time then converges by construction: the stages' headrooms are
 fixed), or after ``max_trials`` trials.
 
 Saturation is judged from the log on the fitted model
-(:func:`~mk3s_control.realarm.learning.log_shows_saturation`'s estimate,
-as a peak ratio); a simulated arm's own flags are in its runs.
+(:func:`~mk3s_control.realarm.measured.demand_ratio`: the learning law's
+estimate of the demand, as a peak ratio to the estimated limit); a
+simulated arm's own flags are in its runs.  Measured on six eq. (4) test
+arms (``benchmarks/bench_commission.py``): 4-5 trials, none saturating,
+within 0.02-0.04 rho of the plan, 1.05-1.08 times the time optimum at the
+arms' true limits.
 """
 
 from __future__ import annotations

@@ -48,8 +48,9 @@ plan's samples, then ``[simulation] settle_time`` of the last row held.
    after the fit) until the trial runs within :data:`CONVERGED_SHARE` of
    ``0.05 rho`` of its plan.
 4. **retime**: the path planned again at the next, tighter target of
-   :data:`DEMAND_TARGETS` (0.93, then 0.95: shorter), started from the last plan's learned
-   correction carried over along the path (:func:`~mk3s_control.realarm.measured.carry_correction`), and
+   :data:`DEMAND_TARGETS` (0.93, then 0.95: shorter), started from the
+   last plan's learned correction carried over along the path
+   (:func:`~mk3s_control.realarm.measured.carry_correction`), and
    learned; a stage that saturates, or does not converge within the trials
    left, is dropped and the last converged stage is the result.
 
@@ -665,6 +666,6 @@ class _Commissioning:
 
 
 def _data_sheet_uncertainty() -> ModelUncertainty:
-    from mk3s_control.realarm.learning import DATA_SHEET
+    from mk3s_control.realarm.learning import DATA_SHEET  # noqa: PLC0415
 
     return DATA_SHEET

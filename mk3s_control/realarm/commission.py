@@ -666,6 +666,6 @@ class _Commissioning:
 
 
 def _data_sheet_uncertainty() -> ModelUncertainty:
-    from mk3s_control.realarm.learning import DATA_SHEET  # noqa: PLC0415
+    from mk3s_control.realarm.learning import DATA_SHEET
 
     return DATA_SHEET

@@ -328,3 +328,23 @@ def test_learn_refuses_a_log_of_another_plan(tmp_path, capsys):
     assert code == 2
     assert "another trial or plan" in err and "\n" not in err
     assert not (tmp_path / "o" / "taught.csv").exists()
+
+
+# ------------------------------------------------------------------------ the limit probe
+@pytest.mark.parametrize("seed", [2])  # limits 0.66-0.69 rad/s^2, below the data sheet's
+def test_probe_finds_the_drive_limit(seed):
+    """The probe's limit is the drive's, within 4 % (the friction's share and the noise)."""
+    from mk3s_control.realarm.capability import limit_probe
+    from mk3s_control.realarm.learning import DATA_SHEET
+    from mk3s_control.realarm.measured import ServoModel, drive_limits
+    from mk3s_control.realarm.servo_arms import random_servo_arm
+
+    true = random_servo_arm(seed)
+    ds = default_config().robot_params
+    # the model the commissioning would have after the fit: the true servo
+    model = ServoModel(true.robot, (0.0,) * 3, true.effects.coulomb_friction, DATA_SHEET, "true")
+    q0 = np.array([0.0, 0.6, -1.2])
+    t, u = limit_probe(q0, true.robot, sample_time=DT)
+    limits, source = drive_limits(true(t, u), model, ds.max_joint_accel)
+    assert "j1, j2, j3" in source
+    np.testing.assert_allclose(limits, true.robot.max_joint_accel, rtol=0.04)

@@ -11,7 +11,9 @@ The arm is one of (:mod:`mk3s_control.realarm.arms`):
   ``DIR/trial-K/log.csv`` and writes ``DIR/trial-(K+1)/taught.csv`` (the
   first call writes ``DIR/trial-0/taught.csv``), so the arm's files can be
   carried by hand; the logs in DIR are the state, and the command resumes
-  from them.
+  from them.  ``trial-1`` is the limit probe's data (short bang-bang moves
+  at the path's start that take each joint to its limit), not a trial of
+  the path.
 
 When the commissioning ends, DIR gets (atomically) ``commissioned.toml``,
 ``taught.csv``, ``trajectory.csv``, ``trials.csv`` and the report page

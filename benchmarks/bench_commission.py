@@ -77,7 +77,7 @@ def _row(name, config, arm, limits, runs_of) -> None:
     t_opt = time_optimal(path, robot, config.planner_params).duration
     final = res.trials[res.final_trial]
     runs = runs_of()
-    trial_runs = [r for i, r in enumerate(runs) if not (res.probe is not None and i == 1)]
+    trial_runs = [r for i, r in enumerate(runs) if not (res.probe is not None and 1 <= i <= 3)]
     sat = any(bool(np.any(r.saturated)) for r in trial_runs)
     kinds = ",".join(r.kind for r in res.trials)
     print(

@@ -209,7 +209,7 @@ def _optimum(config, arm):
 def _check_done(config, res, runs, true_arm):
     """Issue 19's done criteria on one commissioning of a simulated arm."""
     rho = config.planner.tolerance
-    trial_runs = [r for i, r in enumerate(runs) if i != 1]  # run 1 is the limit probe
+    trial_runs = [r for i, r in enumerate(runs) if i not in (1, 2, 3)]  # the limit probes
     assert len(res.trials) <= 8
     assert len(trial_runs) == len(res.trials)
     assert not any(r.saturated.any() for r in trial_runs)
@@ -289,7 +289,7 @@ def test_commission_step_mode_over_two_steps(tmp_path, capsys):
     assert "another trial or plan" in err and "\n" not in err
     write_run_log(out / "trial-0" / "log.csv", arm(sent[:, 0], sent[:, 1:]))
     assert main(["commission", str(cfg), "-o", str(out), "--step", "-q"]) == 0
-    assert "trial 1: send" in capsys.readouterr().out  # the limit probe's data
+    assert "trial 1: send" in capsys.readouterr().out  # the first limit probe's data
     probe = np.loadtxt(out / "trial-1" / "taught.csv", delimiter=",", skiprows=1)
     assert probe.shape[1] == 4 and not (out / "commissioned.toml").exists()
     assert not arm.runs[0].saturated.any()  # the safe trial, on the arm of the config
@@ -345,6 +345,6 @@ def test_probe_finds_the_drive_limit(seed):
     model = ServoModel(true.robot, (0.0,) * 3, true.effects.coulomb_friction, DATA_SHEET, "true")
     q0 = np.array([0.0, 0.6, -1.2])
     t, u = limit_probe(q0, true.robot, sample_time=DT)
-    limits, source = drive_limits(true(t, u), model, ds.max_joint_accel)
+    limits, source = drive_limits([true(t, u)], model, ds.max_joint_accel)
     assert "j1, j2, j3" in source
     np.testing.assert_allclose(limits, true.robot.max_joint_accel, rtol=0.04)

@@ -33,7 +33,8 @@ plan's samples, then ``[simulation] settle_time`` of the last row held.
    (:func:`~mk3s_control.realarm.identify.identify_servos`: gains, delay,
    lag and friction as nuisances).  A *limit probe* (not a trial of the
    path: :func:`~mk3s_control.realarm.capability.limit_probe`, bang-bang
-   moves of about 40 mrad at the path's start, one joint at a time) takes
+   moves of about 40 mrad at the path's start, middle and end, one joint
+   at a time) takes
    each joint to its limit both ways, and gives the drive's limit
    (:func:`~mk3s_control.realarm.measured.drive_limits`); the acceleration
    the arm has along the path is that less the disturbance the safe trial
@@ -87,6 +88,7 @@ from mk3s_control.realarm.measured import (
     demand_ratio,
     drive_limits,
     fit_model,
+    model_room,
 )
 
 if TYPE_CHECKING:
@@ -105,7 +107,6 @@ __all__ = [
     "CommissionTrial",
     "commission",
     "commission_setup",
-    "model_room",
     "plan_headroom",
     "safe_config",
 ]
@@ -204,7 +205,7 @@ class CommissionResult:
     available : AvailableAccel
         The estimated accelerations.
     probe : RunLog or None
-        The limit probe's log (None without the probe).
+        The first limit probe's log (None without the probes).
     converged : bool
         Whether the final trial is within 0.05 rho of its plan and within
         rho of the objective path without saturating.
@@ -313,52 +314,6 @@ def _with_model(config: Config, model: ServoModel, limits: tuple) -> Config:
     return out.replace_key("planner.error_budget", 0.05)
 
 
-def model_room(setup: TrialSetup, model: ServoModel, limits: tuple) -> np.ndarray:
-    """Peak demand of a plan's compensator data on the fitted model, per joint limit.
-
-    Parameters
-    ----------
-    setup : TrialSetup
-        The plan on the trials' time base.
-    model : ServoModel
-        The fitted servos (gains, delays, lag, friction).
-    limits : tuple of 3 float
-        The estimated limits [rad/s^2].
-
-    Returns
-    -------
-    ndarray, shape (3,)
-        ``(max |Kv (Kp (u - theta) - thetad)| + c) / limit`` per joint over
-        the trial's data (both ends of every sample, the fitted delay and
-        lag, no limit), ``c`` the fitted Coulomb friction the drive supplies
-        on top.
-
-    Notes
-    -----
-    :func:`~mk3s_control.realarm.trials.learning_room` with the fitted lag
-    and friction, on the fast joint model
-    (:func:`~mk3s_control.models.joint_model.joint_response`): the demand of
-    eq. (4) against constraint (5).
-    """
-    from mk3s_control.models import joint_model as jm
-
-    u = setup.held(setup.base)
-    r = model.robot
-    out = np.empty(3)
-    for j in range(3):
-        resp = jm.joint_response(
-            u[:, j],
-            setup.sample_time,
-            r.position_gain[j],
-            r.velocity_gain[j],
-            lag=model.actuator_lag[j],
-            delay=r.input_delay[j],
-        )
-        peak = max(np.abs(resp.demand).max(), np.abs(resp.demand_end).max())
-        out[j] = (peak + model.coulomb_friction[j]) / limits[j]
-    return out
-
-
 def plan_headroom(
     config: Config, model: ServoModel, limits: tuple, target: float
 ) -> tuple[float, TrialSetup]:
@@ -449,10 +404,10 @@ def commission(
     progress : callable, optional, keyword-only
         Called with each :class:`CommissionTrial` as it is measured.
     probe : bool, keyword-only, default True
-        Run the limit probe after the safe trial (a short run at the path's
-        start that takes each joint to its limit both ways, 15 mrad; not a
-        trial of the path): the drive's limits come from it instead of the
-        data sheet.
+        Run the limit probes after the safe trial (short runs at the path's
+        start, middle and end that take each joint to its limit both ways,
+        about 40 mrad; not trials of the path): the drive's limits come from
+        them instead of the data sheet.
 
     Returns
     -------
@@ -578,10 +533,15 @@ class _Commissioning:
             from mk3s_control.realarm.arms import check_log_matches
             from mk3s_control.realarm.capability import limit_probe
 
-            t, u = limit_probe(safe.q[0], model.robot, sample_time=safe.sample_time)
-            self.probe_log = self.arm(t, u)
-            check_log_matches(self.probe_log, t, u, where="the log of the limit probe")
-            drive, source = drive_limits(self.probe_log, model, ds_limits)
+            n = len(safe.plan.trajectory)
+            logs = []
+            for k in (0, n // 2, n - 1):  # the path's start, middle and end
+                pose = np.asarray(safe.plan.trajectory.q)[k]
+                t, u = limit_probe(pose, model.robot, sample_time=safe.sample_time)
+                logs.append(self.arm(t, u))
+                check_log_matches(logs[-1], t, u, where="the log of a limit probe")
+            self.probe_log = logs[0]
+            drive, source = drive_limits(logs, model, ds_limits)
         avail = available_acceleration(rec.log, model, drive, source)
         limits = avail.limit
         best = None  # (setup, u, trial index, stage config, headroom)

@@ -34,6 +34,7 @@ __all__ = [
     "demand_ratio",
     "drive_limits",
     "fit_model",
+    "model_room",
 ]
 
 #: Uncertainty of the learning law after a fit (issue 10: the gains within 3-5 %, the
@@ -292,29 +293,28 @@ def carry_correction(old: TrialSetup, u_old: np.ndarray, new: TrialSetup) -> np.
     return out
 
 
-def drive_limits(probe: RunLog, model: ServoModel, data_sheet: tuple) -> tuple[tuple, str]:
-    """Return the drive's acceleration limit per joint from a limit probe at a safe pose.
+def drive_limits(probes: list, model: ServoModel, data_sheet: tuple) -> tuple[tuple, str]:
+    """Return the drive's acceleration limit per joint from limit probes at safe poses.
 
     Parameters
     ----------
-    probe : RunLog
-        The log of :func:`~mk3s_control.realarm.capability.limit_probe`'s
-        taught data.
+    probes : list of RunLog
+        The logs of :func:`~mk3s_control.realarm.capability.limit_probe`'s
+        taught data, one a pose.
     model : ServoModel
         The fitted servos.
     data_sheet : tuple of 3 float
-        The data sheet's limits [rad/s^2], where the probe measured nothing.
+        The data sheet's limits [rad/s^2], where the probes measured nothing.
 
     Returns
     -------
     tuple of (tuple of 3 float, str)
-        Per joint the mean of the two directions' median acceleration at
-        the samples the probe held the joint at its limit (its bang-bang
-        moves accelerate with the friction against them and brake with it,
-        so the median is the drive's own), at the probe's pose (the disturbance there, gravity or
-        friction, adds to one direction what it takes from the other), the
-        data sheet's where a direction was not measured; and a line saying
-        which.
+        Per joint the least, over the poses and the two directions, of the
+        median acceleration at the samples the probe held the joint at its
+        limit (its bang-bang moves accelerate with the friction against them
+        and brake with it, so on a friction-only joint the median is the
+        drive's own); the data sheet's where a joint was not measured both
+        ways at every pose; and a line saying which.
 
     Notes
     -----
@@ -322,24 +322,76 @@ def drive_limits(probe: RunLog, model: ServoModel, data_sheet: tuple) -> tuple[t
     ``arms``'s) finds the samples at the limit: eq. (4)'s demand against
     what was achieved.  The median, not a low quantile: the probe holds
     each joint at its limit through each bang (0.2 s), a plateau the
-    filter's smear (``1 / 60`` s) leaves flat; :func:`available_acceleration`
-    takes the friction off along the path.
+    filter's smear (``1 / 60`` s) leaves flat.  Where gravity takes part of
+    the drive's torque the limit depends on the pose and the direction:
+    the least over the poses is the worst the path is likely to meet;
+    :func:`available_acceleration` takes the disturbance off along the path.
     """
     from mk3s_control.realarm.capability import estimate_capability
 
     robot = model.robot.replace(max_joint_accel=tuple(data_sheet))
-    capability = estimate_capability(probe, robot)
+    caps = [estimate_capability(p, robot) for p in probes]
     out, measured = [], []
     for j in range(3):
         sides = []
-        for sign in (1, -1):
-            sel = capability.limited[:, j] == sign
-            if sel.sum() >= _PROBE_SAMPLES:
-                sides.append(float(np.median(sign * capability.achieved[sel, j])))
-        if len(sides) == 2:
-            out.append(float(np.mean(sides)))
+        for cap in caps:
+            for sign in (1, -1):
+                sel = cap.limited[:, j] == sign
+                if sel.sum() >= _PROBE_SAMPLES:
+                    sides.append(float(np.median(sign * cap.achieved[sel, j])))
+        if len(sides) == 2 * len(caps):
+            out.append(min(sides))
             measured.append(j + 1)
         else:
             out.append(float(data_sheet[j]))
     which = ", ".join(f"j{j}" for j in measured) or "none"
-    return tuple(out), f"limit probe at the path's start (measured: {which}; else data sheet)"
+    return tuple(out), (
+        f"limit probes at the path's start, middle and end (measured: {which}; else the "
+        "data sheet)"
+    )
+
+
+def model_room(setup: TrialSetup, model: ServoModel, limits: tuple) -> np.ndarray:
+    """Peak demand of a plan's compensator data on the fitted model, per joint limit.
+
+    Parameters
+    ----------
+    setup : TrialSetup
+        The plan on the trials' time base.
+    model : ServoModel
+        The fitted servos (gains, delays, lag, friction).
+    limits : tuple of 3 float
+        The estimated limits [rad/s^2].
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        ``(max |Kv (Kp (u - theta) - thetad)| + c) / limit`` per joint over
+        the trial's data (both ends of every sample, the fitted delay and
+        lag, no limit), ``c`` the fitted Coulomb friction the drive supplies
+        on top.
+
+    Notes
+    -----
+    :func:`~mk3s_control.realarm.trials.learning_room` with the fitted lag
+    and friction, on the fast joint model
+    (:func:`~mk3s_control.models.joint_model.joint_response`): the demand of
+    eq. (4) against constraint (5).
+    """
+    from mk3s_control.models import joint_model as jm
+
+    u = setup.held(setup.base)
+    r = model.robot
+    out = np.empty(3)
+    for j in range(3):
+        resp = jm.joint_response(
+            u[:, j],
+            setup.sample_time,
+            r.position_gain[j],
+            r.velocity_gain[j],
+            lag=model.actuator_lag[j],
+            delay=r.input_delay[j],
+        )
+        peak = max(np.abs(resp.demand).max(), np.abs(resp.demand_end).max())
+        out[j] = (peak + model.coulomb_friction[j]) / limits[j]
+    return out

@@ -233,6 +233,11 @@ def test_commission_meets_the_done_criteria(seed):
     assert res.trials[0].kind == "safe" and res.trials[1].kind == "identify"
 
 
+def last_trial(toml_text: str) -> str:
+    """The trial that ran the final taught data, as commissioned.toml's header says."""
+    return toml_text.split("(trial ", 1)[1].split(" ", 1)[0]
+
+
 REAL_SERVO = """
 [real_servo]
 position_gain = [13.5, 17.0, 13.0]
@@ -263,10 +268,10 @@ def test_commission_command_writes_its_folder(tmp_path, capsys):
     with open(out / "trials.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert rows[0]["kind"] == "safe" and len(rows) <= 8
-    assert all(r["saturated"] == "0" for r in rows)
+    final = [r for r in rows if r["trial"] == last_trial(text)][0]
+    assert final["saturated"] == "0"  # the estimate; the API tests check the arm's own flags
     rho = config.planner.tolerance
-    last = rows[-1]
-    assert float(last["path_error_m"]) <= 0.05 * rho
+    assert float(final["path_error_m"]) <= 0.05 * rho
     taught = np.loadtxt(out / "taught.csv", delimiter=",", skiprows=1)
     assert taught[0, 0] <= -PREROLL_TIME + 1e-9  # the pre-roll is in it
     assert (out / "trajectory.csv").exists() and (out / "commission.pdf").exists()

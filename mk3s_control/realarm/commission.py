@@ -49,7 +49,7 @@ plan's samples, then ``[simulation] settle_time`` of the last row held.
    after the fit) until the trial runs within :data:`CONVERGED_SHARE` of
    ``0.05 rho`` of its plan.
 4. **retime**: the path planned again at the next, tighter target of
-   :data:`DEMAND_TARGETS` (0.93, then 0.95: shorter), started from the
+   :data:`DEMAND_TARGETS` (0.93, then 0.94: shorter), started from the
    last plan's learned correction carried over along the path
    (:func:`~mk3s_control.realarm.measured.carry_correction`), and
    learned; a stage that saturates, or does not converge within the trials
@@ -119,7 +119,7 @@ SAFE_SPEED_FRACTION = 0.5
 PREROLL_TIME = 0.3
 #: Peak demand of a stage's compensator data on the fitted model, as a share of the
 #: estimated limit: the first re-plan, then the retimed ones (below the learning law's 0.95).
-DEMAND_TARGETS = (0.88, 0.93, 0.95)
+DEMAND_TARGETS = (0.88, 0.93, 0.94)
 #: A stage has converged when its trial is within this share of 0.05 rho of the plan.
 CONVERGED_SHARE = 0.8
 #: Peak estimated demand over the estimated limit above which a trial counts as saturated.

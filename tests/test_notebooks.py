@@ -26,8 +26,9 @@ CELL_TIMEOUT = 600
 #: CPU time, not wall time, so that a loaded machine does not fail the test; on an idle
 #: machine the wall time is at most about the CPU time (issue 14: notebook 02 under 30 s).
 #: Notebook 05 (issue 10 item 6) plans two robust gain boxes, its bulk: measured at 27 CPU s;
-#: with issue 19's commissioning run (identification of a 16 s log, about 20 CPU s) 51 CPU s.
-CPU_BUDGET_S = {"02_compensator_pole_choices.ipynb": 30.0, "05_real_servos.ipynb": 80.0}
+#: with issue 19's commissioning run on the rigid-body arm (pinocchio; identification of a
+#: 16 s log, 8 runs of the arm) 90 CPU s.
+CPU_BUDGET_S = {"02_compensator_pole_choices.ipynb": 30.0, "05_real_servos.ipynb": 120.0}
 
 
 def test_notebooks_found():

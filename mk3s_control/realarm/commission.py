@@ -63,9 +63,10 @@ Saturation is judged from the log on the fitted model
 (:func:`~mk3s_control.realarm.measured.demand_ratio`: the learning law's
 estimate of the demand, as a peak ratio to the estimated limit); a
 simulated arm's own flags are in its runs.  Measured on six eq. (4) test
-arms (``benchmarks/bench_commission.py``): 4-5 trials, none saturating,
-within 0.02-0.04 rho of the plan, 1.05-1.08 times the time optimum at the
-arms' true limits.
+arms and the rigid-body arm, light and heavy
+(``benchmarks/bench_commission.py``): 4-5 trials, none saturating, within
+0.02-0.04 rho of the plan, 1.07-1.09 times the time optimum at the arms'
+true limits.
 """
 
 from __future__ import annotations

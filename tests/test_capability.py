@@ -1,10 +1,10 @@
 """Available acceleration per joint and direction (mk3s_control.realarm.capability).
 
-Held against the test arms' true values: for the servo arms of eq. (4) the limit less the
-Coulomb friction, a_max - c, when the acceleration is along the motion (a_max + c braking); for the rigid arm pinocchio's acceleration at full drive at
-the same samples.  Tolerance on the servo arms 0.03 rad/s^2: the viscous friction b |thetad|
-(b <= 0.05 1/s, |thetad| <= 0.35 rad/s on the plan) lowers the truth by up to 0.018 along
-the path, the filtered second difference adds ~0.005 of noise and the lag's smear.
+Held against the test arms' true values.  For the servo arms of eq. (4): a_max - c when
+the acceleration is along the motion, a_max + c braking.  For the rigid arm: pinocchio's
+acceleration at full drive at the same samples.  Tolerance on the servo arms 0.03 rad/s^2:
+the viscous friction b |thetad| (b <= 0.05 1/s, |thetad| <= 0.35 rad/s on the plan) moves
+the truth by up to 0.018 along the path, the filtered second difference adds ~0.005 of noise.
 """
 
 import functools

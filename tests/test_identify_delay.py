@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from mk3s_control.io.runlog import RunLog
-from mk3s_control.realarm.identify import identify_servos
+from mk3s_control.realarm.identify import identify_joint, identify_servos
 from mk3s_control.realarm.servo_arms import random_servo_arm
 
 
@@ -35,7 +35,10 @@ def check(arm, fit):
     np.testing.assert_allclose(fit.position_gain, arm.position_gain, rtol=0.01)
 
 
-@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize(
+    "seed",
+    [1, pytest.param(2, marks=pytest.mark.slow)],  # slow: ~15 s, delays 0, 2, 1
+)
 def test_a_lag_free_servos_delay_is_exact(seed):
     t, u = taught("headroom")
     arm = random_servo_arm(seed, lag=False)
@@ -52,6 +55,21 @@ def test_a_lag_free_servos_delay_is_exact_on_the_saturating_data_sheet_plan(seed
     assert any(j.max_joint_accel is not None for j in fit.joints)
 
 
+def test_an_encoder_offset_on_one_joint_is_fitted_and_stays_out_of_its_gains_and_delay():
+    t, u = taught("headroom")
+    arm = random_servo_arm(2, lag=False)
+    log = arm(t, u)
+    j = 2
+    plain = identify_joint(log.u[:, j], log.theta[:, j], log.sample_time, joint=3)
+    shifted = identify_joint(log.u[:, j], log.theta[:, j] - 1e-3, log.sample_time, joint=3)
+    # the offset enters the model linearly and is projected out: the same fit, rounding only
+    assert shifted.input_delay == plain.input_delay == arm.input_delay[j]
+    assert shifted.position_gain == pytest.approx(plain.position_gain, rel=1e-6)
+    assert shifted.velocity_gain == pytest.approx(plain.velocity_gain, rel=1e-6)
+    assert shifted.offset - plain.offset == pytest.approx(-1e-3, abs=1e-9)
+
+
+@pytest.mark.slow  # two fits of three joints, ~30 s
 def test_an_encoder_offset_is_fitted_and_stays_out_of_the_gains_and_the_delay():
     t, u = taught("headroom")
     arm = random_servo_arm(2, lag=False)

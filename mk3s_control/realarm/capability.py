@@ -191,11 +191,11 @@ def estimate_capability(
         scale of the margin).
     offset : float or array_like, shape (3,), keyword-only, default 0
         Encoder offset [rad] to take off the measured angle (the fit's
-        :attr:`~mk3s_control.realarm.identify.JointFit.offset`): an offset
+        :attr:`~mk3s_control.realarm.servo_fit.JointFit.offset`): an offset
         ``b`` shifts the demand by ``Kp Kv b``.
     actuator_lag : float or array_like, shape (3,), keyword-only, default 0
         The drive's lag [s] (the fit's
-        :attr:`~mk3s_control.realarm.identify.JointFit.actuator_lag`): the
+        :attr:`~mk3s_control.realarm.servo_fit.JointFit.actuator_lag`): the
         achieved acceleration follows the demand through it, which opens a
         gap of ``tau dz/dt`` (0.14 rad/s^2 at 1.6 ms on the data-sheet plan)
         that is no limit; the demand is passed through the same lag.
@@ -311,7 +311,7 @@ def _noise(raw, smooth, wc, dt) -> float:
 
 
 def _worst_run(a, mask) -> float:
-    """The smallest, over the runs of ``mask``, of the median of ``a`` in the run."""
+    """Return the smallest, over the runs of ``mask``, of the median of ``a`` in the run."""
     edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(int), [0]])))
     return float(min(np.median(a[i:k]) for i, k in zip(edges[::2], edges[1::2], strict=True)))
 

@@ -32,9 +32,8 @@ Measured on the chapter's taught data with simulated servos
   ``tanh(thetad / 1e-3 rad/s)`` (the model's own velocity) being a
   regressor with a free coefficient ``c``; in the saturating model, where
   the loop opens and friction acts directly, as a disturbance fed into the
-  simulation with ``c`` a fitted parameter and the sign of the *measured*
-  speed (a central difference over +-5 ms): in saturation the linear
-  model's velocity is not the joint's.  Where the measured joint moves
+  simulation with ``c`` fitted and the *measured* speed's sign (+-5 ms
+  central difference).  Where the measured joint moves
   slower than 5 mrad/s (at rest, at a reversal) friction sticks and creeps
   as no Coulomb model predicts; those samples are left out of the residual.
 * **Actuator lag** ``tau`` (a first-order lag on the saturated demand, after
@@ -53,15 +52,10 @@ Measured on the chapter's taught data with simulated servos
   measured on 48 joints (gains +-30 %, lags 0-3 ms), 44 within 3 %, 4 at
   3.2-3.8 % (2-3 ms lags put into the delay), 1 delay a sample short.
 * **Encoder offset** ``b``: a constant added to the measured angle.
-* Viscous friction ``b_v`` cannot be told from ``Kv`` in the linear
-  model: ``thetadd = Kp Kv (u - theta) - (Kv + b_v) thetad``; the fit
-  returns ``Kv + b_v`` (and ``Kp Kv / (Kv + b_v)``), which is the servo the
-  compensator sees.  While the joint saturates the loop is open and
-  ``b_v thetad`` acts apart from the limit: the saturating model feeds
-  ``c sign + b_v thetad`` (the measured speed's) into the joint with
-  ``b_v`` fitted, and reports the same ``Kv + b_v``.  Unmodelled, it put
-  a 2-3 ms lag and one sample too few into the delay on the data-sheet
-  plan (issue 19).
+* Viscous friction ``b_v``: the fit returns ``Kv + b_v`` and ``Kp Kv /
+  (Kv + b_v)``, the servo the compensator sees.  In saturation (loop open)
+  ``b_v thetad`` is fed in with ``c``, ``b_v`` fitted (else a 3-sample
+  delay became 2 and a 2.7 ms lag on the data-sheet plan, issue 19).
 
 ``b`` (and ``c`` in the linear model) enter linearly and are eliminated by
 linear least squares inside the residual (variable projection); the gains,
@@ -87,8 +81,18 @@ saturating** when (a) one of them fits better by a likelihood ratio
 (b) after the limit, the gains, the friction, the delay and the lag have
 been fitted again with the saturating model, that model still beats the
 linear one by the same margin with its limit active (the demand beyond
-it) on at least 3 samples.  Only then is the limit identified; otherwise
-the log says nothing about the limit and ``max_joint_accel`` is None.
+it) on at least 3 samples.  The saturating fit starts from the better of
+the linear fit and a start from the log alone (the limit at the measured
+acceleration's 99th percentile, the gains on a grid): a linear fit of a
+much-saturated log has the wrong gains (Kv 7 against 15 on the
+data-sheet plan), from which the fit found a false optimum.  It searches
+the whole delay range again, and claims a lag only when its likelihood
+ratio, counted over the residuals' correlation time (independent samples
+``N / L``, ``L`` a quarter of the Newey-West bandwidth), passes 6.63:
+otherwise a 1-sample delay came out as none and a 0.99-sample lag.  Only
+then is the limit identified; otherwise the log says nothing about the
+limit and ``max_joint_accel`` is None.  The log-alone start also detects
+saturation the linear fit's ladder misses (Kp 2.2 against 15).
 
 Intervals and refusals
 ----------------------
@@ -120,8 +124,9 @@ from mk3s_control import validation as v
 from mk3s_control.exceptions import ParameterError
 from mk3s_control.io.runlog import RunLog
 from mk3s_control.models import joint_model as jm
-from mk3s_control.params import RobotParams
-from mk3s_control.realarm.lsq_stats import hac_covariance
+from mk3s_control.realarm.demand_limit import lowpass, second_difference
+from mk3s_control.realarm.lsq_stats import hac_covariance, newey_west_bandwidth
+from mk3s_control.realarm.servo_fit import JointFit, ServoFit
 
 __all__ = ["IdentificationError", "JointFit", "ServoFit", "identify_joint", "identify_servos"]
 
@@ -145,114 +150,6 @@ _SSE = attrgetter("sse")
 
 class IdentificationError(ParameterError):
     """A servo parameter cannot be identified from the log (too little excitation)."""
-
-
-@dataclass(frozen=True)
-class JointFit:
-    """The fitted servo of one joint.
-
-    Attributes
-    ----------
-    joint : int
-        Joint number, 1-3.
-    position_gain, velocity_gain : float
-        ``Kp``, ``Kv`` of eq. (4) [1/s].
-    input_delay : int
-        Pure input delay [samples].
-    max_joint_accel : float or None
-        Acceleration limit [rad/s^2]; None when the log does not show the
-        joint saturating.
-    position_gain_interval, velocity_gain_interval : tuple of float
-        95 % intervals ``(low, high)`` [1/s].
-    input_delay_interval : tuple of int
-        The delays the log cannot tell from the best one (95 %) [samples].
-    max_joint_accel_interval : tuple of float or None
-        95 % interval of the limit [rad/s^2].
-    residual_rms : float
-        RMS of measured minus fitted angle [rad].
-    actuator_lag : float
-        Nuisance: fitted lag ``tau`` on the demand [s].
-    coulomb_friction : float
-        Nuisance: fitted Coulomb deceleration ``c`` [rad/s^2].
-    offset : float
-        Nuisance: encoder offset ``b`` [rad].
-    """
-
-    joint: int
-    position_gain: float
-    velocity_gain: float
-    input_delay: int
-    max_joint_accel: float | None
-    position_gain_interval: tuple[float, float]
-    velocity_gain_interval: tuple[float, float]
-    input_delay_interval: tuple[int, int]
-    max_joint_accel_interval: tuple[float, float] | None
-    residual_rms: float
-    actuator_lag: float
-    coulomb_friction: float
-    offset: float
-
-
-@dataclass(frozen=True)
-class ServoFit:
-    """The fitted servos of the three joints.
-
-    Attributes
-    ----------
-    joints : tuple of JointFit
-        One per joint, in order.
-    sample_time : float
-        Sample time of the log [s].
-    """
-
-    joints: tuple[JointFit, ...]
-    sample_time: float
-
-    @property
-    def position_gain(self) -> tuple:
-        """``Kp`` per joint [1/s]."""
-        return tuple(j.position_gain for j in self.joints)
-
-    @property
-    def velocity_gain(self) -> tuple:
-        """``Kv`` per joint [1/s]."""
-        return tuple(j.velocity_gain for j in self.joints)
-
-    @property
-    def input_delay(self) -> tuple:
-        """Input delay per joint [samples]."""
-        return tuple(j.input_delay for j in self.joints)
-
-    @property
-    def max_joint_accel(self) -> tuple:
-        """Identified limit per joint [rad/s^2], None where not identified."""
-        return tuple(j.max_joint_accel for j in self.joints)
-
-    def robot_params(self, base: RobotParams) -> RobotParams:
-        """Return ``base`` with the fitted gains and (where identified) limits.
-
-        Parameters
-        ----------
-        base : RobotParams
-            The configuration's robot (link lengths, rated speeds, and the
-            limits the log does not show).
-
-        Returns
-        -------
-        RobotParams
-            ``position_gain``, ``velocity_gain``, ``input_delay`` and the
-            identified entries of ``max_joint_accel`` replaced.
-        """
-        limits = tuple(
-            b if f is None else f
-            for b, f in zip(base.max_joint_accel, self.max_joint_accel, strict=True)
-        )
-        return base.replace(
-            position_gain=self.position_gain,
-            velocity_gain=self.velocity_gain,
-            max_joint_accel=limits,
-            input_delay=self.input_delay,
-        )
 
 
 def identify_servos(
@@ -398,9 +295,7 @@ class _Fit:
         self.name = f"joint {joint}"
         self._ud = {}
         self.weight = _in_motion(y, dt)
-        # the saturating model's friction sign from the measured speed: nearly noise-free
-        # where the joint moves (the residual counts only those samples), and right in
-        # saturation, where the linear model's velocity is not the joint's
+        # the saturating model's friction from the measured speed (right in saturation)
         self.speed = _speed(y, dt)
         self.sign = np.tanh(self.speed / FRICTION_SPEED)
         self.n = int(self.weight.sum())
@@ -409,9 +304,7 @@ class _Fit:
                 f"{self.name} is not excited: the measured angle never moves faster than "
                 f"{REST_SPEED:g} rad/s"
             )
-        self.upper = np.array(
-            [_UPPER_GAIN, _UPPER_GAIN, float(max_delay), _UPPER_GAIN, np.inf, np.inf]
-        )
+        self.upper = np.array([_UPPER_GAIN] * 2 + [max_delay, _UPPER_GAIN] + [np.inf] * 2)
 
     # -- model -------------------------------------------------------------------------
     def delayed(self, d):
@@ -437,8 +330,6 @@ class _Fit:
         ud = self.delayed(d)
         if np.isfinite(x[_LIMIT]):
             sign = self.sign
-            # friction acts on the joint directly while the loop is open: Coulomb, and the
-            # viscous term that the linear model folds into Kv (the measured speed's)
             limit = math.exp(x[_LIMIT])
             push = x[_COULOMB] * sign + x[_VISCOUS] * self.speed
             resp = jm.joint_response(ud, self.dt, kp, kv, limit, lag=tau, disturbance=push)
@@ -474,7 +365,7 @@ class _Fit:
         resp, a = self.simulate(x, d)
         return float(self.project(self.y - resp.theta, a)[1][1])
 
-    def optimise(self, x0, free, d) -> _Point:
+    def optimise(self, x0, free, d, capped=True) -> _Point:
         """Least squares over the entries ``free`` of the full vector ``x0`` at delay ``d``."""
         x0 = np.array(x0, dtype=float)
         idx = list(free)
@@ -488,11 +379,8 @@ class _Fit:
 
         # a saturating model is piecewise: a larger difference step beats its switching noise
         step = 1e-4 if _LIMIT in free else 1e-6
-        # its simulation is the costly one (a sample-by-sample loop while saturated), and
-        # from the warm starts of the delay search a few Gauss-Newton steps reach the optimum
-        # within the noise: on the data-sheet plan (held-out servo arms) the
-        # gains and delays came out the same to 0.1 % as without the cap, in half the time
-        nfev = 8 * (len(idx) + 1) if _LIMIT in free else None
+        # the costly simulation: from warm starts 8 Jacobians gave the same gains to 0.1 %
+        nfev = 8 * (len(idx) + 1) if _LIMIT in free and capped else None
         sol = least_squares(fun, start, bounds=(lo, hi), diff_step=step, max_nfev=nfev)
         x = x0.copy()
         x[idx] = sol.x
@@ -518,16 +406,23 @@ class _Fit:
         best, profile, d0 = self.passes(self.grid_start(), (), self.max_delay)
         limit = False
         level = self.saturation_level(best)
+        grid = self.sat_grid(best)
+        starts = (
+            [grid]
+            if self.lr(best.sse, np.sum(self.residual(grid, best.delay) ** 2)) > LR_SATURATION
+            else []
+        )
         if level is not None:
-            # the log shows saturation: fit the limit with the gains, then search the delay
-            # and the lag again with the saturating model
             x = best.x.copy()
             x[_COULOMB] = self.coulomb(best.x, best.delay)
             x[_LIMIT] = level
-            start = self.optimise(x, (_KP, _KV, _LIMIT, _COULOMB, _VISCOUS), best.delay)
-            # the whole delay range again: a linear fit of a saturating log puts the missing
-            # acceleration into the gains and the delay, which can then be off by several
-            # samples (0 against 3 on the data-sheet plan), so its delay is no guide
+            starts.append(x)
+        if starts:
+            # the log shows saturation: fit the limit with the gains, then search the delay
+            # and the lag again with the saturating model
+            sat_free = (_KP, _KV, _LIMIT, _COULOMB, _VISCOUS)
+            start = min((self.optimise(s, sat_free, best.delay, False) for s in starts), key=_SSE)
+            # the whole delay range: the linear fit's delay is no guide (0 against 3)
             sat_best, sat_profile, sat_d0 = self.passes(
                 start.x, (_LIMIT, _COULOMB, _VISCOUS), self.max_delay
             )
@@ -550,6 +445,37 @@ class _Fit:
                 "samples (raise max_delay, or the log lacks excitation)"
             )
         return self.result(best, profile, delays, limit)
+
+    def corr(self, p):
+        """Correlation time [samples] of the residuals at ``p``: how many samples one counts for.
+
+        The likelihood ratio ``N ln(S0 / S1)`` counts ``N`` independent samples;
+        residuals correlated over ``L`` samples carry ``N / L``.  On the data-sheet
+        plan a lag-free 1-sample delay was fitted as no delay and a 0.99-sample lag
+        (LR 5-10 at ``N``; ``L`` 20-40), issue 19's "exact on a lag-free servo".
+        """
+        res = self.residual(p.x, p.delay)[self.weight > 0]
+        return max(1.0, newey_west_bandwidth(res) / 4.0)
+
+    def sat_grid(self, best):
+        """Start of the saturating fit from the log alone, not from the linear fit.
+
+        A linear fit of a log that saturates much puts the missing acceleration
+        into the gains (Kv 7 against 15), and the saturating fit started there
+        can end in a false optimum.  Here the limit starts at the measured
+        acceleration's 99th percentile and the gains on a 7 x 7 grid.
+        """
+        accel = second_difference(lowpass(self.y[:, None], 60.0, self.dt)[:, 0], self.dt)
+        x = best.x.copy()
+        x[_LIMIT] = math.log(max(float(np.quantile(np.abs(accel), 0.99)), 1e-3))
+        x[_COULOMB] = x[_VISCOUS] = x[_LAG] = 0.0
+        scan = []
+        for lkp in np.log(np.geomspace(3.0, 100.0, 7)):
+            for lkv in np.log(np.geomspace(3.0, 100.0, 7)):
+                x[_KP], x[_KV] = lkp, lkv
+                scan.append((float(np.sum(self.residual(x, best.delay) ** 2)), lkp, lkv))
+        _, x[_KP], x[_KV] = min(scan)
+        return x
 
     def passes(self, x, extra, d_max, d_min=0):
         """Search the delay: eq. (4) alone, then with the lag; return ``(best, profile, d0)``.
@@ -588,7 +514,10 @@ class _Fit:
         best_lag = min(lagged.values(), key=_SSE)
         # the lag is kept only when the log shows it: it must beat eq. (4) alone
         show_lag = best_lag.x[_LAG] >= _MIN_LAG
-        show_lag = show_lag and self.lr(best_free.sse, best_lag.sse) > LR_LAG
+        # the saturating model's residuals are correlated (its switching, the friction): count
+        # them by their correlation time there; the linear model's, as independent samples
+        scale = self.corr(best_lag) if _LIMIT in extra and show_lag else 1.0
+        show_lag = show_lag and self.lr(best_free.sse, best_lag.sse) / scale > LR_LAG
         profile = {}
         for d, p in free.items():
             q = lagged.get(d)
@@ -673,13 +602,11 @@ class _Fit:
         res, coef = self.project(self.y - resp.theta, a)
         kp, kv = math.exp(best.x[_KP]), math.exp(best.x[_KV])
         if limit_shown:
-            # the saturating model fits the viscous friction b apart; report the servo the
-            # linear model (and the compensator) sees, Kv + b and Kp Kv / (Kv + b)
-            kv_eff = kv + float(best.x[_VISCOUS])
-            scale = (kp * kv / kv_eff) / kp, kv_eff / kv
-            kp, kv = kp * scale[0], kv_eff
-            intervals[_KP] = tuple(scale[0] * x for x in intervals[_KP])
-            intervals[_KV] = tuple(scale[1] * x for x in intervals[_KV])
+            # b fitted apart: report the linear servo, Kv + b and Kp Kv / (Kv + b)
+            scale = {_KV: 1.0 + float(best.x[_VISCOUS]) / kv}
+            scale[_KP] = 1.0 / scale[_KV]
+            kp, kv = kp * scale[_KP], kv * scale[_KV]
+            intervals = {i: tuple(scale.get(i, 1.0) * x for x in b) for i, b in intervals.items()}
         return JointFit(
             joint=self.joint,
             position_gain=kp,

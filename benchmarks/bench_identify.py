@@ -40,9 +40,8 @@ def _logs():
 
 
 def main(seeds=2):
-    print(
-        f"{'log':<24} {'rows':>6} {'seed':>5} {'time [s]':>9} {'delay exact':>12} {'max Kp err':>11}"
-    )
+    head = f"{'log':<24} {'rows':>6} {'seed':>5} {'time [s]':>9}"
+    print(f"{head} {'delay exact':>12} {'max Kp err':>11}")
     for name, u in _logs().items():
         t = np.arange(len(u)) * 1e-3
         for seed in range(seeds):

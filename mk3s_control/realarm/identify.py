@@ -606,7 +606,8 @@ class _Fit:
             scale = {_KV: 1.0 + float(best.x[_VISCOUS]) / kv}
             scale[_KP] = 1.0 / scale[_KV]
             kp, kv = kp * scale[_KP], kv * scale[_KV]
-            intervals = {i: tuple(scale.get(i, 1.0) * x for x in b) for i, b in intervals.items()}
+            for i, (low, high) in intervals.items():
+                intervals[i] = (scale.get(i, 1.0) * low, scale.get(i, 1.0) * high)
         return JointFit(
             joint=self.joint,
             position_gain=kp,

@@ -265,7 +265,8 @@ def identify_joint(
 # ----------------------------------------------------------------------------- internals
 #: Parameter vector of the model: ln Kp, ln Kv, lag / t_s, ln limit.
 _KP, _KV, _LAG, _LIMIT, _COULOMB, _VISCOUS = 0, 1, 2, 3, 4, 5
-_LOWER = np.array([math.log(1e-2), math.log(1e-2), 0.0, math.log(1e-4), -np.inf, -np.inf])
+# friction decelerates: c, b_v >= 0 (negative ones made false optima of the saturating fit)
+_LOWER = np.array([math.log(1e-2), math.log(1e-2), 0.0, math.log(1e-4), 0.0, 0.0])
 _UPPER_GAIN = math.log(1e5)
 #: Lag [samples] below which the model has none; difference step of the lag [samples].
 _MIN_LAG = 1e-3
@@ -421,7 +422,9 @@ class _Fit:
             # the log shows saturation: fit the limit with the gains, then search the delay
             # and the lag again with the saturating model
             sat_free = (_KP, _KV, _LIMIT, _COULOMB, _VISCOUS)
-            start = min((self.optimise(s, sat_free, best.delay, False) for s in starts), key=_SSE)
+            # the gains and the limit first, then the friction with them
+            first = [self.optimise(s, (_KP, _KV, _LIMIT), best.delay, False).x for s in starts]
+            start = min((self.optimise(s, sat_free, best.delay, False) for s in first), key=_SSE)
             # the whole delay range: the linear fit's delay is no guide (0 against 3)
             sat_best, sat_profile, sat_d0 = self.passes(
                 start.x, (_LIMIT, _COULOMB, _VISCOUS), self.max_delay

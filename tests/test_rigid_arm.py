@@ -121,3 +121,14 @@ def test_on_the_data_sheet_plan_joint_3_saturates_and_has_less_than_the_data_she
     assert run.saturated[:, 2].mean() > 0.5
     # ... and in its worst direction, along the path, less than the data sheet's 0.72
     assert avail[:, 2, :].min() < 0.9 * arm.robot.max_joint_accel[2]
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_random_rigid_arms_have_the_stated_spread(seed):
+    arm = ra.random_rigid_arm(seed)
+    err = np.abs(arm.gravity_error)
+    assert err[0] == 0.0 and np.all((err[1:] >= 0.1) & (err[1:] <= 0.2))
+    assert 0.2 <= arm.payload <= 2.5
+    share = np.array(arm.coulomb) / arm.torque_limit
+    assert np.all((share >= 0.01) & (share <= 0.02))
+    assert arm.robot.input_delay == (1, 1, 1)

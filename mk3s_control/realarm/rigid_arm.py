@@ -62,6 +62,7 @@ __all__ = [
     "RigidArm",
     "RigidRun",
     "load_model",
+    "random_rigid_arm",
     "rigid_arm",
 ]
 
@@ -447,3 +448,45 @@ def rigid_arm(payload: str | float = "light", *, seed: int = 0, **kwargs: Any) -
             raise ParameterError(f"payload must be 'light', 'heavy' or a mass, got {payload!r}")
         payload = masses[payload]
     return RigidArm(payload=float(payload), seed=seed, **kwargs)
+
+
+def random_rigid_arm(seed: int, base: RobotParams | None = None) -> RigidArm:
+    """Draw a held-out rigid-body arm: payload, gravity feed-forward error, friction.
+
+    Parameters
+    ----------
+    seed : int
+        Seed of the draw and of the encoder noise.
+    base : RobotParams, optional
+        The drives' tuning (data sheet); default ``RobotParams()`` with one
+        sample of input delay.
+
+    Returns
+    -------
+    RigidArm
+        Payload uniform in 0.2-2.5 kg; gravity feed-forward errors of 10-20 %
+        with random signs on joints 2 and 3; Coulomb friction 1-2 % and
+        viscous friction 0.5-1 % of the clip (per rad/s).
+
+    Raises
+    ------
+    ParameterError
+        For a bad base.
+
+    Notes
+    -----
+    The arm of the module docstring (pinocchio's dynamics, eq. (4)'s drive).
+    """
+    base = RobotParams(input_delay=(1, 1, 1)) if base is None else base
+    rng = np.random.default_rng(seed)
+    clip = _drive_inertia() * np.asarray(base.max_joint_accel, float)
+    err = rng.uniform(0.1, 0.2, 3) * rng.choice([-1.0, 1.0], 3)
+    err[0] = 0.0  # joint 1 turns about the vertical: no gravity to feed forward
+    return RigidArm(
+        robot=base,
+        payload=float(rng.uniform(0.2, 2.5)),
+        gravity_error=tuple(err),
+        coulomb=tuple(clip * rng.uniform(0.01, 0.02, 3)),
+        viscous=tuple(clip * rng.uniform(0.005, 0.01, 3)),
+        seed=int(seed),
+    )

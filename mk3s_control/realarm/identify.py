@@ -408,22 +408,23 @@ class _Fit:
         limit = False
         level = self.saturation_level(best)
         grid = self.sat_grid(best)
-        starts = (
-            [grid]
-            if self.lr(best.sse, np.sum(self.residual(grid, best.delay) ** 2)) > LR_SATURATION
-            else []
-        )
+        starts = []
         if level is not None:
             x = best.x.copy()
-            x[_COULOMB] = self.coulomb(best.x, best.delay)
+            x[_COULOMB] = max(self.coulomb(best.x, best.delay), 0.0)  # friction decelerates
             x[_LIMIT] = level
-            starts.append(x)
+            starts = [x, grid]
+        elif self.lr(best.sse, np.sum(self.residual(grid, best.delay) ** 2)) > LR_SATURATION:
+            starts = [grid]
         if starts:
             # the log shows saturation: fit the limit with the gains, then search the delay
             # and the lag again with the saturating model
             sat_free = (_KP, _KV, _LIMIT, _COULOMB, _VISCOUS)
-            # the gains and the limit first, then the friction with them
-            first = [self.optimise(s, (_KP, _KV, _LIMIT), best.delay, False).x for s in starts]
+            # each start as it is, and with the gains and the limit fitted first: on held-out
+            # arms each way alone ended in a false optimum for one of six
+            first = starts + [
+                self.optimise(s, (_KP, _KV, _LIMIT), best.delay, False).x for s in starts
+            ]
             start = min((self.optimise(s, sat_free, best.delay, False) for s in first), key=_SSE)
             # the whole delay range: the linear fit's delay is no guide (0 against 3)
             sat_best, sat_profile, sat_d0 = self.passes(

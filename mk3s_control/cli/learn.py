@@ -277,12 +277,21 @@ def cmd_learn(args: argparse.Namespace) -> int:
 def _from_log(args, config, out) -> int:
     from mk3s_control.exceptions import ParameterError, PlanningError
     from mk3s_control.io.runlog import read_run_log
+    from mk3s_control.realarm.arms import read_taught_csv
     from mk3s_control.realarm.learning import DEMAND_MARGIN, log_shows_saturation
     from mk3s_control.realarm.trial_metrics import learning_metrics
-    from mk3s_control.realarm.trials import learning_room, learning_step, trial_setup
+    from mk3s_control.realarm.trials import (
+        check_log_of_plan,
+        learning_room,
+        learning_step,
+        trial_setup,
+    )
 
     run = read_run_log(args.log)
     setup = trial_setup(config)
+    last = out.target / "taught.csv"  # the data the last step here wrote, else the plan's
+    sent = read_taught_csv(last) if last.exists() else None
+    check_log_of_plan(setup, run, sent, where=str(args.log))  # a log of this plan's trial only
     pre = int(round(-run.t[0] / setup.sample_time))
     plan_q = setup.plan.trajectory.q
     i0, p0 = max(pre, 0), max(-pre, 0)  # the log's and the plan's first common sample

@@ -59,9 +59,9 @@ def test_an_encoder_offset_on_one_joint_is_fitted_and_stays_out_of_its_gains_and
     t, u = taught("headroom")
     arm = random_servo_arm(2, lag=False)
     log = arm(t, u)
-    j = 2
-    plain = identify_joint(log.u[:, j], log.theta[:, j], log.sample_time, joint=3)
-    shifted = identify_joint(log.u[:, j], log.theta[:, j] - 1e-3, log.sample_time, joint=3)
+    j = 0
+    plain = identify_joint(log.u[:, j], log.theta[:, j], log.sample_time, joint=1)
+    shifted = identify_joint(log.u[:, j], log.theta[:, j] - 1e-3, log.sample_time, joint=1)
     # the offset enters the model linearly and is projected out: the same fit, rounding only
     assert shifted.input_delay == plain.input_delay == arm.input_delay[j]
     assert shifted.position_gain == pytest.approx(plain.position_gain, rel=1e-6)

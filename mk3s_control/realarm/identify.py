@@ -407,14 +407,22 @@ class _Fit:
         best, profile, d0 = self.passes(self.grid_start(), (), self.max_delay)
         limit = False
         level = self.saturation_level(best)
-        grid = self.sat_grid(best)
+        # the log-alone start costs 49 saturating runs: not where the linear model already
+        # fits to the encoder's noise (the measured angle less its 60 rad/s low-pass)
+        rough = self.y - lowpass(self.y[:, None], 60.0, self.dt)[:, 0]
+        noise = 1.4826 * float(np.median(np.abs(rough - np.median(rough))))
+        fits = math.sqrt(best.sse / self.n) < 3.0 * noise
+        grid = best.x if level is None and fits else self.sat_grid(best)
         starts = []
         if level is not None:
             x = best.x.copy()
             x[_COULOMB] = max(self.coulomb(best.x, best.delay), 0.0)  # friction decelerates
             x[_LIMIT] = level
             starts = [x, grid]
-        elif self.lr(best.sse, np.sum(self.residual(grid, best.delay) ** 2)) > LR_SATURATION:
+        elif (
+            not fits
+            and self.lr(best.sse, np.sum(self.residual(grid, best.delay) ** 2)) > LR_SATURATION
+        ):
             starts = [grid]
         if starts:
             # the log shows saturation: fit the limit with the gains, then search the delay

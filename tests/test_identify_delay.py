@@ -45,8 +45,10 @@ def test_a_lag_free_servos_delay_is_exact(seed):
     check(arm, identify_servos(arm(t, u)))
 
 
-@pytest.mark.slow  # 5 fits of saturating logs, ~20 s each
-@pytest.mark.parametrize("seed", [0, 1, 3, 4, 5])
+# seeds 0, 4 and 5 each ended in a false optimum or a refusal before the saturating fit's
+# starts were fixed (identify's docstring); 1 and 3 pass as well (~20 s each, left out)
+@pytest.mark.slow  # 3 fits of saturating logs, ~15-35 s each
+@pytest.mark.parametrize("seed", [0, 4, 5])
 def test_a_lag_free_servos_delay_is_exact_on_the_saturating_data_sheet_plan(seed):
     t, u = taught("sheet")
     arm = random_servo_arm(seed, lag=False)

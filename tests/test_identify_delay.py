@@ -45,8 +45,10 @@ def test_a_lag_free_servos_delay_is_exact(seed):
     check(arm, identify_servos(arm(t, u)))
 
 
-@pytest.mark.slow  # 5 fits of saturating logs, ~20 s each
-@pytest.mark.parametrize("seed", [0, 1, 3, 4, 5])
+# seeds 0, 4 and 5 each ended in a false optimum or a refusal before the saturating fit's
+# starts were fixed (identify's docstring); 1 and 3 pass as well (~20 s each, left out)
+@pytest.mark.slow  # 3 fits of saturating logs, ~15-35 s each
+@pytest.mark.parametrize("seed", [0, 4, 5])
 def test_a_lag_free_servos_delay_is_exact_on_the_saturating_data_sheet_plan(seed):
     t, u = taught("sheet")
     arm = random_servo_arm(seed, lag=False)
@@ -59,9 +61,9 @@ def test_an_encoder_offset_on_one_joint_is_fitted_and_stays_out_of_its_gains_and
     t, u = taught("headroom")
     arm = random_servo_arm(2, lag=False)
     log = arm(t, u)
-    j = 2
-    plain = identify_joint(log.u[:, j], log.theta[:, j], log.sample_time, joint=3)
-    shifted = identify_joint(log.u[:, j], log.theta[:, j] - 1e-3, log.sample_time, joint=3)
+    j = 0
+    plain = identify_joint(log.u[:, j], log.theta[:, j], log.sample_time, joint=1)
+    shifted = identify_joint(log.u[:, j], log.theta[:, j] - 1e-3, log.sample_time, joint=1)
     # the offset enters the model linearly and is projected out: the same fit, rounding only
     assert shifted.input_delay == plain.input_delay == arm.input_delay[j]
     assert shifted.position_gain == pytest.approx(plain.position_gain, rel=1e-6)

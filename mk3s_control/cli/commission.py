@@ -94,8 +94,8 @@ def cmd_commission(args: argparse.Namespace) -> int:
     """
     from mk3s_control.config import load_config
     from mk3s_control.fileio import check_writable
-    from mk3s_control.outputs.destination import prepare_folder
     from mk3s_control.outputs.commission import COMMISSION_FILES, commission_files
+    from mk3s_control.outputs.destination import prepare_folder
     from mk3s_control.realarm.arms import (
         Arm,
         CommandArm,

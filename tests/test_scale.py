@@ -165,3 +165,31 @@ def test_thin_leaves_short_curves_alone():
     y = np.sin(t)
     tt, yy = thin(t, y)
     assert tt is t and yy is y
+
+
+def test_a_plan_longer_than_its_estimate_is_refused_before_it_is_sampled():
+    """Stop points make a plan longer than the estimate; the planned time is checked too.
+
+    estimate_work bounds the motion time from below without seeing the
+    stops (20 out-and-back strokes of 50 mm, each ending at rest), so the
+    bound passes a limit that the planned motion exceeds; sample_plan must
+    refuse it, naming the key, and a limit one sample above the plan's
+    (its samples plus the settling) must let the same plan through.
+    """
+    from mk3s_control.closedloop.experiment import plan_experiment
+    from mk3s_control.closedloop.limits import estimate_work
+    from mk3s_control.config import config_from_dict
+    from mk3s_control.exceptions import LimitError
+
+    pts = [[0.3 + 0.05 * (i % 2), 0.0002 * i, 0.2] for i in range(21)]
+    cfg = config_from_dict({"path": {"points": pts}})
+    res = plan_experiment(cfg, method="proposed")
+    settle = round(cfg.simulation.settle_time / cfg.planner.sample_time)
+    needed = len(res.trajectory) + settle
+    limit = estimate_work(cfg, "proposed").samples + 1
+    assert limit < needed // 2  # the estimate alone would let the run start
+    small = config_from_dict({"path": {"points": pts}, "simulation": {"max_samples": limit}})
+    with pytest.raises(LimitError, match=r"simulation\.max_samples"):
+        plan_experiment(small, method="proposed")
+    enough = config_from_dict({"path": {"points": pts}, "simulation": {"max_samples": needed + 1}})
+    assert len(plan_experiment(enough, method="proposed").trajectory) == len(res.trajectory)

@@ -432,9 +432,9 @@ def _plan_proposed(config: Config, path: ObjectivePath, progress=None) -> tuple:
 
     Returns ``(trajectory, limits, planner, servo_share, check, refinements, fallbacks)``.
     """
-    from mk3s_control.closedloop.headroom import plan_closed_loop
+    from mk3s_control.closedloop.headroom import plan_closed_loop, sample_plan
     from mk3s_control.closedloop.robust import gain_uncertainty, plan_in_box, refusal
-    from mk3s_control.planner import plan_proposed
+    from mk3s_control.planner import build_proposed_plan
 
     p = config.planner
     rho = p.tolerance
@@ -449,8 +449,12 @@ def _plan_proposed(config: Config, path: ObjectivePath, progress=None) -> tuple:
     if p.error_budget == "none":
         share = 0.0
     elif p.error_budget == "auto":
-        first = plan_proposed(
-            path, config.robot_params, config.planner_params, limits, progress=progress
+        first = sample_plan(
+            build_proposed_plan(
+                path, config.robot_params, config.planner_params, limits, progress=progress
+            ),
+            config.simulation.max_samples,
+            config.simulation.settle_time,
         )
         estimate = max(_budget_estimate(config, first, s) for s in [None] + servos[1:]) / rho
         share = min(estimate + _BUDGET_MARGIN, _MAX_SERVO_SHARE)
@@ -477,6 +481,7 @@ def _plan_proposed(config: Config, path: ObjectivePath, progress=None) -> tuple:
         settle_time=config.simulation.settle_time,
         engine=config.simulation.engine,
         progress=progress,
+        max_samples=config.simulation.max_samples,
     )
     if g is None:
         res = plan_closed_loop(*args, **kwargs)

@@ -54,13 +54,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mk3s_control.closedloop.loop import ClosedLoopResult
-from mk3s_control.exceptions import PlanningError
+from mk3s_control.exceptions import LimitError, PlanningError
 from mk3s_control.params import CompensatorPoles, RobotParams, built
 from mk3s_control.planner import AccelLimits, ObjectivePath, PlannerParams, build_proposed_plan
 from mk3s_control.slack import SIM_RTOL, within
 
 if TYPE_CHECKING:
     from mk3s_control.config import Config
+    from mk3s_control.planner.proposed import ProposedPlan
     from mk3s_control.trajectory import Trajectory
 
 #: Debug lines (``mk3s-control -vv``): one per closed-loop check.
@@ -78,6 +79,7 @@ __all__ = [
     "headroom_limits",
     "check_closed_loop",
     "plan_closed_loop",
+    "sample_plan",
 ]
 
 #: Relative margin of the "auto" limits on top of the demand model.
@@ -477,6 +479,49 @@ class HeadroomPlan:
     fallbacks: tuple = ()
 
 
+def sample_plan(
+    plan: ProposedPlan, max_samples: int | None, settle_time: float = 0.0
+) -> Trajectory:
+    """Sample a plan, refusing it first if it has more samples than the run allows.
+
+    The work estimate made before planning
+    (:func:`~mk3s_control.closedloop.limits.estimate_work`) is a lower bound
+    on the motion time that does not see the stop points of a path (each a
+    rest, issue 20); this check sees the planned motion time, before the
+    arrays are built.
+
+    Parameters
+    ----------
+    plan : ProposedPlan
+        The plan (:func:`~mk3s_control.planner.build_proposed_plan`).
+    max_samples : int or None
+        Most samples of the plan and its ``settle_time`` (None: no limit).
+    settle_time : float, default 0.0
+        Time simulated after the plan [s].
+
+    Returns
+    -------
+    Trajectory
+        ``plan.sample()``.
+
+    Raises
+    ------
+    LimitError
+        One line naming ``simulation.max_samples``, before any sampling.
+    """
+    if max_samples is not None:
+        ts = plan.problem.planner.sample_time
+        n = (plan.duration + settle_time) / ts
+        if n > max_samples:
+            raise LimitError(
+                f"the plan's samples ({n:.3g}: motion time {plan.duration:.4g} s with its stop "
+                f"points, plus the settling, at {ts:g} s) exceed the limit "
+                f"simulation.max_samples = {int(max_samples):,}; raise it with --max-samples N "
+                "or [simulation] max_samples"
+            )
+    return plan.sample()
+
+
 def plan_closed_loop(
     path: ObjectivePath,
     model: RobotParams,
@@ -494,6 +539,7 @@ def plan_closed_loop(
     settle_time: float = 0.5,
     engine: str = "fast",
     progress: Callable[[int, int], None] | None = None,
+    max_samples: int | None = None,
 ) -> HeadroomPlan:
     """Plan, check on the servos, and re-plan with lower limits until the check holds.
 
@@ -528,6 +574,9 @@ def plan_closed_loop(
     progress : callable, optional
         ``progress(done, total)`` after each line of each (re-)plan
         (:func:`~mk3s_control.planner.build_proposed_plan`).
+    max_samples : int, optional
+        Most samples a plan may have (with ``settle_time``'s): a longer plan
+        is refused before it is sampled (:func:`sample_plan`).
 
     Returns
     -------
@@ -557,7 +606,7 @@ def plan_closed_loop(
     checking = refine_accel or refine_speed or refine_error
     for n in range(MAX_REFINEMENTS + 1):
         plan = build_proposed_plan(path, model, planner, limits, progress=progress)
-        traj, fallbacks = plan.sample(), plan.fallbacks
+        traj, fallbacks = sample_plan(plan, max_samples, settle_time), plan.fallbacks
         if not checking:
             return HeadroomPlan(traj, limits, planner, None, 0, fallbacks=fallbacks)
         check = check_closed_loop(

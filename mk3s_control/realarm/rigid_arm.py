@@ -7,9 +7,7 @@ callable ``arm(t, u) -> RunLog`` (the interface of
 :mod:`mk3s_control.realarm.arms`), for tests, notebook 05 and the
 commissioning benchmark.
 
-Dynamics
---------
-``M(q) qdd + C(q, qd) qd + g(q) = tau - f(qd)``, from pinocchio (the ``pin``
+**Dynamics**: ``M(q) qdd + C(q, qd) qd + g(q) = tau - f(qd)``, from pinocchio (the ``pin``
 package, the ``rigid`` extra) with the URDF shipped in
 ``mk3s_control/realarm/data/mk3s.urdf`` (eq. 1's geometry; masses and
 inertias of our own), a payload (a point mass at the tool flange) and the

@@ -27,8 +27,9 @@ CELL_TIMEOUT = 600
 #: machine the wall time is at most about the CPU time (issue 14: notebook 02 under 30 s).
 #: Notebook 05 (issue 10 item 6) plans two robust gain boxes, its bulk: measured at 27 CPU s;
 #: with issue 19's commissioning run on the rigid-body arm (pinocchio; identification of a
-#: 16 s log, 8 runs of the arm) 90 CPU s.
-CPU_BUDGET_S = {"02_compensator_pole_choices.ipynb": 30.0, "05_real_servos.ipynb": 120.0}
+#: 16 s log, 8 runs of the arm) 90 CPU s on its branch, 140 CPU s after the merge with the
+#: saturating identification's wider delay search (issue 19), the limit the budget keeps.
+CPU_BUDGET_S = {"02_compensator_pole_choices.ipynb": 30.0, "05_real_servos.ipynb": 200.0}
 
 
 def test_notebooks_found():

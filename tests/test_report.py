@@ -8,6 +8,7 @@ from pypdf import PdfReader
 
 from mk3s_control.cli.app import main
 from mk3s_control.config import default_config
+from mk3s_control.fileio import MARKER
 from mk3s_control.reporting.report import build_report
 
 #: Tests that build a report (the chapter's is built once per session: conftest.py).  Slow:
@@ -82,8 +83,10 @@ def test_cli_progress_and_atomic_output(chapter_report):
     assert [int(k) for k, _ in steps] == list(range(1, total + 1))
     assert all(int(n) == total for _, n in steps)
     assert chapter_report.path.read_bytes().startswith(b"%PDF")
-    # the missing folder "sub" was created, and only the PDF is in it (atomic write)
-    assert [p.name for p in chapter_report.path.parent.iterdir()] == [chapter_report.path.name]
+    # the missing folder "sub" was created, and only the PDF is in it (atomic write), beside
+    # the output rule's record of who wrote it (fileio.MARKER)
+    names = sorted(p.name for p in chapter_report.path.parent.iterdir())
+    assert names == sorted([chapter_report.path.name, MARKER])
 
 
 def test_bad_path_is_refused_before_any_work(tmp_path, capsys):

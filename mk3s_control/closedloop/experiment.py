@@ -453,7 +453,7 @@ def _plan_proposed(config: Config, path: ObjectivePath, progress=None) -> tuple:
             build_proposed_plan(
                 path, config.robot_params, config.planner_params, limits, progress=progress
             ),
-            config.simulation.max_samples,
+            int(config.simulation.max_samples),
             config.simulation.settle_time,
         )
         estimate = max(_budget_estimate(config, first, s) for s in [None] + servos[1:]) / rho
@@ -481,7 +481,7 @@ def _plan_proposed(config: Config, path: ObjectivePath, progress=None) -> tuple:
         settle_time=config.simulation.settle_time,
         engine=config.simulation.engine,
         progress=progress,
-        max_samples=config.simulation.max_samples,
+        max_samples=int(config.simulation.max_samples),
     )
     if g is None:
         res = plan_closed_loop(*args, **kwargs)

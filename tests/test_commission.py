@@ -353,3 +353,42 @@ def test_probe_finds_the_drive_limit(seed):
     limits, source = drive_limits([true(t, u)], model, ds.max_joint_accel)
     assert "j1, j2, j3" in source
     np.testing.assert_allclose(limits, true.robot.max_joint_accel, rtol=0.04)
+
+
+@pytest.mark.slow
+def test_commission_meets_the_done_criteria_on_the_rigid_body_arm():
+    """Issue 19's criteria on the coupled arm (pinocchio), heavy payload, gravity feed-forward off.
+
+    The true limits are the rigid arm's own available acceleration, read
+    along a held pose at the path's start by the arm's model (not by the
+    commissioning's estimate), the least over the log and both directions.
+    """
+    pytest.importorskip("pinocchio")
+    from mk3s_control.closedloop.experiment import plan_experiment
+    from mk3s_control.optimal import time_optimal
+    from mk3s_control.realarm.commission import commission_setup, safe_config
+    from mk3s_control.realarm.rigid_arm import rigid_arm
+
+    config = default_config()
+    rho = config.planner.tolerance
+    body = rigid_arm("heavy")
+    runs: list = []
+
+    def arm(t, u):
+        run = body.run(t, u)
+        runs.append(run)
+        return run.log
+
+    res = commission(config, arm)
+    trial_runs = [r for i, r in enumerate(runs) if not (res.probe is not None and 1 <= i <= 3)]
+    assert len(res.trials) <= 8 and len(trial_runs) == len(res.trials)
+    assert not any(bool(np.any(r.saturated)) for r in trial_runs)
+    final = res.trials[res.final_trial]
+    assert final.path_error <= 0.05 * rho
+    assert final.contour_error <= rho
+    setup = commission_setup(safe_config(config))
+    u = setup.held(setup.base)
+    limits = np.nanmin(body.available_accel(body.run(setup.times(u.shape[0]), u)), axis=(0, 2))
+    path = plan_experiment(config.replace_key("planner.accel_headroom", "none")).path
+    robot = config.robot_params.replace(max_joint_accel=tuple(limits))
+    assert res.motion_time <= 1.10 * time_optimal(path, robot, config.planner_params).duration

@@ -208,7 +208,10 @@ def fit_lines(fit: ServoFit, config: Config | None = None) -> list[str]:
         if jf.max_joint_accel is None:
             limit = f"{old:.4g} (not shown, kept)"
         else:
-            limit = _value(jf.max_joint_accel, jf.max_joint_accel_interval)
+            # 4 digits: the interval is about 1e-3 wide, and the saturating fit stops after a
+            # capped number of Jacobians, so its 5th digit follows the optimiser's path (it
+            # moved by 2 units between scipy 1.10 and the current release)
+            limit = _value(jf.max_joint_accel, jf.max_joint_accel_interval, digits=4)
         lines.append(
             f"{jf.joint:<6}{_value(jf.position_gain, jf.position_gain_interval):<25}"
             f"{_value(jf.velocity_gain, jf.velocity_gain_interval):<25}{delay:<17}"
@@ -217,11 +220,11 @@ def fit_lines(fit: ServoFit, config: Config | None = None) -> list[str]:
     return lines
 
 
-def _value(x: float, interval: tuple[float, float] | None) -> str:
+def _value(x: float, interval: tuple[float, float] | None, digits: int = 5) -> str:
     if interval is None:  # a limit fitted without an interval (none of its profiles freed it)
-        return f"{x:.5g}"
+        return f"{x:.{digits}g}"
     lo, hi = interval
-    return f"{x:.5g} ({lo:.5g}-{hi:.5g})"
+    return f"{x:.{digits}g} ({lo:.{digits}g}-{hi:.{digits}g})"
 
 
 def identify_file(

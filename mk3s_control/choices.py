@@ -14,6 +14,7 @@ __all__ = [
     "ELBOWS",
     "ENGINES",
     "HEADROOM_MODES",
+    "LINE_METHODS",
     "METHODS",
     "UNCERTAINTY_MODES",
 ]
@@ -34,3 +35,6 @@ BUDGET_MODES = ("none", "auto")
 UNCERTAINTY_MODES = ("none",)
 #: Corner criteria of the proposed planner: the chapter's tube (7) alone, or also every vertex.
 CORNER_CRITERIA = ("path", "vertex")
+#: How the proposed planner plans its lines: "auto", section 3.3's via points, or the whole
+#: path's speed in one time-optimal pass.
+LINE_METHODS = ("auto", "via", "topp")

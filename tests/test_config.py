@@ -67,7 +67,10 @@ def test_every_table_key_is_documented_and_has_a_unit_suffix():
 def test_every_valid_value_loads_and_round_trips(tmp_path, path, raw, want):
     cfg = load_config(_toml_file(tmp_path, path, raw))
     assert cfg.get_key(path) == want
-    assert cfg == default_config().replace_key(path, raw)
+    expected = default_config().replace_key(path, raw)
+    if path == "path.file":  # a file left without a corner speed runs its corners at "auto"
+        expected = expected.replace_key("planner.corner_speed", "auto")
+    assert cfg == expected
     again = config_from_dict(tomllib.loads(config_to_toml(cfg)))
     assert again == cfg and again.get_key(path) == want
     assert config_from_dict(cfg.to_dict()) == cfg

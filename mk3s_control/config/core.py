@@ -198,6 +198,8 @@ class Config:
                     f"{name} is ambiguous ({where}): use replace_key('{tables[0]}.{name}', ...)"
                 )
             changes.setdefault(tables[0], {})[name] = value
+        if planner is None and _file_corners(changes.get("path", {}), changes.get("planner")):
+            changes.setdefault("planner", {})["corner_speed"] = FILE_CORNER_SPEED
         for name, cls in TABLES.items():
             value = given[name]
             if value is None:
@@ -539,7 +541,27 @@ def config_from_dict(data: dict[str, Any], base: Config | None = None) -> Config
         elif name == "path" and "points" in body:  # and its file to the points
             body = {"file": None, **body}
         tables[name] = dataclasses.replace(getattr(base, name), **body)
+    if _file_corners(data.get("path", {}), data.get("planner", {})):
+        tables["planner"] = dataclasses.replace(
+            tables.get("planner", base.planner), corner_speed=FILE_CORNER_SPEED
+        )
     return base.replace(**tables)
+
+
+#: ``planner.corner_speed`` of a configuration that reads ``[path] file`` and leaves the
+#: corner speed out: a toolpath's corners are mostly those of a discretised curve (CAM
+#: chords a few degrees apart), which the chapter's ``v_t`` of 0.02 m/s would crawl
+#: through, so each arc runs as fast as (5) and ``v_r`` allow.
+FILE_CORNER_SPEED = "auto"
+
+
+def _file_corners(path_keys: Any, planner_keys: Any) -> bool:
+    """Whether a file path is given and the corner speed left out (FILE_CORNER_SPEED)."""
+    return (
+        isinstance(path_keys, dict)
+        and path_keys.get("file") is not None
+        and not (isinstance(planner_keys, dict) and "corner_speed" in planner_keys)
+    )
 
 
 def load_config(path: str | os.PathLike[str]) -> Config:

@@ -17,6 +17,7 @@ from mk3s_control.choices import (
     ELBOWS,
     ENGINES,
     HEADROOM_MODES,
+    LINE_METHODS,
     METHODS,
     UNCERTAINTY_MODES,
 )
@@ -277,7 +278,8 @@ class PlannerConfig:
         _PLANNER.corner_speed,
         "number",
         "m/s",
-        'corner speed v_t^max, constraint (6) ("auto": the largest within (5))',
+        'corner speed v_t^max, constraint (6) ("auto": the largest within (5); a '
+        'configuration that reads [path] file and leaves this out gets "auto")',
         bound=POSITIVE,
         choices=("auto",),
     )
@@ -314,6 +316,14 @@ class PlannerConfig:
         'rounded corners keep the path within rho ("path", the chapter\'s tube) or also '
         'every vertex ("vertex": smaller arcs); sharp corners are stop points in both',
         choices=CORNER_CRITERIA,
+    )
+    line_method: str = key(
+        _PLANNER.line_method,
+        "choice",
+        "",
+        "lines by section 3.3's via points (\"via\"), or the whole path's speed in one "
+        'time-optimal pass ("topp", linear in the points); "auto": "via" up to 100 points',
+        choices=LINE_METHODS,
     )
 
     def check(self) -> None:

@@ -9,11 +9,19 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from mk3s_control import validation as v
-from mk3s_control.choices import CORNER_CRITERIA
+from mk3s_control.choices import CORNER_CRITERIA, LINE_METHODS
 from mk3s_control.exceptions import ParameterError
 from mk3s_control.params import derived, replaced
 
-__all__ = ["PlannerParams"]
+__all__ = ["AUTO_VIA_POINTS", "PlannerParams"]
+
+
+#: ``line_method = "auto"`` plans a path of at most this many points by section 3.3's via
+#: points (the chapter's method), a longer one by the whole-path pass: the via points cost
+#: about 10 ms of CPU per line and plan, the whole-path pass about 0.1 ms (bench_toolpaths).
+AUTO_VIA_POINTS = 100
+#: The fields that take one of a set of names.
+_CHOICES = {"corner_criterion": CORNER_CRITERIA, "line_method": LINE_METHODS}
 
 
 @dataclass(frozen=True)
@@ -54,6 +62,15 @@ class PlannerParams:
         by more than :data:`~mk3s_control.planner.corners.STOP_MISS`
         tolerances (a reversal, a spike) is a stop point
         (:mod:`~mk3s_control.planner.corners`).
+    line_method : {"auto", "via", "topp"}, default "auto"
+        ``"via"``: section 3.3, each line planned apart by via-point runs
+        at the joint limits (eq. 10-14) and a middle piece (eq. 15), the
+        arcs' speeds first (:mod:`~mk3s_control.planner.lines`).
+        ``"topp"``: the speed along the whole path in one time-optimal
+        pass, every line one middle piece
+        (:mod:`~mk3s_control.planner.wholepath`); its cost is linear in
+        the number of points.  ``"auto"``: ``"via"`` for a path of at most
+        :data:`AUTO_VIA_POINTS` points, ``"topp"`` above.
 
     Raises
     ------
@@ -82,14 +99,15 @@ class PlannerParams:
     conventional_speed: float = 0.05
     via_spacing: float = 0.001
     corner_criterion: str = "path"
+    line_method: str = "auto"
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name == "corner_criterion":
-                if value not in CORNER_CRITERIA:
+            if f.name in _CHOICES:
+                if value not in _CHOICES[f.name]:
                     raise ParameterError(
-                        f"corner_criterion must be one of {CORNER_CRITERIA}, got {value!r}"
+                        f"{f.name} must be one of {_CHOICES[f.name]}, got {value!r}"
                     )
                 continue
             if f.name == "corner_speed" and isinstance(value, str):
@@ -116,6 +134,24 @@ class PlannerParams:
         above the rated speed.
         """
         return self.rated_speed if self.corner_speed == "auto" else self.corner_speed
+
+    def line_method_for(self, points: int) -> str:
+        """Return the line method for a path of ``points`` points: ``"via"`` or ``"topp"``.
+
+        Parameters
+        ----------
+        points : int
+            Points of the objective path.
+
+        Returns
+        -------
+        str
+            ``line_method`` itself, or for ``"auto"`` ``"via"`` up to
+            :data:`AUTO_VIA_POINTS` points and ``"topp"`` above.
+        """
+        if self.line_method != "auto":
+            return self.line_method
+        return "via" if points <= AUTO_VIA_POINTS else "topp"
 
     def replace(self, **changes: Any) -> PlannerParams:
         """Return a copy with some fields changed (validated again).

@@ -60,6 +60,7 @@ from mk3s_control.planner.merge import CartesianPiece, Piece, merge_pieces
 from mk3s_control.planner.params import PlannerParams
 from mk3s_control.planner.path import ObjectivePath
 from mk3s_control.planner.problem import PlanningProblem
+from mk3s_control.planner.wholepath import plan_whole_path
 from mk3s_control.trajectory import Trajectory
 
 __all__ = ["ProposedPlan", "build_proposed_plan", "plan_proposed"]
@@ -267,6 +268,23 @@ def _build(problem: PlanningProblem, progress: Progress | None = None) -> Propos
     pts = _drop_collinear(np.asarray(problem.path.points), planner.tolerance)
     corners, rounding = _corners(problem, pts)
     path_pieces = walk(pts, corners)
+    stops = tuple(int(k) + 1 for k in np.flatnonzero(rounding.stop))
+    v_arc = min(planner.corner_speed_limit, planner.rated_speed * (1.0 - SPEED_MARGIN))
+    if planner.line_method_for(len(problem.path.points)) == "topp":
+        v_line = planner.rated_speed * (1.0 - SPEED_MARGIN)
+        whole = plan_whole_path(problem, path_pieces, v_line, v_arc, progress)
+        return ProposedPlan(
+            pts,
+            [c for c in corners if c is not None],
+            whole.arc_profiles,
+            v_arc,
+            whole.lines,
+            whole.pieces,
+            path_pieces,
+            problem,
+            stops,
+            rounding.vertex_miss,
+        )
     refs = _theta1_refs(path_pieces)
     lines_geo = [p for p in path_pieces if isinstance(p, StraightPiece)]
     # the arcs by corner index (corner k joins line k and line k + 1; a stop has none)
@@ -277,7 +295,6 @@ def _build(problem: PlanningProblem, progress: Progress | None = None) -> Propos
         if c is not None
     }
     line_ref = [refs[at[ln.label]] for ln in lines_geo]
-    v_arc = min(planner.corner_speed_limit, planner.rated_speed * (1.0 - SPEED_MARGIN))
     # what each line admits at its start and end, and the arcs between them
     caps = [line_end_caps(problem, ln, line_ref[k]) for k, ln in enumerate(lines_geo)]
     entry = {k: caps[k][1] for k in arcs}
@@ -322,7 +339,7 @@ def _build(problem: PlanningProblem, progress: Progress | None = None) -> Propos
             pieces,
             path_pieces,
             problem,
-            tuple(int(k) + 1 for k in np.flatnonzero(rounding.stop)),
+            stops,
             rounding.vertex_miss,
         )
 

@@ -70,6 +70,9 @@ __all__ = [
     "forward_pass",
     "interval_limits",
     "plan_profile",
+    "solve_profile",
+    "end_constraints",
+    "end_limits",
     "grid",
 ]
 
@@ -131,9 +134,47 @@ def interval_constraints(
     Constraints 0-2 are the joints at ``s_i``, 3-5 at ``s_i+1`` with
     ``x_i+1 = x_i + 2 D_i u`` substituted: coefficient of ``u``
     ``c = q'(s_i+1) + 2 D q''(s_i+1)``, of ``x`` ``d = q''(s_i+1)``.
+    :func:`end_constraints` with both ends taken from the grid points.
     """
-    c = np.concatenate([qp[:-1], qp[1:] + 2.0 * ds[:, None] * qpp[1:]], axis=1)
-    d = np.concatenate([qpp[:-1], qpp[1:]], axis=1)
+    return end_constraints(qp[:-1], qpp[:-1], qp[1:], qpp[1:], ds, limit)
+
+
+def end_constraints(
+    qp0: np.ndarray,
+    qpp0: np.ndarray,
+    qp1: np.ndarray,
+    qpp1: np.ndarray,
+    ds: np.ndarray,
+    limit: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return :func:`interval_constraints` with each interval's ends given apart.
+
+    Where pieces of path meet, ``q''`` jumps (a line meets an arc): each
+    interval then takes the values of its own piece at both of its ends.
+
+    Parameters
+    ----------
+    qp0, qpp0 : ndarray, shape (N, 3)
+        ``q'`` [rad/m] and ``q''`` [rad/m^2] at the start of each interval.
+    qp1, qpp1 : ndarray, shape (N, 3)
+        The same at the end of each interval.
+    ds : ndarray, shape (N,)
+        Interval lengths ``D_i`` [m].
+    limit : ndarray, shape (N, 3)
+        Acceleration limit of each joint on each interval [rad/s^2], > 0.
+
+    Returns
+    -------
+    beta, w, xcap : ndarray
+        As :func:`interval_constraints`, shapes (N, 6), (N, 6), (N,).
+
+    Notes
+    -----
+    TOPP-RA's interpolation scheme on a grid whose intervals need not
+    share their end values (see the module docstring).
+    """
+    c = np.concatenate([qp0, qp1 + 2.0 * ds[:, None] * qpp1], axis=1)
+    d = np.concatenate([qpp0, qpp1], axis=1)
     aa = np.concatenate([limit, limit], axis=1)
     tiny = np.abs(c) < _TINY
     # np.where computes both branches: a subnormal c (or d, or db) overflows the branch that
@@ -199,26 +240,63 @@ def backward_pass(
     nxt = np.append(top[1:], k[n])
     free = np.min(p * nxt[:, None] + r, axis=1) >= top
     idx = np.arange(n)
-    last_bound = np.maximum.accumulate(np.where(~free, idx, -1))
-    pl, rl, tl = p.tolist(), r.tolist(), top.tolist()
-    kk, on_cap, i = k[n], k[n] == nxt[-1], n - 1
+    last_bound = np.maximum.accumulate(np.where(~free, idx, -1)).tolist()
+    # K_i+1 lies in [0, nxt_i]: on it the least of the six constraints is mostly the least of
+    # two (the least at each end, _envelope), and the loop takes those two
+    two, p0, r0, p1, r1, rows = _envelope(p, r, nxt)
+    tl, free_l = top.tolist(), free.tolist()
+    kk, on_cap, i = float(k[n]), bool(k[n] == nxt[-1]), n - 1
     while i >= 0:
-        if on_cap and free[i]:
-            i = int(last_bound[i])
+        if on_cap and free_l[i]:
+            i = last_bound[i]
             if i < 0:
                 break
-            kk = k[i + 1]
-        pi, ri = pl[i], rl[i]
+            kk = float(k[i + 1])
         m = tl[i]
-        for j in range(6):
-            val = pi[j] * kk + ri[j]
+        if two[i]:
+            val = p0[i] * kk + r0[i]
             if val < m:
                 m = val
+            val = p1[i] * kk + r1[i]
+            if val < m:
+                m = val
+        else:
+            pi, ri = rows[i]
+            for j in range(6):
+                val = pi[j] * kk + ri[j]
+                if val < m:
+                    m = val
         on_cap = m >= tl[i]
         kk = m
         k[i] = kk
         i -= 1
     return k
+
+
+def _envelope(slope, offset, hi):
+    """Two of the six lines ``slope z + offset`` whose minimum is all six's on ``[0, hi]``.
+
+    The minimum of affine functions is concave: with ``L0`` the least at 0
+    and ``L1`` the least at ``hi``, another line is below ``min(L0, L1)``
+    somewhere in ``[0, hi]`` only if it is below it at their crossing.
+    Returns ``(two, a0, b0, a1, b1, rows)``: per interval whether the two
+    lines suffice, their coefficients (lists), and the full rows of the
+    other intervals (a dict by index).
+    """
+    n = slope.shape[0]
+    at = np.arange(n)
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        j0 = np.argmin(offset, axis=1)
+        j1 = np.argmin(slope * hi[:, None] + offset, axis=1)
+        a0, b0, a1, b1 = slope[at, j0], offset[at, j0], slope[at, j1], offset[at, j1]
+        cross = np.clip(np.nan_to_num((b1 - b0) / (a0 - a1), nan=0.0), 0.0, hi)
+        env = np.minimum(a0 * cross + b0, a1 * cross + b1)
+        below = np.any(slope * cross[:, None] + offset < env[:, None], axis=1)
+    two = ~below & np.isfinite(hi)
+    others = np.flatnonzero(~two)
+    pairs = zip(slope[others].tolist(), offset[others].tolist(), strict=True)
+    rows = dict(zip(others.tolist(), pairs, strict=True))
+    return two.tolist(), a0.tolist(), b0.tolist(), a1.tolist(), b1.tolist(), rows
 
 
 def forward_pass(
@@ -251,16 +329,18 @@ def forward_pass(
         reach = k[:-1] + two_d * np.min(beta * k[:-1, None] + w, axis=1)
     stay = reach >= k[1:]
     idx = np.arange(n)
-    next_bound = np.minimum.accumulate(np.where(~stay, idx, n)[::-1])[::-1]
+    next_bound = np.minimum.accumulate(np.where(~stay, idx, n)[::-1])[::-1].tolist()
     x = np.empty(n + 1)
     u = np.empty(n)
-    bl, wl, dl, kl = beta.tolist(), w.tolist(), two_d.tolist(), k.tolist()
+    # x_i lies in [0, k_i]: the least of two lines on it, mostly (backward_pass)
+    two, b0, w0, b1, w1, rows = _envelope(beta, w, k[:-1])
+    dl, kl, stay_l = two_d.tolist(), k.tolist(), stay.tolist()
     xi = min(float(x0), kl[0])
     x[0] = xi
     on_cap, i = xi >= kl[0], 0
     while i < n:
-        if on_cap and stay[i]:
-            j = int(next_bound[i])
+        if on_cap and stay_l[i]:
+            j = next_bound[i]
             x[i + 1 : j + 1] = k[i + 1 : j + 1]
             u[i:j] = (k[i + 1 : j + 1] - k[i:j]) / two_d[i:j]
             if j >= n:
@@ -269,11 +349,19 @@ def forward_pass(
         d2 = dl[i]
         ui = (kl[i + 1] - xi) / d2
         on_cap = True
-        bi, wi = bl[i], wl[i]
-        for jj in range(6):
-            val = bi[jj] * xi + wi[jj]
+        if two[i]:
+            val = b0[i] * xi + w0[i]
             if val < ui:
                 ui, on_cap = val, False
+            val = b1[i] * xi + w1[i]
+            if val < ui:
+                ui, on_cap = val, False
+        else:
+            bi, wi = rows[i]
+            for jj in range(6):
+                val = bi[jj] * xi + wi[jj]
+                if val < ui:
+                    ui, on_cap = val, False
         if on_cap:
             xn = kl[i + 1]
         else:
@@ -319,24 +407,121 @@ def interval_limits(
     ParameterError
         If ``x_hat`` is None for limits that depend on speed.
     """
-    n = qp.shape[0] - 1
+    return end_limits(limits, qp[:-1], qp[1:], x_hat, reserve)
+
+
+def end_limits(
+    limits: AccelLimits,
+    qp0: np.ndarray,
+    qp1: np.ndarray,
+    x_hat: np.ndarray | None,
+    reserve: np.ndarray | None = None,
+) -> np.ndarray:
+    """:func:`interval_limits` with each interval's ends given apart (:func:`end_constraints`).
+
+    Parameters
+    ----------
+    limits : AccelLimits
+        The (possibly speed-dependent) limits.
+    qp0, qp1 : ndarray, shape (N, 3)
+        ``q'`` at the start and at the end of each interval [rad/m].
+    x_hat : ndarray, shape (N + 1,) or None
+        An upper bound on the final ``sdot^2`` at the grid points
+        [m^2/s^2]; may be None for a limit that does not depend on speed.
+    reserve : ndarray, shape (N, 3), optional
+        Acceleration kept free on each interval [rad/s^2].
+
+    Returns
+    -------
+    ndarray, shape (N, 3)
+        As :func:`interval_limits` [rad/s^2].
+
+    Raises
+    ------
+    ParameterError
+        If ``x_hat`` is None for limits that depend on speed.
+    """
+    n = qp0.shape[0]
     if limits.constant:
         lim = np.broadcast_to(limits.static, (n, 3)).copy()
     else:
         if x_hat is None:
             raise ParameterError("x_hat is needed for limits derated with speed")
-        speed = np.abs(qp) * np.sqrt(np.maximum(x_hat, 0.0))[:, None]
-        lim = limits.at(np.maximum(speed[:-1], speed[1:]))
+        root = np.sqrt(np.maximum(x_hat, 0.0))
+        speed = np.maximum(np.abs(qp0) * root[:-1, None], np.abs(qp1) * root[1:, None])
+        lim = limits.at(speed)
     if reserve is not None:
         lim = lim - reserve
     return np.maximum(lim, _FLOOR * limits.static) * (1.0 - MARGIN)
 
 
-def _solve(qp, qpp, ds, lim, cap, x0, x_end):
-    beta, w, xcap = interval_constraints(qp, qpp, ds, lim)
+def _solve_ends(ends, ds, lim, cap, x0, x_end):
+    qp0, qpp0, qp1, qpp1 = ends
+    beta, w, xcap = end_constraints(qp0, qpp0, qp1, qpp1, ds, lim)
     k = backward_pass(beta, w, xcap, ds, cap, x_end)
     x, u = forward_pass(beta, w, ds, k, x0)
     return x, u, k
+
+
+def solve_profile(
+    ends: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    mids: tuple[np.ndarray, np.ndarray],
+    ds: np.ndarray,
+    limits: AccelLimits,
+    cap: np.ndarray,
+    x0: float,
+    x_end: float,
+    reserve: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Run the passes of :func:`plan_profile` on a grid given by its intervals' end values.
+
+    Parameters
+    ----------
+    ends : tuple of 4 ndarray, each shape (N, 3)
+        ``(q'_0, q''_0, q'_1, q''_1)``: the joint path's first and second
+        derivatives in arc length at the start and at the end of each
+        interval [rad/m, rad/m^2] (:func:`end_constraints`).
+    mids : tuple of 2 ndarray, each shape (N, 3)
+        ``(q', q'')`` at each interval's midpoint, for the bulge.
+    ds : ndarray, shape (N,)
+        Interval lengths [m].
+    limits : AccelLimits
+        Constraint (5), possibly derated with speed.
+    cap : ndarray, shape (N + 1,)
+        Cap on ``sdot^2`` at the grid points [m^2/s^2], the joint speed
+        caps included.
+    x0, x_end : float
+        ``sdot^2`` at the start (lowered to what is controllable) and the
+        largest at the end [m^2/s^2].
+    reserve : ndarray, shape (N, 3), optional
+        Acceleration kept free per interval [rad/s^2].
+
+    Returns
+    -------
+    x : ndarray, shape (N + 1,)
+        ``sdot^2`` at the grid points [m^2/s^2].
+    k : ndarray, shape (N + 1,)
+        The largest controllable ``sdot^2`` at each grid point [m^2/s^2].
+
+    Notes
+    -----
+    Three passes (see :func:`plan_profile`); the bulge of interval ``i`` is
+    the joint acceleration at its midpoint less the mean of its two ends'.
+    """
+    qp0, qpp0, qp1, qpp1 = ends
+    qpm, qppm = mids
+    x_hat = None
+    if not limits.constant:
+        lim0 = end_limits(limits.without_speed, qp0, qp1, None, reserve)
+        x_hat, _, _ = _solve_ends(ends, ds, lim0, cap, x0, x_end)
+    lim = end_limits(limits, qp0, qp1, x_hat, reserve)
+    x, u, _ = _solve_ends(ends, ds, lim, cap, x0, x_end)
+    f0 = qp0 * u[:, None] + qpp0 * x[:-1, None]
+    f1 = qp1 * u[:, None] + qpp1 * x[1:, None]
+    fm = qpm * u[:, None] + qppm * (0.5 * (x[:-1] + x[1:]))[:, None]
+    lim = np.maximum(lim - 2.0 * np.abs(fm - 0.5 * (f0 + f1)), _FLOOR * limits.static)
+    x, _, k = _solve_ends(ends, ds, lim, cap, x0, x_end)
+    return x, k
 
 
 def plan_profile(
@@ -388,21 +573,12 @@ def plan_profile(
     # the grid and the intervals' midpoints (for the bulge) in one evaluation
     _, qp_all, qpp_all = joint_path(np.concatenate([s, 0.5 * (s[:-1] + s[1:])]))
     qp, qpp, qpm, qppm = qp_all[:n], qpp_all[:n], qp_all[n:], qpp_all[n:]
-    ds = np.diff(s)
     with np.errstate(divide="ignore"):
         joint_cap = np.min((limits.max_joint_speed / np.abs(qp)) ** 2, axis=1)
-    cap = np.minimum(cap, joint_cap)
-    x_hat = None
-    if not limits.constant:
-        lim0 = interval_limits(limits.without_speed, qp, None, reserve)
-        x_hat, _, _ = _solve(qp, qpp, ds, lim0, cap, x0, x_end)
-    lim = interval_limits(limits, qp, x_hat, reserve)
-    x, u, _ = _solve(qp, qpp, ds, lim, cap, x0, x_end)
-    f0 = qp[:-1] * u[:, None] + qpp[:-1] * x[:-1, None]
-    f1 = qp[1:] * u[:, None] + qpp[1:] * x[1:, None]
-    fm = qpm * u[:, None] + qppm * (0.5 * (x[:-1] + x[1:]))[:, None]
-    lim = np.maximum(lim - 2.0 * np.abs(fm - 0.5 * (f0 + f1)), _FLOOR * limits.static)
-    x, _, k = _solve(qp, qpp, ds, lim, cap, x0, x_end)
+    ends = (qp[:-1], qpp[:-1], qp[1:], qpp[1:])
+    x, k = solve_profile(
+        ends, (qpm, qppm), np.diff(s), limits, np.minimum(cap, joint_cap), x0, x_end, reserve
+    )
     return SpeedProfile(s, x), float(k[0])
 
 
@@ -464,6 +640,61 @@ class SpeedProfile:
         times = np.concatenate(([0.0], np.cumsum(2.0 * ds / both)))
         object.__setattr__(self, "times", times)
         object.__setattr__(self, "duration", float(times[-1]))
+
+    @classmethod
+    def pieces(cls, s: np.ndarray, x: np.ndarray, counts: np.ndarray) -> list[SpeedProfile]:
+        """Profiles of consecutive pieces at once, as ``SpeedProfile(s_j, x_j)`` for each.
+
+        Parameters
+        ----------
+        s, x : ndarray, shape (M,)
+            The pieces' grids [m] and ``sdot^2`` [m^2/s^2] one after another,
+            each piece's own two ends included (``M = sum(counts + 1)``).
+        counts : ndarray of int, shape (P,)
+            Intervals of each piece, >= 1.
+
+        Returns
+        -------
+        list of SpeedProfile
+            One per piece, its arrays views into one computation.
+
+        Raises
+        ------
+        PlanningError
+            As the constructor, naming the piece's index.
+        """
+        x = np.maximum(np.asarray(x, dtype=float), 0.0)
+        sd = np.sqrt(x)
+        off = np.concatenate(([0], np.cumsum(counts + 1)))
+        inner = np.ones(x.size - 1, dtype=bool)
+        inner[off[1:-1] - 1] = False  # the step from one piece's end to the next's start
+        ds = np.diff(s)
+        both = sd[:-1] + sd[1:]
+        stops = np.flatnonzero(inner & (both <= 0.0))
+        if stops.size:
+            k = int(stops[0])
+            j = int(np.searchsorted(off, k, side="right") - 1)
+            raise PlanningError(f"the speed profile of piece {j} stops at s = {s[k]:.6g} m")
+        with np.errstate(divide="ignore", invalid="ignore"):
+            accel = np.where(inner, (x[1:] - x[:-1]) / (2.0 * ds), 0.0)
+            dt = np.where(inner, 2.0 * ds / both, 0.0)
+        clock = np.concatenate(([0.0], np.cumsum(dt)))
+        out = []
+        for j in range(len(counts)):
+            a, b = int(off[j]), int(off[j + 1])
+            prof = object.__new__(cls)
+            times = clock[a:b] - clock[a]
+            for name, value in (
+                ("s", s[a:b]),
+                ("x", x[a:b]),
+                ("speed", sd[a:b]),
+                ("accel", accel[a : b - 1]),
+                ("times", times),
+                ("duration", float(times[-1])),
+            ):
+                object.__setattr__(prof, name, value)
+            out.append(prof)
+        return out
 
     @property
     def length(self) -> float:

@@ -157,3 +157,14 @@ def test_a_file_path_runs_its_corners_at_auto_unless_the_corner_speed_is_given(t
     assert given.planner.corner_speed == 0.03
     assert mk.Config(file=str(gcode), offset=[0.32, 0.0, 0.2]).planner.corner_speed == "auto"
     assert mk.Config().planner.corner_speed == 0.02  # the chapter's points keep v_t
+
+
+def test_progress_rises_to_the_number_of_lines():
+    calls = []
+    path = ObjectivePath(_dense_path(200, 7))
+    params = PlannerParams(line_method="topp")
+    plan = build_proposed_plan(path, ROBOT, params, progress=lambda d, t: calls.append((d, t)))
+    done = [d for d, _ in calls]
+    assert {t for _, t in calls} == {len(plan.lines)}
+    assert done[0] == 0 and done[-1] == len(plan.lines)
+    assert all(b > a for a, b in zip(done[:-1], done[1:], strict=True))

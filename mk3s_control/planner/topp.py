@@ -472,6 +472,7 @@ def solve_profile(
     x0: float,
     x_end: float,
     reserve: np.ndarray | None = None,
+    on_pass: Callable[[int, int], None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Run the passes of :func:`plan_profile` on a grid given by its intervals' end values.
 
@@ -495,6 +496,9 @@ def solve_profile(
         largest at the end [m^2/s^2].
     reserve : ndarray, shape (N, 3), optional
         Acceleration kept free per interval [rad/s^2].
+    on_pass : callable, optional
+        Called as ``on_pass(done, passes)`` after each pass (2, or 3 for a
+        speed-dependent limit), for a progress bar.
 
     Returns
     -------
@@ -510,17 +514,26 @@ def solve_profile(
     """
     qp0, qpp0, qp1, qpp1 = ends
     qpm, qppm = mids
+    passes = 2 if limits.constant else 3
+
+    def done(k):
+        if on_pass is not None:
+            on_pass(k, passes)
+
     x_hat = None
     if not limits.constant:
         lim0 = end_limits(limits.without_speed, qp0, qp1, None, reserve)
         x_hat, _, _ = _solve_ends(ends, ds, lim0, cap, x0, x_end)
+        done(1)
     lim = end_limits(limits, qp0, qp1, x_hat, reserve)
     x, u, _ = _solve_ends(ends, ds, lim, cap, x0, x_end)
+    done(passes - 1)
     f0 = qp0 * u[:, None] + qpp0 * x[:-1, None]
     f1 = qp1 * u[:, None] + qpp1 * x[1:, None]
     fm = qpm * u[:, None] + qppm * (0.5 * (x[:-1] + x[1:]))[:, None]
     lim = np.maximum(lim - 2.0 * np.abs(fm - 0.5 * (f0 + f1)), _FLOOR * limits.static)
     x, _, k = _solve_ends(ends, ds, lim, cap, x0, x_end)
+    done(passes)
     return x, k
 
 

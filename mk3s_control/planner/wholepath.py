@@ -168,6 +168,9 @@ def plan_whole_path(
     lines of eq. (15) over their whole length, the speed time-optimal under
     (5) and (6) along the whole path.
     """
+    n_lines = sum(1 for p in path_pieces if isinstance(p, StraightPiece))
+    report = _Report(progress, n_lines)
+    report(0.0)
     geo = _geometry(path_pieces)
     is_arc, length = geo[0], geo[1]
     n_int = _grid_sizes(length, is_arc)
@@ -196,10 +199,36 @@ def plan_whole_path(
     ds = s_node[start + 1] - s_node[start]
     limits = cast(AccelLimits, problem.limits)
     cap = _caps(limits, ends, is_arc[int_piece], line_speed, arc_speed, path_pieces, int_off)
-    x_sq, _ = solve_profile(ends, mids, ds, limits, cap, 0.0, 0.0)
+    report(_SHARE_GEOMETRY)
+
+    def on_pass(k, passes):
+        report(_SHARE_GEOMETRY + (_SHARE_PASSES - _SHARE_GEOMETRY) * k / passes)
+
+    x_sq, _ = solve_profile(ends, mids, ds, limits, cap, 0.0, 0.0, on_pass=on_pass)
     return _assemble(
-        problem, path_pieces, geo, n_int, s_node, node_off, int_off, x_sq, theta1, progress
+        problem, path_pieces, geo, n_int, s_node, node_off, int_off, x_sq, theta1, report
     )
+
+
+#: Shares of the work done after the joint path is evaluated and after the passes (the
+#: rest builds the pieces), for the progress bar (measured at 20,000 points: 0.1, 0.8).
+_SHARE_GEOMETRY = 0.1
+_SHARE_PASSES = 0.8
+
+
+class _Report:
+    """``progress(done, total)`` in lines, from the share of the work done."""
+
+    def __init__(self, progress, n_lines):
+        self.progress, self.n_lines, self.last = progress, n_lines, -1
+
+    def __call__(self, share):
+        if self.progress is None:
+            return
+        done = min(self.n_lines, int(share * self.n_lines))
+        if done > self.last or share == 0.0:
+            self.last = done
+            self.progress(done, self.n_lines)
 
 
 def _caps(limits, ends, on_arc, line_speed, arc_speed, path_pieces, int_off):
@@ -252,6 +281,6 @@ def _assemble(
             lines.append(
                 LinePlan([piece], float(profile.speed.max()), math.nan, 0.0, 0.0, profile)
             )
-            if progress is not None and (len(lines) % every == 0 or len(lines) == n_lines):
-                progress(len(lines), n_lines)
+            if len(lines) % every == 0 or len(lines) == n_lines:
+                progress(_SHARE_PASSES + (1.0 - _SHARE_PASSES) * len(lines) / n_lines)
     return WholePathPlan(lines, arcs, pieces)

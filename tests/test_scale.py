@@ -168,13 +168,14 @@ def test_thin_leaves_short_curves_alone():
 
 
 def test_a_plan_longer_than_its_estimate_is_refused_before_it_is_sampled():
-    """Stop points make a plan longer than the estimate; the planned time is checked too.
+    """A plan longer than the estimate is refused by its planned time, before sampling.
 
-    estimate_work bounds the motion time from below without seeing the
-    stops (20 out-and-back strokes of 50 mm, each ending at rest), so the
-    bound passes a limit that the planned motion exceeds; sample_plan must
-    refuse it, naming the key, and a limit one sample above the plan's
-    (its samples plus the settling) must let the same plan through.
+    estimate_work bounds the motion time from below (it sees the stops of
+    these 20 out-and-back strokes of 50 mm, each ending at rest, but a lower
+    bound is below the plan), so a limit just above the bound passes the
+    estimate while the planned motion exceeds it; sample_plan must refuse
+    it, naming the key, and a limit one sample above the plan's (its
+    samples plus the settling) must let the same plan through.
     """
     from mk3s_control.closedloop.experiment import plan_experiment
     from mk3s_control.closedloop.limits import estimate_work
@@ -187,7 +188,7 @@ def test_a_plan_longer_than_its_estimate_is_refused_before_it_is_sampled():
     settle = round(cfg.simulation.settle_time / cfg.planner.sample_time)
     needed = len(res.trajectory) + settle
     limit = estimate_work(cfg, "proposed").samples + 1
-    assert limit < needed // 2  # the estimate alone would let the run start
+    assert limit < needed  # the estimate alone would let the run start
     small = config_from_dict({"path": {"points": pts}, "simulation": {"max_samples": limit}})
     with pytest.raises(LimitError, match=r"simulation\.max_samples"):
         plan_experiment(small, method="proposed")

@@ -486,9 +486,9 @@ def sample_plan(
 
     The work estimate made before planning
     (:func:`~mk3s_control.closedloop.limits.estimate_work`) is a lower bound
-    on the motion time that does not see the stop points of a path (each a
-    rest, issue 20); this check sees the planned motion time, before the
-    arrays are built.
+    on the motion time (it sees the stop points it is sure of, each a rest,
+    issue 20, but not the planned speeds); this check sees the planned
+    motion time, before the arrays are built.
 
     Parameters
     ----------

@@ -12,8 +12,9 @@ The limits:
   ``--max-samples N``): samples of one run, the planned motion
   (``motion time / t_s``) plus the settling (``settle_time / t_s``), and the
   via points on the lines (``segment length / via_spacing``).  The motion
-  time is estimated from below before planning (:func:`estimate_work`) and
-  counted exactly once the plan exists, before the simulation.  About
+  time is bounded from below before planning (:func:`estimate_work`, which
+  sees the path's stop points: :func:`rest_bound`) and counted exactly once
+  the plan exists, before the simulation.  About
   :data:`BYTES_PER_SAMPLE` bytes of memory per sample.
 * :data:`DEFAULT_MAX_PATH_POINTS` corner points of ``[path] points``
   (override: ``max_samples`` above 200 times the points).
@@ -64,6 +65,8 @@ __all__ = [
     "check_settings",
     "check_work",
     "estimate_work",
+    "rest_bound",
+    "rest_points",
 ]
 
 #: CPU time one run may plan for at the default limits [s]: 15 minutes.
@@ -88,10 +91,20 @@ BYTES_PER_SAMPLE = 1500
 #: Estimated samples above which the command line notes that the run is long (about 15 times
 #: the chapter's experiment).
 LONG_RUN_SAMPLES = 100_000
-#: The lower bound on the motion time is divided by this before it is compared with the
-#: limit, so that its approximations (velocity terms of the end effector's acceleration
-#: left out) never refuse a run that would fit.
-_ESTIMATE_SLACK = 2.0
+#: The least share of a segment the proposed planner lets one arc use (40 % of an interior
+#: segment, 80 % of an end one): the stop rule with this share finds no stop point that the
+#: planner does not make (a longer arc only misses its vertex by more, so stops more).
+_ARC_SHARE = 0.4
+#: Margin on each corner angle [share of rho per segment length]: the planner drops interior
+#: points within 1e-3 rho of their neighbours' chord, which turns a corner's sides by at most
+#: ``asin(1e-3 rho / segment)`` each; ten times that is taken.
+_ANGLE_MARGIN = 0.01
+#: Every point of the path is passed within ``STOP_MISS + _PASS_MISS`` rho by the planned
+#: path, in order: a rounded corner's vertex by at most ``STOP_MISS`` rho (the stop rule), a
+#: dropped collinear point by its 1e-3 rho more; 1 rho is taken.
+_PASS_MISS = 1.0
+#: The Cartesian length bound measures chords between points this many pass distances apart.
+_CHORD_SPACING = 10.0
 
 
 @dataclass(frozen=True)
@@ -103,8 +116,7 @@ class WorkEstimate:
     motion_time_s : float
         Lower bound on the planned motion time [s].
     samples : int
-        Samples of the motion (from the lower bound, divided by a safety
-        factor of 2) plus the settling.
+        Samples of the motion (from the lower bound) plus the settling.
     via_points : int
         Via points on the lines (segment lengths / ``via_spacing``; 0 for
         the conventional planner).
@@ -125,14 +137,116 @@ def _max_samples(config) -> int:
     return int(config.simulation.max_samples)
 
 
-def _cartesian_accel_bound(link_lengths, accel) -> float:
-    """Upper bound on the end effector's acceleration ``|J qdd|`` [m/s^2] (velocity terms aside).
+def rest_points(points: np.ndarray, rho: float) -> np.ndarray:
+    """Return the indices of the path's ends and of stop points the proposed planner makes.
 
-    Every entry of eq. (2)'s Jacobian is at most ``L1 + L2 + L3`` in size, so
-    ``||J||_2 <= ||J||_F <= 3 (L1 + L2 + L3)``; ``sqrt(3) max|qdd|`` bounds
-    ``|qdd|``.
+    Parameters
+    ----------
+    points : ndarray, shape (m, 3)
+        The path's points [m], ``m >= 2``, consecutive points distinct.
+    rho : float
+        Tolerance [m], > 0 (the largest the planner may plan to).
+
+    Returns
+    -------
+    ndarray of int, shape (k,)
+        Increasing, ``0`` and ``m - 1`` among them.
+
+    Notes
+    -----
+    The stop rule is :func:`~mk3s_control.planner.corners.round_corners`'s,
+    applied to each corner with every argument moved the way that makes
+    fewer stops: the arc's share of its segments at its least (40 %) and
+    each angle widened by ``asin(0.01 rho / segment)`` per side (the
+    planner's collinear points, dropped before it rounds, turn a corner's
+    sides by less).  So every point returned is a rest of the plan; a rest
+    of the plan may be missing, which only weakens :func:`rest_bound`.
     """
-    return 3.0 * math.sqrt(3.0) * float(sum(link_lengths)) * float(np.max(accel))
+    from mk3s_control.planner.corners import round_corners
+
+    m = points.shape[0]
+    if m < 3:
+        return np.array([0, m - 1])
+    d = np.diff(points, axis=0)
+    seg = np.linalg.norm(d, axis=1)
+    u = d / seg[:, None]
+    # the corner angle of section 3.2, atan2(|u1 x u2|, u1 . u2), at all corners at once
+    beta = np.arctan2(np.linalg.norm(np.cross(u[:-1], u[1:]), axis=1), -(u[:-1] * u[1:]).sum(1))
+    turn = np.arcsin(np.minimum(1.0, _ANGLE_MARGIN * rho / seg))
+    widened = np.minimum(beta + turn[:-1] + turn[1:], math.pi)
+    max_tl = _ARC_SHARE * np.minimum(seg[:-1], seg[1:])
+    stop = round_corners(widened, rho, max_tl, "path").stop
+    return np.concatenate([[0], np.flatnonzero(stop) + 1, [m - 1]])
+
+
+def rest_bound(
+    points: np.ndarray,
+    rests: np.ndarray,
+    link_lengths: tuple,
+    elbow: str,
+    accel_max: np.ndarray,
+    rated_speed: float,
+    rho: float,
+) -> float:
+    """Bound from below the motion time of a plan that rests at ``rests`` [s].
+
+    Parameters
+    ----------
+    points : ndarray, shape (m, 3)
+        The path's points [m].
+    rests : ndarray of int, shape (k,)
+        Indices of points at which the plan is at rest, increasing, with
+        ``0`` and ``m - 1`` (:func:`rest_points`).
+    link_lengths : tuple of 3 float
+        ``L1, L2, L3`` [m], validated (a configuration's).
+    elbow : {"up", "down"}
+        Inverse-kinematics branch.
+    accel_max : ndarray, shape (3,)
+        The largest joint accelerations the planner may use [rad/s^2]
+        (constraint 5 before any derating).
+    rated_speed : float
+        ``v_r``, the largest planned end-effector speed [m/s].
+    rho : float
+        Tolerance [m].
+
+    Returns
+    -------
+    float
+        The sum over the strokes between consecutive rests of the larger of
+        ``max_j 2 sqrt(|dq_j| / a_j)`` and ``L / v_r``.
+
+    Notes
+    -----
+    Joint ``j`` moving ``|dq_j|`` from rest to rest with ``|qdd_j| <= a_j``
+    (constraint 5) needs at least ``2 sqrt(|dq_j| / a_j)``: half the way
+    accelerating, half braking.  ``dq`` is the change of ``IK`` between the
+    two rests, wrapped into ``[-pi, pi]`` (the joint's real change differs
+    from it by whole turns, so is no smaller).  ``L`` bounds the planned
+    path's length from below: the planned path passes within
+    ``d = (STOP_MISS + 1) rho`` of every point of the path, in order, so it
+    is at least the sum of ``max(0, |P_i P_{i+1}| - d_i - d_{i+1})`` over
+    points ``P_i`` about ``10 d`` apart along the stroke (``d = 0`` at a
+    rest); at speeds within ``v_r`` (constraint 6) that takes ``L / v_r``.
+    Vectorised, ``O(m)``.
+    """
+    from mk3s_control.models.kinematics import Arm
+    from mk3s_control.params import built
+    from mk3s_control.planner.corners import STOP_MISS
+
+    q = built(Arm, link_lengths=tuple(link_lengths)).inverse(points[rests], elbow)
+    dq = np.abs(np.angle(np.exp(1j * np.diff(q, axis=0))))  # wrapped into [-pi, pi]
+    t_joint = (2.0 * np.sqrt(dq / np.asarray(accel_max, dtype=float))).max(axis=1)
+    miss = (STOP_MISS + _PASS_MISS) * rho
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    marks = np.searchsorted(s, np.arange(0.0, s[-1], _CHORD_SPACING * miss))
+    anchors = np.union1d(np.minimum(marks, len(s) - 1), rests)
+    d = np.where(np.isin(anchors, rests), 0.0, miss)
+    chord = np.linalg.norm(np.diff(points[anchors], axis=0), axis=1)
+    gain = np.maximum(chord - d[:-1] - d[1:], 0.0)
+    stroke = np.searchsorted(rests, anchors[:-1], side="right") - 1
+    length = np.bincount(stroke, weights=gain, minlength=len(rests) - 1)
+    return float(np.maximum(t_joint, length / rated_speed).sum())
 
 
 def estimate_work(config: Config, method: str | None = None) -> WorkEstimate:
@@ -151,14 +265,14 @@ def estimate_work(config: Config, method: str | None = None) -> WorkEstimate:
 
     Notes
     -----
-    The motion from rest to rest over a path of length ``L`` takes at
-    least ``L / v`` (``v = v_r`` of constraint (6), or the conventional
-    speed) and at least ``2 sqrt(L / A)`` with ``A`` a bound on the end
-    effector's acceleration from the planning limits of constraint (5)
-    (the servo limits over the acceleration headroom).
+    The conventional planner runs at ``conventional_speed`` along the path
+    (``L / v``).  The proposed planner's motion time is bounded by
+    :func:`rest_bound` between the path's ends and its stop points
+    (:func:`rest_points`, the planner's own rule), at constraint (5)'s
+    limits before any headroom (the planner plans to at most those) and the
+    rated speed of constraint (6): a strict lower bound, so a run it
+    refuses would exceed the limit.
     """
-    from mk3s_control.closedloop.headroom import accel_headroom
-
     method = config.planner.method if method is None else method
     pts = np.asarray(config.path_points, dtype=float)
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
@@ -169,11 +283,18 @@ def estimate_work(config: Config, method: str | None = None) -> WorkEstimate:
         t_motion = length / planner.conventional_speed
         via = 0
     else:
-        limits = np.asarray(config.servo.max_joint_accel) / accel_headroom(config)
-        a_max = _cartesian_accel_bound(config.robot.link_lengths, limits)
-        t_motion = max(length / planner.rated_speed, 2.0 * math.sqrt(length / a_max))
+        rho = planner.tolerance
+        t_motion = rest_bound(
+            pts,
+            rest_points(pts, rho),
+            config.robot.link_lengths,
+            config.robot.elbow,
+            np.asarray(config.servo.max_joint_accel),
+            config.planner_params.rated_speed,
+            rho,
+        )
         via = int(np.ceil(seg / planner.via_spacing).sum())
-    samples = t_motion / (_ESTIMATE_SLACK * ts) + config.simulation.settle_time / ts
+    samples = t_motion / ts + config.simulation.settle_time / ts
     samples = int(min(samples, 2**62))
     return WorkEstimate(
         motion_time_s=t_motion,

@@ -285,4 +285,24 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         f"{1e3 * config.planner.tolerance:g} mm; files for {method} in {args.output}/"
     )
     print(_summary_table(results))
+    print(_stops_line(res.method, res.metrics, config.planner.tolerance))
     return 0
+
+
+#: Stop points named by index in the console line; more are counted, not named.
+_NAMED_STOPS = 10
+
+
+def _stops_line(method: str, metrics, rho: float) -> str:
+    """One line: the run's stop points (path indices) and its largest vertex miss in mm and rho."""
+    stops = metrics.stop_points
+    where = ""
+    if stops:
+        named = ", ".join(str(k) for k in stops[:_NAMED_STOPS])
+        more = f", ... ({len(stops) - _NAMED_STOPS} more)" if len(stops) > _NAMED_STOPS else ""
+        where = f" at path points {named}{more}"
+    miss = metrics.max_vertex_miss_m
+    return (
+        f"{method}: {len(stops)} stop point{'' if len(stops) == 1 else 's'}{where}; largest vertex miss {1e3 * miss:.3f} mm "
+        f"({miss / rho:.2f} rho)"
+    )

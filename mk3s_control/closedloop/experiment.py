@@ -298,6 +298,10 @@ class PlanResult:
         the tube, the rest of their line planned by the time-optimal pass
         (:attr:`~mk3s_control.planner.proposed.ProposedPlan.fallbacks`);
         empty for the conventional planner.
+    stop_points : tuple of int
+        Indices into the path's points at which the proposed plan rests
+        (:func:`~mk3s_control.closedloop.metrics.path_stop_points`); empty
+        for the conventional planner, which runs through its corners.
     """
 
     config: Config
@@ -314,6 +318,7 @@ class PlanResult:
     check: ClosedLoopCheck | None = None
     refinements: int = 0
     fallbacks: tuple = ()
+    stop_points: tuple = ()
 
     def __repr__(self) -> str:
         from mk3s_control.display import short_repr
@@ -382,9 +387,10 @@ def plan_experiment(
         traj = plan_conventional(path, config.robot_params, config.planner_params)
         limits, planner, share, check, refinements = None, config.planner_params, 0.0, None, 0
         fallbacks: tuple = ()
+        stops: tuple = ()
         constraints = check_constraints(traj, path, config.robot_params, planner)
     else:
-        traj, limits, planner, share, check, refinements, fallbacks = _plan_proposed(
+        traj, limits, planner, share, check, refinements, fallbacks, stops = _plan_proposed(
             config, path, progress
         )
         constraints = check_constraints(traj, path, config.robot_params, planner, limits)
@@ -412,6 +418,7 @@ def plan_experiment(
         check=check,
         refinements=refinements,
         fallbacks=fallbacks,
+        stop_points=stops,
     )
 
 
@@ -430,7 +437,8 @@ def _objective_path(points, link_lengths, elbow):
 def _plan_proposed(config: Config, path: ObjectivePath, progress=None) -> tuple:
     """Plan with the configured headroom and error budget, checked in closed loop if "auto".
 
-    Returns ``(trajectory, limits, planner, servo_share, check, refinements, fallbacks)``.
+    Returns ``(trajectory, limits, planner, servo_share, check, refinements, fallbacks,
+    stop_points)``.
     """
     from mk3s_control.closedloop.headroom import plan_closed_loop, sample_plan
     from mk3s_control.closedloop.robust import gain_uncertainty, plan_in_box, refusal
@@ -499,6 +507,7 @@ def _plan_proposed(config: Config, path: ObjectivePath, progress=None) -> tuple:
         res.check,
         res.refinements,
         res.fallbacks,
+        res.stop_points,
     )
 
 
@@ -611,7 +620,7 @@ def run_experiment(
         # input delay runs as without one: the data are sent that much early)
         loop = plan.check.runs[0].loop
         check_finite_response(config, loop)
-        metrics = compute_metrics(loop, plan.path)
+        metrics = compute_metrics(loop, plan.path, plan.stop_points)
         return ExperimentResult(plan=plan, closed_loop=loop, metrics=metrics)
     loop = evaluate(
         plan.trajectory,
@@ -631,4 +640,6 @@ def run_experiment(
         config.simulation.engine,
         time.perf_counter() - start,
     )
-    return ExperimentResult(plan=plan, closed_loop=loop, metrics=compute_metrics(loop, plan.path))
+    return ExperimentResult(
+        plan=plan, closed_loop=loop, metrics=compute_metrics(loop, plan.path, plan.stop_points)
+    )

@@ -54,6 +54,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mk3s_control.closedloop.loop import ClosedLoopResult
+from mk3s_control.closedloop.metrics import path_stop_points
 from mk3s_control.exceptions import LimitError, PlanningError
 from mk3s_control.params import CompensatorPoles, RobotParams, built
 from mk3s_control.planner import AccelLimits, ObjectivePath, PlannerParams, build_proposed_plan
@@ -468,6 +469,9 @@ class HeadroomPlan:
     fallbacks : tuple of str
         The plan's via-point runs cut where they would have left the tube
         (:attr:`~mk3s_control.planner.proposed.ProposedPlan.fallbacks`).
+    stop_points : tuple of int
+        Indices into the path's points at which the plan rests
+        (:func:`~mk3s_control.closedloop.metrics.path_stop_points`).
     """
 
     trajectory: object
@@ -477,6 +481,7 @@ class HeadroomPlan:
     refinements: int
     search: object = None
     fallbacks: tuple = ()
+    stop_points: tuple = ()
 
 
 def sample_plan(
@@ -607,8 +612,9 @@ def plan_closed_loop(
     for n in range(MAX_REFINEMENTS + 1):
         plan = build_proposed_plan(path, model, planner, limits, progress=progress)
         traj, fallbacks = sample_plan(plan, max_samples, settle_time), plan.fallbacks
+        kept = {"fallbacks": fallbacks, "stop_points": path_stop_points(plan)}
         if not checking:
-            return HeadroomPlan(traj, limits, planner, None, 0, fallbacks=fallbacks)
+            return HeadroomPlan(traj, limits, planner, None, 0, **kept)
         check = check_closed_loop(
             traj,
             path,
@@ -641,7 +647,7 @@ def plan_closed_loop(
         # a plan that saturates by choice (accel_headroom not "auto") is what was asked
         # for: a saturated servo's speed and error say nothing about the planned ones
         if not failed or (not refine_accel and not check.demand_ok):
-            return HeadroomPlan(traj, limits, planner, check, n, fallbacks=fallbacks)
+            return HeadroomPlan(traj, limits, planner, check, n, **kept)
         if n == MAX_REFINEMENTS:
             break
         gain = 1.0 + n

@@ -18,7 +18,7 @@ from mk3s_control.runs import true_runs
 
 if TYPE_CHECKING:
     from mk3s_control.closedloop.loop import ClosedLoopResult
-    from mk3s_control.planner import ConstraintReport, ObjectivePath
+    from mk3s_control.planner import ConstraintReport, ObjectivePath, ProposedPlan
 
 __all__ = [
     "Interval",
@@ -26,6 +26,7 @@ __all__ = [
     "PlanMark",
     "SUMMARY_ROWS",
     "compute_metrics",
+    "path_stop_points",
     "plan_marks",
     "summary_table",
     "true_runs",
@@ -91,6 +92,13 @@ class Metrics:
         corner.
     max_vertex_miss_m : float
         The largest of them [m] (0 for a path without corners).
+    stop_point_count : int
+        Interior points of the objective path at which the plan comes to
+        rest (reversals and sharp corners, issue 20; 0 for the conventional
+        planner, which runs through its corners).
+    stop_points : tuple of int
+        Their indices into the objective path's points, increasing
+        (:func:`path_stop_points`).
     """
 
     motion_time_s: float
@@ -106,6 +114,8 @@ class Metrics:
     saturation_intervals: tuple
     vertex_misses_m: tuple = ()
     max_vertex_miss_m: float = 0.0
+    stop_point_count: int = 0
+    stop_points: tuple = ()
 
     def __repr__(self) -> str:
         from mk3s_control.display import short_repr
@@ -113,6 +123,9 @@ class Metrics:
         fields = {f: getattr(self, f) for f in self.__dataclass_fields__}
         fields["saturation_intervals"] = f"<{len(self.saturation_intervals)} intervals>"
         del fields["vertex_misses_m"]  # the largest says what matters; the list is long
+        del fields["stop_points"]  # the count is shown, when there are any
+        if not self.stop_point_count:
+            del fields["stop_point_count"]
         return short_repr("Metrics", fields)
 
     def _repr_html_(self) -> str:
@@ -199,7 +212,44 @@ def vertex_misses(x: np.ndarray, vertices: np.ndarray) -> np.ndarray:
     return best
 
 
-def compute_metrics(result: ClosedLoopResult, path: ObjectivePath) -> Metrics:
+def path_stop_points(plan: ProposedPlan) -> tuple[int, ...]:
+    """Return the indices into the objective path of a proposed plan's stop points.
+
+    Parameters
+    ----------
+    plan : ProposedPlan
+        From :func:`~mk3s_control.planner.build_proposed_plan`.
+
+    Returns
+    -------
+    tuple of int
+        Increasing indices into ``plan.problem.path.points`` of the interior
+        points at which the plan comes to rest.
+
+    Notes
+    -----
+    :attr:`~mk3s_control.planner.ProposedPlan.stops` index the plan's own
+    points, the path's without its collinear interior points (exact copies,
+    in order); each is matched to the path's point it copies, the first
+    one after the previous match.
+    """
+    kept = np.asarray(plan.points)
+    pts = np.asarray(plan.problem.path.points)
+    if kept.shape == pts.shape and np.array_equal(kept, pts):
+        return tuple(int(k) for k in plan.stops)
+    rows = [tuple(p) for p in pts.tolist()]
+    index, j = [], 0
+    for p in (tuple(p) for p in kept.tolist()):
+        while rows[j] != p:
+            j += 1
+        index.append(j)
+        j += 1
+    return tuple(index[k] for k in plan.stops)
+
+
+def compute_metrics(
+    result: ClosedLoopResult, path: ObjectivePath, stop_points: tuple[int, ...] = ()
+) -> Metrics:
     """Compute the metrics of a closed-loop run.
 
     Parameters
@@ -208,6 +258,9 @@ def compute_metrics(result: ClosedLoopResult, path: ObjectivePath) -> Metrics:
         Output of :func:`~mk3s_control.closedloop.loop.evaluate`.
     path : ObjectivePath
         The objective path (for the final error).
+    stop_points : tuple of int, default ()
+        Indices into ``path.points`` at which the plan rests
+        (:func:`path_stop_points`).
 
     Returns
     -------
@@ -251,6 +304,8 @@ def compute_metrics(result: ClosedLoopResult, path: ObjectivePath) -> Metrics:
         saturation_intervals=_intervals(result.t, resp.saturated, "S"),
         vertex_misses_m=tuple(float(m) for m in misses),
         max_vertex_miss_m=_max_or_nan(misses) if misses.size else 0.0,
+        stop_point_count=len(stop_points),
+        stop_points=tuple(int(k) for k in stop_points),
     )
 
 
@@ -329,6 +384,8 @@ SUMMARY_ROWS = (
     ("max speed on lines [m/s]", lambda m: _fmt_nan(m.max_line_speed_m_per_s, "{:.4f}")),
     ("max speed at corners [m/s]", lambda m: _fmt_nan(m.max_corner_speed_m_per_s, "{:.4f}")),
     ("final error [mm]", lambda m: f"{1e3 * m.final_error_m:.4f}"),
+    ("max vertex miss [mm]", lambda m: f"{1e3 * m.max_vertex_miss_m:.3f}"),
+    ("stop points", lambda m: f"{m.stop_point_count}"),
 )
 
 

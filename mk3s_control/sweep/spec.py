@@ -52,6 +52,8 @@ METRIC_COLUMNS = (
     "max_speed_m_per_s",
     "final_error_m",
     "saturation_interval_count",
+    "max_vertex_miss_m",
+    "stop_point_count",
     "tolerance_m",
 )
 #: The last columns of ``results.csv``.

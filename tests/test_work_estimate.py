@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from mk3s_control.closedloop.limits import estimate_work, rest_bound, rest_points
+from mk3s_control.closedloop.metrics import path_stop_points
 from mk3s_control.config import config_from_dict
 from mk3s_control.models.kinematics import Arm
 from mk3s_control.planner import (
@@ -137,3 +138,44 @@ def test_a_long_smooth_path_is_bounded_by_its_length_at_v_r():
     assert 0.7 * length < bound <= length
     plan = build_proposed_plan(ObjectivePath(pts))
     assert within(bound, plan.duration, PLAN_RTOL)
+
+
+def _dense_strokes(n, seed):
+    """A dense own path: an arc of 1-2 mm steps with strokes out and back along collinear points.
+
+    The strokes' points are collinear (exactly, or jittered by up to 0.3 um, within the
+    planner's 1e-3 rho), so the planner drops them before it rounds the corners; their
+    tips are exact reversals (on exactly collinear strokes) or nudged by 1 um.
+    """
+    rng = np.random.default_rng(seed)
+    centre = np.array([0.35, 0.0, 0.2])
+    pts, phi = [], 0.0
+    while len(pts) < n:
+        here = centre + 0.05 * np.array([math.cos(phi), math.sin(phi), 0.0])
+        pts.append(here)
+        if rng.random() < 0.15:
+            a = rng.uniform(0.3, 1.5) * rng.choice([-1, 1])
+            d = np.array([math.cos(phi + a), math.sin(phi + a), 0.0])
+            side = np.cross(d, (0.0, 0.0, 1.0))
+            steps = np.cumsum(rng.uniform(1e-3, 2e-3, int(rng.integers(2, 6))))
+            jitter = rng.choice([0.0, 3e-7])
+            out = [here + d * s + side * rng.uniform(-jitter, jitter) for s in steps]
+            tip = out.pop()
+            nudge = side * rng.choice([0.0, 1e-6])
+            back = [p + side * rng.uniform(-jitter, jitter) + nudge for p in out[::-1]]
+            pts += out + [tip] + back + [here + d * 2e-4 + nudge]
+        phi += rng.uniform(1e-3, 2e-3) / 0.05
+    return np.array(pts[:n])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_rests_survive_the_planner_dropping_collinear_points(seed):
+    """Stroke tips among collinear points rest in the plan; the bound stays below it."""
+    pts = _dense_strokes(90, seed)
+    path = ObjectivePath(pts)
+    plan = build_proposed_plan(path)
+    assert len(plan.points) < len(pts)  # the planner dropped collinear points
+    rests = rest_points(pts, RHO)
+    stops = path_stop_points(plan)
+    assert len(rests) > 2 and set(rests[1:-1]) <= set(stops)
+    assert within(_bound(pts), plan.duration, PLAN_RTOL)

@@ -95,10 +95,11 @@ LONG_RUN_SAMPLES = 100_000
 #: segment, 80 % of an end one): the stop rule with this share finds no stop point that the
 #: planner does not make (a longer arc only misses its vertex by more, so stops more).
 _ARC_SHARE = 0.4
-#: Margin on each corner angle [share of rho per segment length]: the planner drops interior
-#: points within 1e-3 rho of their neighbours' chord, which turns a corner's sides by at most
-#: ``asin(1e-3 rho / segment)`` each; ten times that is taken.
-_ANGLE_MARGIN = 0.01
+#: The planner drops interior points within 1e-3 rho of the chord from the last point kept
+#: to the next point; a point whose path turns by more than ``3 (asin(e / s1) + asin(e /
+#: s2))`` (``s1, s2`` its segments) cannot be within ``e`` of such a chord, and ten times the
+#: planner's ``e`` is taken: ``e = _DROP_SHARE rho``.
+_DROP_SHARE = 0.01
 #: Every point of the path is passed within ``STOP_MISS + _PASS_MISS`` rho by the planned
 #: path, in order: a rounded corner's vertex by at most ``STOP_MISS`` rho (the stop rule), a
 #: dropped collinear point by its 1e-3 rho more; 1 rho is taken.
@@ -155,12 +156,19 @@ def rest_points(points: np.ndarray, rho: float) -> np.ndarray:
     Notes
     -----
     The stop rule is :func:`~mk3s_control.planner.corners.round_corners`'s,
-    applied to each corner with every argument moved the way that makes
-    fewer stops: the arc's share of its segments at its least (40 %) and
-    each angle widened by ``asin(0.01 rho / segment)`` per side (the
-    planner's collinear points, dropped before it rounds, turn a corner's
-    sides by less).  So every point returned is a rest of the plan; a rest
-    of the plan may be missing, which only weakens :func:`rest_bound`.
+    applied to each corner with its arguments moved the way that makes
+    fewer stops: the arc's share of its segments at its least (40 %), and
+    the angle widened by what the planner's dropping of collinear points
+    may change it by.  A neighbour that may be dropped (its path turns by
+    at most ``3 (asin(e / s1) + asin(e / s2))``, ``e = 0.01 rho``, ten times
+    the planner's ``1e-3 rho``) starts a run of such points up to the next
+    one surely kept; the planner's side of the corner then points to a
+    point of that run, whose direction from the corner lies within the
+    run's total turning (the chord of a polyline lies in the cone of its
+    segments), so the angle widens by that sum on each side.  An exact
+    reversal along collinear points (a letter's stroke) stays a rest.  So
+    every point returned is a rest of the plan; a rest of the plan may be
+    missing, which only weakens :func:`rest_bound`.
     """
     from mk3s_control.planner.corners import round_corners
 
@@ -172,8 +180,17 @@ def rest_points(points: np.ndarray, rho: float) -> np.ndarray:
     u = d / seg[:, None]
     # the corner angle of section 3.2, atan2(|u1 x u2|, u1 . u2), at all corners at once
     beta = np.arctan2(np.linalg.norm(np.cross(u[:-1], u[1:]), axis=1), -(u[:-1] * u[1:]).sum(1))
-    turn = np.arcsin(np.minimum(1.0, _ANGLE_MARGIN * rho / seg))
-    widened = np.minimum(beta + turn[:-1] + turn[1:], math.pi)
+    tau = np.arcsin(np.minimum(1.0, _DROP_SHARE * rho / seg))
+    bend = np.concatenate([[0.0], math.pi - beta, [0.0]])  # how far the path turns, per point
+    maybe = np.concatenate([[False], bend[1:-1] <= 3.0 * (tau[:-1] + tau[1:]), [False]])
+    total = np.cumsum(np.where(maybe, bend, 0.0))
+    idx = np.arange(m)
+    before = np.maximum.accumulate(np.where(maybe, 0, idx))  # last point surely kept, <= k
+    after = np.minimum.accumulate(np.where(maybe, m - 1, idx)[::-1])[::-1]  # first, >= k
+    k = idx[1:-1]
+    back = total[k - 1] - total[before[k - 1]]
+    ahead = total[after[k + 1] - 1] - total[k]
+    widened = np.minimum(beta + back + ahead, math.pi)
     max_tl = _ARC_SHARE * np.minimum(seg[:-1], seg[1:])
     stop = round_corners(widened, rho, max_tl, "path").stop
     return np.concatenate([[0], np.flatnonzero(stop) + 1, [m - 1]])

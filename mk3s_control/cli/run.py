@@ -302,7 +302,8 @@ def _stops_line(method: str, metrics, rho: float) -> str:
         more = f", ... ({len(stops) - _NAMED_STOPS} more)" if len(stops) > _NAMED_STOPS else ""
         where = f" at path points {named}{more}"
     miss = metrics.max_vertex_miss_m
+    plural = "" if len(stops) == 1 else "s"
     return (
-        f"{method}: {len(stops)} stop point{'' if len(stops) == 1 else 's'}{where}; largest vertex miss {1e3 * miss:.3f} mm "
-        f"({miss / rho:.2f} rho)"
+        f"{method}: {len(stops)} stop point{plural}{where}; largest vertex miss "
+        f"{1e3 * miss:.3f} mm ({miss / rho:.2f} rho)"
     )

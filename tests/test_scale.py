@@ -172,10 +172,11 @@ def test_a_plan_longer_than_its_estimate_is_refused_before_it_is_sampled():
 
     estimate_work bounds the motion time from below (it sees the stops of
     these 20 out-and-back strokes of 50 mm, each ending at rest, but a lower
-    bound is below the plan), so a limit just above the bound passes the
-    estimate while the planned motion exceeds it; sample_plan must refuse
-    it, naming the key, and a limit one sample above the plan's (its
-    samples plus the settling) must let the same plan through.
+    bound is below the plan: 21.31 s against 21.36 s), so a limit between
+    the bound's samples and the plan's passes the estimate while the planned
+    motion exceeds it; sample_plan must refuse it, naming the key, and a
+    limit one sample above the plan's (its samples plus the settling) must
+    let the same plan through.
     """
     from mk3s_control.closedloop.experiment import plan_experiment
     from mk3s_control.closedloop.limits import estimate_work
@@ -187,10 +188,11 @@ def test_a_plan_longer_than_its_estimate_is_refused_before_it_is_sampled():
     res = plan_experiment(cfg, method="proposed")
     settle = round(cfg.simulation.settle_time / cfg.planner.sample_time)
     needed = len(res.trajectory) + settle
-    limit = estimate_work(cfg, "proposed").samples + 1
-    assert limit < needed  # the estimate alone would let the run start
+    estimated = estimate_work(cfg, "proposed").samples
+    limit = (estimated + needed) // 2
+    assert estimated < limit < needed  # the estimate alone would let the run start
     small = config_from_dict({"path": {"points": pts}, "simulation": {"max_samples": limit}})
-    with pytest.raises(LimitError, match=r"simulation\.max_samples"):
+    with pytest.raises(LimitError, match=r"the plan's samples .* simulation\.max_samples"):
         plan_experiment(small, method="proposed")
     enough = config_from_dict({"path": {"points": pts}, "simulation": {"max_samples": needed + 1}})
     assert len(plan_experiment(enough, method="proposed").trajectory) == len(res.trajectory)

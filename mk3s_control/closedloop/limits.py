@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mk3s_control.config.tables import DEFAULT_MAX_SAMPLES
-from mk3s_control.exceptions import LimitError, LimitWarning
+from mk3s_control.exceptions import LimitError, LimitWarning, UnreachableError
 
 if TYPE_CHECKING:
     from mk3s_control.closedloop.loop import ClosedLoopResult
@@ -201,7 +201,7 @@ def rest_bound(
     rests: np.ndarray,
     link_lengths: tuple,
     elbow: str,
-    accel_max: np.ndarray,
+    accel_max: np.ndarray | None,
     rated_speed: float,
     rho: float,
 ) -> float:
@@ -218,9 +218,10 @@ def rest_bound(
         ``L1, L2, L3`` [m], validated (a configuration's).
     elbow : {"up", "down"}
         Inverse-kinematics branch.
-    accel_max : ndarray, shape (3,)
+    accel_max : ndarray, shape (3,), or None
         The largest joint accelerations the planner may use [rad/s^2]
-        (constraint 5 before any derating).
+        (constraint 5 before any derating); None leaves the joints out (for
+        a path whose rests the arm may not reach).
     rated_speed : float
         ``v_r``, the largest planned end-effector speed [m/s].
     rho : float
@@ -231,6 +232,11 @@ def rest_bound(
     float
         The sum over the strokes between consecutive rests of the larger of
         ``max_j 2 sqrt(|dq_j| / a_j)`` and ``L / v_r``.
+
+    Raises
+    ------
+    UnreachableError
+        If a rest is outside the arm's reach (with ``accel_max`` given).
 
     Notes
     -----
@@ -250,14 +256,18 @@ def rest_bound(
     from mk3s_control.params import built
     from mk3s_control.planner.corners import STOP_MISS
 
-    q = built(Arm, link_lengths=tuple(link_lengths)).inverse(points[rests], elbow)
-    dq = np.abs(np.angle(np.exp(1j * np.diff(q, axis=0))))  # wrapped into [-pi, pi]
-    t_joint = (2.0 * np.sqrt(dq / np.asarray(accel_max, dtype=float))).max(axis=1)
+    t_joint = np.zeros(len(rests) - 1)
+    if accel_max is not None:
+        q = built(Arm, link_lengths=tuple(link_lengths)).inverse(points[rests], elbow)
+        dq = np.abs(np.angle(np.exp(1j * np.diff(q, axis=0))))  # wrapped into [-pi, pi]
+        t_joint = (2.0 * np.sqrt(dq / np.asarray(accel_max, dtype=float))).max(axis=1)
     miss = (STOP_MISS + _PASS_MISS) * rho
     seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
-    marks = np.searchsorted(s, np.arange(0.0, s[-1], _CHORD_SPACING * miss))
-    anchors = np.union1d(np.minimum(marks, len(s) - 1), rests)
+    with np.errstate(invalid="ignore"):  # an infinite length (a point at 1e308) marks none
+        bucket = np.floor(s / (_CHORD_SPACING * miss))  # anchors: each bucket's first point
+        marks = np.flatnonzero(np.diff(bucket) > 0) + 1
+    anchors = np.union1d(marks, rests)
     d = np.where(np.isin(anchors, rests), 0.0, miss)
     chord = np.linalg.norm(np.diff(points[anchors], axis=0), axis=1)
     gain = np.maximum(chord - d[:-1] - d[1:], 0.0)
@@ -301,15 +311,14 @@ def estimate_work(config: Config, method: str | None = None) -> WorkEstimate:
         via = 0
     else:
         rho = planner.tolerance
-        t_motion = rest_bound(
-            pts,
-            rest_points(pts, rho),
-            config.robot.link_lengths,
-            config.robot.elbow,
-            np.asarray(config.servo.max_joint_accel),
-            config.planner_params.rated_speed,
-            rho,
-        )
+        rests = rest_points(pts, rho)
+        robot = config.robot
+        accel = np.asarray(config.servo.max_joint_accel)
+        v_r = config.planner_params.rated_speed
+        try:
+            t_motion = rest_bound(pts, rests, robot.link_lengths, robot.elbow, accel, v_r, rho)
+        except UnreachableError:  # the path's own check names the point, after this estimate
+            t_motion = rest_bound(pts, rests, robot.link_lengths, robot.elbow, None, v_r, rho)
         via = int(np.ceil(seg / planner.via_spacing).sum())
     samples = t_motion / ts + config.simulation.settle_time / ts
     samples = int(min(samples, 2**62))

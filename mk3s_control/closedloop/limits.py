@@ -12,8 +12,9 @@ The limits:
   ``--max-samples N``): samples of one run, the planned motion
   (``motion time / t_s``) plus the settling (``settle_time / t_s``), and the
   via points on the lines (``segment length / via_spacing``).  The motion
-  time is estimated from below before planning (:func:`estimate_work`) and
-  counted exactly once the plan exists, before the simulation.  About
+  time is bounded from below before planning (:func:`estimate_work`, which
+  sees the path's stop points: :func:`rest_bound`) and counted exactly once
+  the plan exists, before the simulation.  About
   :data:`BYTES_PER_SAMPLE` bytes of memory per sample.
 * :data:`DEFAULT_MAX_PATH_POINTS` corner points of ``[path] points``
   (override: ``max_samples`` above 200 times the points).
@@ -43,7 +44,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mk3s_control.config.tables import DEFAULT_MAX_SAMPLES
-from mk3s_control.exceptions import LimitError, LimitWarning
+from mk3s_control.exceptions import LimitError, LimitWarning, UnreachableError
 
 if TYPE_CHECKING:
     from mk3s_control.closedloop.loop import ClosedLoopResult
@@ -64,6 +65,8 @@ __all__ = [
     "check_settings",
     "check_work",
     "estimate_work",
+    "rest_bound",
+    "rest_points",
 ]
 
 #: CPU time one run may plan for at the default limits [s]: 15 minutes.
@@ -88,10 +91,21 @@ BYTES_PER_SAMPLE = 1500
 #: Estimated samples above which the command line notes that the run is long (about 15 times
 #: the chapter's experiment).
 LONG_RUN_SAMPLES = 100_000
-#: The lower bound on the motion time is divided by this before it is compared with the
-#: limit, so that its approximations (velocity terms of the end effector's acceleration
-#: left out) never refuse a run that would fit.
-_ESTIMATE_SLACK = 2.0
+#: The least share of a segment the proposed planner lets one arc use (40 % of an interior
+#: segment, 80 % of an end one): the stop rule with this share finds no stop point that the
+#: planner does not make (a longer arc only misses its vertex by more, so stops more).
+_ARC_SHARE = 0.4
+#: The planner drops interior points within 1e-3 rho of the chord from the last point kept
+#: to the next point; a point whose path turns by more than ``3 (asin(e / s1) + asin(e /
+#: s2))`` (``s1, s2`` its segments) cannot be within ``e`` of such a chord, and ten times the
+#: planner's ``e`` is taken: ``e = _DROP_SHARE rho``.
+_DROP_SHARE = 0.01
+#: Every point of the path is passed within ``STOP_MISS + _PASS_MISS`` rho by the planned
+#: path, in order: a rounded corner's vertex by at most ``STOP_MISS`` rho (the stop rule), a
+#: dropped collinear point by its 1e-3 rho more; 1 rho is taken.
+_PASS_MISS = 1.0
+#: The Cartesian length bound measures chords between points this many pass distances apart.
+_CHORD_SPACING = 10.0
 
 
 @dataclass(frozen=True)
@@ -103,8 +117,7 @@ class WorkEstimate:
     motion_time_s : float
         Lower bound on the planned motion time [s].
     samples : int
-        Samples of the motion (from the lower bound, divided by a safety
-        factor of 2) plus the settling.
+        Samples of the motion (from the lower bound) plus the settling.
     via_points : int
         Via points on the lines (segment lengths / ``via_spacing``; 0 for
         the conventional planner).
@@ -125,14 +138,142 @@ def _max_samples(config) -> int:
     return int(config.simulation.max_samples)
 
 
-def _cartesian_accel_bound(link_lengths, accel) -> float:
-    """Upper bound on the end effector's acceleration ``|J qdd|`` [m/s^2] (velocity terms aside).
+def rest_points(points: np.ndarray, rho: float) -> np.ndarray:
+    """Return the indices of the path's ends and of stop points the proposed planner makes.
 
-    Every entry of eq. (2)'s Jacobian is at most ``L1 + L2 + L3`` in size, so
-    ``||J||_2 <= ||J||_F <= 3 (L1 + L2 + L3)``; ``sqrt(3) max|qdd|`` bounds
-    ``|qdd|``.
+    Parameters
+    ----------
+    points : ndarray, shape (m, 3)
+        The path's points [m], ``m >= 2``, consecutive points distinct.
+    rho : float
+        Tolerance [m], > 0 (the largest the planner may plan to).
+
+    Returns
+    -------
+    ndarray of int, shape (k,)
+        Increasing, ``0`` and ``m - 1`` among them.
+
+    Notes
+    -----
+    The stop rule is :func:`~mk3s_control.planner.corners.round_corners`'s,
+    applied to each corner with its arguments moved the way that makes
+    fewer stops: the arc's share of its segments at its least (40 %), and
+    the angle widened by what the planner's dropping of collinear points
+    may change it by.  A neighbour that may be dropped (its path turns by
+    at most ``3 (asin(e / s1) + asin(e / s2))``, ``e = 0.01 rho``, ten times
+    the planner's ``1e-3 rho``) starts a run of such points up to the next
+    one surely kept; the planner's side of the corner then points to a
+    point of that run, whose direction from the corner lies within the
+    run's total turning (the chord of a polyline lies in the cone of its
+    segments), so the angle widens by that sum on each side.  An exact
+    reversal along collinear points (a letter's stroke) stays a rest.  So
+    every point returned is a rest of the plan; a rest of the plan may be
+    missing, which only weakens :func:`rest_bound`.
     """
-    return 3.0 * math.sqrt(3.0) * float(sum(link_lengths)) * float(np.max(accel))
+    from mk3s_control.planner.corners import round_corners
+
+    m = points.shape[0]
+    if m < 3:
+        return np.array([0, m - 1])
+    d = np.diff(points, axis=0)
+    seg = np.linalg.norm(d, axis=1)
+    u = d / seg[:, None]
+    # the corner angle of section 3.2, atan2(|u1 x u2|, u1 . u2), at all corners at once
+    beta = np.arctan2(np.linalg.norm(np.cross(u[:-1], u[1:]), axis=1), -(u[:-1] * u[1:]).sum(1))
+    tau = np.arcsin(np.minimum(1.0, _DROP_SHARE * rho / seg))
+    bend = np.concatenate([[0.0], math.pi - beta, [0.0]])  # how far the path turns, per point
+    maybe = np.concatenate([[False], bend[1:-1] <= 3.0 * (tau[:-1] + tau[1:]), [False]])
+    total = np.cumsum(np.where(maybe, bend, 0.0))
+    idx = np.arange(m)
+    before = np.maximum.accumulate(np.where(maybe, 0, idx))  # last point surely kept, <= k
+    after = np.minimum.accumulate(np.where(maybe, m - 1, idx)[::-1])[::-1]  # first, >= k
+    k = idx[1:-1]
+    back = total[k - 1] - total[before[k - 1]]
+    ahead = total[after[k + 1] - 1] - total[k]
+    widened = np.minimum(beta + back + ahead, math.pi)
+    max_tl = _ARC_SHARE * np.minimum(seg[:-1], seg[1:])
+    stop = round_corners(widened, rho, max_tl, "path").stop
+    return np.concatenate([[0], np.flatnonzero(stop) + 1, [m - 1]])
+
+
+def rest_bound(
+    points: np.ndarray,
+    rests: np.ndarray,
+    link_lengths: tuple,
+    elbow: str,
+    accel_max: np.ndarray | None,
+    rated_speed: float,
+    rho: float,
+) -> float:
+    """Bound from below the motion time of a plan that rests at ``rests`` [s].
+
+    Parameters
+    ----------
+    points : ndarray, shape (m, 3)
+        The path's points [m].
+    rests : ndarray of int, shape (k,)
+        Indices of points at which the plan is at rest, increasing, with
+        ``0`` and ``m - 1`` (:func:`rest_points`).
+    link_lengths : tuple of 3 float
+        ``L1, L2, L3`` [m], validated (a configuration's).
+    elbow : {"up", "down"}
+        Inverse-kinematics branch.
+    accel_max : ndarray, shape (3,), or None
+        The largest joint accelerations the planner may use [rad/s^2]
+        (constraint 5 before any derating); None leaves the joints out (for
+        a path whose rests the arm may not reach).
+    rated_speed : float
+        ``v_r``, the largest planned end-effector speed [m/s].
+    rho : float
+        Tolerance [m].
+
+    Returns
+    -------
+    float
+        The sum over the strokes between consecutive rests of the larger of
+        ``max_j 2 sqrt(|dq_j| / a_j)`` and ``L / v_r``.
+
+    Raises
+    ------
+    UnreachableError
+        If a rest is outside the arm's reach (with ``accel_max`` given).
+
+    Notes
+    -----
+    Joint ``j`` moving ``|dq_j|`` from rest to rest with ``|qdd_j| <= a_j``
+    (constraint 5) needs at least ``2 sqrt(|dq_j| / a_j)``: half the way
+    accelerating, half braking.  ``dq`` is the change of ``IK`` between the
+    two rests, wrapped into ``[-pi, pi]`` (the joint's real change differs
+    from it by whole turns, so is no smaller).  ``L`` bounds the planned
+    path's length from below: the planned path passes within
+    ``d = (STOP_MISS + 1) rho`` of every point of the path, in order, so it
+    is at least the sum of ``max(0, |P_i P_{i+1}| - d_i - d_{i+1})`` over
+    points ``P_i`` about ``10 d`` apart along the stroke (``d = 0`` at a
+    rest); at speeds within ``v_r`` (constraint 6) that takes ``L / v_r``.
+    Vectorised, ``O(m)``.
+    """
+    from mk3s_control.models.kinematics import Arm
+    from mk3s_control.params import built
+    from mk3s_control.planner.corners import STOP_MISS
+
+    t_joint = np.zeros(len(rests) - 1)
+    if accel_max is not None:
+        q = built(Arm, link_lengths=tuple(link_lengths)).inverse(points[rests], elbow)
+        dq = np.abs(np.angle(np.exp(1j * np.diff(q, axis=0))))  # wrapped into [-pi, pi]
+        t_joint = (2.0 * np.sqrt(dq / np.asarray(accel_max, dtype=float))).max(axis=1)
+    miss = (STOP_MISS + _PASS_MISS) * rho
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    with np.errstate(invalid="ignore"):  # an infinite length (a point at 1e308) marks none
+        bucket = np.floor(s / (_CHORD_SPACING * miss))  # anchors: each bucket's first point
+        marks = np.flatnonzero(np.diff(bucket) > 0) + 1
+    anchors = np.union1d(marks, rests)
+    d = np.where(np.isin(anchors, rests), 0.0, miss)
+    chord = np.linalg.norm(np.diff(points[anchors], axis=0), axis=1)
+    gain = np.maximum(chord - d[:-1] - d[1:], 0.0)
+    stroke = np.searchsorted(rests, anchors[:-1], side="right") - 1
+    length = np.bincount(stroke, weights=gain, minlength=len(rests) - 1)
+    return float(np.maximum(t_joint, length / rated_speed).sum())
 
 
 def estimate_work(config: Config, method: str | None = None) -> WorkEstimate:
@@ -151,14 +292,14 @@ def estimate_work(config: Config, method: str | None = None) -> WorkEstimate:
 
     Notes
     -----
-    The motion from rest to rest over a path of length ``L`` takes at
-    least ``L / v`` (``v = v_r`` of constraint (6), or the conventional
-    speed) and at least ``2 sqrt(L / A)`` with ``A`` a bound on the end
-    effector's acceleration from the planning limits of constraint (5)
-    (the servo limits over the acceleration headroom).
+    The conventional planner runs at ``conventional_speed`` along the path
+    (``L / v``).  The proposed planner's motion time is bounded by
+    :func:`rest_bound` between the path's ends and its stop points
+    (:func:`rest_points`, the planner's own rule), at constraint (5)'s
+    limits before any headroom (the planner plans to at most those) and the
+    rated speed of constraint (6): a strict lower bound, so a run it
+    refuses would exceed the limit.
     """
-    from mk3s_control.closedloop.headroom import accel_headroom
-
     method = config.planner.method if method is None else method
     pts = np.asarray(config.path_points, dtype=float)
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
@@ -169,11 +310,17 @@ def estimate_work(config: Config, method: str | None = None) -> WorkEstimate:
         t_motion = length / planner.conventional_speed
         via = 0
     else:
-        limits = np.asarray(config.servo.max_joint_accel) / accel_headroom(config)
-        a_max = _cartesian_accel_bound(config.robot.link_lengths, limits)
-        t_motion = max(length / planner.rated_speed, 2.0 * math.sqrt(length / a_max))
+        rho = planner.tolerance
+        rests = rest_points(pts, rho)
+        robot = config.robot
+        accel = np.asarray(config.servo.max_joint_accel)
+        v_r = config.planner_params.rated_speed
+        try:
+            t_motion = rest_bound(pts, rests, robot.link_lengths, robot.elbow, accel, v_r, rho)
+        except UnreachableError:  # the path's own check names the point, after this estimate
+            t_motion = rest_bound(pts, rests, robot.link_lengths, robot.elbow, None, v_r, rho)
         via = int(np.ceil(seg / planner.via_spacing).sum())
-    samples = t_motion / (_ESTIMATE_SLACK * ts) + config.simulation.settle_time / ts
+    samples = t_motion / ts + config.simulation.settle_time / ts
     samples = int(min(samples, 2**62))
     return WorkEstimate(
         motion_time_s=t_motion,

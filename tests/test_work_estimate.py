@@ -58,8 +58,9 @@ def _bound(pts):
     return rest_bound(pts, rest_points(pts, RHO), robot.link_lengths, "up", accel, v_r, RHO)
 
 
+@pytest.mark.parametrize("line_method", ["via", "topp"])
 @pytest.mark.parametrize("seed", range(4))
-def test_the_bound_is_below_the_planned_motion_time(seed):
+def test_the_bound_is_below_the_planned_motion_time(seed, line_method):
     """At constraint (5) itself and at limits derated to 60 %: bound <= plan (PLAN slack).
 
     The bound is taken at constraint (5)'s limits in both cases (the largest the planner
@@ -69,10 +70,13 @@ def test_the_bound_is_below_the_planned_motion_time(seed):
     path = ObjectivePath(pts)
     bound = _bound(pts)
     robot = RobotParams()
-    plan = build_proposed_plan(path, robot)
+    # the whole-path pass is time-optimal on the geometry: the closest a plan comes to the bound
+    planner = PlannerParams(line_method=line_method)
+    plan = build_proposed_plan(path, robot, planner)
     assert within(bound, plan.duration, PLAN_RTOL)
     derated = AccelLimits(robot.max_joint_accel, scale=(0.6, 0.6, 0.6))
-    assert within(bound, build_proposed_plan(path, robot, limits=derated).duration, PLAN_RTOL)
+    slower = build_proposed_plan(path, robot, planner, limits=derated)
+    assert within(bound, slower.duration, PLAN_RTOL)
     # every rest the estimate assumes is a rest of the plan (no collinear points: same indices)
     assert set(rest_points(pts, RHO)[1:-1]) <= set(plan.stops)
     assert len(plan.stops) >= 1  # the path has stops for the bound to see

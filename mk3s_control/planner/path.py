@@ -63,8 +63,11 @@ class ObjectivePath:
     ``L1`` around the z axis in the plane z = 0).  Each segment is sampled
     every 0.5 mm and the extreme values of ``d`` are refined by a bounded
     scalar search, so a segment that grazes out of the workspace between
-    two reachable ends is found.  Collinear interior points are valid; the
-    proposed planner needs no arc there.
+    two reachable ends is found.  All segments are sampled at once; the
+    search runs only on a segment whose samples come within half a sample
+    step of a bound (``d`` is 1-Lipschitz, so no other can cross one).
+    Collinear interior points are valid; the proposed planner needs no arc
+    there.
 
     Examples
     --------
@@ -212,39 +215,102 @@ class ObjectivePath:
                 f"distance {d[k]:.6g} m from the shoulder, outside [{lo:.6g}, {hi:.6g}] m"
             )
         arm = built(Arm, link_lengths=self.link_lengths)  # validated in __post_init__
-        for k in range(self.n_points - 1):
-            a, b = self.points[k], self.points[k + 1]
-            n = max(33, int(np.ceil(np.linalg.norm(b - a) / _CHECK_SPACING)) + 1)
-            lam = np.linspace(0.0, 1.0, n)
-            xs = a + lam[:, None] * (b - a)
-            ds = self._reach(xs)
-            worst = []
-            for sign, bound_ok in ((1.0, lambda val: val <= hi), (-1.0, lambda val: val >= lo)):
-                i = int(np.argmax(sign * ds))
-                lo_l, hi_l = lam[max(i - 1, 0)], lam[min(i + 1, n - 1)]
-                res = minimize_scalar(
-                    lambda t, sg=sign, a=a, b=b: -sg * self._reach(a + t * (b - a))[0],
-                    bounds=(lo_l, hi_l),
-                    method="bounded",
-                    options={"xatol": 1e-12},
-                )
-                for t_ext in (res.x, lam[i]):
-                    val = self._reach(a + t_ext * (b - a))[0]
-                    if not bound_ok(val):
-                        worst.append((t_ext, val))
-            if worst:
-                t_ext, val = worst[0]
-                raise UnreachableError(
-                    f"segment {k} (points[{k}] -> points[{k + 1}]) leaves the reachable "
-                    f"workspace at {(a + t_ext * (b - a)).tolist()}: distance {val:.6g} m from "
-                    "the shoulder, "
-                    f"outside [{lo:.6g}, {hi:.6g}] m"
-                )
-            meas = arm.singularity_measure(arm.inverse(xs, self.elbow))
-            near = np.flatnonzero((meas < _SINGULAR_TOL) | (np.hypot(xs[:, 0], xs[:, 1]) < 1e-9))
-            if near.size:
-                i = int(near[0])
-                raise SingularityError(
-                    f"segment {k} (points[{k}] -> points[{k + 1}]) passes near a singularity at "
-                    f"{xs[i].tolist()}: normalised |det J| = {meas[i]:.3g} < {_SINGULAR_TOL:g}"
-                )
+        # all segments are screened at once; a segment the screen does not clear is checked
+        # alone, in order, by _check_segment (which decides), so the first error raised is
+        # the one a check of every segment in turn would raise
+        for k in _suspect_segments(self.points, arm, self.elbow, lo, hi).tolist():
+            self._check_segment(k, arm, lo, hi)
+
+    def _check_segment(self, k, arm, lo, hi):
+        """Check segment ``k``: its extreme reach by bounded searches, then its samples' IK."""
+        a, b = self.points[k], self.points[k + 1]
+        n = max(33, int(np.ceil(np.linalg.norm(b - a) / _CHECK_SPACING)) + 1)
+        lam = np.linspace(0.0, 1.0, n)
+        xs = a + lam[:, None] * (b - a)
+        ds = self._reach(xs)
+        worst = []
+        for sign, bound_ok in ((1.0, lambda val: val <= hi), (-1.0, lambda val: val >= lo)):
+            i = int(np.argmax(sign * ds))
+            lo_l, hi_l = lam[max(i - 1, 0)], lam[min(i + 1, n - 1)]
+            res = minimize_scalar(
+                lambda t, sg=sign, a=a, b=b: -sg * self._reach(a + t * (b - a))[0],
+                bounds=(lo_l, hi_l),
+                method="bounded",
+                options={"xatol": 1e-12},
+            )
+            for t_ext in (res.x, lam[i]):
+                val = self._reach(a + t_ext * (b - a))[0]
+                if not bound_ok(val):
+                    worst.append((t_ext, val))
+        if worst:
+            t_ext, val = worst[0]
+            raise UnreachableError(
+                f"segment {k} (points[{k}] -> points[{k + 1}]) leaves the reachable "
+                f"workspace at {(a + t_ext * (b - a)).tolist()}: distance {val:.6g} m from "
+                "the shoulder, "
+                f"outside [{lo:.6g}, {hi:.6g}] m"
+            )
+        meas = arm.singularity_measure(arm.inverse(xs, self.elbow))
+        near = np.flatnonzero((meas < _SINGULAR_TOL) | (np.hypot(xs[:, 0], xs[:, 1]) < 1e-9))
+        if near.size:
+            i = int(near[0])
+            raise SingularityError(
+                f"segment {k} (points[{k}] -> points[{k + 1}]) passes near a singularity at "
+                f"{xs[i].tolist()}: normalised |det J| = {meas[i]:.3g} < {_SINGULAR_TOL:g}"
+            )
+
+
+#: Samples screened at once by :func:`_suspect_segments` (bounds a long path's memory).
+_CHUNK_SAMPLES = 1 << 17
+#: The screen leaves a segment to :meth:`ObjectivePath._check_segment` this close [m] to a
+#: reach bound (rounding of the distances is ~1e-16 m), or this much relatively above the
+#: singularity thresholds.
+_SCREEN_MARGIN = 1e-12
+_SCREEN_RTOL = 1e-6
+
+
+def _sample_counts(points):
+    """Count each segment's samples, ``max(33, ceil(length / 0.5 mm) + 1)``, as its check does."""
+    q = np.linalg.norm(np.diff(points, axis=0), axis=1) / _CHECK_SPACING
+    n = np.maximum(33, np.ceil(q).astype(np.int64) + 1)
+    # a norm of a row may differ by an ulp from the norm of the vector: near an integer,
+    # where the ceiling could move, take the vector's own
+    for k in np.flatnonzero(np.abs(q - np.rint(q)) <= 1e-9 * np.maximum(q, 1.0)).tolist():
+        n[k] = max(
+            33, int(np.ceil(np.linalg.norm(points[k + 1] - points[k]) / _CHECK_SPACING)) + 1
+        )
+    return n
+
+
+def _suspect_segments(points, arm, elbow, lo, hi):
+    """Return the segments that may fail the workspace check, in order (the others pass).
+
+    Each segment is sampled as its own check samples it.  The reach ``d`` (the distance
+    from the shoulder circle) is 1-Lipschitz, so no point of a segment is further than
+    half a sample step from its samples' extremes: a segment whose samples stay that far
+    (and :data:`_SCREEN_MARGIN`) inside ``[lo, hi]`` cannot fail the reach check.  The
+    others, and those with a sample within :data:`_SCREEN_RTOL` of a singularity
+    threshold, are suspects.
+    """
+    n = _sample_counts(points)
+    half_step = 0.5 * np.linalg.norm(np.diff(points, axis=0), axis=1) / (n - 1)
+    suspect = np.zeros(n.size, dtype=bool)
+    l1 = arm.link_lengths[0]
+    for m in np.unique(n).tolist():
+        group = np.flatnonzero(n == m)
+        lam = np.linspace(0.0, 1.0, m)
+        for idx in np.array_split(group, -(-group.size * m // _CHUNK_SAMPLES)):
+            a = points[idx]
+            xs = a[:, None, :] + lam[None, :, None] * (points[idx + 1] - a)[:, None, :]
+            ds = np.hypot(np.hypot(xs[..., 0], xs[..., 1]) - l1, xs[..., 2])
+            out = (ds.max(axis=1) + half_step[idx] > hi - _SCREEN_MARGIN) | (
+                ds.min(axis=1) - half_step[idx] < lo + _SCREEN_MARGIN
+            )
+            suspect[idx[out]] = True
+            inside = xs[~out].reshape(-1, 3)
+            meas = arm.singularity_measure(arm.inverse(inside, elbow))
+            near = (meas < _SINGULAR_TOL * (1.0 + _SCREEN_RTOL)) | (
+                np.hypot(inside[:, 0], inside[:, 1]) < 1e-9 * (1.0 + _SCREEN_RTOL)
+            )
+            suspect[idx[~out][near.reshape(-1, m).any(axis=1)]] = True
+    return np.flatnonzero(suspect)

@@ -5,13 +5,18 @@ form it replaced, written out here) on random inputs: same result, or the
 same error with the same message.
 """
 
+import math
+
 import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from mk3s_control.exceptions import SingularityError, UnreachableError
+from mk3s_control.exceptions import ParameterError, SingularityError, UnreachableError
 from mk3s_control.models.kinematics import Arm
 from mk3s_control.planner import ObjectivePath
+from mk3s_control.planner.corners import CornerGeometry
+from mk3s_control.planner.geometry import angles_at
+from mk3s_control.planner.proposed import _drop_collinear
 
 # ----------------------------------------------------------------------- workspace check
 
@@ -137,3 +142,99 @@ def test_workspace_check_of_a_long_dense_path_passes_like_the_loop():
     pts = np.array([0.35, 0.0, 0.2]) + np.cumsum(steps, axis=0)
     assert _outcome(lambda: _loop_workspace_check(pts, (0.1, 0.25, 0.25), "down")) is None
     assert ObjectivePath(pts, elbow="down").n_points == 400
+
+
+# ----------------------------------------------------------------------- corners
+
+
+def _loop_angle(a, b, c):
+    """``beta`` at ``B`` of one triangle: atan2(|u1 x u2|, u1 . u2) of the unit vectors."""
+    u, w = (a - b) / np.linalg.norm(a - b), (c - b) / np.linalg.norm(c - b)
+    return math.atan2(float(np.linalg.norm(np.cross(u, w))), float(u @ w))
+
+
+def _loop_drop_collinear(points, rho):
+    """The point-by-point rule: drop a point within 1e-3 rho of the chord from the last kept."""
+    kept = [points[0]]
+    for k in range(1, len(points) - 1):
+        a, b, c = kept[-1], points[k], points[k + 1]
+        ac = c - a
+        if ac @ ac == 0.0:
+            kept.append(b)
+            continue
+        lam = np.clip((b - a) @ ac / (ac @ ac), 0.0, 1.0)
+        if np.linalg.norm(b - a - lam * ac) > 1e-3 * rho:
+            kept.append(b)
+    kept.append(points[-1])
+    return np.array(kept)
+
+
+def _loop_tangent(a, b, c, rho, max_tl):
+    """One tangent corner, scalar: ``(beta, F, R, D, E, centre, r)``."""
+    beta = _loop_angle(a, b, c)
+    u1, u2 = (a - b) / np.linalg.norm(a - b), (c - b) / np.linalg.norm(c - b)
+    bis = (u1 + u2) / np.linalg.norm(u1 + u2)
+    c_hat = _loop_angle(b, c, a)
+    cf = np.linalg.norm(c - b) * math.sin(beta / 2) / math.sin(c_hat + beta / 2)
+    f = c + (a - c) / np.linalg.norm(a - c) * cf
+    s, t = math.sin(beta / 2), math.tan(beta / 2)
+    r = min(rho / (1.0 - s), max_tl * t)
+    centre = b + bis * (r / s)
+    return beta, f, centre - bis * r, b + u1 * (r / t), b + u2 * (r / t), centre, r
+
+
+def _dense_random_path(rng, n):
+    """A walk of 0.1-2 mm steps turning 0-90 degrees, with collinear runs and reversals."""
+    turn = np.deg2rad(rng.choice([0.0, 0.0, 1.0, 5.0, 30.0, 90.0, 180.0], n)) * rng.uniform(
+        0.5, 1.0, n
+    )
+    turn[rng.random(n) < 0.3] = 0.0  # collinear runs (a laser's straight lines)
+    heading = np.cumsum(turn * rng.choice([-1.0, 1.0], n))
+    step = rng.uniform(1e-4, 2e-3, n)[:, None]
+    xy = np.cumsum(step * np.column_stack([np.cos(heading), np.sin(heading)]), axis=0)
+    pts = np.column_stack([0.35 + xy[:, 0], xy[:, 1], 0.2 + 1e-7 * rng.normal(size=n)])
+    return pts[np.concatenate(([True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9))]
+
+
+#: ULPs the vectorised sin, tan and atan2 may differ from the scalar libm ones by (numpy's
+#: SIMD loops on AVX-512; on this machine's AVX2 the results are bit-identical)
+MAXULP = 8
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_angles_collinear_points_and_tangent_corners_match_the_loops(seed):
+    rng = np.random.default_rng(100 + seed)
+    pts = _dense_random_path(rng, 1500)
+    rho = 1e-3
+    kept = _drop_collinear(pts, rho)
+    np.testing.assert_array_equal(kept, _loop_drop_collinear(pts, rho))  # exact: no libm
+    assert 50 < len(kept) < len(pts)  # the rule dropped points and kept points
+    a, b, c = kept[:-2], kept[1:-1], kept[2:]
+    beta = angles_at(a, b, c)
+    want = np.array([_loop_angle(*abc) for abc in zip(a, b, c, strict=True)])
+    np.testing.assert_array_max_ulp(beta, want, MAXULP)
+    arc = np.flatnonzero((beta > 1e-3) & (beta < math.pi - np.deg2rad(0.25)))
+    max_tl = rng.uniform(1e-4, 1e-3, arc.size)
+    max_tl[::7] = math.inf
+    made = CornerGeometry.tangents(a[arc], b[arc], c[arc], np.full(arc.size, rho), max_tl)
+    for j, (k, corner) in enumerate(zip(arc.tolist(), made, strict=True)):
+        want = _loop_tangent(a[k], b[k], c[k], rho, max_tl[j])
+        got = [corner.beta, corner.F, corner.R, corner.D, corner.E, corner.centre, corner.radius]
+        for g, w in zip(got, want, strict=True):
+            # r = rho / (1 - sin(beta/2)) magnifies an ulp of sin by up to 1 / (1 - s), 4e5
+            # at the smallest turns here (0.25 deg): 8 ulp become ~1e-9 relative (bit-identical
+            # on this machine, where numpy's sin and tan are libm's)
+            np.testing.assert_allclose(g, w, rtol=1e-8, atol=1e-15)
+        assert corner.variant == "tangent"
+
+
+def test_tangent_corners_refuse_the_first_bad_corner_as_one_corner_would():
+    a = np.array([[0.3, 0.0, 0.2], [0.3, 0.0, 0.2], [0.3, 0.0, 0.2]])
+    b = np.array([[0.31, 0.0, 0.2], [0.31, 0.0, 0.2], [0.31, 0.0, 0.2]])
+    c = np.array([[0.31, 0.01, 0.2], [0.32, 0.0, 0.2], [0.3, 0.0, 0.2]])  # fine, pi, reversal
+    with pytest.raises(ParameterError) as one:
+        CornerGeometry.tangent(a[1], b[1], c[1], 1e-3)
+    with pytest.raises(ParameterError) as many:
+        CornerGeometry.tangents(a, b, c, np.full(3, 1e-3), np.full(3, math.inf))
+    assert str(many.value) == str(one.value)
+    assert "beta = 3.141592653589793 rad" in str(one.value)

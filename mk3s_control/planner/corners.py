@@ -64,7 +64,7 @@ from numpy.typing import ArrayLike
 
 from mk3s_control import validation as v
 from mk3s_control.exceptions import ParameterError
-from mk3s_control.planner.geometry import Arc, ArcPiece, StraightPiece, angle_at, unit
+from mk3s_control.planner.geometry import Arc, ArcPiece, StraightPiece, angle_at, angles_at, unit
 
 __all__ = [
     "STOP_MISS",
@@ -291,17 +291,48 @@ class CornerGeometry:
         ParameterError
             If ``beta`` is not in (0, pi).
         """
-        beta, bis, f = _frame(a, b, c)
-        u1, u2 = unit(a - b), unit(c - b)
-        s = math.sin(beta / 2)
-        t = math.tan(beta / 2)
-        r = float(_tangent_radius(s, t, rho, max_tangent_length))
-        centre = b + bis * (r / s)
-        big_r = centre - bis * r
-        tl = r / t
-        d = b + u1 * tl
-        e = b + u2 * tl
-        return cls(a, b, c, a, b, c, f, big_r, d, e, centre, r, beta, "tangent")
+        return cls.tangents(a[None], b[None], c[None], *np.array([[rho], [max_tangent_length]]))[0]
+
+    @classmethod
+    def tangents(
+        cls,
+        a: np.ndarray,
+        b: np.ndarray,
+        c: np.ndarray,
+        rho: np.ndarray,
+        max_tangent_length: np.ndarray,
+    ) -> list[CornerGeometry]:
+        """Construct many tangent corners at once from checked arguments (see :meth:`tangent`).
+
+        Parameters
+        ----------
+        a, b, c : ndarray, shape (n, 3)
+            Rows ``A, B, C`` [m], each ``B`` distinct from its ``A`` and ``C``.
+        rho, max_tangent_length : ndarray, shape (n,)
+            Each corner's tolerance [m] and bound on ``DB = EB`` [m] (> 0, may be inf).
+
+        Returns
+        -------
+        list of CornerGeometry
+            :meth:`tangent` of each row (the same operations, on arrays).
+
+        Raises
+        ------
+        ParameterError
+            For the first row whose ``beta`` is not in (0, pi).
+        """
+        beta, bis, f = _frames(a, b, c)
+        u1, u2 = _units(a - b), _units(c - b)
+        s, t = np.sin(beta / 2), np.tan(beta / 2)
+        r = _tangent_radius(s, t, rho, max_tangent_length)
+        centre = b + bis * (r / s)[:, None]
+        big_r = centre - bis * r[:, None]
+        d, e = b + u1 * (r / t)[:, None], b + u2 * (r / t)[:, None]
+        return [
+            cls(a[k], b[k], c[k], a[k], b[k], c[k], f[k], big_r[k], d[k], e[k], centre[k],
+                float(r[k]), float(beta[k]), "tangent")
+            for k in range(beta.size)
+        ]  # fmt: skip
 
     @classmethod
     def chapter(cls, a: np.ndarray, b: np.ndarray, c: np.ndarray, rho: float) -> CornerGeometry:
@@ -324,7 +355,8 @@ class CornerGeometry:
         ParameterError
             If ``beta`` is not in (0, pi).
         """
-        beta, bis, f = _frame(a, b, c)
+        beta, bis, f = _frames(a[None], b[None], c[None])
+        beta, bis, f = float(beta[0]), bis[0], f[0]
         ac = np.linalg.norm(a - c)
         a_hat, c_hat = angle_at(c, a, b), angle_at(b, c, a)
         s = math.sin(beta / 2)
@@ -433,22 +465,29 @@ def corner_angle(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> float:
     return angle_at(a, b, c)
 
 
-def _frame(a, b, c):
-    """Corner angle, unit bisector and foot ``F`` of the bisector on ``AC``."""
-    beta = angle_at(a, b, c)
-    if not 0.0 < beta < math.pi:
+def _frames(a, b, c):
+    """Corner angles, unit bisectors and feet ``F`` of the bisectors on ``AC``, rows (n, 3)."""
+    beta = angles_at(a, b, c)
+    bad = np.flatnonzero(~((0.0 < beta) & (beta < math.pi)))
+    if bad.size:
+        k = int(bad[0])
         raise ParameterError(
-            f"corner at B = {b.tolist()} has beta = {beta!r} rad: a rounded corner needs "
-            "0 < beta < pi (collinear points need no arc, a reversal admits none)"
+            f"corner at B = {b[k].tolist()} has beta = {float(beta[k])!r} rad: a rounded corner "
+            "needs 0 < beta < pi (collinear points need no arc, a reversal admits none)"
         )
-    u1, u2 = unit(a - b), unit(c - b)
-    bis = unit(u1 + u2)
-    ac = np.linalg.norm(a - c)
-    c_hat = angle_at(b, c, a)
+    u1, u2 = _units(a - b), _units(c - b)
+    bis = _units(u1 + u2)
+    ac = np.linalg.norm(a - c, axis=1)
+    c_hat = angles_at(b, c, a)
     # foot of the bisector on AC by the law of sines: CF = BC sin(beta/2) / sin(C + beta/2)
-    cf = np.linalg.norm(c - b) * math.sin(beta / 2) / math.sin(c_hat + beta / 2)
-    f = c + (a - c) / ac * cf
+    cf = np.linalg.norm(c - b, axis=1) * np.sin(beta / 2) / np.sin(c_hat + beta / 2)
+    f = c + (a - c) / ac[:, None] * cf[:, None]
     return beta, bis, f
+
+
+def _units(a):
+    """Rows of ``a`` over their lengths (:func:`~mk3s_control.planner.geometry.unit` of each)."""
+    return a / np.linalg.norm(a, axis=1)[:, None]
 
 
 def _distinct(a, b, c):

@@ -33,6 +33,7 @@ Motion = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 __all__ = [
     "angle_between",
     "angle_at",
+    "angles_at",
     "unit",
     "Arc",
     "StraightPiece",
@@ -93,6 +94,27 @@ def angle_at(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
     """
     d1, d2 = a - b, c - b
     return angle_between(d1 / np.linalg.norm(d1), d2 / np.linalg.norm(d2))
+
+
+def angles_at(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Corner angles ``beta`` of many triangles ``ABC`` at ``B`` [rad], all at once.
+
+    Parameters
+    ----------
+    a, b, c : ndarray, shape (n, 3)
+        Rows ``A, B, C`` [m], each ``B`` distinct from its ``A`` and ``C``.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        :func:`angle_at` of each row: the same operations in the same
+        order, so the same floats.
+    """
+    d1, d2 = a - b, c - b
+    u = d1 / np.linalg.norm(d1, axis=1)[:, None]
+    w = d2 / np.linalg.norm(d2, axis=1)[:, None]
+    dot = u[:, 0] * w[:, 0] + u[:, 1] * w[:, 1] + u[:, 2] * w[:, 2]
+    return np.arctan2(np.linalg.norm(np.cross(u, w), axis=1), dot)
 
 
 @dataclass(frozen=True, eq=False)

@@ -14,7 +14,7 @@ from mk3s_control.choices import ELBOWS
 from mk3s_control.exceptions import ParameterError, SingularityError, UnreachableError
 from mk3s_control.models.kinematics import Arm
 from mk3s_control.params import DEFAULT_LINK_LENGTHS, built
-from mk3s_control.planner.geometry import angle_at
+from mk3s_control.planner.geometry import angles_at
 from mk3s_control.planner.nearest import Polyline
 
 __all__ = ["ObjectivePath"]
@@ -127,11 +127,11 @@ class ObjectivePath:
 
         ``beta = angle(A - B, C - B)`` for consecutive points ``A, B, C``
         (section 3.2): ``pi`` for collinear points, near 0 for a reversal.
-        Computed by :func:`~mk3s_control.planner.geometry.angle_at`, as the
+        Computed by :func:`~mk3s_control.planner.geometry.angles_at`, as the
         planner's corners are.
         """
         p = self.points
-        return np.array([angle_at(p[k - 1], p[k], p[k + 1]) for k in range(1, self.n_points - 1)])
+        return angles_at(p[:-2], p[1:-1], p[2:])
 
     def point_at(self, s: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Point at arc length ``s`` along the polyline.

@@ -53,7 +53,7 @@ from mk3s_control.exceptions import ParameterError, PlanningError
 from mk3s_control.params import RobotParams
 from mk3s_control.planner.arcs import arc_profile, line_end_caps
 from mk3s_control.planner.corners import CornerGeometry, round_corners, walk
-from mk3s_control.planner.geometry import ArcPiece, StraightPiece, angle_at
+from mk3s_control.planner.geometry import ArcPiece, StraightPiece, angles_at
 from mk3s_control.planner.limits import AccelLimits
 from mk3s_control.planner.lines import SPEED_MARGIN, LinePlan, plan_segment
 from mk3s_control.planner.merge import CartesianPiece, Piece, merge_pieces
@@ -157,18 +157,40 @@ class ProposedPlan:
 
 
 def _drop_collinear(points, rho):
-    kept = [points[0]]
+    tol = _COLLINEAR_SHARE * rho
+    keep = np.ones(len(points), dtype=bool)
+    # each interior point against the chord from the point before it to the one after it,
+    # all at once; after a dropped point the chord starts at the last point kept instead
+    near = _near_chord(points[:-2], points[1:-1], points[2:], tol)
+    last = 0  # the last point kept
     for k in range(1, len(points) - 1):
-        a, b, c = kept[-1], points[k], points[k + 1]
-        ac = c - a
-        if ac @ ac == 0.0:  # the path returns to where it was: a reversal, kept (a stop point)
-            kept.append(b)
-            continue
-        lam = np.clip((b - a) @ ac / (ac @ ac), 0.0, 1.0)
-        if np.linalg.norm(b - a - lam * ac) > _COLLINEAR_SHARE * rho:
-            kept.append(b)
-    kept.append(points[-1])
-    return np.array(kept)
+        if last == k - 1:
+            drop = near[k - 1]
+        else:
+            drop = _near_chord(
+                points[last : last + 1], points[k : k + 1], points[k + 1 : k + 2], tol
+            )[0]
+        if drop:
+            keep[k] = False
+        else:
+            last = k
+    return points[keep]
+
+
+def _near_chord(a, b, c, tol):
+    """Whether each row ``b`` is within ``tol`` of the chord ``ac`` (rows of shape (n, 3)).
+
+    A chord of length 0 (the path returns to where it was: a reversal) never is: the
+    point is kept, as a stop point.
+    """
+    ac = c - a
+    ab = b - a
+    acac = ac[:, 0] * ac[:, 0] + ac[:, 1] * ac[:, 1] + ac[:, 2] * ac[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = np.clip(
+            (ab[:, 0] * ac[:, 0] + ab[:, 1] * ac[:, 1] + ab[:, 2] * ac[:, 2]) / acac, 0.0, 1.0
+        )
+    return (acac != 0.0) & ~(np.linalg.norm(ab - lam[:, None] * ac, axis=1) > tol)
 
 
 def build_proposed_plan(
@@ -235,16 +257,15 @@ def _corners(problem: PlanningProblem, pts):
     share = np.full(n_seg, _INTERIOR_SHARE)
     share[[0, -1]] = _END_SHARE
     max_tl = np.minimum((share * seg_len)[:-1], (share * seg_len)[1:])
-    beta = np.array([angle_at(pts[i - 1], pts[i], pts[i + 1]) for i in range(1, n_seg)])
-    rounding = round_corners(beta.reshape(-1), rho, max_tl, planner.corner_criterion)
-    corners: list[CornerGeometry | None] = [
-        None
-        if rounding.stop[i]
-        else CornerGeometry.tangent(
-            pts[i], pts[i + 1], pts[i + 2], float(rounding.rho_arc[i]), float(max_tl[i])
-        )
-        for i in range(n_seg - 1)
-    ]
+    beta = angles_at(pts[:-2], pts[1:-1], pts[2:])
+    rounding = round_corners(beta, rho, max_tl, planner.corner_criterion)
+    arcs = np.flatnonzero(~rounding.stop)
+    corners: list[CornerGeometry | None] = [None] * (n_seg - 1)
+    made = CornerGeometry.tangents(
+        pts[arcs], pts[arcs + 1], pts[arcs + 2], rounding.rho_arc[arcs], max_tl[arcs]
+    )
+    for i, corner in zip(arcs.tolist(), made, strict=True):
+        corners[i] = corner
     return corners, rounding
 
 

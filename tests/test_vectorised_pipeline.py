@@ -12,6 +12,7 @@ import pytest
 from scipy.optimize import minimize_scalar
 
 from mk3s_control.exceptions import ParameterError, SingularityError, UnreachableError
+from mk3s_control.io.toolpath import preprocess
 from mk3s_control.models.kinematics import Arm
 from mk3s_control.planner import ObjectivePath
 from mk3s_control.planner.corners import CornerGeometry
@@ -238,3 +239,74 @@ def test_tangent_corners_refuse_the_first_bad_corner_as_one_corner_would():
         CornerGeometry.tangents(a, b, c, np.full(3, 1e-3), np.full(3, math.inf))
     assert str(many.value) == str(one.value)
     assert "beta = 3.141592653589793 rad" in str(one.value)
+
+
+# ----------------------------------------------------------------------- toolpath preprocessing
+
+
+def _loop_preprocess(pts, tolerance):
+    """Merging point by point, every run's points measured at every step."""
+
+    def within(run, eps):
+        a, d = run[0], run[-1] - run[0]
+        dd = float(d @ d)
+        if dd == 0.0:
+            return bool(np.all(np.linalg.norm(run - a, axis=1) <= eps))
+        lam = np.clip((run - a) @ d / dd, 0.0, 1.0)
+        return bool(np.all(np.linalg.norm(run - a - lam[:, None] * d, axis=1) <= eps))
+
+    keep = [0]
+    for k in range(1, len(pts)):
+        if np.linalg.norm(pts[k] - pts[keep[-1]]) > 1e-9:
+            keep.append(k)
+    duplicates = len(pts) - len(keep)
+    pts = pts[keep]
+    out, start, collinear, k = [pts[0]], 0, 0, 1
+    while k < len(pts):
+        j = k
+        while (
+            j + 1 < len(pts)
+            and np.linalg.norm(pts[j] - pts[j - 1]) < tolerance
+            and np.linalg.norm(pts[j + 1] - pts[j]) < tolerance
+            and within(pts[start : j + 2], tolerance / 10.0)
+        ):
+            j += 1
+        collinear += j - k
+        if np.linalg.norm(pts[j] - out[-1]) > 1e-9:
+            out.append(pts[j])
+        else:
+            collinear += 1
+        start, k = j, j + 1
+    return np.array(out), duplicates, collinear
+
+
+def _toolpath_points(rng, n, noise):
+    """Short steps along lines and gentle curves, with duplicates, spikes and out-and-backs."""
+    heading = np.cumsum(rng.choice([0.0, 0.0, 0.0, 0.01, 0.2, 1.5, math.pi], n))
+    step = rng.choice([1e-5, 5e-5, 2e-4, 9e-4, 1.2e-3, 0.0], n, p=[0.2, 0.3, 0.2, 0.1, 0.1, 0.1])
+    xy = np.cumsum(step[:, None] * np.column_stack([np.cos(heading), np.sin(heading)]), axis=0)
+    pts = np.column_stack([xy, np.zeros(n)]) + [0.35, 0.0, 0.2]
+    pts[:, :2] += noise * rng.uniform(-1.0, 1.0, (n, 2))  # near the tube's tenth of rho
+    dup = rng.random(n) < 0.05
+    pts[1:][dup[1:]] = pts[:-1][dup[1:]] + 1e-10  # within 1e-9 m: duplicates
+    return pts
+
+
+@pytest.mark.parametrize("noise", [0.0, 2e-5, 4.9e-5, 1.2e-4])
+def test_preprocessing_merges_exactly_as_the_point_by_point_loop(noise):
+    rng = np.random.default_rng(int(noise * 1e7))
+    for _ in range(6):
+        pts = _toolpath_points(rng, 800, noise)
+        got, dups, lines = preprocess(pts, 1e-3)
+        want, w_dups, w_lines = _loop_preprocess(pts, 1e-3)
+        np.testing.assert_array_equal(got, want)
+        assert (dups, lines) == (w_dups, w_lines)
+        assert dups > 0 and lines > 0
+
+
+def test_a_long_straight_run_merges_to_its_ends():
+    pts = np.linspace([0.33, 0.0, 0.2], [0.38, 0.02, 0.2], 2000)  # 27 um steps
+    got, dups, lines = preprocess(pts, 1e-3)
+    want = _loop_preprocess(pts, 1e-3)
+    np.testing.assert_array_equal(got, want[0])
+    assert (dups, lines) == want[1:] == (0, 1998)

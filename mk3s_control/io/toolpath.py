@@ -230,25 +230,33 @@ def preprocess(points: np.ndarray, tolerance: float) -> tuple[np.ndarray, int, i
     are kept.
     """
     pts = np.asarray(points, dtype=float)
-    keep = [0]
-    for k in range(1, len(pts)):
-        if np.linalg.norm(pts[k] - pts[keep[-1]]) > DUPLICATE_DISTANCE:
-            keep.append(k)
-    duplicates = len(pts) - len(keep)
+    keep = _distinct(pts)
+    duplicates = len(pts) - keep.size
     pts = pts[keep]
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    short = seg < tolerance  # short[j - 1]: the segment from pts[j - 1] to pts[j]
+    eps = tolerance / 10.0
+    # slack of the screen below: the rounding of one step's bound, and of an exact check
+    slack = 64 * np.finfo(float).eps * max(float(np.abs(pts).max(initial=0.0)), eps)
     out = [pts[0]]
     start = 0  # index in pts of the run's first point (the last point kept)
     collinear = 0
     k = 1
     while k < len(pts):
-        # extend the run start..j while its segments are short and its points near the chord
+        # extend the run start..j while its segments are short and its points near the chord;
+        # ``bound`` bounds the points' distance from the chord to pts[j] above: moving the
+        # chord's end from pts[j] to pts[j + 1] moves no point further from it than pts[j]
+        # (the distance from a segment is convex along the old chord and 0 at its start),
+        # so a run that stays well inside the tube needs no check of all its points
         j = k
-        while (
-            j + 1 < len(pts)
-            and np.linalg.norm(pts[j] - pts[j - 1]) < tolerance
-            and np.linalg.norm(pts[j + 1] - pts[j]) < tolerance
-            and _within(pts[start : j + 2], tolerance / 10.0)
-        ):
+        bound = math.inf
+        while j + 1 < len(pts) and short[j - 1] and short[j]:
+            bound += _segment_distance(pts[j], pts[start], pts[j + 1]) + slack
+            if bound > eps - 4 * slack:  # not sure: measure every point of the run
+                dist = _chord_distances(pts[start : j + 2])
+                if not np.all(dist <= eps):
+                    break
+                bound = float(dist.max()) + slack
             j += 1
         collinear += j - k
         if np.linalg.norm(pts[j] - out[-1]) > DUPLICATE_DISTANCE:
@@ -260,15 +268,39 @@ def preprocess(points: np.ndarray, tolerance: float) -> tuple[np.ndarray, int, i
     return np.array(out), duplicates, collinear
 
 
-def _within(run: np.ndarray, eps: float) -> bool:
-    """Whether every point of ``run`` is within ``eps`` of the segment from its first to last."""
+def _distinct(pts: np.ndarray) -> np.ndarray:
+    """Return the indices of the points beyond :data:`DUPLICATE_DISTANCE` of the last one kept."""
+    far = np.linalg.norm(np.diff(pts, axis=0), axis=1) > DUPLICATE_DISTANCE
+    keep = [0]
+    for k in range(1, len(pts)):
+        # against the point before, unless that one was dropped: then the last one kept
+        if (
+            far[k - 1]
+            if keep[-1] == k - 1
+            else np.linalg.norm(pts[k] - pts[keep[-1]]) > DUPLICATE_DISTANCE
+        ):
+            keep.append(k)
+    return np.array(keep, dtype=np.intp)
+
+
+def _chord_distances(run: np.ndarray) -> np.ndarray:
+    """Distance of every point of ``run`` from the segment from its first to its last point."""
     a, b = run[0], run[-1]
     d = b - a
     dd = float(d @ d)
     if dd == 0.0:
-        return bool(np.all(np.linalg.norm(run - a, axis=1) <= eps))
+        return np.linalg.norm(run - a, axis=1)
     lam = np.clip((run - a) @ d / dd, 0.0, 1.0)
-    return bool(np.all(np.linalg.norm(run - a - lam[:, None] * d, axis=1) <= eps))
+    return np.linalg.norm(run - a - lam[:, None] * d, axis=1)
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Distance of the point ``p`` from the segment ``ab`` (floats, for a bound)."""
+    px, py, pz = float(p[0]) - float(a[0]), float(p[1]) - float(a[1]), float(p[2]) - float(a[2])
+    dx, dy, dz = float(b[0]) - float(a[0]), float(b[1]) - float(a[1]), float(b[2]) - float(a[2])
+    dd = dx * dx + dy * dy + dz * dz
+    lam = 0.0 if dd == 0.0 else min(max((px * dx + py * dy + pz * dz) / dd, 0.0), 1.0)
+    return math.sqrt((px - lam * dx) ** 2 + (py - lam * dy) ** 2 + (pz - lam * dz) ** 2)
 
 
 def load_toolpath(

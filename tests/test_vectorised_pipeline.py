@@ -17,6 +17,7 @@ from mk3s_control.models.kinematics import Arm
 from mk3s_control.planner import ObjectivePath
 from mk3s_control.planner.corners import CornerGeometry
 from mk3s_control.planner.geometry import angles_at
+from mk3s_control.planner.merge import CartesianPiece, JointCorrection, merge_pieces
 from mk3s_control.planner.proposed import _drop_collinear
 
 # ----------------------------------------------------------------------- workspace check
@@ -310,3 +311,112 @@ def test_a_long_straight_run_merges_to_its_ends():
     want = _loop_preprocess(pts, 1e-3)
     np.testing.assert_array_equal(got, want[0])
     assert (dups, lines) == want[1:] == (0, 1998)
+
+
+# ----------------------------------------------------------------------- merge
+
+
+def _line_piece(label, a, b, v0, v1, arm, elbow="up", corrections=()):
+    """A Cartesian line from a to b, its speed going from v0 to v1 at constant acceleration."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    length = float(np.linalg.norm(b - a))
+    u, acc = (b - a) / length, (v1 * v1 - v0 * v0) / (2 * length)
+
+    def motion(t):
+        s, sd = v0 * t + 0.5 * acc * t * t, v0 + acc * t
+        return a + s[:, None] * u, sd[:, None] * u, np.broadcast_to(acc * u, (t.size, 3)).copy()
+
+    dur = 2 * length / (v0 + v1)
+    return CartesianPiece(label, dur, motion, arm, elbow, 0.0, corrections)
+
+
+def _loop_merge(pieces, ts):
+    """Every sample evaluated by its own piece, one sample at a time."""
+    starts = np.concatenate(([0.0], np.cumsum([p.duration for p in pieces])))
+    t = np.arange(max(1, math.ceil(starts[-1] / ts - 1e-9)) + 1) * ts
+    rows = []
+    for tk in t:
+        i = min(int(np.searchsorted(starts, tk, side="right")) - 1, len(pieces) - 1)
+        p = pieces[i]
+        if tk > starts[-1]:
+            rows.append((p.end()[0], np.zeros(3), np.zeros(3)))
+            continue
+        q, qd, qdd = p.evaluate(np.array([min(max(tk - starts[i], 0.0), p.duration)]))
+        rows.append((q[0], qd[0], qdd[0]))
+    return t, *(np.array([r[j] for r in rows]) for j in range(3))
+
+
+def test_merging_many_pieces_at_once_matches_each_piece_evaluated_alone():
+    rng = np.random.default_rng(3)
+    arm = Arm()
+    pts = np.array([0.35, -0.05, 0.2]) + np.cumsum(rng.uniform(-0.004, 0.004, (60, 3)), axis=0)
+    speeds = np.concatenate(([0.0], rng.uniform(0.01, 0.2, 58), [0.0]))
+    pieces = []
+    for k in range(59):
+        corr = ()
+        if k % 5 == 0:  # a joint-space blend on some pieces
+            corr = (JointCorrection(rng.normal(size=3) * 1e-2, 0.004, at_end=bool(k % 2)),)
+        elbow = "down" if 20 <= k < 24 else "up"  # a change of branch flushes the batch
+        piece = _line_piece(
+            f"p{k}", pts[k], pts[k + 1], speeds[k], speeds[k + 1], arm, elbow, corr
+        )
+        pieces.append(piece)
+    # a slow piece of more than 256 samples (its 3x3 systems solved by the adjugate)
+    pieces.append(_line_piece("slow", pts[-1], pts[-1] + [0.003, 0.0, 0.0], 0.0, 0.01, arm))
+    pieces.append(
+        _line_piece("stop", pts[-1] + [0.003, 0.0, 0.0], pts[-1] + [0.004, 0, 0], 0.01, 0.0, arm)
+    )
+    assert pieces[-2].duration > 0.256
+    traj = merge_pieces(pieces, 1e-3, arm)
+    t, q, qd, qdd = _loop_merge(pieces, 1e-3)
+    np.testing.assert_array_equal(traj.t, t)
+    # one sample alone is solved by LAPACK, a long piece's by the adjugate: ~1e-15 apart
+    np.testing.assert_allclose(traj.q, q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(traj.qd, qd, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(traj.qdd, qdd, rtol=1e-9, atol=1e-9)
+    # and bit for bit what each piece's own evaluate gives for its samples
+    starts = np.concatenate(([0.0], np.cumsum([p.duration for p in pieces])))
+    for i, p in enumerate(pieces):
+        sel = (traj.t >= starts[i]) & (traj.t < starts[i + 1])
+        if sel.any():
+            for got, want in zip(
+                (traj.q, traj.qd, traj.qdd), p.evaluate(traj.t[sel] - starts[i]), strict=True
+            ):
+                np.testing.assert_array_equal(got[sel], want)
+
+
+def test_joint_motions_of_runs_are_each_runs_joint_motion():
+    rng = np.random.default_rng(4)
+    arm = Arm((0.1, 0.3, 0.2))
+    lengths = np.array([1, 3, 255, 256, 2, 300, 7])
+    x = np.array([0.35, 0.0, 0.2]) + rng.uniform(-0.05, 0.05, (lengths.sum(), 3))
+    xd, xdd = rng.normal(size=x.shape), rng.normal(size=x.shape)
+    refs = rng.uniform(-7.0, 7.0, lengths.size)
+    got = arm.joint_motions(x, xd, xdd, "down", refs, lengths)
+    at = np.concatenate(([0], np.cumsum(lengths)))
+    for k in range(lengths.size):
+        run = slice(at[k], at[k + 1])
+        want = arm.joint_motion(x[run], xd[run], xdd[run], "down", refs[k])
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_array_equal(g[run], w)
+    assert np.all(np.abs(got[0][:, 0] - np.repeat(refs, lengths)) <= np.pi)
+
+
+def test_an_unreachable_piece_is_named_as_its_own_evaluate_names_it():
+    arm = Arm()
+    pieces = [
+        _line_piece("a", [0.35, 0, 0.2], [0.36, 0, 0.2], 0.0, 0.1, arm),
+        _line_piece("b", [0.36, 0, 0.2], [0.9, 0, 0.2], 0.1, 0.01, arm),  # leaves the workspace
+        _line_piece("c", [0.9, 0, 0.2], [0.95, 0, 0.2], 0.01, 0.0, arm),
+    ]
+    # the pieces' samples, each piece evaluated at its own (as the merge did piece by piece)
+    starts = np.concatenate(([0.0], np.cumsum([p.duration for p in pieces])))
+    t = np.arange(math.ceil(starts[-1] / 1e-3 - 1e-9) + 1) * 1e-3
+    with pytest.raises(UnreachableError) as alone:
+        for i, p in enumerate(pieces):
+            sel = (t >= starts[i]) & (t < starts[i + 1])
+            p.evaluate(t[sel] - starts[i])
+    with pytest.raises(UnreachableError) as merged:
+        merge_pieces(pieces, 1e-3, arm)
+    assert str(merged.value) == str(alone.value)
+    assert "unreachable points in all" in str(alone.value)

@@ -290,16 +290,74 @@ class Arm:
         qdd = _solve3(jac, xdd - self.velocity_product(q, qd))
         return q, qd, qdd
 
+    def joint_motions(
+        self,
+        x: np.ndarray,
+        xd: np.ndarray,
+        xdd: np.ndarray,
+        elbow: str,
+        theta1_ref: np.ndarray,
+        lengths: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`joint_motion` of consecutive runs of rows (the pieces of a plan), all at once.
+
+        Parameters
+        ----------
+        x, xd, xdd : ndarray, shape (n, 3)
+            The runs' Cartesian motions, one after the other (as :meth:`joint_motion`).
+        elbow : {"up", "down"}
+            Inverse-kinematics branch.
+        theta1_ref : ndarray, shape (m,)
+            Each run's reference for ``theta1`` [rad].
+        lengths : ndarray of int, shape (m,)
+            Rows of each run, >= 1, summing to ``n``.
+
+        Returns
+        -------
+        q, qd, qdd : ndarray, shape (n, 3)
+            The same floats as :meth:`joint_motion` of each run: the row-wise
+            operations are the same, and each run's 3x3 systems are solved
+            as it would solve them alone (pivoting below 256 rows).
+
+        Raises
+        ------
+        UnreachableError
+            If a point is outside the workspace (named by its row of ``x``).
+        """
+        ref = np.repeat(np.asarray(theta1_ref, dtype=float), lengths)
+        q = unwrap_theta1(np.atleast_2d(self.inverse(x, elbow)).copy(), ref)
+        jac = self.jacobian(q)
+        small = np.repeat(np.asarray(lengths) < _ADJUGATE_FROM, lengths)
+        qd = _solve3(jac, xd, small)
+        qdd = _solve3(jac, xdd - self.velocity_product(q, qd), small)
+        return q, qd, qdd
+
 
 #: From this many points on, the 3x3 systems are solved by the adjugate (vectorised), which
 #: beats LAPACK's per-matrix calls; below, LAPACK's pivoting is as fast.
 _ADJUGATE_FROM = 256
 
 
-def _solve3(a, b):
-    """Solve ``a x = b`` for stacks of 3x3 ``a`` (n, 3, 3) and ``b`` (n, 3)."""
-    if a.shape[0] < _ADJUGATE_FROM:
+def _solve3(a, b, pivot=None):
+    """Solve ``a x = b`` for stacks of 3x3 ``a`` (n, 3, 3) and ``b`` (n, 3).
+
+    ``pivot`` (bool, shape (n,)) says which rows LAPACK solves; default all below
+    :data:`_ADJUGATE_FROM` rows, none from it on.
+    """
+    if pivot is None:
+        pivot = np.full(1, a.shape[0] < _ADJUGATE_FROM)  # one flag for all rows
+    if pivot.all():
         return np.linalg.solve(a, b[..., None])[..., 0]
+    if not pivot.any():
+        return _adjugate_solve(a, b)
+    out = np.empty(b.shape)
+    out[pivot] = np.linalg.solve(a[pivot], b[pivot][..., None])[..., 0]
+    out[~pivot] = _adjugate_solve(a[~pivot], b[~pivot])
+    return out
+
+
+def _adjugate_solve(a, b):
+    """Solve ``a x = b`` for stacks of 3x3 systems by the adjugate (vectorised)."""
     a00, a01, a02 = a[:, 0, 0], a[:, 0, 1], a[:, 0, 2]
     a10, a11, a12 = a[:, 1, 0], a[:, 1, 1], a[:, 1, 2]
     a20, a21, a22 = a[:, 2, 0], a[:, 2, 1], a[:, 2, 2]
@@ -312,15 +370,15 @@ def _solve3(a, b):
     return np.stack([x0, x1, x2], axis=-1) / det[:, None]
 
 
-def unwrap_theta1(q: np.ndarray, theta1_ref: float) -> np.ndarray:
+def unwrap_theta1(q: np.ndarray, theta1_ref: float | np.ndarray) -> np.ndarray:
     """Shift ``theta1`` by multiples of 2 pi to within pi of ``theta1_ref``, in place.
 
     Parameters
     ----------
     q : ndarray, shape (n, 3)
         Joint angles [rad]; column 0 is changed in place.
-    theta1_ref : float
-        Reference angle [rad].
+    theta1_ref : float or ndarray, shape (n,)
+        Reference angle [rad] (one per row, or one for all).
 
     Returns
     -------

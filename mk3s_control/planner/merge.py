@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mk3s_control import validation as v
-from mk3s_control.exceptions import ParameterError, PlanningError
+from mk3s_control.exceptions import ParameterError, PlanningError, UnreachableError
 from mk3s_control.models.kinematics import Arm
 from mk3s_control.planner.geometry import Motion
 from mk3s_control.trajectory import Trajectory
@@ -234,14 +234,24 @@ def merge_pieces(
     labels = np.empty(t.size, dtype=object)
     # idx is non-decreasing: piece i owns the run bounds[i]:bounds[i + 1] (one pass, not a
     # comparison of every sample with every piece)
-    bounds = np.searchsorted(idx, np.arange(len(pieces) + 1), side="left")
-    for i, p in enumerate(pieces):
-        sel = slice(int(bounds[i]), int(bounds[i + 1]))
-        if sel.stop == sel.start:
-            continue
-        local = np.clip(t[sel] - starts[i], 0.0, p.duration)
-        q[sel], qd[sel], qdd[sel] = p.evaluate(local)
-        labels[sel] = p.label
+    bounds = np.searchsorted(idx, np.arange(len(pieces) + 1), side="left").tolist()
+    local = np.clip(t - starts[idx], 0.0, dur[idx])  # each sample's time in its piece
+    # the joint motion of the Cartesian pieces is solved for many at once (their floats)
+    batch = _CartesianBatch(q, qd, qdd)
+    try:
+        for i, p in enumerate(pieces):
+            sel = slice(bounds[i], bounds[i + 1])
+            if sel.stop == sel.start:
+                continue
+            if not batch.add(p, sel, local[sel]):
+                q[sel], qd[sel], qdd[sel] = p.evaluate(local[sel])
+            labels[sel] = p.label
+        batch.flush()
+    except UnreachableError:  # named within its piece, as the piece's own evaluate names it
+        for i, p in enumerate(pieces):
+            if bounds[i + 1] > bounds[i]:
+                p.evaluate(local[bounds[i] : bounds[i + 1]])
+        raise
     after = t > total
     if after.any():
         q_end, qd_end = pieces[-1].end()
@@ -252,3 +262,55 @@ def merge_pieces(
     x = arm.forward(q)
     speed = arm.speed(q, qd)
     return Trajectory(t=t, q=q, qd=qd, qdd=qdd, x=x, speed=speed, labels=labels.astype(str))
+
+
+#: Samples of Cartesian pieces whose joint motion :class:`_CartesianBatch` solves at once.
+_BATCH_ROWS = 1 << 16
+
+
+class _CartesianBatch:
+    """The joint motion of many :class:`CartesianPiece` samples, by one IK (``merge_pieces``).
+
+    ``add`` keeps a piece's Cartesian motion at its local times; ``flush`` (also
+    when :data:`_BATCH_ROWS` samples are kept) solves them by
+    :meth:`~mk3s_control.models.kinematics.Arm.joint_motions`, which gives the
+    floats the piece's own ``evaluate`` gives, adds each piece's corrections and
+    writes the rows of ``q, qd, qdd``.
+    """
+
+    def __init__(self, q, qd, qdd):
+        self.out = (q, qd, qdd)
+        self.kept: list = []
+        self.rows = 0
+
+    def add(self, piece, sel, local) -> bool:
+        """Keep ``piece``'s motion for ``sel``; False for a piece evaluated its own way."""
+        if type(piece).evaluate is not CartesianPiece.evaluate:
+            return False
+        if self.kept and (piece.arm, piece.elbow) != (self.kept[0][0].arm, self.kept[0][0].elbow):
+            self.flush()
+        self.kept.append((piece, sel, local, piece.motion(local)))
+        self.rows += sel.stop - sel.start
+        if self.rows >= _BATCH_ROWS:
+            self.flush()
+        return True
+
+    def flush(self) -> None:
+        """Solve the kept samples and write them."""
+        if not self.kept:
+            return
+        first = self.kept[0][0]
+        x, xd, xdd = (np.concatenate([k[3][j] for k in self.kept]) for j in range(3))
+        refs = np.array([k[0].theta1_ref for k in self.kept])
+        lengths = np.array([k[1].stop - k[1].start for k in self.kept])
+        q, qd, qdd = first.arm.joint_motions(x, xd, xdd, first.elbow, refs, lengths)
+        at = 0
+        for piece, sel, local, _ in self.kept:
+            n = sel.stop - sel.start
+            pq, pqd, pqdd = q[at : at + n], qd[at : at + n], qdd[at : at + n]
+            for corr in piece.corrections:
+                c, cd, cdd = corr.evaluate(local, piece.duration)
+                pq, pqd, pqdd = pq + c, pqd + cd, pqdd + cdd
+            self.out[0][sel], self.out[1][sel], self.out[2][sel] = pq, pqd, pqdd
+            at += n
+        self.kept, self.rows = [], 0

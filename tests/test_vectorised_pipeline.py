@@ -12,12 +12,14 @@ import pytest
 from scipy.optimize import minimize_scalar
 
 from mk3s_control.exceptions import ParameterError, SingularityError, UnreachableError
+from mk3s_control.fileio import csv_text
 from mk3s_control.io.toolpath import preprocess
 from mk3s_control.models.kinematics import Arm
 from mk3s_control.planner import ObjectivePath
 from mk3s_control.planner.corners import CornerGeometry
 from mk3s_control.planner.geometry import angles_at
 from mk3s_control.planner.merge import CartesianPiece, JointCorrection, merge_pieces
+from mk3s_control.planner.nearest import segment_distance
 from mk3s_control.planner.proposed import _drop_collinear
 
 # ----------------------------------------------------------------------- workspace check
@@ -420,3 +422,62 @@ def test_an_unreachable_piece_is_named_as_its_own_evaluate_names_it():
         merge_pieces(pieces, 1e-3, arm)
     assert str(merged.value) == str(alone.value)
     assert "unreachable points in all" in str(alone.value)
+
+
+# ----------------------------------------------------------------------- CSV text
+
+
+def _loop_csv_text(header, columns, text_columns=()):
+    """Cell by cell: 17 significant digits, text as str."""
+    rows = [",".join(header)]
+    n = len(columns[0]) if columns else len(text_columns[0])
+    for i in range(n):
+        cells = [f"{float(c[i]):.17g}" for c in columns] + [str(c[i]) for c in text_columns]
+        rows.append(",".join(cells))
+    return "\n".join(rows) + "\n"
+
+
+def test_csv_text_is_the_cell_by_cell_text():
+    rng = np.random.default_rng(5)
+    n = 70_000  # more than one block of rows
+    wide = rng.normal(size=n) * 10.0 ** rng.integers(-300, 300, n)
+    wide[:8] = [0.0, -0.0, np.inf, -np.inf, np.nan, 5e-324, 1.7976931348623157e308, 0.1]
+    columns = [
+        wide,
+        rng.random(n) < 0.5,  # saturation flags
+        rng.integers(-(2**60), 2**60, n),
+        list(rng.uniform(-1, 1, n)),  # a list of Python floats
+        rng.normal(size=n).astype(np.float32),
+    ]
+    labels = np.array([f"line{k}/forward" for k in rng.integers(0, 9999, n)])
+    text = [labels, list(rng.normal(size=n).astype(np.float32))]  # numpy scalars as text
+    header = ["a", "b", "c", "d", "e", "labels", "f"]
+    assert csv_text(header, columns, text_columns=text) == _loop_csv_text(header, columns, text)
+    assert csv_text(["t"], [np.zeros(0)]) == _loop_csv_text(["t"], [np.zeros(0)]) == "t\n"
+
+
+# ----------------------------------------------------------------------- contour error
+
+
+def test_distance_from_a_dense_pocket_path_is_the_brute_force_minimum(monkeypatch):
+    from mk3s_control.planner import nearest
+
+    # a spiral of 0.5 mm pitch (a pocket's step-over), points up to 1.5 mm off it: the first
+    # eight pieces rarely prove the nearest, the ball search does
+    rng = np.random.default_rng(6)
+    phi = np.sqrt(np.linspace(4.0, 3000.0, 3000))
+    r = 5e-4 * phi / (2 * np.pi)
+    pts = np.column_stack([0.35 + r * np.cos(phi), r * np.sin(phi), np.full(phi.size, 0.2)])
+    x = pts[rng.integers(0, len(pts), 4000)] + rng.uniform(-1.5e-3, 1.5e-3, (4000, 3))
+    balls = []
+
+    def counted(tree, parent, a, d, dd, xq, radius):
+        balls.append(len(xq))
+        return in_balls(tree, parent, a, d, dd, xq, radius)
+
+    in_balls = nearest._in_balls
+    monkeypatch.setattr(nearest, "_in_balls", counted)
+    fast = segment_distance(pts, x, method="indexed")
+    brute = segment_distance(pts, x, method="brute")
+    np.testing.assert_allclose(fast**2, brute**2, rtol=0, atol=64 * np.finfo(float).eps * 0.5**2)
+    assert sum(balls) > len(x) // 4  # the ball search ran for many points

@@ -20,14 +20,17 @@ The method:
 * Every segment not among them has all its midpoints at ``>= d_K`` (the
   ``K``-th nearest midpoint's distance), hence distance ``>= d_K - h``.  If
   ``best <= d_K - h`` no other segment can be closer and ``best`` is the
-  true minimum.  Points where this guard fails are searched again with
-  ``8 K`` neighbours, until the guard holds or every piece is a neighbour
-  (then the search is the brute force).
+  true minimum.  Where this guard fails, every segment closer than ``best``
+  has a midpoint within ``best + h``: the pieces in that ball (a k-d tree
+  ball query) are measured too, and the smallest distance is the minimum.
+  (Searching ever more neighbours instead grows with the path's density
+  around the point: a pocket or lettering toolpath that passes a point
+  many times within ``rho``.)
 
 With ``delta`` about a quarter of the mean segment length there are at most
 ``5 (m - 1)`` pieces; a sample on or near the path passes the guard with
-``K = 8``, so the work is ``O(samples log m)`` and the memory is linear
-(queries are processed in chunks).
+``K = 8`` or finds a few pieces in its ball, so the work is ``O(samples log
+m)`` and the memory is linear (queries are processed in chunks).
 """
 
 from __future__ import annotations
@@ -93,21 +96,45 @@ def _indexed(a, d, dd, seg_len, x):
     out = np.empty(x.shape[0])
     for lo in range(0, x.shape[0], _CHUNK):
         xs = x[lo : lo + _CHUNK]
-        todo = np.arange(xs.shape[0])
         k = min(_FIRST_K, n_pieces)
-        res = np.empty(xs.shape[0])
-        while todo.size:
-            dk, idx = tree.query(xs[todo], k=k)
-            dk, idx = dk.reshape(todo.size, -1), idx.reshape(todo.size, -1)
-            best = _to_segments(a, d, dd, xs[todo], parent[idx]).min(axis=1)
-            if k >= n_pieces:
-                res[todo] = best
-                break
-            ok = np.sqrt(best) <= dk[:, -1] - h - margin
-            res[todo[ok]] = best[ok]
-            todo = todo[~ok]
-            k = min(8 * k, n_pieces)
+        dk, idx = tree.query(xs, k=k)
+        dk, idx = dk.reshape(xs.shape[0], -1), idx.reshape(xs.shape[0], -1)
+        res = _to_segments(a, d, dd, xs, parent[idx]).min(axis=1)
+        if k < n_pieces:
+            todo = np.flatnonzero(~(np.sqrt(res) <= dk[:, -1] - h - margin))
+            # a segment closer than the best found has a midpoint within best + h: the ball
+            # of that radius holds every piece the guard could not rule out
+            radius = np.sqrt(res[todo]) + h + 2.0 * margin
+            res[todo] = np.minimum(res[todo], _in_balls(tree, parent, a, d, dd, xs[todo], radius))
         out[lo : lo + _CHUNK] = res
+    return out
+
+
+#: Candidate pieces measured at once by :func:`_in_balls` (bounds its temporary arrays).
+_BALL_PIECES = 1 << 19
+
+
+def _in_balls(tree, parent, a, d, dd, x, radius):
+    """Return the squared distance of each ``x[i]`` to its segments with a piece in its ball.
+
+    Each point's ``K`` nearest pieces, ``K`` the count of pieces within
+    ``radius[i]``, are all of those (and perhaps more); points with similar
+    counts are searched together, so every search returns arrays.
+    """
+    out = np.empty(x.shape[0])
+    counts = np.maximum(tree.query_ball_point(x, radius, return_length=True), 1)
+    order = np.argsort(counts, kind="stable")
+    counts = counts[order]
+    lo = 0
+    while lo < order.size:
+        hi = min(order.size, lo + max(1, _BALL_PIECES // int(counts[lo])))
+        while hi > lo + 1 and int(counts[hi - 1]) * (hi - lo) > _BALL_PIECES:
+            hi = lo + max(1, _BALL_PIECES // int(counts[hi - 1]))
+        group, k = order[lo:hi], int(counts[hi - 1])
+        _, idx = tree.query(x[group], k=k)
+        near = parent[idx.reshape(group.size, k)]
+        out[group] = _to_segments(a, d, dd, x[group], near).min(axis=1)
+        lo = hi
     return out
 
 

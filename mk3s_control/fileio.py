@@ -333,12 +333,25 @@ def csv_text(
     str
         The CSV text, one line per row, ending in a newline.
     """
-    rows = [",".join(header)]
+    import numpy as np
+
     n = len(columns[0]) if columns else len(text_columns[0])
-    for i in range(n):
-        cells = [f"{float(c[i]):.17g}" for c in columns] + [str(c[i]) for c in text_columns]
-        rows.append(",".join(cells))
-    return "\n".join(rows) + "\n"
+    if any(len(c) < n for c in (*columns, *text_columns)):
+        raise IndexError("a column is shorter than the first")
+    numbers = [np.asarray(c, dtype=float) for c in columns]
+    # "%.17g" % x is f"{x:.17g}"; rows are formatted a block at a time from Python floats
+    fmt = ",".join(["%.17g"] * len(numbers) + ["%s"] * len(text_columns))
+    parts = [",".join(header)]
+    for lo in range(0, n, _CSV_BLOCK):
+        hi = min(n, lo + _CSV_BLOCK)
+        block = [c[lo:hi].tolist() for c in numbers]
+        block += [[str(x) for x in c[lo:hi]] for c in text_columns]
+        parts.append("\n".join([fmt % row for row in zip(*block, strict=True)]))
+    return "\n".join(parts) + "\n"
+
+
+#: Rows :func:`csv_text` formats at once.
+_CSV_BLOCK = 1 << 15
 
 
 def check_writable(path: str | os.PathLike[str], *, what: str = "output directory") -> Path:

@@ -348,7 +348,8 @@ def _loop_merge(pieces, ts):
     return t, *(np.array([r[j] for r in rows]) for j in range(3))
 
 
-def test_merging_many_pieces_at_once_matches_each_piece_evaluated_alone():
+def _random_pieces():
+    """Lines of a random walk at random speeds, some blended, a branch change, a slow piece."""
     rng = np.random.default_rng(3)
     arm = Arm()
     pts = np.array([0.35, -0.05, 0.2]) + np.cumsum(rng.uniform(-0.004, 0.004, (60, 3)), axis=0)
@@ -369,14 +370,24 @@ def test_merging_many_pieces_at_once_matches_each_piece_evaluated_alone():
         _line_piece("stop", pts[-1] + [0.003, 0.0, 0.0], pts[-1] + [0.004, 0, 0], 0.01, 0.0, arm)
     )
     assert pieces[-2].duration > 0.256
-    traj = merge_pieces(pieces, 1e-3, arm)
+    return pieces
+
+
+def test_merging_many_pieces_at_once_matches_each_piece_evaluated_alone():
+    pieces = _random_pieces()
+    traj = merge_pieces(pieces, 1e-3, pieces[0].arm)
     t, q, qd, qdd = _loop_merge(pieces, 1e-3)
     np.testing.assert_array_equal(traj.t, t)
     # one sample alone is solved by LAPACK, a long piece's by the adjugate: ~1e-15 apart
     np.testing.assert_allclose(traj.q, q, rtol=0, atol=1e-12)
     np.testing.assert_allclose(traj.qd, qd, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(traj.qdd, qdd, rtol=1e-9, atol=1e-9)
-    # and bit for bit what each piece's own evaluate gives for its samples
+
+
+@pytest.mark.bitwise  # the merge against each piece's own evaluate, bit for bit (see .ci/run)
+def test_merged_samples_are_bit_for_bit_each_pieces_own():
+    pieces = _random_pieces()
+    traj = merge_pieces(pieces, 1e-3, pieces[0].arm)
     starts = np.concatenate(([0.0], np.cumsum([p.duration for p in pieces])))
     for i, p in enumerate(pieces):
         sel = (traj.t >= starts[i]) & (traj.t < starts[i + 1])
@@ -387,6 +398,7 @@ def test_merging_many_pieces_at_once_matches_each_piece_evaluated_alone():
                 np.testing.assert_array_equal(got[sel], want)
 
 
+@pytest.mark.bitwise  # the runs at once against each run alone, bit for bit (see .ci/run)
 def test_joint_motions_of_runs_are_each_runs_joint_motion():
     rng = np.random.default_rng(4)
     arm = Arm((0.1, 0.3, 0.2))

@@ -25,7 +25,7 @@ import json
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,9 +40,11 @@ __all__ = [
     "MARKER",
     "OutputFolder",
     "atomic_write_bytes",
+    "atomic_write_chunks",
     "atomic_write_text",
     "check_writable",
     "clean_stale_temporaries",
+    "csv_blocks",
     "csv_text",
     "folder_lock",
     "json_value",
@@ -241,7 +243,25 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
+def atomic_write_chunks(path: str | os.PathLike[str], chunks: Iterable[str]) -> Path:
+    """Write text given in chunks (UTF-8) to ``path`` atomically (:func:`atomic_write_bytes`).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file; a symlink is written through to its target.
+    chunks : iterable of str
+        The contents, in order (e.g. :func:`csv_blocks`): never held whole.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
+    return atomic_write_bytes(path, (c.encode("utf-8") for c in chunks))
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes | Iterable[bytes]) -> Path:
     """Write ``data`` to ``path`` atomically (temporary sibling, fsync, rename).
 
     Parameters
@@ -250,8 +270,8 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
         The file.  A symlink is written through: its target is replaced and
         the link stays.  Stale temporaries of this file from killed runs are
         removed first.
-    data : bytes
-        The contents.
+    data : bytes or iterable of bytes
+        The contents (or its chunks, in order).
 
     Returns
     -------
@@ -276,7 +296,8 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp", dir=folder)
     try:
         with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
+            for chunk in (data,) if isinstance(data, bytes | bytearray) else data:
+                fh.write(chunk)
             fh.flush()
             os.fsync(fh.fileno())
         # mkstemp makes the file private (0600); give it the mode a plain open() would
@@ -331,7 +352,35 @@ def csv_text(
     Returns
     -------
     str
-        The CSV text, one line per row, ending in a newline.
+        The CSV text, one line per row, ending in a newline: the blocks of
+        :func:`csv_blocks` joined.
+    """
+    return "".join(csv_blocks(header, columns, text_columns=text_columns))
+
+
+def csv_blocks(
+    header: Sequence[str],
+    columns: Sequence[Sequence[float] | np.ndarray],
+    *,
+    text_columns: Sequence[Sequence[str] | np.ndarray] = (),
+) -> Iterator[str]:
+    """Yield the text of :func:`csv_text` a block of rows at a time (to write a long table).
+
+    Parameters
+    ----------
+    header : sequence of str
+        Column names (numeric columns first).
+    columns : sequence of (ndarray or sequence of float)
+        The numeric columns, each of length n.
+    text_columns : sequence of (ndarray or sequence of str), keyword-only
+        Text columns written after the numeric ones.
+
+    Yields
+    ------
+    str
+        The header line, then lines of up to 32768 rows, each ending in a
+        newline; numbers with 17 significant digits (``f"{x:.17g}"``), text
+        as ``str``.
     """
     import numpy as np
 
@@ -341,16 +390,15 @@ def csv_text(
     numbers = [np.asarray(c, dtype=float) for c in columns]
     # "%.17g" % x is f"{x:.17g}"; rows are formatted a block at a time from Python floats
     fmt = ",".join(["%.17g"] * len(numbers) + ["%s"] * len(text_columns))
-    parts = [",".join(header)]
+    yield ",".join(header) + "\n"
     for lo in range(0, n, _CSV_BLOCK):
         hi = min(n, lo + _CSV_BLOCK)
         block = [c[lo:hi].tolist() for c in numbers]
         block += [[str(x) for x in c[lo:hi]] for c in text_columns]
-        parts.append("\n".join([fmt % row for row in zip(*block, strict=True)]))
-    return "\n".join(parts) + "\n"
+        yield "\n".join([fmt % row for row in zip(*block, strict=True)]) + "\n"
 
 
-#: Rows :func:`csv_text` formats at once.
+#: Rows :func:`csv_blocks` formats at once.
 _CSV_BLOCK = 1 << 15
 
 

@@ -218,7 +218,7 @@ class Trajectory:
         directory and moved into place with :func:`os.replace`, so readers
         never see a half-written file.
         """
-        from mk3s_control.fileio import atomic_write_text, csv_text
+        from mk3s_control.fileio import atomic_write_chunks, csv_blocks
 
         path = Path(path)
         folder = path.parent if str(path.parent) else Path(".")
@@ -234,8 +234,8 @@ class Trajectory:
                 )
             cols += [u[:, j] for j in range(3)]
         cols += [self.x[:, j] for j in range(3)] + [self.speed]
-        text = csv_text(_header(taught is not None), cols, text_columns=[self.labels])
-        atomic_write_text(path, text)
+        blocks = csv_blocks(_header(taught is not None), cols, text_columns=[self.labels])
+        atomic_write_chunks(path, blocks)  # a block of rows at a time: never the whole text
         return path
 
     @classmethod

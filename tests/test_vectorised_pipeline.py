@@ -12,7 +12,7 @@ import pytest
 from scipy.optimize import minimize_scalar
 
 from mk3s_control.exceptions import ParameterError, SingularityError, UnreachableError
-from mk3s_control.fileio import csv_text
+from mk3s_control.fileio import atomic_write_chunks, csv_text
 from mk3s_control.io.toolpath import preprocess
 from mk3s_control.models.kinematics import Arm
 from mk3s_control.planner import ObjectivePath
@@ -493,3 +493,18 @@ def test_distance_from_a_dense_pocket_path_is_the_brute_force_minimum(monkeypatc
     brute = segment_distance(pts, x, method="brute")
     np.testing.assert_allclose(fast**2, brute**2, rtol=0, atol=64 * np.finfo(float).eps * 0.5**2)
     assert sum(balls) > len(x) // 4  # the ball search ran for many points
+
+
+def test_a_trajectory_written_in_blocks_is_the_csv_text(tmp_path):
+    from mk3s_control.fileio import csv_blocks
+
+    rng = np.random.default_rng(8)
+    n = 40_000
+    cols = [rng.normal(size=n) for _ in range(4)]
+    labels = np.array(["line1/forward"] * n)
+    blocks = list(csv_blocks(["a", "b", "c", "d", "labels"], cols, text_columns=[labels]))
+    assert len(blocks) == 3  # the header, then two blocks of rows
+    text = _loop_csv_text(["a", "b", "c", "d", "labels"], cols, [labels])
+    assert "".join(blocks) == text
+    atomic_write_chunks(tmp_path / "t.csv", iter(blocks))
+    assert (tmp_path / "t.csv").read_text(encoding="utf-8") == text

@@ -223,8 +223,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """
     from mk3s_control.closedloop.experiment import run_experiment
     from mk3s_control.closedloop.promises import promise_violations, vertex_warnings
+    from mk3s_control.fileio import csv_blocks
     from mk3s_control.outputs.destination import prepare_folder
-    from mk3s_control.outputs.metadata import metrics_document, response_csv, response_npz
+    from mk3s_control.outputs.metadata import metrics_document, response_arrays, response_npz
 
     config = load(args)
     method = method_of(args, config)
@@ -264,7 +265,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         if fmt == "npz":
             (tmp / "response.npz").write_bytes(response_npz(res))
         else:
-            (tmp / "response.csv").write_text(response_csv(res), encoding="utf-8")
+            # response_csv's text, written a block of rows at a time (never held whole)
+            cols = response_arrays(res)
+            with open(tmp / "response.csv", "w", encoding="utf-8") as fh:
+                fh.writelines(csv_blocks(list(cols), list(cols.values())))
         (tmp / "metrics.json").write_text(json_text(metrics), encoding="utf-8")
     if broken:
         log.warning("warning: the %s run broke its constraints: %s", method, "; ".join(broken))

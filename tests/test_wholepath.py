@@ -144,7 +144,7 @@ def test_auto_uses_the_via_points_up_to_the_threshold():
     assert PlannerParams(line_method="via").line_method_for(10**6) == "via"
     plan = build_proposed_plan(ObjectivePath(pts), ROBOT, PlannerParams())
     assert all(p.label.endswith("/middle") or p.label.startswith("corner") for p in plan.pieces)
-    with pytest.raises(ValueError, match='^line_method must be one of .*got "fast"|got \'fast\''):
+    with pytest.raises(ValueError, match="^line_method must be one of .*got \"fast\"|got 'fast'"):
         PlannerParams(line_method="fast")
 
 

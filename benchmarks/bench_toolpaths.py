@@ -45,7 +45,7 @@ Each file then runs in a fresh process (so that its peak memory is its own):
 
     python benchmarks/bench_toolpaths.py                  # every file
     python benchmarks/bench_toolpaths.py --max-points 500 tests/data/toolpaths/jsdc-laser.gcode
-    python benchmarks/bench_toolpaths.py --synthetic 20000 --no-toppra
+    python benchmarks/bench_toolpaths.py --synthetic 20000 --no-toppra  # toppra alone: over 20 min
 """
 
 from __future__ import annotations

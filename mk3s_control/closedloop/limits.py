@@ -69,13 +69,17 @@ __all__ = [
     "rest_points",
 ]
 
-#: CPU time one run may plan for at the default limits [s]: 15 minutes.
-PLANNING_BUDGET_S = 900.0
-#: Measured CPU time of planning per path point, upper end [s]: 30-50 ms in all (all of a
-#: run's plans: the error budget's, then 2-4 checked ones), growing linearly in the points
-#: (benchmarks/bench_toolpaths.py on real toolpaths, benchmarks/bench_large_paths.py on
-#: random 4 cm polylines, on the 2-core CI machine); simulation and metrics add 2-5 %.
-PLANNING_S_PER_POINT = 0.045
+#: CPU time one run may plan for at the default limits [s]: one minute (issue 20: "20,000
+#: points in a minute").
+PLANNING_BUDGET_S = 60.0
+#: Measured CPU time of planning per path point, upper end [s]: all of a run's plans (the
+#: error budget's, then the checked ones of the closed-loop check) with the whole-path
+#: speed planning (``planner.line_method`` "auto" above 100 points).  Measured by
+#: ``benchmarks/bench_toolpaths.py`` on the 2-core CI machine: 1.6 ms a point on its
+#: 20,000-point synthetic toolpath (32 s, 1.08 million samples, 1.7 GB peak), 2-7 ms a point
+#: on the real toolpaths of 150-900 points, where the fixed costs and the samples weigh
+#: more (a plan costs about 10-20 us a sample as well; ``max_samples`` bounds those).
+PLANNING_S_PER_POINT = 0.003
 #: Default bound on the corner points of a path: the points planned within
 #: :data:`PLANNING_BUDGET_S` at :data:`PLANNING_S_PER_POINT`, 20,000 (a 19,851-point print
 #: layer runs; a 100,000-point path is refused before any work, naming the key to raise).

@@ -56,8 +56,9 @@ __all__ = [
 #: motion, 300 times the chapter's experiment, about 3 GB of memory (1500 bytes a sample,
 #: ``closedloop.limits.BYTES_PER_SAMPLE``): within the 4 GB of the machine a 20,000-point
 #: path must run on.  Such a path of 2 mm segments, its corners at ``v_t`` = 0.02 m/s,
-#: moves for about 2000 s, 2,000,000 samples; its simulation costs a few seconds against
-#: the 15 min of planning of ``closedloop.limits.DEFAULT_MAX_PATH_POINTS``.
+#: moves for about 2000 s, 2,000,000 samples (the benchmark's 20,000 points of 0.1-9 mm
+#: segments move for 1081 s: 1.08 million samples, 1.7 GB at the peak, 30-33 s in all; see
+#: ``closedloop.limits.PLANNING_S_PER_POINT``).
 DEFAULT_MAX_SAMPLES = 2_000_000
 
 #: The chapter's objective path (section 4.1) [m].

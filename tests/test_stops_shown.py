@@ -109,3 +109,20 @@ def test_the_summary_table_and_the_sweep_have_the_stops_and_the_largest_miss():
     assert row["max_vertex_miss_m"] == pytest.approx(
         run_experiment(spec.base).metrics.max_vertex_miss_m, rel=1e-12
     )
+
+
+def test_plan_prints_the_same_stop_points_and_miss_as_simulate(tmp_path, capsys, monkeypatch):
+    # the plan's line measures its own samples; simulate's, the joint plan mapped forward: the
+    # same positions to rounding, so the same line at its printed precision
+    pts, stops = _stops_path()
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "stops.toml").write_text(
+        "[path]\npoints = " + json.dumps(pts.tolist()) + "\n", encoding="utf-8"
+    )
+    assert main(["plan", "stops.toml", "-o", "planned"]) == 0
+    planned = capsys.readouterr().out.strip().splitlines()
+    assert main(["simulate", "stops.toml", "--no-compare", "-o", "out"]) == 0
+    simulated = capsys.readouterr().out.strip().splitlines()[-1]
+    line = [ln for ln in planned if ln.startswith("proposed: 2 stop points")]
+    assert line == [simulated], (planned, simulated)
+    assert "at path points 2, 5;" in simulated and list(stops) == [2, 5]

@@ -167,12 +167,25 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"-> {args.output}/trajectory.{fmt}"
     )
     _print_toolpath(config)
+    if method == "proposed":
+        print(_plan_stops_line(res, config.planner.tolerance))
     if res.fallbacks:
         print(
             f"time-optimal fallback for {len(res.fallbacks)} via-point run(s) that would have "
             f"left the tube: {', '.join(res.fallbacks)}"
         )
     return 0
+
+
+def _plan_stops_line(res, rho: float) -> str:
+    """:func:`_stops_line` of a plan: its stop points, its vertices' distance to its samples."""
+    import numpy as np
+
+    from mk3s_control.closedloop.metrics import vertex_misses
+
+    misses = vertex_misses(np.asarray(res.trajectory.x), np.asarray(res.path.points)[1:-1])
+    miss = float(misses.max()) if misses.size else 0.0
+    return _stops_line(res.method, res.stop_points, miss, rho)
 
 
 def _print_toolpath(config) -> None:
@@ -289,7 +302,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         f"{1e3 * config.planner.tolerance:g} mm; files for {method} in {args.output}/"
     )
     print(_summary_table(results))
-    print(_stops_line(res.method, res.metrics, config.planner.tolerance))
+    m = res.metrics
+    print(_stops_line(res.method, m.stop_points, m.max_vertex_miss_m, config.planner.tolerance))
     return 0
 
 
@@ -297,15 +311,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 _NAMED_STOPS = 10
 
 
-def _stops_line(method: str, metrics, rho: float) -> str:
+def _stops_line(method: str, stops, miss: float, rho: float) -> str:
     """One line: the run's stop points (path indices) and its largest vertex miss in mm and rho."""
-    stops = metrics.stop_points
     where = ""
     if stops:
         named = ", ".join(str(k) for k in stops[:_NAMED_STOPS])
         more = f", ... ({len(stops) - _NAMED_STOPS} more)" if len(stops) > _NAMED_STOPS else ""
         where = f" at path points {named}{more}"
-    miss = metrics.max_vertex_miss_m
     plural = "" if len(stops) == 1 else "s"
     return (
         f"{method}: {len(stops)} stop point{plural}{where}; largest vertex miss "

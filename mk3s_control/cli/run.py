@@ -302,8 +302,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         f"{1e3 * config.planner.tolerance:g} mm; files for {method} in {args.output}/"
     )
     print(_summary_table(results))
-    m = res.metrics
-    print(_stops_line(res.method, m.stop_points, m.max_vertex_miss_m, config.planner.tolerance))
+    met = res.metrics
+    print(
+        _stops_line(res.method, met.stop_points, met.max_vertex_miss_m, config.planner.tolerance)
+    )
     return 0
 
 

@@ -231,7 +231,15 @@ def measure(n: int, folder: Path) -> list[tuple[str, int, float]]:
 
 
 def main(argv):
-    sizes = [int(a) for a in argv] or [2000, 20000]
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "sizes", nargs="*", type=int, default=[2000, 20000], help="points (default 2000 20000)"
+    )
+    sizes = parser.parse_args(argv).sizes
+    if any(n < 100 for n in sizes):
+        parser.error("sizes: each must be at least 100 points")
     mk.plan_experiment()  # warm up: sympy's Jacobian, scipy's k-d tree
     print(f"{'stage':26} {'points':>7} {'items':>9} {'CPU s':>8} {'s/1000 pt':>10} {'x':>6}")
     before: dict[str, float] = {}

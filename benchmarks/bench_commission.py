@@ -22,7 +22,6 @@ Run: python benchmarks/bench_commission.py [n_arms] [--rigid]
 
 from __future__ import annotations
 
-import sys
 import time
 
 import numpy as np
@@ -141,5 +140,20 @@ def _probe_data(config):
 
 
 if __name__ == "__main__":
-    args = [a for a in sys.argv[1:] if a != "--rigid"]
-    main(int(args[0]) if args else len(ARMS), rigid="--rigid" in sys.argv)
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "n_arms",
+        nargs="?",
+        type=int,
+        default=len(ARMS),
+        help="table arms, the first N (default all; the random arms always run)",
+    )
+    parser.add_argument("--rigid", action="store_true", help="also the rigid-body arm")
+    args = parser.parse_args()
+    if args.n_arms < 0:
+        parser.error("n_arms: must be at least 0")
+    if args.n_arms > len(ARMS):
+        parser.error(f"n_arms: at most {len(ARMS)} (the test arms)")
+    main(args.n_arms, rigid=args.rigid)

@@ -10,7 +10,6 @@ compare the ratio, not the absolute times.
 Run: python benchmarks/bench_evaluate.py [N]
 """
 
-import sys
 import time
 
 import numpy as np
@@ -51,4 +50,13 @@ def main(repeat=15):
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 15)
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "repeat", nargs="?", type=int, default=15, help="best of this many runs (default 15)"
+    )
+    args = parser.parse_args()
+    if args.repeat < 1:
+        parser.error("repeat: must be at least 1")
+    main(args.repeat)

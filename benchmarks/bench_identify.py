@@ -10,7 +10,6 @@ error.  The machine is shared: compare the rows with each other.
 Run: python benchmarks/bench_identify.py [SEEDS]
 """
 
-import sys
 import time
 
 import numpy as np
@@ -60,4 +59,13 @@ def main(seeds=2):
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 2)
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "seeds", nargs="?", type=int, default=2, help="held-out arms per log kind (default 2)"
+    )
+    args = parser.parse_args()
+    if args.seeds < 1:
+        parser.error("seeds: must be at least 1")
+    main(args.seeds)

@@ -11,7 +11,6 @@ Run: python benchmarks/bench_identify_rows.py [ROWS ...]   (default 2000 4000 80
 
 import contextlib
 import io
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -58,4 +57,17 @@ def main(sizes):
 
 
 if __name__ == "__main__":
-    main([int(a) for a in sys.argv[1:]] or [2000, 4000, 8000])
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "rows",
+        nargs="*",
+        type=int,
+        default=[2000, 4000, 8000],
+        help="log rows (default 2000 4000 8000)",
+    )
+    rows = parser.parse_args().rows
+    if any(r < 1 for r in rows):
+        parser.error("rows: each must be at least 1")
+    main(rows)

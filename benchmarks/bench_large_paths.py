@@ -92,7 +92,19 @@ def _ratio(row, prev, key):
 
 
 def main(argv):
-    sizes = [int(a) for a in argv] or [10, 30, 100, 300, 1000, 3000]
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "sizes",
+        nargs="*",
+        type=int,
+        default=[10, 30, 100, 300, 1000, 3000],
+        help="path points (default 10 30 100 300 1000 3000)",
+    )
+    sizes = parser.parse_args(argv).sizes
+    if any(n < 3 for n in sizes):
+        parser.error("sizes: each must be at least 3 points")
     mk.plan_experiment()  # warm up: sympy's Jacobian, the L1 norms
     print(
         f"{'points':>7} {'x':>6} {'samples':>9} {'x':>6} {'replans':>7} {'plan [s]':>9} "

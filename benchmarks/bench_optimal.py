@@ -20,7 +20,6 @@ Times are the best of 3 runs; the machine is shared, so compare ratios.
 Run: python benchmarks/bench_optimal.py [n_random]
 """
 
-import sys
 import time
 
 import numpy as np
@@ -202,7 +201,20 @@ def random_table(count):
 
 
 def main():
-    count = int(sys.argv[1]) if len(sys.argv) > 1 else N_RANDOM
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "count",
+        nargs="?",
+        type=int,
+        default=N_RANDOM,
+        help="random polylines in table 2 (default %(default)s)",
+    )
+    args = parser.parse_args()
+    if args.count < 0:
+        parser.error("count: must be at least 0")
+    count = args.count
     chapter_table()
     random_table(count)
 

@@ -10,7 +10,6 @@ one run, not absolute numbers.
 Run: python benchmarks/bench_sweep.py [N]   (default N = 40, 120 settings)
 """
 
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -71,4 +70,17 @@ def main(samples=40):
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 40)
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "samples",
+        nargs="?",
+        type=int,
+        default=40,
+        help="model-error draws per pole setting (default 40)",
+    )
+    args = parser.parse_args()
+    if args.samples < 1:
+        parser.error("samples: must be at least 1")
+    main(args.samples)

@@ -25,6 +25,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from _args import parse_counts
 
 from mk3s_control.config import default_config
 from mk3s_control.optimal import time_optimal
@@ -140,20 +141,13 @@ def _probe_data(config):
 
 
 if __name__ == "__main__":
-    import argparse
-
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
+    args = parse_counts(
+        __doc__,
         "n_arms",
-        nargs="?",
-        type=int,
-        default=len(ARMS),
-        help="table arms, the first N (default all; the random arms always run)",
+        len(ARMS),
+        "table arms, the first N (default all; the random arms always run)",
+        minimum=0,
+        maximum=len(ARMS),
+        flags=[("--rigid", "also the rigid-body arm")],
     )
-    parser.add_argument("--rigid", action="store_true", help="also the rigid-body arm")
-    args = parser.parse_args()
-    if args.n_arms < 0:
-        parser.error("n_arms: must be at least 0")
-    if args.n_arms > len(ARMS):
-        parser.error(f"n_arms: at most {len(ARMS)} (the test arms)")
     main(args.n_arms, rigid=args.rigid)

@@ -13,6 +13,7 @@ Run: python benchmarks/bench_evaluate.py [N]
 import time
 
 import numpy as np
+from _args import parse_counts
 
 from mk3s_control.closedloop.experiment import run_experiment
 from mk3s_control.config import default_config
@@ -50,13 +51,5 @@ def main(repeat=15):
 
 
 if __name__ == "__main__":
-    import argparse
-
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "repeat", nargs="?", type=int, default=15, help="best of this many runs (default 15)"
-    )
-    args = parser.parse_args()
-    if args.repeat < 1:
-        parser.error("repeat: must be at least 1")
+    args = parse_counts(__doc__, "repeat", 15, "best of this many runs (default 15)", minimum=1)
     main(args.repeat)

@@ -13,6 +13,7 @@ Run: python benchmarks/bench_identify.py [SEEDS]
 import time
 
 import numpy as np
+from _args import parse_counts
 
 from mk3s_control.closedloop.experiment import plan_experiment
 from mk3s_control.config import default_config
@@ -59,13 +60,5 @@ def main(seeds=2):
 
 
 if __name__ == "__main__":
-    import argparse
-
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "seeds", nargs="?", type=int, default=2, help="held-out arms per log kind (default 2)"
-    )
-    args = parser.parse_args()
-    if args.seeds < 1:
-        parser.error("seeds: must be at least 1")
+    args = parse_counts(__doc__, "seeds", 2, "held-out arms per log kind (default 2)", minimum=1)
     main(args.seeds)

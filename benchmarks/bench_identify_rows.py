@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _args import parse_counts
 
 from mk3s_control.cli.app import main as cli
 from mk3s_control.io.runlog import RunLog, read_run_log, write_run_log
@@ -57,17 +58,12 @@ def main(sizes):
 
 
 if __name__ == "__main__":
-    import argparse
-
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
+    rows = parse_counts(
+        __doc__,
         "rows",
-        nargs="*",
-        type=int,
-        default=[2000, 4000, 8000],
-        help="log rows (default 2000 4000 8000)",
-    )
-    rows = parser.parse_args().rows
-    if any(r < 1 for r in rows):
-        parser.error("rows: each must be at least 1")
+        [2000, 4000, 8000],
+        "log rows (default 2000 4000 8000)",
+        minimum=1,
+        many=True,
+    ).rows
     main(rows)

@@ -23,6 +23,7 @@ import time
 import tracemalloc
 
 import numpy as np
+from _args import parse_counts
 
 import mk3s_control as mk
 from mk3s_control.closedloop.loop import evaluate
@@ -92,19 +93,15 @@ def _ratio(row, prev, key):
 
 
 def main(argv):
-    import argparse
-
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
+    sizes = parse_counts(
+        __doc__,
         "sizes",
-        nargs="*",
-        type=int,
-        default=[10, 30, 100, 300, 1000, 3000],
-        help="path points (default 10 30 100 300 1000 3000)",
-    )
-    sizes = parser.parse_args(argv).sizes
-    if any(n < 3 for n in sizes):
-        parser.error("sizes: each must be at least 3 points")
+        [10, 30, 100, 300, 1000, 3000],
+        "path points (default 10 30 100 300 1000 3000)",
+        minimum=3,
+        many=True,
+        argv=argv,
+    ).sizes
     mk.plan_experiment()  # warm up: sympy's Jacobian, the L1 norms
     print(
         f"{'points':>7} {'x':>6} {'samples':>9} {'x':>6} {'replans':>7} {'plan [s]':>9} "

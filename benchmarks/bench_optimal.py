@@ -23,6 +23,7 @@ Run: python benchmarks/bench_optimal.py [n_random]
 import time
 
 import numpy as np
+from _args import parse_counts
 
 from mk3s_control import RobotParams
 from mk3s_control.closedloop.experiment import run_experiment
@@ -201,20 +202,9 @@ def random_table(count):
 
 
 def main():
-    import argparse
-
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "count",
-        nargs="?",
-        type=int,
-        default=N_RANDOM,
-        help="random polylines in table 2 (default %(default)s)",
-    )
-    args = parser.parse_args()
-    if args.count < 0:
-        parser.error("count: must be at least 0")
-    count = args.count
+    count = parse_counts(
+        __doc__, "count", N_RANDOM, f"random polylines in table 2 (default {N_RANDOM})", minimum=0
+    ).count
     chapter_table()
     random_table(count)
 

@@ -43,6 +43,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _args import parse_counts
 
 import mk3s_control as mk
 from mk3s_control.closedloop.experiment import ExperimentResult, PlanResult
@@ -231,15 +232,15 @@ def measure(n: int, folder: Path) -> list[tuple[str, int, float]]:
 
 
 def main(argv):
-    import argparse
-
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "sizes", nargs="*", type=int, default=[2000, 20000], help="points (default 2000 20000)"
-    )
-    sizes = parser.parse_args(argv).sizes
-    if any(n < 100 for n in sizes):
-        parser.error("sizes: each must be at least 100 points")
+    sizes = parse_counts(
+        __doc__,
+        "sizes",
+        [2000, 20000],
+        "points (default 2000 20000)",
+        minimum=100,
+        many=True,
+        argv=argv,
+    ).sizes
     mk.plan_experiment()  # warm up: sympy's Jacobian, scipy's k-d tree
     print(f"{'stage':26} {'points':>7} {'items':>9} {'CPU s':>8} {'s/1000 pt':>10} {'x':>6}")
     before: dict[str, float] = {}

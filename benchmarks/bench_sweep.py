@@ -14,6 +14,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from _args import parse_counts
+
 from mk3s_control.closedloop.headroom import clear_cache
 from mk3s_control.sweep import load_sweep_spec, run_sweep, sweep_spec
 
@@ -70,17 +72,7 @@ def main(samples=40):
 
 
 if __name__ == "__main__":
-    import argparse
-
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "samples",
-        nargs="?",
-        type=int,
-        default=40,
-        help="model-error draws per pole setting (default 40)",
+    args = parse_counts(
+        __doc__, "samples", 40, "model-error draws per pole setting (default 40)", minimum=1
     )
-    args = parser.parse_args()
-    if args.samples < 1:
-        parser.error("samples: must be at least 1")
     main(args.samples)

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from mk3s_control import validation as v
-from mk3s_control.closedloop.loop import ClosedLoopResult, evaluate, labels_near
+from mk3s_control.closedloop.loop import ClosedLoopResult, evaluate, label_window, labels_near
 from mk3s_control.exceptions import ParameterError
 from mk3s_control.models.kinematics import Arm
 from mk3s_control.params import RobotParams
@@ -250,7 +250,8 @@ def joint_runs(
         if len(set(picks)) == 1:
             out.append(loops[picks[0]])
             continue
-        out.append(_assemble(trajectory, path, arm, [loops[k] for k in picks]))
+        window = label_window(s, trajectory.sample_time)
+        out.append(_assemble(trajectory, path, arm, [loops[k] for k in picks], window))
     return tuple(out)
 
 
@@ -258,7 +259,7 @@ def _columns(arrays):
     return np.column_stack([a[:, j] for j, a in enumerate(arrays)])
 
 
-def _assemble(trajectory, path, arm, loops) -> ClosedLoopResult:
+def _assemble(trajectory, path, arm, loops, window) -> ClosedLoopResult:
     """Closed-loop run whose joint j is ``loops[j]``'s joint j."""
     base = loops[0]
     resp = base.response
@@ -275,7 +276,7 @@ def _assemble(trajectory, path, arm, loops) -> ClosedLoopResult:
         x=x,
         speed=arm.speed(resp.theta, resp.thetad),
         contour_error=path.polyline.distance(x),
-        where=labels_near(trajectory, x),
+        where=labels_near(trajectory, x, window),
         accel_max=np.array([lp.accel_max[j] for j, lp in enumerate(loops)]),
     )
 

@@ -261,7 +261,8 @@ class ServoCheck:
         sample and at the extremum between (above 1: saturation).
     max_line_speed, max_arc_speed : float
         Largest end-effector speed off and on the arcs (by the nearest
-        planned point) [m/s]; ``nan`` without arcs.
+        planned point, :attr:`~mk3s_control.closedloop.loop.ClosedLoopResult.where`)
+        [m/s]; ``nan`` without arcs.
     max_contour_error : float
         Largest distance from the objective path [m].
     loop : ClosedLoopResult

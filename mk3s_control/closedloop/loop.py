@@ -9,6 +9,7 @@ eq. (4) and measures the end-effector's distance from the objective path.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -37,6 +38,7 @@ __all__ = [
     "COMPENSATORS",
     "ClosedLoopResult",
     "arc_error_estimate",
+    "label_window",
     "labels_near",
     "nearest_labels",
     "plan_taught_data",
@@ -51,25 +53,90 @@ COMPENSATORS = COMPENSATOR_KINDS
 SETTLE_LABEL = "settle"
 
 
-def nearest_labels(trajectory: Trajectory, x: ArrayLike) -> np.ndarray:
-    """Label of the planned point nearest to each position.
+def nearest_labels(trajectory: Trajectory, x: ArrayLike, window: int | None = None) -> np.ndarray:
+    """Label of the planned point nearest to each end-effector position.
 
     Parameters
     ----------
     trajectory : Trajectory
         The plan (positions ``trajectory.x`` and ``labels``).
     x : array_like, shape (n, 3)
-        End-effector positions [m].
+        End-effector positions [m], one per sample from the plan's start
+        (a response's: sample ``i`` at ``trajectory.t[0] + i dt``).
+    window : int, optional
+        Only planned samples within ``window`` samples of the position's
+        own (sample ``i``, the plan's last while the servos settle) are
+        candidates (:func:`label_window`).  None: every planned sample.
 
     Returns
     -------
     ndarray of str, shape (n,)
         ``trajectory.labels`` at the planned sample closest to each point.
+
+    Raises
+    ------
+    ParameterError
+        If ``x`` is not finite with shape (n, 3), or ``window`` is not a
+        non-negative integer.
     """
-    return labels_near(trajectory, v.finite_array("x", x, last_dim=3))
+    xs = v.finite_array("x", x, last_dim=3)
+    if window is not None:
+        window = v.delay_vector("window", window, 1)[0]
+    return labels_near(trajectory, xs, window)
 
 
-def labels_near(trajectory: Trajectory, x: np.ndarray) -> np.ndarray:
+def label_window(servo: RobotParams, dt: float, effects: ServoEffects | None = None) -> int:
+    """Return the samples by which a servo's end effector can trail its plan (the label window).
+
+    Parameters
+    ----------
+    servo : RobotParams
+        The servo that runs (eq. 4: gains, input delay).
+    dt : float
+        Sample time [s].
+    effects : ServoEffects, optional
+        Its effects beyond eq. (4); the actuator lag is added.
+
+    Returns
+    -------
+    int
+        ``ceil(LABEL_WINDOW_TIME_CONSTANTS tau / dt + d + 3 lag / dt)``
+        [samples], with ``tau`` the slowest time constant of eq. (4)'s
+        ``s^2 + Kv s + Kv Kp`` over the joints [s], ``d`` the largest
+        input delay [samples] and ``lag`` the largest actuator lag [s]
+        (1334 for the chapter's servo at 1 ms: ``tau`` = 2 / 15 s).
+
+    Notes
+    -----
+    The robot's position is the plan filtered by the servo chain: what it
+    did more than ``10 tau`` ago weighs ``e^-10`` (4.5e-5) of what it does
+    now, so the planned point nearest to the robot lies within the window
+    of the robot's own sample; a planned point outside it that is nearer
+    is another visit of the same place (a crossing, a return), not the
+    piece the robot is on.  Eq. (4).
+    """
+    kp = np.asarray(servo.position_gain, float)
+    kv = np.asarray(servo.velocity_gain, float)
+    disc = kv * kv - 4.0 * kv * kp
+    # slowest decay rate: Kv/2 when the poles are complex, the smaller real root otherwise
+    rate = np.where(disc < 0, kv / 2.0, (kv - np.sqrt(np.maximum(disc, 0.0))) / 2.0)
+    steps = LABEL_WINDOW_TIME_CONSTANTS / float(rate.min()) / dt
+    steps += max(servo.input_delay)
+    if effects is not None:
+        steps += 3.0 * max(effects.actuator_lag) / dt
+    return int(math.ceil(steps))
+
+
+#: Time constants of the slowest servo mode the label search looks back and ahead
+#: (:func:`label_window`).
+LABEL_WINDOW_TIME_CONSTANTS = 10.0
+#: Nearest planned samples examined for one in the window before searching the window itself.
+_LABEL_CANDIDATES = 8
+#: Window candidates measured at once by the windowed search (bounds its arrays).
+_WINDOW_POINTS = 1 << 20
+
+
+def labels_near(trajectory: Trajectory, x: np.ndarray, window: int | None = None) -> np.ndarray:
     """Label of the planned point nearest to each computed position (no checks).
 
     Parameters
@@ -77,16 +144,29 @@ def labels_near(trajectory: Trajectory, x: np.ndarray) -> np.ndarray:
     trajectory : Trajectory
         The plan (validated).
     x : ndarray, shape (n, 3)
-        End-effector positions [m] the toolbox computed (a response's).
+        End-effector positions [m] the toolbox computed (a response's, one
+        per sample from the plan's start).
+    window : int, optional
+        As :func:`nearest_labels`.
 
     Returns
     -------
     ndarray of str, shape (n,)
-        As :func:`nearest_labels`, which checks ``x`` and calls this.
+        As :func:`nearest_labels`, which checks ``x`` and ``window`` and
+        calls this.
+
+    Notes
+    -----
+    A k-d tree over the planned points; a point whose nearest planned
+    sample lies outside its window takes the nearest of its
+    ``_LABEL_CANDIDATES`` nearest that lies inside (the window's nearest:
+    every nearer one is among them), and failing that the window is
+    measured point by point.
     """
     from scipy.spatial import cKDTree
 
     tree = cKDTree(trajectory.x)
+    n = len(trajectory.x)
     # the robot runs close to its plan: a bounded search (ten sample spacings) prunes most of
     # the tree; the few points it leaves without a neighbour are searched again unbounded
     steps = np.diff(trajectory.x, axis=0)
@@ -95,7 +175,30 @@ def labels_near(trajectory: Trajectory, x: np.ndarray) -> np.ndarray:
     far = np.flatnonzero(np.isinf(dist))
     if far.size:
         idx[far] = tree.query(x[far])[1]
+    if window is not None and n > 1:
+        own = np.minimum(np.arange(x.shape[0]), n - 1)
+        out = np.flatnonzero(np.abs(idx - own) > window)
+        if out.size:
+            idx[out] = _in_window(tree, trajectory.x, x[out], own[out], window)
     return trajectory.labels[idx]
+
+
+def _in_window(tree, planned, x, own, window):
+    """Index of the planned point nearest to each ``x[i]`` within ``window`` of ``own[i]``."""
+    k = min(_LABEL_CANDIDATES, planned.shape[0])
+    _, cand = tree.query(x, k=k)
+    cand = cand.reshape(x.shape[0], k)
+    inside = np.abs(cand - own[:, None]) <= window
+    pick = cand[np.arange(x.shape[0]), inside.argmax(axis=1)]
+    todo = np.flatnonzero(~inside.any(axis=1))
+    span = np.arange(-window, window + 1)
+    chunk = max(1, _WINDOW_POINTS // span.size)
+    for lo in range(0, todo.size, chunk):
+        rows = todo[lo : lo + chunk]
+        j = np.clip(own[rows, None] + span, 0, planned.shape[0] - 1)
+        d = planned[j] - x[rows, None, :]
+        pick[rows] = j[np.arange(rows.size), np.einsum("ijk,ijk->ij", d, d).argmin(axis=1)]
+    return pick
 
 
 def taught_data(
@@ -236,7 +339,10 @@ class ClosedLoopResult:
         The plan's segment labels, then ``"settle"`` (by time).
     where : ndarray of str, shape (n,)
         The label of the planned point nearest to the end effector (by
-        position): the piece the robot is actually on, which lags the plan.
+        position, among the planned samples within :func:`label_window` of
+        its own): the piece the robot is actually on, which lags the plan,
+        and not another visit of the same place (a stroke that crosses an
+        earlier corner's arc is on its line).
     q : ndarray, shape (n, 3)
         Planned joint trajectory [rad], held at its end while settling.
     u : ndarray, shape (n, 3)
@@ -475,7 +581,7 @@ def evaluate(
         t=trajectory.t[0] + np.arange(n_plan + n_extra) * dt,
         planned_samples=n_plan,
         labels=labels,
-        where=labels_near(trajectory, x),
+        where=labels_near(trajectory, x, label_window(real, dt, effects)),
         q=q,
         u=_early(raw, robot.input_delay),
         response=resp,

@@ -76,7 +76,8 @@ class Metrics:
         Fraction of the motion time each joint is saturated.
     max_line_speed_m_per_s, max_corner_speed_m_per_s : float
         Largest end-effector speed while the end effector is on a line or
-        on an arc of the plan (nearest planned point) [m/s] (``nan`` if
+        on an arc of the plan (nearest planned point,
+        :attr:`~mk3s_control.closedloop.loop.ClosedLoopResult.where`) [m/s] (``nan`` if
         never).
     max_speed_m_per_s : float
         Largest end-effector speed [m/s].

@@ -115,3 +115,43 @@ def test_goto_plans_the_crossing_path_at_about_its_first_pass_motion_time(crossi
     assert within(m.max_corner_speed_m_per_s, cfg.planner.corner_speed, SIM_RTOL)
     assert within(m.max_line_speed_m_per_s, cfg.planner.rated_speed, SIM_RTOL)
     assert within(m.max_contour_error_m, cfg.planner.tolerance, SIM_RTOL)
+
+
+def _reading(monkeypatch, ratios):
+    """Make each closed-loop check read the arc speed as the next of ``ratios`` times v_t."""
+    import dataclasses
+
+    from mk3s_control.closedloop import headroom
+
+    real = headroom.check_closed_loop
+    seen = []
+
+    def check(*args, **kwargs):
+        got = real(*args, **kwargs)
+        r = ratios[min(len(seen), len(ratios) - 1)]
+        seen.append(r)
+        runs = tuple(
+            dataclasses.replace(run, max_arc_speed=r * got.corner_speed) for run in got.runs
+        )
+        return dataclasses.replace(got, runs=runs)
+
+    monkeypatch.setattr(headroom, "check_closed_loop", check)
+    return seen
+
+
+def test_a_speed_that_does_not_follow_its_plan_is_refused_not_chased(monkeypatch):
+    # a robot read at 3 v_t on the arcs whatever the plan: the first re-plan puts the corners
+    # at v_t / 3, and when that changes nothing the loop stops and says why
+    from mk3s_control.exceptions import PlanningError
+
+    seen = _reading(monkeypatch, [3.0])
+    with pytest.raises(PlanningError, match=r"does not follow the planned speed.*\"inverse\""):
+        plan_experiment(mk.default_config())
+    assert len(seen) == 2
+
+
+def test_a_speed_that_follows_its_plan_slowly_is_still_refined(monkeypatch):
+    # the excess halves with each re-plan: the plan goes below v_t / 2 and is not refused
+    seen = _reading(monkeypatch, [3.0, 2.0, 1.0])
+    plan = plan_experiment(mk.default_config())
+    assert len(seen) == 3 and plan.refinements == 2

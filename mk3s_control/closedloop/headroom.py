@@ -71,6 +71,8 @@ _log = logging.getLogger(__name__)
 __all__ = [
     "DELTA",
     "MAX_REFINEMENTS",
+    "UNFOLLOWED_SPEED_GAIN",
+    "UNFOLLOWED_SPEED_SHARE",
     "ServoCheck",
     "ClosedLoopCheck",
     "HeadroomPlan",
@@ -595,8 +597,9 @@ def plan_closed_loop(
     ------
     PlanningError
         If the checks still fail after :data:`MAX_REFINEMENTS` re-plans, or
-        the servo alone needs the whole tolerance; the message names what
-        broke and what to change.
+        the servo alone needs the whole tolerance, or a speed does not
+        follow its plan (Notes); the message names what broke and what to
+        change.
 
     Notes
     -----
@@ -604,12 +607,20 @@ def plan_closed_loop(
     speed coefficient) by ``1 + (1 + n) (r - 1)`` for a measured ratio
     ``r``, likewise the planned speeds, and lowers the planned tolerance by
     ``(1 + n)`` times the measured excess: each step overshoots the measured
-    excess a little more, so the loop ends (see the module docstring).
+    excess a little more, so the loop ends (see the module docstring).  A
+    speed that still fails with its planned bound below
+    :data:`UNFOLLOWED_SPEED_SHARE` of the constraint, after a lowering that
+    removed less than :data:`UNFOLLOWED_SPEED_GAIN` of its excess, is
+    refused: the robot runs at more than twice its plan there and a lower
+    plan no longer governs it, so lowering on would only lengthen the
+    motion (a Goto run of a path that comes back near an earlier corner:
+    2.996 then 2.994 ``v_t`` with the plan at 0.33 ``v_t``).
     """
     rho = constraints.tolerance
     target = rho if error_target is None else float(error_target)
     v_r, v_t = constraints.rated_speed, constraints.corner_speed_limit
     checking = refine_accel or refine_speed or refine_error
+    before = None  # the check whose speeds the last speed re-plan lowered
     for n in range(MAX_REFINEMENTS + 1):
         plan = build_proposed_plan(path, model, planner, limits, progress=progress)
         traj, fallbacks = sample_plan(plan, max_samples, settle_time), plan.fallbacks
@@ -659,7 +670,8 @@ def plan_closed_loop(
                 speed_coef=tuple(np.asarray(limits.speed_coef) * factor),
             )
         if refine_speed and not check.speed_ok:
-            planner = _slower(planner, check, gain)
+            _refuse_unfollowed_speed(check, before, planner, v_r, v_t)
+            planner, before = _slower(planner, check, gain), check
         if refine_error and not check.error_ok:
             share = 1.0 - planner.tolerance / rho + gain * (check.error_ratio - 1.0) * target / rho
             if share >= MAX_SERVO_SHARE:
@@ -682,6 +694,43 @@ _LAGS_LESS = {
     "Goto poles)",
     "none": ', or compensate the servo\'s lag (compensator.kind = "inverse")',
 }
+
+
+#: A speed check that still fails once its planned bound is below this share of the
+#: constraint, and whose excess the last lowering shrank by less than
+#: :data:`UNFOLLOWED_SPEED_GAIN` of itself, is refused (:func:`plan_closed_loop`).
+UNFOLLOWED_SPEED_SHARE = 0.5
+#: See :data:`UNFOLLOWED_SPEED_SHARE`.
+UNFOLLOWED_SPEED_GAIN = 0.01
+
+
+def _refuse_unfollowed_speed(
+    check: ClosedLoopCheck,
+    before: ClosedLoopCheck | None,
+    planner: PlannerParams,
+    v_r: float,
+    v_t: float,
+) -> None:
+    """Refuse where lowering the planned speed has stopped governing the measured one."""
+    if before is None:
+        return
+    cases = [
+        ("lines", check.line_speed_ratio, before.line_speed_ratio, planner.rated_speed / v_r),
+        ("arcs", check.arc_speed_ratio, before.arc_speed_ratio, planner.corner_speed_limit / v_t),
+    ]
+    for where, ratio, last, planned in cases:
+        if within(ratio, 1.0, SIM_RTOL) or planned >= UNFOLLOWED_SPEED_SHARE:
+            continue
+        if ratio - 1.0 > (1.0 - UNFOLLOWED_SPEED_GAIN) * (last - 1.0):
+            raise PlanningError(
+                f"the end effector's speed on the {where} stays at {ratio:.4g} times its bound "
+                f"(it was {last:.4g}) although the plan's is down to {planned:.3g} times it: the "
+                "robot does not follow the planned speed there (a sample is on the piece of its "
+                "nearest planned point, so a path that comes back close to an earlier corner, or "
+                "a servo that trails its plan, reads the speed of another piece); use a chain "
+                'that stays on its plan (compensator.kind = "inverse"), or set '
+                'planner.speed_headroom = "none" to plan without the speed check'
+            )
 
 
 def _slower(planner: PlannerParams, check: ClosedLoopCheck, gain: float) -> PlannerParams:

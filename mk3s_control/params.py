@@ -26,6 +26,7 @@ __all__ = [
     "built",
     "derived",
     "replaced",
+    "servo_decay_rate",
 ]
 
 T = TypeVar("T")
@@ -39,6 +40,28 @@ DEFAULT_LINK_LENGTHS = (0.10, 0.25, 0.25)
 # chapter's v_r = 0.15 m/s: 3000 rev/min through 1000*pi/3 ~ 1047.2:1.
 _DEFAULT_RATED_RPM = 3000.0
 _DEFAULT_GEAR_RATIO = 1000.0 * math.pi / 3.0
+
+
+def servo_decay_rate(kp: float, kv: float) -> float:
+    """Return the decay rate of a joint servo's slowest mode [1/s].
+
+    Parameters
+    ----------
+    kp, kv : float
+        Position and velocity gains [1/s].
+
+    Returns
+    -------
+    float
+        The smallest ``|Re s|`` over the roots of ``s^2 + Kv s + Kp Kv``
+        (``Kv / 2`` when they are complex); its inverse is the slowest time
+        constant [s].
+
+    Notes
+    -----
+    The denominator of eq. (4).
+    """
+    return float(np.min(np.abs(np.roots([1.0, kv, kp * kv]).real)))
 
 
 def replaced(obj: T, **changes: Any) -> T:

@@ -45,6 +45,7 @@ import numpy as np
 
 from mk3s_control.config.tables import DEFAULT_MAX_SAMPLES
 from mk3s_control.exceptions import LimitError, LimitWarning, UnreachableError
+from mk3s_control.params import servo_decay_rate
 
 if TYPE_CHECKING:
     from mk3s_control.closedloop.loop import ClosedLoopResult
@@ -400,7 +401,7 @@ def _check_settling(config, method=None) -> None:
             zip(params.position_gain, params.velocity_gain, strict=True), 1
         ):
             kp, kv = scale * kp, scale * kv
-            slow = float(np.min(np.abs(np.roots([1.0, kv, kp * kv]).real)))
+            slow = servo_decay_rate(kp, kv)
             name = f"{table}.position_gain/velocity_gain of joint {j}"
             if table == "box":
                 name = (

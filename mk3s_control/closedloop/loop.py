@@ -24,7 +24,7 @@ from mk3s_control.exceptions import ParameterError
 from mk3s_control.models.compensator import compensate_plan
 from mk3s_control.models.kinematics import Arm
 from mk3s_control.models.real_servo import ServoEffects, run_real_servos
-from mk3s_control.params import CompensatorPoles, RobotParams
+from mk3s_control.params import CompensatorPoles, RobotParams, servo_decay_rate
 from mk3s_control.slack import SIM_RTOL, beyond
 
 if TYPE_CHECKING:
@@ -115,12 +115,11 @@ def label_window(servo: RobotParams, dt: float, effects: ServoEffects | None = N
     is another visit of the same place (a crossing, a return), not the
     piece the robot is on.  Eq. (4).
     """
-    kp = np.asarray(servo.position_gain, float)
-    kv = np.asarray(servo.velocity_gain, float)
-    disc = kv * kv - 4.0 * kv * kp
-    # slowest decay rate: Kv/2 when the poles are complex, the smaller real root otherwise
-    rate = np.where(disc < 0, kv / 2.0, (kv - np.sqrt(np.maximum(disc, 0.0))) / 2.0)
-    steps = LABEL_WINDOW_TIME_CONSTANTS / float(rate.min()) / dt
+    rate = min(
+        servo_decay_rate(kp, kv)
+        for kp, kv in zip(servo.position_gain, servo.velocity_gain, strict=True)
+    )
+    steps = LABEL_WINDOW_TIME_CONSTANTS / rate / dt
     steps += max(servo.input_delay)
     if effects is not None:
         steps += 3.0 * max(effects.actuator_lag) / dt

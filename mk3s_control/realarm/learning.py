@@ -137,6 +137,7 @@ from numpy.typing import ArrayLike
 
 from mk3s_control import validation as v
 from mk3s_control.exceptions import ParameterError
+from mk3s_control.params import servo_decay_rate
 from mk3s_control.realarm.demand_limit import (
     DemandPrediction,
     limit_update,
@@ -417,7 +418,7 @@ def _settle_cap(robot, delays, dt):
     cap = 0
     for j in range(3):
         kp, kv = robot.position_gain[j], robot.velocity_gain[j]
-        sigma = -max(np.roots([1.0, kv, kp * kv]).real)
+        sigma = servo_decay_rate(kp, kv)
         cap = max(cap, delays[j] + math.ceil(5.0 / (sigma * dt)))
     return cap
 
